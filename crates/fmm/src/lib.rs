@@ -27,6 +27,7 @@ pub mod npy;
 mod queue;
 mod start;
 mod stencil;
+mod sweep;
 mod untidy;
 
 pub use error::{GridError, SolveError};
@@ -81,6 +82,13 @@ pub enum Solver {
     /// monotone scheme, which label correction needs, so with `Order::Second` this runs
     /// exact second-order Fast Marching.
     Untidy,
+    /// Locked fast sweeping (see `sweep.rs`): Gauss-Seidel passes in the `2^D` axis
+    /// orderings, updating only cells whose neighbours changed, until nothing changes. The
+    /// same first-order solution as [`Solver::FastMarching`] up to rounding, with the same
+    /// tested bound as [`Solver::Untidy`]. It walks memory in order, which pays in 3-D where
+    /// a queue's wave front is too large for the caches; on maps whose rays bend many times
+    /// it needs more passes. With `Order::Second` this runs exact second-order Fast Marching.
+    Sweep,
 }
 
 impl std::str::FromStr for Solver {
@@ -91,6 +99,7 @@ impl std::str::FromStr for Solver {
         match s {
             "fmm" | "fast-marching" => Ok(Solver::FastMarching),
             "untidy" => Ok(Solver::Untidy),
+            "sweep" => Ok(Solver::Sweep),
             _ => Err(UnknownSolver {
                 name: s.to_string(),
                 known: Solver::NAMES,
@@ -101,7 +110,7 @@ impl std::str::FromStr for Solver {
 
 impl Solver {
     /// Every name [`Solver::from_str`](std::str::FromStr) accepts, one per solver.
-    pub const NAMES: &'static [&'static str] = &["fmm", "untidy"];
+    pub const NAMES: &'static [&'static str] = &["fmm", "untidy", "sweep"];
 }
 
 /// A solver name that [`Solver`] does not know.
@@ -282,7 +291,7 @@ fn solve_dim<const D: usize, T, S: Speed>(
     let mut state = st.states(|i| if blocked(i) { BLOCKED } else { FAR });
     // The label-correcting solver reads neighbour times without looking at their state,
     // so it keeps its times padded (infinite on the padding) and unpads them at the end.
-    let padded = opts.solver == Solver::Untidy && opts.order == Order::First;
+    let padded = opts.solver != Solver::FastMarching && opts.order == Order::First;
     let mut t = vec![f64::INFINITY; if padded { st.plen } else { grid.len() }];
     let at = |p: usize, i: usize| if padded { p } else { i };
     let mut queue = Vec::with_capacity(starts.len());
@@ -297,7 +306,11 @@ fn solve_dim<const D: usize, T, S: Speed>(
         }
     }
     if padded {
-        untidy::untidy::<D, S>(&st, &mut state, &mut t, speed, queue);
+        if opts.solver == Solver::Sweep {
+            sweep::sweep::<D, S>(&st, &mut state, &mut t, speed, queue);
+        } else {
+            untidy::untidy::<D, S>(&st, &mut state, &mut t, speed, queue);
+        }
         return st.unpad(t);
     }
     if opts.order == Order::Second {

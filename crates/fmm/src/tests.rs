@@ -333,7 +333,7 @@ fn max_rel_diff(a: &Grid<f64>, b: &Grid<f64>) -> f64 {
 }
 
 #[test]
-fn untidy_matches_fast_marching_within_its_bound() {
+fn untidy_and_sweep_match_fast_marching_within_their_bound() {
     let cases: Vec<(Vec<usize>, Vec<f64>, f64)> = vec![
         (vec![300], vec![0.5], 0.0),
         (vec![120, 90], vec![1.0], 0.0),
@@ -358,11 +358,13 @@ fn untidy_matches_fast_marching_within_its_bound() {
             }
         }
         let fm = solve(&speed, &sources, &Options::default()).unwrap();
-        let un = solve(&speed, &sources, &opts(Order::First, Solver::Untidy)).unwrap();
-        let diff = max_rel_diff(&fm, &un);
-        assert!(diff <= 1e-12, "case {k} {shape:?}: {diff}");
-        let reached = un.data().iter().filter(|v| v.is_finite()).count();
-        assert!(reached > speed.len() / 3, "case {k}: {reached} reached");
+        for solver in [Solver::Untidy, Solver::Sweep] {
+            let un = solve(&speed, &sources, &opts(Order::First, solver)).unwrap();
+            let diff = max_rel_diff(&fm, &un);
+            assert!(diff <= 1e-12, "{solver:?} case {k} {shape:?}: {diff}");
+            let reached = un.data().iter().filter(|v| v.is_finite()).count();
+            assert!(reached > speed.len() / 3, "case {k}: {reached} reached");
+        }
     }
 }
 
@@ -387,9 +389,11 @@ fn untidy_handles_extreme_speed_ratios_and_late_sources() {
         },
     ];
     let fm = solve(&speed, &sources, &Options::default()).unwrap();
-    let un = solve(&speed, &sources, &opts(Order::First, Solver::Untidy)).unwrap();
-    assert!(max_rel_diff(&fm, &un) <= 1e-12);
-    assert_eq!(un.get(&[50, 40]), Some(&1e7));
+    for solver in [Solver::Untidy, Solver::Sweep] {
+        let un = solve(&speed, &sources, &opts(Order::First, solver)).unwrap();
+        assert!(max_rel_diff(&fm, &un) <= 1e-12, "{solver:?}");
+        assert_eq!(un.get(&[50, 40]), Some(&1e7));
+    }
 }
 
 #[test]

@@ -70,7 +70,7 @@ fn problem(
 fn all_options() -> Vec<Options> {
     let mut v = Vec::new();
     for order in [Order::First, Order::Second] {
-        for solver in [Solver::FastMarching, Solver::Untidy] {
+        for solver in [Solver::FastMarching, Solver::Untidy, Solver::Sweep] {
             v.push(Options { order, solver });
         }
     }
@@ -133,13 +133,15 @@ fn check_all(p: &Problem) -> Result<(), TestCaseError> {
             first_order.push(t);
         }
     }
-    // Untidy's documented bound against exact Fast Marching: 1e-12 relative.
-    for (a, b) in first_order[0].data().iter().zip(first_order[1].data()) {
-        if a.is_finite() || b.is_finite() {
-            prop_assert!(
-                (a - b).abs() <= 1e-12 * a.abs().max(1.0),
-                "untidy {b} vs fast marching {a}"
-            );
+    // Untidy's and Sweep's documented bound against exact Fast Marching: 1e-12 relative.
+    for other in &first_order[1..] {
+        for (a, b) in first_order[0].data().iter().zip(other.data()) {
+            if a.is_finite() || b.is_finite() {
+                prop_assert!(
+                    (a - b).abs() <= 1e-12 * a.abs().max(1.0),
+                    "{b} vs fast marching {a}"
+                );
+            }
         }
     }
     Ok(())

@@ -1,0 +1,146 @@
+//! The locked fast sweeping solver (Zhao 2005, with the locks of Bak, McLaughlin and Renzi
+//! 2010), first order: Gauss-Seidel passes over the grid in each of the `2^D` axis
+//! orderings, updating only the cells that a neighbour's change has unlocked.
+//!
+//! Why it is here: a queue-driven solver visits the cells along the wave front, which in 3-D
+//! is a sphere of a hundred thousand cells whose neighbours lie in other planes, so nearly
+//! every visit waits on memory. A sweep walks memory in order (three planes in cache), so
+//! the same first-order update costs a fraction of the time; the price is the passes that
+//! find nothing to do, cheap because whole rows with no unlocked cell are skipped by a flag.
+//!
+//! The result is the same as Fast Marching's up to rounding, for the reason the
+//! label-correcting solver's is (see `untidy.rs`): every update is the monotone Godunov
+//! update from all neighbours, times only decrease, and the passes stop only when no cell is
+//! unlocked, i.e. when no time can drop any more: the unique solution of the first-order
+//! upwind equations.
+
+use crate::stencil::{FAR, Speed, Stencil, TRIAL, solve_quadratic};
+
+/// A cell some neighbour of which has dropped since the cell's last update.
+const UNLOCKED: u8 = TRIAL;
+/// A cell with nothing new to learn from its neighbours.
+const LOCKED: u8 = FAR;
+
+/// First-order Godunov upwind time of interior cell `p` from all its neighbours, read from
+/// the padded times (the padding and impassable cells hold infinity).
+#[inline(always)]
+fn godunov<const D: usize>(st: &Stencil<D>, t: &[f64], p: usize, slowness: f64) -> f64 {
+    let mut c = [0.0; D];
+    for (d, cd) in c.iter_mut().enumerate() {
+        let ps = st.pstrides[d];
+        *cd = t[p - ps].min(t[p + ps]);
+    }
+    solve_quadratic(c, st.w1, st.h, slowness, st.iso1.as_ref())
+}
+
+/// The unlocked cells: their state bytes plus one flag per padded row (a run along the last
+/// axis), so that a pass skips rows with nothing to do without reading their cells.
+struct Locks<'a, const D: usize> {
+    state: &'a mut [u8],
+    rows: Vec<bool>,
+    /// Row-index step per axis (0 on the last axis: same row).
+    rstrides: [usize; D],
+    pending: usize,
+}
+
+impl<const D: usize> Locks<'_, D> {
+    /// Unlocks the passable, non-source neighbours of padded cell `p` (in row `row`) whose
+    /// time is later than `v`: the others cannot gain from a time of `v` here.
+    #[inline(always)]
+    fn unlock_around(&mut self, st: &Stencil<D>, t: &[f64], p: usize, row: usize, v: f64) {
+        for d in 0..D {
+            let ps = st.pstrides[d];
+            let rs = self.rstrides[d];
+            for (q, rq) in [(p - ps, row - rs), (p + ps, row + rs)] {
+                if self.state[q] == LOCKED && t[q] > v {
+                    self.state[q] = UNLOCKED;
+                    self.pending += 1;
+                    self.rows[rq] = true;
+                }
+            }
+        }
+    }
+}
+
+/// Locked sweeping solve. `state` and `t` are padded (`t` infinite on padding and
+/// impassable cells, `state` `BLOCKED` there); `sources` are (padded, unpadded) indices of
+/// cells in state `SOURCE` with their times set; every other passable cell is [`FAR`].
+pub(crate) fn sweep<const D: usize, S: Speed>(
+    st: &Stencil<D>,
+    state: &mut [u8],
+    t: &mut [f64],
+    speed: S,
+    sources: Vec<(usize, usize)>,
+) {
+    let row_len = st.shape[D - 1] + 2;
+    let rstrides: [usize; D] = std::array::from_fn(|d| {
+        if d + 1 < D {
+            st.pstrides[d] / row_len
+        } else {
+            0
+        }
+    });
+    // Sources arrive as SOURCE and stay so: no pass updates them, no neighbour unlocks them.
+    let mut locks = Locks {
+        state,
+        rows: vec![false; st.plen / row_len],
+        rstrides,
+        pending: 0,
+    };
+    for &(p, _) in &sources {
+        locks.unlock_around(st, t, p, p / row_len, t[p]);
+    }
+
+    let n_last = st.shape[D - 1];
+    let mut dirs: usize = 0;
+    while locks.pending > 0 {
+        // One pass: axis d runs backwards when bit d of `dirs` is set.
+        let mut idx = [0usize; D];
+        'rows: loop {
+            let mut p0 = 0;
+            let mut i0 = 0;
+            for (d, &id) in idx.iter().enumerate().take(D - 1) {
+                let k = if dirs >> d & 1 == 1 {
+                    st.shape[d] - 1 - id
+                } else {
+                    id
+                };
+                p0 += (k + 1) * st.pstrides[d];
+                i0 += k * st.strides[d];
+            }
+            let row = p0 / row_len;
+            if locks.rows[row] {
+                locks.rows[row] = false;
+                let back = dirs >> (D - 1) & 1 == 1;
+                for k in 0..n_last {
+                    let k = if back { n_last - 1 - k } else { k };
+                    let p = p0 + 1 + k;
+                    if locks.state[p] != UNLOCKED {
+                        continue;
+                    }
+                    locks.state[p] = LOCKED;
+                    locks.pending -= 1;
+                    let v = godunov(st, t, p, speed.slowness(i0 + k));
+                    if v < t[p] {
+                        t[p] = v;
+                        locks.unlock_around(st, t, p, row, v);
+                    }
+                }
+            }
+            // Odometer over every axis but the last.
+            let mut d = D - 1;
+            loop {
+                if d == 0 {
+                    break 'rows;
+                }
+                d -= 1;
+                idx[d] += 1;
+                if idx[d] < st.shape[d] {
+                    break;
+                }
+                idx[d] = 0;
+            }
+        }
+        dirs = (dirs + 1) % (1 << D);
+    }
+}
