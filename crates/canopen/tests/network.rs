@@ -234,8 +234,8 @@ fn bring_up_remap_enable_and_stream_csp_on_simulated_time() {
     let mut batch = SdoBatch::new(SdoClient::new(DRIVE), writes);
     net.batch(&mut batch);
     // Per PDO: disable, sub0 = 0, the entries, sub0 = N, type, enable (+ inhibit and
-    // timer for TPDOs): 3 + 3 + 3 + 2 entries -> 8 + 8 + 10 + 9.
-    assert_eq!(batch.completed(), 35);
+    // timer for TPDOs): 3 entries each -> 8 + 8 + 10 + 10.
+    assert_eq!(batch.completed(), 36);
     let client = batch.into_client();
     let hb_entry = canopen::nmt::ConsumerEntry {
         node: MASTER,
@@ -298,7 +298,7 @@ fn bring_up_remap_enable_and_stream_csp_on_simulated_time() {
                 {
                     let v = tpdo1.unpack(frame.data()).unwrap();
                     statusword = Some(v[0] as u16);
-                    positions.push(sign_extend(v[1], 32) as i32);
+                    positions.push(sign_extend(v[2], 32) as i32);
                     if trace.last() != Some(&(v[0] as u16)) {
                         trace.push(v[0] as u16);
                     }
@@ -314,7 +314,7 @@ fn bring_up_remap_enable_and_stream_csp_on_simulated_time() {
                 target += 100;
             }
             let (bytes, len) = rpdo1
-                .pack(&[u64::from(controlword), u64::from(target as u32), 8])
+                .pack(&[u64::from(controlword), 8, u64::from(target as u32)])
                 .unwrap();
             net.send(&CanFrame::new(CobId::new(0x203).unwrap(), &bytes[..len]).unwrap());
         }

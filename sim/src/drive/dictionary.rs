@@ -1,78 +1,20 @@
 //! The object dictionary of a simulated drive: the CiA 301 communication area (identity,
-//! heartbeats, PDO parameters with the power-on mapping of the design note) and the EPOS-like
-//! CiA 402 objects, with their power-on values from the arm's config.
+//! heartbeats, PDO parameters with the power-on mapping of the bus contract, as
+//! `canopen::cia402::process_data` defines it) and the EPOS-like CiA 402 objects, with their
+//! power-on values from the arm's config.
 
-use canopen::od::comm::{self, CommProfile, Identity, PDO_INVALID};
+use canopen::cia402::{Mode, typical_pdos};
+use canopen::od::comm::{self, CommProfile, Identity};
 use canopen::{Entry, NodeId, Object, ObjectAddr, ObjectDictionary, ObjectKind, Value};
 
 use crate::config::{JointSim, SimConfig};
 
-/// Addresses of the CiA 402 objects the drives have.
-pub mod obj {
-    use canopen::ObjectAddr;
-
-    /// 0x603F error code (U16).
-    pub const ERROR_CODE: ObjectAddr = ObjectAddr::new(0x603F, 0);
-    /// 0x6007 abort connection option code (I16): what a lost master does to the drive.
-    pub const ABORT_CONNECTION: ObjectAddr = ObjectAddr::new(0x6007, 0);
-    /// 0x6040 controlword (U16).
-    pub const CONTROLWORD: ObjectAddr = ObjectAddr::new(0x6040, 0);
-    /// 0x6041 statusword (U16).
-    pub const STATUSWORD: ObjectAddr = ObjectAddr::new(0x6041, 0);
-    /// 0x605A quick stop option code (I16).
-    pub const QUICK_STOP_OPTION: ObjectAddr = ObjectAddr::new(0x605A, 0);
-    /// 0x605E fault reaction option code (I16).
-    pub const FAULT_REACTION_OPTION: ObjectAddr = ObjectAddr::new(0x605E, 0);
-    /// 0x6060 modes of operation (I8).
-    pub const MODES_OF_OPERATION: ObjectAddr = ObjectAddr::new(0x6060, 0);
-    /// 0x6061 modes of operation display (I8).
-    pub const MODES_DISPLAY: ObjectAddr = ObjectAddr::new(0x6061, 0);
-    /// 0x6062 position demand value (I32, increments).
-    pub const POSITION_DEMAND: ObjectAddr = ObjectAddr::new(0x6062, 0);
-    /// 0x6064 position actual value (I32, increments).
-    pub const POSITION_ACTUAL: ObjectAddr = ObjectAddr::new(0x6064, 0);
-    /// 0x6065 following error window (U32, increments; 0xFFFFFFFF = off).
-    pub const FOLLOWING_ERROR_WINDOW: ObjectAddr = ObjectAddr::new(0x6065, 0);
-    /// 0x6066 following error time out (U16, ms).
-    pub const FOLLOWING_ERROR_TIMEOUT: ObjectAddr = ObjectAddr::new(0x6066, 0);
-    /// 0x606C velocity actual value (I32, increments/s).
-    pub const VELOCITY_ACTUAL: ObjectAddr = ObjectAddr::new(0x606C, 0);
-    /// 0x6071 target torque (I16, per mille).
-    pub const TARGET_TORQUE: ObjectAddr = ObjectAddr::new(0x6071, 0);
-    /// 0x6072 max torque (U16, per mille).
-    pub const MAX_TORQUE: ObjectAddr = ObjectAddr::new(0x6072, 0);
-    /// 0x6076 motor rated torque (U32, mN m at the joint).
-    pub const RATED_TORQUE: ObjectAddr = ObjectAddr::new(0x6076, 0);
-    /// 0x6077 torque actual value (I16, per mille).
-    pub const TORQUE_ACTUAL: ObjectAddr = ObjectAddr::new(0x6077, 0);
-    /// 0x607A target position (I32, increments).
-    pub const TARGET_POSITION: ObjectAddr = ObjectAddr::new(0x607A, 0);
-    /// 0x607D:01 software position limit, minimum (I32).
-    pub const SOFTWARE_LIMIT_MIN: ObjectAddr = ObjectAddr::new(0x607D, 1);
-    /// 0x607D:02 software position limit, maximum (I32).
-    pub const SOFTWARE_LIMIT_MAX: ObjectAddr = ObjectAddr::new(0x607D, 2);
-    /// 0x607F max profile velocity (U32, increments/s).
-    pub const MAX_PROFILE_VELOCITY: ObjectAddr = ObjectAddr::new(0x607F, 0);
-    /// 0x6080 max motor speed (U32, increments/s at the joint).
-    pub const MAX_MOTOR_SPEED: ObjectAddr = ObjectAddr::new(0x6080, 0);
-    /// 0x6085 quick stop deceleration (U32, increments/s²).
-    pub const QUICK_STOP_DECELERATION: ObjectAddr = ObjectAddr::new(0x6085, 0);
-    /// 0x60B2 torque offset (I16, per mille).
-    pub const TORQUE_OFFSET: ObjectAddr = ObjectAddr::new(0x60B2, 0);
-    /// 0x60C2:01 interpolation time period value (U8).
-    pub const INTERPOLATION_PERIOD: ObjectAddr = ObjectAddr::new(0x60C2, 1);
-    /// 0x60C2:02 interpolation time index (I8, power of ten of seconds).
-    pub const INTERPOLATION_INDEX: ObjectAddr = ObjectAddr::new(0x60C2, 2);
-    /// 0x60F4 following error actual value (I32, increments).
-    pub const FOLLOWING_ERROR_ACTUAL: ObjectAddr = ObjectAddr::new(0x60F4, 0);
-    /// 0x60FF target velocity (I32, increments/s).
-    pub const TARGET_VELOCITY: ObjectAddr = ObjectAddr::new(0x60FF, 0);
-    /// 0x6502 supported drive modes (U32).
-    pub const SUPPORTED_MODES: ObjectAddr = ObjectAddr::new(0x6502, 0);
-}
+/// Addresses of the CiA 402 objects the drives have (the canopen crate's, which also has
+/// the three only this drive implements: 0x6007, 0x6062, 0x60F4).
+pub use canopen::cia402::obj;
 
 /// 0x1000 of a CiA 402 servo drive.
-pub const DEVICE_TYPE_SERVO: u32 = 0x0002_0192;
+pub use canopen::cia402::DEVICE_TYPE_SERVO;
 /// 0x1008.
 pub const DEVICE_NAME: &str = "Marcha simulated servo drive";
 /// 0x1018:01: no CiA vendor id is claimed for a simulator.
@@ -80,50 +22,9 @@ pub const VENDOR_ID: u32 = 0x0000_0000;
 /// 0x1018:02.
 pub const PRODUCT_CODE: u32 = 0x4D53_0402;
 /// Modes the drives support: CSP (8), CSV (9), CST (10); bits m-1 of 0x6502.
-pub const SUPPORTED_MODES: u32 = (1 << 7) | (1 << 8) | (1 << 9);
-
-/// Mapped objects of a PDO with their lengths in bits.
-pub type Mapping = &'static [(ObjectAddr, u8)];
-
-/// The power-on PDO mapping (design note), `(pdo index 0..=3, rx?, entries)`.
-pub const POWER_ON_PDOS: [(u16, bool, Mapping); 4] = [
-    (
-        0,
-        true,
-        &[
-            (obj::CONTROLWORD, 16),
-            (obj::MODES_OF_OPERATION, 8),
-            (obj::TARGET_POSITION, 32),
-        ],
-    ),
-    (
-        1,
-        true,
-        &[
-            (obj::TARGET_TORQUE, 16),
-            (obj::TORQUE_OFFSET, 16),
-            (obj::TARGET_VELOCITY, 32),
-        ],
-    ),
-    (
-        0,
-        false,
-        &[
-            (obj::STATUSWORD, 16),
-            (obj::MODES_DISPLAY, 8),
-            (obj::POSITION_ACTUAL, 32),
-        ],
-    ),
-    (
-        1,
-        false,
-        &[
-            (obj::VELOCITY_ACTUAL, 32),
-            (obj::TORQUE_ACTUAL, 16),
-            (obj::ERROR_CODE, 16),
-        ],
-    ),
-];
+pub const SUPPORTED_MODES: u32 = Mode::CyclicSyncPosition.supported_bit()
+    | Mode::CyclicSyncVelocity.supported_bit()
+    | Mode::CyclicSyncTorque.supported_bit();
 
 fn u32_sat(x: f64) -> u32 {
     if x.is_nan() {
@@ -186,22 +87,18 @@ pub fn build(config: &SimConfig, joint: &JointSim, serial: u32) -> ObjectDiction
         1,
         Value::U32((u32::from(config.master_node.get()) << 16) | u32::from(master_ms)),
     );
-    // Power-on PDOs: mapped, synchronous every SYNC, valid.
-    for (n, rx, entries) in POWER_ON_PDOS {
-        let (comm_idx, map_idx) = if rx {
-            (comm::RPDO_COMM + n, comm::RPDO_MAP + n)
-        } else {
-            (comm::TPDO_COMM + n, comm::TPDO_MAP + n)
-        };
-        let cob = od.get::<u32>(ObjectAddr::new(comm_idx, 1)).unwrap_or(0) & !PDO_INVALID;
-        set_default(&mut od, comm_idx, 1, Value::U32(cob));
-        set_default(&mut od, comm_idx, 2, Value::U8(1));
-        for (s, (addr, bits)) in (1u8..).zip(entries.iter()) {
-            let raw =
-                (u32::from(addr.index.0) << 16) | (u32::from(addr.sub.0) << 8) | u32::from(*bits);
-            set_default(&mut od, map_idx, s, Value::U32(raw));
+    // Power-on PDOs: the bus contract's mapping (the one the master writes at bring-up),
+    // valid, with its COB-IDs and transmission type.
+    for setup in typical_pdos() {
+        let (comm_idx, map_idx) = (setup.pdo.comm_index(), setup.pdo.mapping_index());
+        if let Some(cob) = setup.cob_id.or_else(|| setup.pdo.default_cob_id(node)) {
+            set_default(&mut od, comm_idx, 1, Value::U32(u32::from(cob.raw())));
         }
-        set_default(&mut od, map_idx, 0, Value::U8(entries.len() as u8));
+        set_default(&mut od, comm_idx, 2, Value::U8(setup.transmission.code()));
+        for (s, e) in (1u8..).zip(&setup.mapping) {
+            set_default(&mut od, map_idx, s, Value::U32(e.to_u32()));
+        }
+        set_default(&mut od, map_idx, 0, Value::U8(setup.mapping.len() as u8));
     }
 
     let s = &joint.scale;

@@ -40,31 +40,25 @@ pub const EMCY_COMMUNICATION: u16 = 0x8100;
 
 /// Statusword bits the application sets (beyond the state bits).
 pub mod sw {
+    pub use canopen::cia402::sw::{
+        FOLLOWING_ERROR, FOLLOWS_COMMAND, INTERNAL_LIMIT, REMOTE, TARGET_REACHED,
+    };
     /// Bit 8, manufacturer specific: an EPOS sets it once initialised (its bring-up trace
     /// 0x0740, 0x0721, 0x0723, 0x0737 carries it).
-    pub const INITIALISED: u16 = 1 << 8;
-    /// Bit 9, remote: the drive obeys the controlword.
-    pub const REMOTE: u16 = 1 << 9;
-    /// Bit 10, target reached (or: halted, after a quick stop ramp).
-    pub const TARGET_REACHED: u16 = 1 << 10;
-    /// Bit 11, internal limit active (torque saturated or target clamped to 0x607D).
-    pub const INTERNAL_LIMIT: u16 = 1 << 11;
-    /// Bit 12 in CSP/CSV/CST: the drive follows the command value.
-    pub const FOLLOWS_COMMAND: u16 = 1 << 12;
-    /// Bit 13 in CSP: following error.
-    pub const FOLLOWING_ERROR: u16 = 1 << 13;
+    pub const INITIALISED: u16 = canopen::cia402::sw::MANUFACTURER_8;
 }
 
 /// Mode codes (0x6060) the drives run.
 pub mod mode {
+    use canopen::cia402::Mode;
     /// No mode: an enabled drive holds the position it was enabled at.
     pub const NONE: i8 = 0;
     /// Cyclic synchronous position.
-    pub const CSP: i8 = 8;
+    pub const CSP: i8 = Mode::CyclicSyncPosition.code();
     /// Cyclic synchronous velocity.
-    pub const CSV: i8 = 9;
+    pub const CSV: i8 = Mode::CyclicSyncVelocity.code();
     /// Cyclic synchronous torque.
-    pub const CST: i8 = 10;
+    pub const CST: i8 = Mode::CyclicSyncTorque.code();
 }
 
 fn mode_supported(m: i8) -> bool {

@@ -1,18 +1,22 @@
 //! CiA 402 (drives and motion control): the objects, controlword commands, statusword
-//! states, modes of operation; the device-side power state machine ([`device`]) and the
-//! master-side bring-up helper ([`master`]).
+//! states, modes of operation; the device-side power state machine ([`device`]), the
+//! master-side bring-up helper ([`master`]) and the PDO mapping of the bus contract with its
+//! payload codec ([`process_data`]).
 
 pub mod device;
 pub mod master;
+pub mod process_data;
+
+pub use process_data::typical_pdos;
 
 use std::fmt;
-
-use crate::id::ObjectAddr;
 
 /// The CiA 402 objects this bus uses (canopen.md), as dictionary addresses.
 pub mod obj {
     use crate::id::ObjectAddr;
 
+    /// 0x6007 abort connection option code (I16): what a lost master does to the drive.
+    pub const ABORT_CONNECTION: ObjectAddr = ObjectAddr::new(0x6007, 0);
     /// 0x603F error code (U16, ro).
     pub const ERROR_CODE: ObjectAddr = ObjectAddr::new(0x603F, 0);
     /// 0x6040 controlword (U16, rw).
@@ -27,19 +31,21 @@ pub mod obj {
     pub const MODES_OF_OPERATION: ObjectAddr = ObjectAddr::new(0x6060, 0);
     /// 0x6061 modes of operation display (I8, ro).
     pub const MODES_DISPLAY: ObjectAddr = ObjectAddr::new(0x6061, 0);
+    /// 0x6062 position demand value (I32, increments).
+    pub const POSITION_DEMAND: ObjectAddr = ObjectAddr::new(0x6062, 0);
     /// 0x6064 position actual value (I32, encoder increments).
     pub const POSITION_ACTUAL: ObjectAddr = ObjectAddr::new(0x6064, 0);
-    /// 0x6065 following error window (U32, increments).
+    /// 0x6065 following error window (U32, increments; 0xFFFFFFFF = off).
     pub const FOLLOWING_ERROR_WINDOW: ObjectAddr = ObjectAddr::new(0x6065, 0);
     /// 0x6066 following error time out (U16, ms).
     pub const FOLLOWING_ERROR_TIMEOUT: ObjectAddr = ObjectAddr::new(0x6066, 0);
-    /// 0x606C velocity actual value (I32).
+    /// 0x606C velocity actual value (I32, increments/s).
     pub const VELOCITY_ACTUAL: ObjectAddr = ObjectAddr::new(0x606C, 0);
     /// 0x6071 target torque (I16, per mille of rated torque).
     pub const TARGET_TORQUE: ObjectAddr = ObjectAddr::new(0x6071, 0);
     /// 0x6072 max torque (U16, per mille).
     pub const MAX_TORQUE: ObjectAddr = ObjectAddr::new(0x6072, 0);
-    /// 0x6076 motor rated torque (U32, mN m).
+    /// 0x6076 motor rated torque (U32, mN m at the joint).
     pub const RATED_TORQUE: ObjectAddr = ObjectAddr::new(0x6076, 0);
     /// 0x6077 torque actual value (I16, per mille).
     pub const TORQUE_ACTUAL: ObjectAddr = ObjectAddr::new(0x6077, 0);
@@ -49,11 +55,11 @@ pub mod obj {
     pub const SOFTWARE_LIMIT_MIN: ObjectAddr = ObjectAddr::new(0x607D, 1);
     /// 0x607D:02 software position limit, maximum (I32).
     pub const SOFTWARE_LIMIT_MAX: ObjectAddr = ObjectAddr::new(0x607D, 2);
-    /// 0x607F max profile velocity (U32).
+    /// 0x607F max profile velocity (U32, increments/s).
     pub const MAX_PROFILE_VELOCITY: ObjectAddr = ObjectAddr::new(0x607F, 0);
-    /// 0x6080 max motor speed (U32).
+    /// 0x6080 max motor speed (U32, increments/s at the joint).
     pub const MAX_MOTOR_SPEED: ObjectAddr = ObjectAddr::new(0x6080, 0);
-    /// 0x6085 quick stop deceleration (U32).
+    /// 0x6085 quick stop deceleration (U32, increments/s²).
     pub const QUICK_STOP_DECELERATION: ObjectAddr = ObjectAddr::new(0x6085, 0);
     /// 0x60B2 torque offset (I16, per mille; feed-forward in CSP).
     pub const TORQUE_OFFSET: ObjectAddr = ObjectAddr::new(0x60B2, 0);
@@ -61,7 +67,9 @@ pub mod obj {
     pub const INTERPOLATION_PERIOD: ObjectAddr = ObjectAddr::new(0x60C2, 1);
     /// 0x60C2:02 interpolation time index (I8, power of ten of seconds; -3 = ms).
     pub const INTERPOLATION_INDEX: ObjectAddr = ObjectAddr::new(0x60C2, 2);
-    /// 0x60FF target velocity (I32).
+    /// 0x60F4 following error actual value (I32, increments).
+    pub const FOLLOWING_ERROR_ACTUAL: ObjectAddr = ObjectAddr::new(0x60F4, 0);
+    /// 0x60FF target velocity (I32, increments/s).
     pub const TARGET_VELOCITY: ObjectAddr = ObjectAddr::new(0x60FF, 0);
     /// 0x6502 supported drive modes (U32, bit m-1 for mode m).
     pub const SUPPORTED_MODES: ObjectAddr = ObjectAddr::new(0x6502, 0);
@@ -323,59 +331,6 @@ impl Command {
     }
 }
 
-/// The typical PDO set of a CSP/CSV/CST drive on this bus (EPOS4-like): RPDO1 =
-/// controlword + target position + mode, RPDO2 = target torque + torque offset + target
-/// velocity, TPDO1 = statusword + position actual + mode display, TPDO2 = velocity actual
-/// + torque actual; all on every SYNC.
-pub fn typical_pdos() -> Vec<crate::pdo::config::PdoSetup> {
-    use crate::pdo::config::PdoSetup;
-    use crate::pdo::{MappingEntry, Pdo, TransmissionType};
-    let e = |a: ObjectAddr, bits| MappingEntry::new(a, bits);
-    let setup = |pdo: Option<Pdo>, mapping| {
-        pdo.map(|pdo| PdoSetup {
-            pdo,
-            cob_id: None,
-            transmission: TransmissionType::SyncCyclic(1),
-            inhibit_100us: 0,
-            event_timer_ms: 0,
-            mapping,
-        })
-    };
-    [
-        setup(
-            Pdo::rpdo(1),
-            vec![
-                e(obj::CONTROLWORD, 16),
-                e(obj::TARGET_POSITION, 32),
-                e(obj::MODES_OF_OPERATION, 8),
-            ],
-        ),
-        setup(
-            Pdo::rpdo(2),
-            vec![
-                e(obj::TARGET_TORQUE, 16),
-                e(obj::TORQUE_OFFSET, 16),
-                e(obj::TARGET_VELOCITY, 32),
-            ],
-        ),
-        setup(
-            Pdo::tpdo(1),
-            vec![
-                e(obj::STATUSWORD, 16),
-                e(obj::POSITION_ACTUAL, 32),
-                e(obj::MODES_DISPLAY, 8),
-            ],
-        ),
-        setup(
-            Pdo::tpdo(2),
-            vec![e(obj::VELOCITY_ACTUAL, 32), e(obj::TORQUE_ACTUAL, 16)],
-        ),
-    ]
-    .into_iter()
-    .flatten()
-    .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -450,15 +405,5 @@ mod tests {
         assert_eq!(Mode::from_code(5), None);
         assert_eq!(Mode::from_code(-1), None);
         assert_eq!(Mode::CyclicSyncTorque.supported_bit(), 0x200);
-    }
-
-    #[test]
-    fn typical_pdos_fit() {
-        let p = typical_pdos();
-        assert_eq!(p.len(), 4);
-        for s in &p {
-            let m = crate::pdo::PdoMapping::new(s.mapping.clone()).unwrap();
-            assert!(m.bits() <= 64);
-        }
     }
 }

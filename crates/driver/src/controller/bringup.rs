@@ -15,7 +15,7 @@ use canopen::pdo::config::{SdoWrite, remap_writes};
 use canopen::sdo::{AbortCode, SdoClient, SdoError, SdoStep};
 
 use super::ControllerOptions;
-use crate::process_data::{self, mode};
+use crate::process_data::mode;
 use crate::state::{DriveState, JointIndex, Phase, StopReason};
 use crate::units::JointScale;
 
@@ -56,7 +56,7 @@ pub(crate) fn config_steps(
 ) -> Vec<ConfigStep> {
     let mut steps = vec![ConfigStep::CheckDeviceType];
     // PDO mapping first, in pre-operational, by the CiA 301 procedure.
-    for setup in process_data::pdo_setups() {
+    for setup in canopen::cia402::typical_pdos() {
         // PDOs 1 and 2 of a valid node always have a predefined COB-ID.
         if let Ok(writes) = remap_writes(node, &setup) {
             steps.extend(writes.into_iter().map(|w| ConfigStep::Write {
