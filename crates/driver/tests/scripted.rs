@@ -13,15 +13,16 @@ use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use arm::{ArmConfig, ArmModel, Joints};
+use arm::{ArmModel, Joints};
+use canopen::Clock;
 use canopen::cia402::State;
 use canopen::id::ObjectAddr;
 use canopen::sdo::AbortCode;
-use canopen::{Clock, InProcessBus, InProcessEndpoint, SimClock};
 use driver::{
     ArmCommand, Controller, ControllerOptions, DriveState, Phase, StopReason, TeachParams,
     Trajectory, TrajectoryPoint,
 };
+use support::config;
 use support::scripted::{INCREMENTS_PER_RAD, ScriptedArm};
 
 // ---- allocation counting (only on the thread that asks, only while it asks) ---------------
@@ -58,103 +59,12 @@ static GLOBAL: CountingAlloc = CountingAlloc;
 
 const HOME: [f64; 6] = [0.0, -1.2, 1.5, -1.9, -1.57, 0.3];
 
-fn config() -> ArmConfig {
-    ArmConfig::load(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../config/arm/manfred.toml"
-    ))
-    .unwrap()
-}
-
-struct Rig {
-    clock: SimClock,
-    bus: InProcessBus,
-    master: InProcessEndpoint,
-    drives_end: InProcessEndpoint,
-    ctrl: Controller,
-    arm: ScriptedArm,
-    period: Duration,
-    config: ArmConfig,
-}
+type Rig = support::Rig<ScriptedArm>;
 
 impl Rig {
+    /// The controller and six scripted drives at [`HOME`].
     fn new() -> Rig {
-        let config = config();
-        let model = ArmModel::from_config(&config).unwrap();
-        let ctrl = Controller::new(&config, model, ControllerOptions::default()).unwrap();
-        let clock = SimClock::new();
-        let bus = InProcessBus::new(clock.clone());
-        let master = bus.endpoint();
-        let drives_end = bus.endpoint();
-        let period = ctrl.period();
-        Rig {
-            arm: ScriptedArm::new(HOME, period),
-            clock,
-            bus,
-            master,
-            drives_end,
-            ctrl,
-            period,
-            config,
-        }
-    }
-
-    /// One co-simulation cycle: the controller, then the drives, then time.
-    fn step(&mut self) {
-        let now = self.clock.now();
-        self.ctrl.cycle(&mut self.master, now);
-        self.arm.step(&mut self.drives_end, now);
-        self.clock.advance(self.period);
-    }
-
-    fn request(&mut self, c: ArmCommand) {
-        self.ctrl.request(c).unwrap();
-    }
-
-    /// Steps until `done` holds after a cycle; returns the cycles taken.
-    fn run_until(&mut self, max: usize, what: &str, done: impl Fn(&Rig) -> bool) -> usize {
-        for n in 1..=max {
-            self.step();
-            if done(self) {
-                return n;
-            }
-        }
-        panic!(
-            "{what}: not after {max} cycles; phase {}, drives {:?}",
-            self.ctrl.state().phase,
-            self.ctrl.state().drives
-        );
-    }
-
-    fn phase(&self) -> Phase {
-        self.ctrl.state().phase
-    }
-
-    fn up(&mut self) {
-        self.request(ArmCommand::BringUp);
-        self.run_until(200, "bring-up", |r| r.phase() == Phase::Disabled);
-    }
-
-    fn holding(&mut self) {
-        self.up();
-        self.request(ArmCommand::Enable);
-        self.run_until(100, "enable", |r| r.phase() == Phase::Holding);
-    }
-
-    fn stop_reason(&self) -> Option<StopReason> {
-        match self.phase() {
-            Phase::QuickStopped { reason } => Some(reason),
-            _ => None,
-        }
-    }
-
-    /// Every live drive has applied the quick stop.
-    fn all_quick_stopped(&self) -> bool {
-        self.arm
-            .drives
-            .iter()
-            .filter(|d| !d.dead)
-            .all(|d| d.state() == State::QuickStopActive)
+        Rig::build(config(), |_, _, period| ScriptedArm::new(HOME, period))
     }
 }
 
@@ -539,13 +449,6 @@ fn requests_that_cannot_be_carried_out_are_refused_with_a_reason() {
 
 // ---- stops --------------------------------------------------------------------------------
 
-/// After the cycle that detected a fault, every live drive must have applied the quick stop
-/// within two more cycles.
-fn assert_quick_stop_within_two_cycles(r: &mut Rig) {
-    let n = r.run_until(2, "drives quick-stopped", Rig::all_quick_stopped);
-    assert!(n <= 2);
-}
-
 #[test]
 fn an_emergency_stops_every_joint_in_the_next_cycle() {
     let mut r = Rig::new();
@@ -560,7 +463,7 @@ fn an_emergency_stops_every_joint_in_the_next_cycle() {
             code: 0x4210
         })
     );
-    assert_quick_stop_within_two_cycles(&mut r);
+    r.assert_quick_stop_within_two_cycles();
     // A reset brings every drive to switch on disabled and the arm to disabled.
     r.request(ArmCommand::FaultReset);
     r.run_until(10, "reset", |r| r.phase() == Phase::Disabled);
@@ -593,7 +496,7 @@ fn a_lost_heartbeat_stops_the_arm_when_the_drive_timeout_expires() {
         r.clock.now() - silenced <= Duration::from_millis(80) + 2 * r.period,
         "{n}"
     );
-    assert_quick_stop_within_two_cycles(&mut r);
+    r.assert_quick_stop_within_two_cycles();
 }
 
 #[test]
@@ -610,7 +513,7 @@ fn a_dead_drive_stops_the_arm_after_the_stale_limit() {
         })
     );
     assert!(n <= 6, "{n} cycles after the drive died");
-    assert_quick_stop_within_two_cycles(&mut r);
+    r.assert_quick_stop_within_two_cycles();
 }
 
 #[test]
@@ -625,7 +528,7 @@ fn the_drives_following_error_bit_and_a_lagging_joint_stop_the_arm() {
         r.stop_reason(),
         Some(StopReason::FollowingError { joint: 5, .. })
     ));
-    assert_quick_stop_within_two_cycles(&mut r);
+    r.assert_quick_stop_within_two_cycles();
 
     // A joint that does not follow a ramp of 0.01 rad per cycle: stopped as soon as its
     // error passes the 0.05 rad window, at most one step later.
@@ -650,7 +553,7 @@ fn the_drives_following_error_bit_and_a_lagging_joint_stop_the_arm() {
     // Demand k is judged at cycle k + 2: the sixth step (0.06 rad) at cycle 8.
     assert_eq!(n, 8);
     assert_eq!(r.arm.drives[2].position, stuck_at);
-    assert_quick_stop_within_two_cycles(&mut r);
+    r.assert_quick_stop_within_two_cycles();
 }
 
 #[test]
@@ -661,7 +564,7 @@ fn bus_off_stops_the_arm_at_once_and_the_stop_goes_out_when_the_bus_returns() {
     r.step();
     assert_eq!(r.stop_reason(), Some(StopReason::BusOff));
     r.bus.set_bus_off(false);
-    assert_quick_stop_within_two_cycles(&mut r);
+    r.assert_quick_stop_within_two_cycles();
 }
 
 #[test]
@@ -715,7 +618,7 @@ fn a_setpoint_jump_is_refused_and_never_reaches_the_drive() {
         }
         other => panic!("{other:?}"),
     }
-    assert_quick_stop_within_two_cycles(&mut r);
+    r.assert_quick_stop_within_two_cycles();
     let applied = r.arm.drives[0].applied1.target_position;
     assert!(f64::from(applied) / INCREMENTS_PER_RAD <= before_jump + 1e-6);
 }
@@ -739,7 +642,7 @@ fn a_target_beyond_the_position_limit_is_refused() {
         r.stop_reason(),
         Some(StopReason::LimitViolation { joint: 2, what: "position", limit, .. }) if limit == upper
     ));
-    assert_quick_stop_within_two_cycles(&mut r);
+    r.assert_quick_stop_within_two_cycles();
     assert!(r.arm.drives[2].position <= upper);
 }
 
@@ -760,7 +663,7 @@ fn floating_beyond_the_speed_or_position_limit_stops_the_arm() {
             ..
         })
     ));
-    assert_quick_stop_within_two_cycles(&mut r);
+    r.assert_quick_stop_within_two_cycles();
 }
 
 #[test]
@@ -774,7 +677,7 @@ fn a_requested_quick_stop_is_always_accepted() {
     r.request(ArmCommand::QuickStop);
     r.step();
     assert_eq!(r.stop_reason(), Some(StopReason::Requested));
-    assert_quick_stop_within_two_cycles(&mut r);
+    r.assert_quick_stop_within_two_cycles();
     r.request(ArmCommand::Enable);
     r.step();
     assert_eq!(

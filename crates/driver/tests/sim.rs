@@ -3,36 +3,19 @@
 
 #![allow(clippy::unwrap_used, clippy::panic)] // test helpers outside #[test] fns
 
+mod support;
+
 use std::time::Duration;
 
-use arm::{ArmConfig, ArmModel, Joints};
+use arm::{ArmConfig, Joints};
 use canopen::NodeId;
-use canopen::{CanBus, CanFrame, Clock, InProcessBus, InProcessEndpoint, SimClock};
-use driver::{
-    ArmCommand, Controller, ControllerOptions, DriveState, Phase, StopReason, TeachParams,
-    Trajectory, TrajectoryPoint,
-};
+use canopen::{CanBus, CanFrame, Clock};
+use driver::{ArmCommand, DriveState, Phase, StopReason, TeachParams, Trajectory, TrajectoryPoint};
 use nalgebra::Vector3;
 use sim::{Fault, HandTarget, PowerState, SimArm, SimConfig};
+use support::config;
 
-fn config() -> ArmConfig {
-    ArmConfig::load(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../config/arm/manfred.toml"
-    ))
-    .unwrap()
-}
-
-struct Rig {
-    clock: SimClock,
-    bus: InProcessBus,
-    master: InProcessEndpoint,
-    drives_end: InProcessEndpoint,
-    ctrl: Controller,
-    sim: SimArm,
-    period: Duration,
-    config: ArmConfig,
-}
+type Rig = support::Rig<SimArm>;
 
 impl Rig {
     fn new() -> Rig {
@@ -43,98 +26,19 @@ impl Rig {
     fn with(edit: impl FnOnce(&mut ArmConfig), edit_sim: impl FnOnce(&mut SimConfig)) -> Rig {
         let mut config = config();
         edit(&mut config);
-        let model = ArmModel::from_config(&config).unwrap();
-        let mut sim_config = SimConfig::from_arm(&config, &model).unwrap();
-        edit_sim(&mut sim_config);
-        let sim = SimArm::new(sim_config, &model).unwrap();
-        let ctrl = Controller::new(&config, model, ControllerOptions::default()).unwrap();
-        let clock = SimClock::new();
-        let bus = InProcessBus::new(clock.clone());
-        let master = bus.endpoint();
-        let drives_end = bus.endpoint();
-        let period = ctrl.period();
-        Rig {
-            clock,
-            bus,
-            master,
-            drives_end,
-            ctrl,
-            sim,
-            period,
-            config,
-        }
-    }
-
-    fn step(&mut self) {
-        let now = self.clock.now();
-        self.ctrl.cycle(&mut self.master, now);
-        self.sim.step(&mut self.drives_end, now).unwrap();
-        self.clock.advance(self.period);
-    }
-
-    fn steps(&mut self, n: usize) {
-        for _ in 0..n {
-            self.step();
-        }
-    }
-
-    fn request(&mut self, c: ArmCommand) {
-        self.ctrl.request(c).unwrap();
-    }
-
-    fn run_until(&mut self, max: usize, what: &str, done: impl Fn(&Rig) -> bool) -> usize {
-        for n in 1..=max {
-            self.step();
-            if done(self) {
-                return n;
-            }
-        }
-        panic!(
-            "{what}: not after {max} cycles; phase {}, drives {:?}",
-            self.phase(),
-            self.ctrl.state().drives
-        );
-    }
-
-    fn phase(&self) -> Phase {
-        self.ctrl.state().phase
-    }
-
-    fn stop_reason(&self) -> Option<StopReason> {
-        match self.phase() {
-            Phase::QuickStopped { reason } => Some(reason),
-            _ => None,
-        }
-    }
-
-    fn holding(&mut self) -> usize {
-        self.request(ArmCommand::BringUp);
-        let up = self.run_until(200, "bring-up", |r| r.phase() == Phase::Disabled);
-        self.request(ArmCommand::Enable);
-        up + self.run_until(100, "enable", |r| r.phase() == Phase::Holding)
+        Rig::build(config, |config, model, _| {
+            let mut sim_config = SimConfig::from_arm(config, model).unwrap();
+            edit_sim(&mut sim_config);
+            SimArm::new(sim_config, model).unwrap()
+        })
     }
 
     fn q(&self) -> Joints {
-        *self.sim.plant().q()
+        *self.arm.plant().q()
     }
 
     fn tool(&self) -> Vector3<f64> {
-        self.sim.tool_position()
-    }
-
-    /// Every live drive of the simulator is in Quick Stop Active.
-    fn all_quick_stopped(&self) -> bool {
-        self.sim
-            .snapshot()
-            .drives
-            .iter()
-            .filter(|d| !d.dead)
-            .all(|d| d.state == PowerState::QuickStopActive)
-    }
-
-    fn assert_quick_stop_within_two_cycles(&mut self) {
-        let n = self.run_until(2, "drives quick-stopped", Rig::all_quick_stopped);
-        assert!(n <= 2);
+        self.arm.tool_position()
     }
 }
 
@@ -163,7 +67,7 @@ fn brings_up_all_six_drives_and_reads_the_simulated_pose() {
     let n = r.run_until(100, "enable", |r| r.phase() == Phase::Holding);
     assert!(n <= 10, "{n} cycles to operation enabled");
     assert!(
-        r.sim
+        r.arm
             .snapshot()
             .drives
             .iter()
@@ -219,7 +123,7 @@ fn teach_floats_still_without_a_hand_and_follows_a_small_pull() {
 
     // A hand pulls the tool 1 cm along +x (a spring: 15 N at first, less as it gets there).
     let target = tool0 + Vector3::new(0.01, 0.0, 0.0);
-    r.sim.set_hand_target(HandTarget::Hold(target));
+    r.arm.set_hand_target(HandTarget::Hold(target));
     for i in 0..500 {
         if i % 10 == 0 {
             r.request(ArmCommand::RefreshEnabling);
@@ -241,7 +145,7 @@ fn teach_floats_still_without_a_hand_and_follows_a_small_pull() {
         (r.tool() - target).norm()
     );
     // Let go: the damped arm stays where it was left.
-    r.sim.set_hand_target(HandTarget::Free);
+    r.arm.set_hand_target(HandTarget::Free);
     r.steps(50);
     let left = r.tool();
     for i in 0..500 {
@@ -261,7 +165,7 @@ fn without_the_enabling_signal_the_hand_cannot_move_the_arm() {
     r.request(ArmCommand::Teach(teach_params(&r)));
     r.step();
     let tool0 = r.tool();
-    r.sim
+    r.arm
         .set_hand_target(HandTarget::Hold(tool0 + Vector3::new(0.03, 0.0, 0.0)));
     r.steps(500);
     assert_eq!(r.phase(), Phase::Teaching { floating: false });
@@ -326,7 +230,7 @@ fn track_follows_a_trajectory_within_a_stated_error() {
 fn a_silent_heartbeat_stops_the_arm_in_time() {
     let mut r = Rig::new();
     r.holding();
-    r.sim
+    r.arm
         .inject(Fault::HeartbeatSilent(NodeId::new(3).unwrap()))
         .unwrap_or_else(|e| panic!("{e}"));
     let n = r.run_until(40, "heartbeat lost", |r| r.stop_reason().is_some());
@@ -348,7 +252,7 @@ fn a_silent_heartbeat_stops_the_arm_in_time() {
 fn a_dead_node_stops_the_arm_after_five_stale_cycles() {
     let mut r = Rig::new();
     r.holding();
-    r.sim
+    r.arm
         .inject(Fault::NodeDead(NodeId::new(5).unwrap()))
         .unwrap_or_else(|e| panic!("{e}"));
     let n = r.run_until(20, "stale", |r| r.stop_reason().is_some());
@@ -399,7 +303,7 @@ fn a_following_error_stops_the_arm() {
     );
     r.holding();
     let tool = r.tool();
-    r.sim
+    r.arm
         .set_hand_target(HandTarget::Hold(tool + Vector3::new(0.0, 0.0, -0.1)));
     let n = r.run_until(100, "following error", |r| r.stop_reason().is_some());
     match r.stop_reason() {
@@ -422,7 +326,7 @@ fn bus_off_stops_the_arm() {
     // take their own fault reaction. When it returns, the master keeps sending quick stop.
     r.bus.set_bus_off(false);
     let n = r.run_until(2, "drives stopped", |r| {
-        r.sim
+        r.arm
             .snapshot()
             .drives
             .iter()
@@ -498,9 +402,9 @@ fn the_drives_stop_when_the_master_dies() {
     let mut quick = None;
     for k in 0..100 {
         let now = r.clock.now();
-        r.sim.step(&mut r.drives_end, now).unwrap();
+        r.arm.step(&mut r.drives_end, now).unwrap();
         r.clock.advance(r.period);
-        let snap = r.sim.snapshot();
+        let snap = r.arm.snapshot();
         if quick.is_none()
             && snap
                 .drives

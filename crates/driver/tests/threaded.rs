@@ -4,24 +4,19 @@
 
 #![allow(clippy::unwrap_used, clippy::panic)] // test helpers outside #[test] fns
 
+mod support;
+
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use arm::{ArmConfig, ArmModel, Joints};
+use arm::{ArmModel, Joints};
 use canopen::{Clock, InProcessBus, SimClock, SystemClock};
 use driver::{
     Arm, ArmError, CanopenArm, ControllerOptions, Phase, QUEUE_CAPACITY, StopReason, TeachParams,
     wait_until,
 };
 use sim::{PowerState, SimArm, SimConfig};
-
-fn config() -> ArmConfig {
-    ArmConfig::load(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../config/arm/manfred.toml"
-    ))
-    .unwrap()
-}
+use support::config;
 
 const POLL: Duration = Duration::from_millis(2);
 

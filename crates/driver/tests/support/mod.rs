@@ -1,3 +1,162 @@
-//! Test support shared by the integration tests.
+//! Test support shared by the integration tests: the arm's config, and the co-simulation
+//! rig of the design note (the controller and a set of drives on one in-process bus, on
+//! simulated time) that the scripted-drive tests and the simulator tests both step.
+
+#![allow(dead_code, clippy::unwrap_used, clippy::panic)]
 
 pub mod scripted;
+
+use std::time::Duration;
+
+use arm::{ArmConfig, ArmModel};
+use canopen::{CanBus, Clock, InProcessBus, InProcessEndpoint, SimClock};
+use driver::{ArmCommand, Controller, ControllerOptions, Phase, StopReason};
+use sim::{PowerState, SimArm};
+
+/// config/arm/manfred.toml, the arm every test drives.
+pub fn config() -> ArmConfig {
+    ArmConfig::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/arm/manfred.toml"
+    ))
+    .unwrap()
+}
+
+/// The drives' end of a co-simulation: the scripted drives or the simulated arm.
+pub trait Drives {
+    /// Everything the drives do at `now`: the frames due, then their time-driven work.
+    fn cycle(&mut self, bus: &mut dyn CanBus, now: Duration);
+    /// Every live drive is in Quick Stop Active.
+    fn all_quick_stopped(&self) -> bool;
+}
+
+impl Drives for scripted::ScriptedArm {
+    fn cycle(&mut self, bus: &mut dyn CanBus, now: Duration) {
+        self.step(bus, now);
+    }
+
+    fn all_quick_stopped(&self) -> bool {
+        self.drives
+            .iter()
+            .filter(|d| !d.dead)
+            .all(|d| d.state() == canopen::cia402::State::QuickStopActive)
+    }
+}
+
+impl Drives for SimArm {
+    fn cycle(&mut self, bus: &mut dyn CanBus, now: Duration) {
+        self.step(bus, now).unwrap();
+    }
+
+    fn all_quick_stopped(&self) -> bool {
+        self.snapshot()
+            .drives
+            .iter()
+            .filter(|d| !d.dead)
+            .all(|d| d.state == PowerState::QuickStopActive)
+    }
+}
+
+/// The controller and the drives `arm` on one bus, stepped together on a [`SimClock`].
+pub struct Rig<D> {
+    pub clock: SimClock,
+    pub bus: InProcessBus,
+    pub master: InProcessEndpoint,
+    pub drives_end: InProcessEndpoint,
+    pub ctrl: Controller,
+    pub arm: D,
+    pub period: Duration,
+    pub config: ArmConfig,
+}
+
+impl<D: Drives> Rig<D> {
+    /// The controller for `config` with default options, and the drives `make` builds for
+    /// that config, model and control period.
+    pub fn build(
+        config: ArmConfig,
+        make: impl FnOnce(&ArmConfig, &ArmModel, Duration) -> D,
+    ) -> Rig<D> {
+        let model = ArmModel::from_config(&config).unwrap();
+        let ctrl = Controller::new(&config, model.clone(), ControllerOptions::default()).unwrap();
+        let period = ctrl.period();
+        let arm = make(&config, &model, period);
+        let clock = SimClock::new();
+        let bus = InProcessBus::new(clock.clone());
+        let master = bus.endpoint();
+        let drives_end = bus.endpoint();
+        Rig {
+            clock,
+            bus,
+            master,
+            drives_end,
+            ctrl,
+            arm,
+            period,
+            config,
+        }
+    }
+
+    /// One co-simulation cycle: the controller, then the drives, then time.
+    pub fn step(&mut self) {
+        let now = self.clock.now();
+        self.ctrl.cycle(&mut self.master, now);
+        self.arm.cycle(&mut self.drives_end, now);
+        self.clock.advance(self.period);
+    }
+
+    pub fn steps(&mut self, n: usize) {
+        for _ in 0..n {
+            self.step();
+        }
+    }
+
+    pub fn request(&mut self, c: ArmCommand) {
+        self.ctrl.request(c).unwrap();
+    }
+
+    /// Steps until `done` holds after a cycle; returns the cycles taken.
+    pub fn run_until(&mut self, max: usize, what: &str, done: impl Fn(&Rig<D>) -> bool) -> usize {
+        for n in 1..=max {
+            self.step();
+            if done(self) {
+                return n;
+            }
+        }
+        panic!(
+            "{what}: not after {max} cycles; phase {}, drives {:?}",
+            self.phase(),
+            self.ctrl.state().drives
+        );
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.ctrl.state().phase
+    }
+
+    pub fn stop_reason(&self) -> Option<StopReason> {
+        match self.phase() {
+            Phase::QuickStopped { reason } => Some(reason),
+            _ => None,
+        }
+    }
+
+    /// Bring-up to Disabled; returns the cycles taken.
+    pub fn up(&mut self) -> usize {
+        self.request(ArmCommand::BringUp);
+        self.run_until(200, "bring-up", |r| r.phase() == Phase::Disabled)
+    }
+
+    /// Bring-up, then enable to Holding; returns the cycles taken.
+    pub fn holding(&mut self) -> usize {
+        let up = self.up();
+        self.request(ArmCommand::Enable);
+        up + self.run_until(100, "enable", |r| r.phase() == Phase::Holding)
+    }
+
+    /// After the cycle that detected a fault, every live drive must have applied the quick
+    /// stop within two more cycles.
+    pub fn assert_quick_stop_within_two_cycles(&mut self) {
+        let n = self.run_until(2, "drives quick-stopped", |r| r.arm.all_quick_stopped());
+        assert!(n <= 2);
+    }
+}
