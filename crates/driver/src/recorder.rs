@@ -14,7 +14,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -309,6 +309,10 @@ pub fn recover(part: &Path) -> Result<Recovered, RecorderError> {
 #[derive(Debug)]
 pub struct Recording {
     stop: Arc<AtomicBool>,
+    /// Lines written so far, for a live display while the recorder lives on its thread.
+    samples: Arc<AtomicU64>,
+    part: PathBuf,
+    target: PathBuf,
     thread: Option<JoinHandle<Result<Recorder, RecorderError>>>,
 }
 
@@ -325,14 +329,19 @@ impl Recording {
     ) -> Result<Recording, RecorderError> {
         let stop = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&stop);
+        let samples = Arc::new(AtomicU64::new(recorder.samples));
+        let count = Arc::clone(&samples);
         let part = recorder.part.clone();
+        let target = recorder.target.clone();
         let poll = recorder.period / POLLS_PER_PERIOD;
         let thread = std::thread::Builder::new()
             .name("marcha-recorder".to_owned())
             .spawn(move || {
                 let mut next = clock.now();
                 while !flag.load(Ordering::Acquire) {
-                    recorder.sample(&arm.state())?;
+                    if recorder.sample(&arm.state())? {
+                        count.store(recorder.samples, Ordering::Release);
+                    }
                     next += poll;
                     let now = clock.now();
                     if next > now {
@@ -346,8 +355,32 @@ impl Recording {
             .map_err(io(&part, "start the recording thread"))?;
         Ok(Recording {
             stop,
+            samples,
+            part,
+            target,
             thread: Some(thread),
         })
+    }
+
+    /// Samples written so far.
+    pub fn samples(&self) -> u64 {
+        self.samples.load(Ordering::Acquire)
+    }
+
+    /// The file being written.
+    pub fn part_path(&self) -> &Path {
+        &self.part
+    }
+
+    /// The file [`Recording::finish`] will make.
+    pub fn target_path(&self) -> &Path {
+        &self.target
+    }
+
+    /// False once the thread has stopped by itself (a write failed); [`Recording::finish`]
+    /// then returns that error.
+    pub fn is_running(&self) -> bool {
+        self.thread.as_ref().is_some_and(|t| !t.is_finished())
     }
 
     /// Stops sampling and finishes the file (atomic rename to `NAME.csv`).
@@ -443,6 +476,21 @@ mod tests {
             fake.step(Duration::from_millis(4));
             std::thread::sleep(Duration::from_millis(4));
         }
+        // The arm's time is frozen now: once the thread has polled it (every 5 ms) no line
+        // is due, so the count and the file agree.
+        std::thread::sleep(Duration::from_millis(50));
+        assert!(recording.is_running());
+        assert_eq!(recording.target_path(), dir.path().join("live.csv"));
+        let taken = recording.samples();
+        assert!(taken >= 8, "{taken} samples counted while running");
+        assert_eq!(
+            std::fs::read_to_string(recording.part_path())
+                .unwrap()
+                .lines()
+                .count() as u64,
+            taken + 1,
+            "the count is of lines on disk (+ the header)"
+        );
         let path = recording.finish().unwrap();
         let got = lines(&path);
         assert_eq!(got[0], header());
