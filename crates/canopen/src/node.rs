@@ -341,28 +341,21 @@ impl DeviceNode {
 
     fn nmt_command(&mut self, cmd: NmtFrame, now: Duration, out: &mut Outbox) {
         let from = self.nmt.state();
-        match self.nmt.handle(cmd) {
-            None => {}
-            Some(NmtEvent::StateChanged { from, to }) => self.entered(from, to, out),
-            Some(NmtEvent::ResetNode) => {
-                self.od.reset(0x0000..=0xFFFF);
-                out.events.push(NodeEvent::ResetApplication);
-                self.start(now, out);
-                out.events.push(NodeEvent::Nmt {
-                    from,
-                    to: NmtState::PreOperational,
-                });
-            }
-            Some(NmtEvent::ResetCommunication) => {
-                self.od.reset(0x1000..=0x1FFF);
-                out.events.push(NodeEvent::ResetCommunication);
-                self.start(now, out);
-                out.events.push(NodeEvent::Nmt {
-                    from,
-                    to: NmtState::PreOperational,
-                });
-            }
-        }
+        // Both resets restore defaults (reset node the whole dictionary, reset communication
+        // 0x1000..=0x1FFF) and boot again.
+        let (range, event) = match self.nmt.handle(cmd) {
+            None => return,
+            Some(NmtEvent::StateChanged { from, to }) => return self.entered(from, to, out),
+            Some(NmtEvent::ResetNode) => (0x0000..=0xFFFF, NodeEvent::ResetApplication),
+            Some(NmtEvent::ResetCommunication) => (0x1000..=0x1FFF, NodeEvent::ResetCommunication),
+        };
+        self.od.reset(range);
+        out.events.push(event);
+        self.start(now, out);
+        out.events.push(NodeEvent::Nmt {
+            from,
+            to: NmtState::PreOperational,
+        });
     }
 
     fn sdo_request(&mut self, frame: &CanFrame, now: Duration, out: &mut Outbox) {

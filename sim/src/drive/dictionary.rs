@@ -3,9 +3,9 @@
 //! `canopen::cia402::process_data` defines it) and the EPOS-like CiA 402 objects, with their
 //! power-on values from the arm's config.
 
-use canopen::cia402::{Mode, typical_pdos};
+use canopen::cia402::{Mode, device, typical_pdos};
 use canopen::od::comm::{self, CommProfile, Identity};
-use canopen::{Entry, NodeId, Object, ObjectAddr, ObjectDictionary, ObjectKind, Value};
+use canopen::{Access, Entry, NodeId, Object, ObjectAddr, ObjectDictionary, Value};
 
 use crate::config::{JointSim, SimConfig};
 
@@ -21,10 +21,12 @@ pub const DEVICE_NAME: &str = "Marcha simulated servo drive";
 pub const VENDOR_ID: u32 = 0x0000_0000;
 /// 0x1018:02.
 pub const PRODUCT_CODE: u32 = 0x4D53_0402;
-/// Modes the drives support: CSP (8), CSV (9), CST (10); bits m-1 of 0x6502.
-pub const SUPPORTED_MODES: u32 = Mode::CyclicSyncPosition.supported_bit()
-    | Mode::CyclicSyncVelocity.supported_bit()
-    | Mode::CyclicSyncTorque.supported_bit();
+/// Modes the drives support (0x6502): CSP, CSV, CST.
+pub const MODES: [Mode; 3] = [
+    Mode::CyclicSyncPosition,
+    Mode::CyclicSyncVelocity,
+    Mode::CyclicSyncTorque,
+];
 
 fn u32_sat(x: f64) -> u32 {
     if x.is_nan() {
@@ -42,20 +44,27 @@ fn u16_sat(x: f64) -> u16 {
     }
 }
 
-/// Sets the default of an entry too, so a reset and the EDS keep the value.
-fn set_default(od: &mut ObjectDictionary, index: u16, sub: u8, value: Value) {
-    let Some(mut o) = od.object(index).cloned() else {
+/// Changes entry `addr` of `od` in place (nothing if it has none).
+fn edit(od: &mut ObjectDictionary, addr: ObjectAddr, change: impl FnOnce(&mut Entry)) {
+    let Some(mut o) = od.object(addr.index.0).cloned() else {
         return;
     };
-    if let Some(e) = o.entries.get_mut(&sub) {
+    if let Some(e) = o.entries.get_mut(&addr.sub.0) {
+        change(e);
+    }
+    od.insert(addr.index.0, o);
+}
+
+/// Sets the default of an entry too, so a reset and the EDS keep the value.
+fn set_default(od: &mut ObjectDictionary, addr: ObjectAddr, value: Value) {
+    edit(od, addr, |e| {
         // A node-relative default (a COB-ID) keeps its base, with the new flag bits.
         if let (Some(base), Value::U32(v)) = (e.node_base, &value) {
             e.node_base = Some((base & 0x7FF) | (v & !0x7FF));
         }
         e.default = value.clone();
         e.value = value;
-    }
-    od.insert(index, o);
+    });
 }
 
 /// The dictionary of the drive of `joint` (index into `config.joints`).
@@ -77,75 +86,103 @@ pub fn build(config: &SimConfig, joint: &JointSim, serial: u32) -> ObjectDiction
         rpdos: 4,
         tpdos: 4,
     };
-    let mut od = comm::dictionary(node, &profile);
+    let s = &joint.scale;
+    let mut od = device::dictionary(node, &profile, &MODES, u32_sat(s.rated_torque * 1000.0));
     // The master's heartbeat is consumed from power-on (monitoring starts with its first
     // beat, so a bus without a master is not an error).
     let master_ms = u16_sat(config.master_timeout.as_secs_f64() * 1000.0);
     set_default(
         &mut od,
-        comm::CONSUMER_HEARTBEAT,
-        1,
+        ObjectAddr::new(comm::CONSUMER_HEARTBEAT, 1),
         Value::U32((u32::from(config.master_node.get()) << 16) | u32::from(master_ms)),
     );
     // Power-on PDOs: the bus contract's mapping (the one the master writes at bring-up),
     // valid, with its COB-IDs and transmission type.
     for setup in typical_pdos() {
-        let (comm_idx, map_idx) = (setup.pdo.comm_index(), setup.pdo.mapping_index());
+        let comm = |sub| ObjectAddr::new(setup.pdo.comm_index(), sub);
+        let map = |sub| ObjectAddr::new(setup.pdo.mapping_index(), sub);
         if let Some(cob) = setup.cob_id.or_else(|| setup.pdo.default_cob_id(node)) {
-            set_default(&mut od, comm_idx, 1, Value::U32(u32::from(cob.raw())));
+            set_default(&mut od, comm(1), Value::U32(u32::from(cob.raw())));
         }
-        set_default(&mut od, comm_idx, 2, Value::U8(setup.transmission.code()));
+        set_default(&mut od, comm(2), Value::U8(setup.transmission.code()));
         for (s, e) in (1u8..).zip(&setup.mapping) {
-            set_default(&mut od, map_idx, s, Value::U32(e.to_u32()));
+            set_default(&mut od, map(s), Value::U32(e.to_u32()));
         }
-        set_default(&mut od, map_idx, 0, Value::U8(setup.mapping.len() as u8));
+        set_default(&mut od, map(0), Value::U8(setup.mapping.len() as u8));
     }
 
-    let s = &joint.scale;
+    // The CiA 402 objects are the canopen crate's set; these are this drive's power-on values
+    // (from the joint's config, in drive units).
+    let speed = u32_sat(joint.velocity_max * s.increments_per_rad);
+    let (period, index) = interpolation(config.interpolation_period);
+    for (addr, value) in [
+        (
+            obj::FOLLOWING_ERROR_WINDOW,
+            Value::U32(u32_sat(joint.following_error_window * s.increments_per_rad)),
+        ),
+        (
+            obj::FOLLOWING_ERROR_TIMEOUT,
+            Value::U16(u16_sat(
+                joint.following_error_timeout.as_secs_f64() * 1000.0,
+            )),
+        ),
+        (
+            obj::MAX_TORQUE,
+            Value::U16(u16_sat(joint.torque_max / s.rated_torque * 1000.0)),
+        ),
+        (
+            obj::TARGET_POSITION,
+            Value::I32(s.to_increments(config.start_of(joint))),
+        ),
+        (
+            obj::SOFTWARE_LIMIT_MIN,
+            Value::I32(s.to_increments(joint.position_min)),
+        ),
+        (
+            obj::SOFTWARE_LIMIT_MAX,
+            Value::I32(s.to_increments(joint.position_max)),
+        ),
+        (obj::MAX_PROFILE_VELOCITY, Value::U32(speed)),
+        (obj::MAX_MOTOR_SPEED, Value::U32(speed)),
+        (
+            obj::QUICK_STOP_DECELERATION,
+            Value::U32(u32_sat(
+                joint.quick_stop_deceleration * s.increments_per_rad,
+            )),
+        ),
+        (obj::INTERPOLATION_PERIOD, Value::U8(period)),
+        (obj::INTERPOLATION_INDEX, Value::I8(index)),
+    ] {
+        set_default(&mut od, addr, value);
+    }
+    // This drive's narrower ranges and access: fault reactions 0..=2 only (no current or
+    // voltage limit stop), a non-zero quick stop deceleration, interpolation periods of 1 µs
+    // to 255 ms; the rated torque is the joint's (read-only); 0x6065 is mappable, 0x607F not.
+    let range =
+        |low: i128, high: i128| move |e: &mut Entry| (e.low, e.high) = (Some(low), Some(high));
+    edit(&mut od, obj::FAULT_REACTION_OPTION, range(0, 2));
+    edit(&mut od, obj::FOLLOWING_ERROR_WINDOW, |e| {
+        e.pdo_mappable = true
+    });
+    edit(&mut od, obj::RATED_TORQUE, |e| e.access = Access::Ro);
+    edit(&mut od, obj::MAX_PROFILE_VELOCITY, |e| {
+        e.pdo_mappable = false
+    });
+    edit(
+        &mut od,
+        obj::QUICK_STOP_DECELERATION,
+        range(1, i128::from(u32::MAX)),
+    );
+    edit(&mut od, obj::INTERPOLATION_INDEX, range(-6, 0));
+    edit(&mut od, obj::SUPPORTED_MODES, |e| e.access = Access::Ro);
+    // The objects only this drive has.
     let var = |od: &mut ObjectDictionary, addr: ObjectAddr, e: Entry| {
         od.insert(addr.index.0, Object::var(e));
     };
     var(
         &mut od,
-        obj::ERROR_CODE,
-        Entry::new("Error code", Value::U16(0)).ro().mappable(),
-    );
-    var(
-        &mut od,
         obj::ABORT_CONNECTION,
         Entry::new("Abort connection option code", Value::I16(1)).limits(0, 3),
-    );
-    var(
-        &mut od,
-        obj::CONTROLWORD,
-        Entry::new("Controlword", Value::U16(0)).mappable(),
-    );
-    var(
-        &mut od,
-        obj::STATUSWORD,
-        Entry::new("Statusword", Value::U16(0)).ro().mappable(),
-    );
-    var(
-        &mut od,
-        obj::QUICK_STOP_OPTION,
-        Entry::new("Quick stop option code", Value::I16(2)).limits(0, 8),
-    );
-    var(
-        &mut od,
-        obj::FAULT_REACTION_OPTION,
-        Entry::new("Fault reaction option code", Value::I16(2)).limits(0, 2),
-    );
-    var(
-        &mut od,
-        obj::MODES_OF_OPERATION,
-        Entry::new("Modes of operation", Value::I8(0)).mappable(),
-    );
-    var(
-        &mut od,
-        obj::MODES_DISPLAY,
-        Entry::new("Modes of operation display", Value::I8(0))
-            .ro()
-            .mappable(),
     );
     var(
         &mut od,
@@ -156,148 +193,10 @@ pub fn build(config: &SimConfig, joint: &JointSim, serial: u32) -> ObjectDiction
     );
     var(
         &mut od,
-        obj::POSITION_ACTUAL,
-        Entry::new("Position actual value", Value::I32(0))
-            .ro()
-            .mappable(),
-    );
-    var(
-        &mut od,
-        obj::FOLLOWING_ERROR_WINDOW,
-        Entry::new(
-            "Following error window",
-            Value::U32(u32_sat(joint.following_error_window * s.increments_per_rad)),
-        )
-        .mappable(),
-    );
-    var(
-        &mut od,
-        obj::FOLLOWING_ERROR_TIMEOUT,
-        Entry::new(
-            "Following error time out",
-            Value::U16(u16_sat(
-                joint.following_error_timeout.as_secs_f64() * 1000.0,
-            )),
-        ),
-    );
-    var(
-        &mut od,
-        obj::VELOCITY_ACTUAL,
-        Entry::new("Velocity actual value", Value::I32(0))
-            .ro()
-            .mappable(),
-    );
-    var(
-        &mut od,
-        obj::TARGET_TORQUE,
-        Entry::new("Target torque", Value::I16(0)).mappable(),
-    );
-    var(
-        &mut od,
-        obj::MAX_TORQUE,
-        Entry::new(
-            "Max torque",
-            Value::U16(u16_sat(joint.torque_max / s.rated_torque * 1000.0)),
-        )
-        .mappable(),
-    );
-    var(
-        &mut od,
-        obj::RATED_TORQUE,
-        Entry::new(
-            "Motor rated torque",
-            Value::U32(u32_sat(s.rated_torque * 1000.0)),
-        )
-        .ro(),
-    );
-    var(
-        &mut od,
-        obj::TORQUE_ACTUAL,
-        Entry::new("Torque actual value", Value::I16(0))
-            .ro()
-            .mappable(),
-    );
-    var(
-        &mut od,
-        obj::TARGET_POSITION,
-        Entry::new(
-            "Target position",
-            Value::I32(s.to_increments(config.start_of(joint))),
-        )
-        .mappable(),
-    );
-    od.insert(
-        0x607D,
-        Object::record(
-            "Software position limit",
-            ObjectKind::Array,
-            vec![
-                Entry::new(
-                    "Min position limit",
-                    Value::I32(s.to_increments(joint.position_min)),
-                ),
-                Entry::new(
-                    "Max position limit",
-                    Value::I32(s.to_increments(joint.position_max)),
-                ),
-            ],
-        ),
-    );
-    let speed = u32_sat(joint.velocity_max * s.increments_per_rad);
-    var(
-        &mut od,
-        obj::MAX_PROFILE_VELOCITY,
-        Entry::new("Max profile velocity", Value::U32(speed)),
-    );
-    var(
-        &mut od,
-        obj::MAX_MOTOR_SPEED,
-        Entry::new("Max motor speed", Value::U32(speed)),
-    );
-    var(
-        &mut od,
-        obj::QUICK_STOP_DECELERATION,
-        Entry::new(
-            "Quick stop deceleration",
-            Value::U32(u32_sat(
-                joint.quick_stop_deceleration * s.increments_per_rad,
-            )),
-        )
-        .limits(1, i128::from(u32::MAX)),
-    );
-    var(
-        &mut od,
-        obj::TORQUE_OFFSET,
-        Entry::new("Torque offset", Value::I16(0)).mappable(),
-    );
-    let (period, index) = interpolation(config.interpolation_period);
-    od.insert(
-        0x60C2,
-        Object::record(
-            "Interpolation time period",
-            ObjectKind::Record,
-            vec![
-                Entry::new("Interpolation time period value", Value::U8(period)),
-                Entry::new("Interpolation time index", Value::I8(index)).limits(-6, 0),
-            ],
-        ),
-    );
-    var(
-        &mut od,
         obj::FOLLOWING_ERROR_ACTUAL,
         Entry::new("Following error actual value", Value::I32(0))
             .ro()
             .mappable(),
-    );
-    var(
-        &mut od,
-        obj::TARGET_VELOCITY,
-        Entry::new("Target velocity", Value::I32(0)).mappable(),
-    );
-    var(
-        &mut od,
-        obj::SUPPORTED_MODES,
-        Entry::new("Supported drive modes", Value::U32(SUPPORTED_MODES)).ro(),
     );
     od
 }
