@@ -46,22 +46,15 @@ fn enable_torque_free(rig: &mut Rig) {
         rig.run_cycles(common::CYCLE * 2, zero_torque(cw));
     }
     // The enable command is applied at the next SYNC; from then on the arm is free.
-    rig.cycle(
-        &[Cmd {
-            cw: 0x0F,
-            mode: 10,
-            ..Cmd::default()
-        }; 6],
-    );
-    rig.tick();
-    rig.cycle(
-        &[Cmd {
-            cw: 0x0F,
-            mode: 10,
-            ..Cmd::default()
-        }; 6],
-    );
-    rig.tick();
+    let enable = [Cmd {
+        cw: 0x0F,
+        mode: 10,
+        ..Cmd::default()
+    }; 6];
+    for _ in 0..2 {
+        rig.cycle(&enable);
+        rig.tick();
+    }
     assert!(
         rig.sim
             .snapshot()
