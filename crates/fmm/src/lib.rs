@@ -10,8 +10,9 @@
 //!   exact Euclidean distance transform.
 //!
 //! Memory: a solve holds the speed (8 bytes a cell, the caller's), the times (8, padded by
-//! one cell per axis side for [`Solver::Untidy`]) and a padded state byte per cell, plus a
-//! queue the size of the front: about 9 bytes a cell beyond the speed in 2-D. A 6-axis grid
+//! one cell per axis side for [`Solver::Untidy`] and [`Solver::Sweep`]) and a padded state
+//! byte per cell, plus a queue the size of the front (or, for the sweep, a flag per row):
+//! about 9 bytes a cell beyond the speed in 2-D. A 6-axis grid
 //! of 32 cells per axis (1.07e9 cells) therefore needs about 19 GB with its speed map.
 //!
 //! Solvers never divide or bounds-test to find a neighbour: they walk a state array padded
@@ -83,11 +84,22 @@ pub enum Solver {
     /// exact second-order Fast Marching.
     Untidy,
     /// Locked fast sweeping (see `sweep.rs`): Gauss-Seidel passes in the `2^D` axis
-    /// orderings, updating only cells whose neighbours changed, until nothing changes. The
-    /// same first-order solution as [`Solver::FastMarching`] up to rounding, with the same
-    /// tested bound as [`Solver::Untidy`]. It walks memory in order, which pays in 3-D where
-    /// a queue's wave front is too large for the caches; on maps whose rays bend many times
-    /// it needs more passes. With `Order::Second` this runs exact second-order Fast Marching.
+    /// orderings, updating only cells whose neighbours changed, until nothing changes. It
+    /// walks memory in order, which pays most in 3-D, where a queue's wave front is too
+    /// large for the caches; maps whose rays bend many times need more passes.
+    ///
+    /// First order: the same solution as [`Solver::FastMarching`] up to rounding, with the
+    /// bound of [`Solver::Untidy`] (`1e-12 max(|T_fmm|, 1)`, same unreachable cells),
+    /// tested on the same maps and in the property tests.
+    ///
+    /// Second order: the fixed point of Sethian's second-order update (with the same
+    /// exact start around point sources). Exact second-order Fast Marching computes the same
+    /// times up to rounding, except where its result depends on the order in which it
+    /// freezes cells of equal time (e.g. two sources side by side at the same time): there
+    /// the sweep gives the order-independent value. Documented bound where the order does
+    /// not matter: `|T_sweep - T_fmm| <= 1e-11 max(|T_fmm|, 1)` (measured at most 4.1e-13 on
+    /// random maps of 1 to 6 axes with walls and three sources; bit-identical for a point
+    /// source at constant speed), tested there and on random single-source maps.
     Sweep,
 }
 
@@ -194,29 +206,34 @@ pub fn distance(mask: &Grid<bool>, method: DistanceMethod) -> Result<Grid<f64>, 
 /// Rejects speeds no solver can use, naming the first bad cell; returns the smallest
 /// positive and the largest speed.
 fn check_speed(speed: &Grid<f64>) -> Result<(f64, f64), SolveError> {
-    let bad = speed
-        .data()
-        .iter()
-        .position(|&f| !(f.is_finite() && f >= 0.0));
-    if let Some(i) = bad {
-        let cell = speed.index_of(i);
-        let value = speed.data()[i];
-        return Err(if value.is_nan() {
-            SolveError::NanSpeed { cell }
-        } else if value < 0.0 {
-            SolveError::NegativeSpeed { cell, value }
-        } else {
-            SolveError::InfiniteSpeed { cell }
-        });
-    }
+    // One pass for the common, valid map (the speed is as large as the times: a second
+    // pass costs a few percent of a fast solve); the bad cell is looked up only on failure.
     let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    let mut ok = true;
     for &f in speed.data() {
+        ok &= f.is_finite() && f >= 0.0;
         if f > 0.0 {
             lo = lo.min(f);
         }
         hi = hi.max(f);
     }
-    Ok((lo, hi))
+    if ok {
+        return Ok((lo, hi));
+    }
+    let bad = speed
+        .data()
+        .iter()
+        .position(|&f| !(f.is_finite() && f >= 0.0));
+    let i = bad.unwrap_or(0);
+    let cell = speed.index_of(i);
+    let value = speed.data()[i];
+    Err(if value.is_nan() {
+        SolveError::NanSpeed { cell }
+    } else if value < 0.0 {
+        SolveError::NegativeSpeed { cell, value }
+    } else {
+        SolveError::InfiniteSpeed { cell }
+    })
 }
 
 /// Validates the sources; returns (multi-index, flat index, time) for each.
@@ -291,7 +308,10 @@ fn solve_dim<const D: usize, T, S: Speed>(
     let mut state = st.states(|i| if blocked(i) { BLOCKED } else { FAR });
     // The label-correcting solver reads neighbour times without looking at their state,
     // so it keeps its times padded (infinite on the padding) and unpads them at the end.
-    let padded = opts.solver != Solver::FastMarching && opts.order == Order::First;
+    let padded = match (opts.solver, opts.order) {
+        (Solver::Sweep, _) | (Solver::Untidy, Order::First) => true,
+        (Solver::FastMarching, _) | (Solver::Untidy, Order::Second) => false,
+    };
     let mut t = vec![f64::INFINITY; if padded { st.plen } else { grid.len() }];
     let at = |p: usize, i: usize| if padded { p } else { i };
     let mut queue = Vec::with_capacity(starts.len());
@@ -305,14 +325,6 @@ fn solve_dim<const D: usize, T, S: Speed>(
             queue.push((p, *i));
         }
     }
-    if padded {
-        if opts.solver == Solver::Sweep {
-            sweep::sweep::<D, S>(&st, &mut state, &mut t, speed, queue);
-        } else {
-            untidy::untidy::<D, S>(&st, &mut state, &mut t, speed, queue);
-        }
-        return st.unpad(t);
-    }
     if opts.order == Order::Second {
         start::exact_balls(
             &st,
@@ -322,7 +334,20 @@ fn solve_dim<const D: usize, T, S: Speed>(
             &mut t,
             &mut queue,
             starts,
+            padded,
         );
+    }
+    if padded {
+        match (opts.solver, opts.order) {
+            (Solver::Sweep, Order::First) => {
+                sweep::sweep::<D, false, S>(&st, &mut state, &mut t, speed, queue)
+            }
+            (Solver::Sweep, Order::Second) => {
+                sweep::sweep::<D, true, S>(&st, &mut state, &mut t, speed, queue)
+            }
+            _ => untidy::untidy::<D, S>(&st, &mut state, &mut t, speed, queue),
+        }
+        return st.unpad(t);
     }
     // 32-bit indices halve the queue's memory traffic; past them, a binary heap.
     let narrow = u32::try_from(st.plen).is_ok();

@@ -28,6 +28,7 @@ pub(crate) const MAX_BALL_SOURCES: usize = 64;
 
 /// Fixes the cells within [`BALL_RADIUS`] of each point source to `time + r * slowness`
 /// (slowness averaged over the segment by the trapezoid rule) and queues them as sources.
+/// `t` is indexed like `state` (padded) when `padded`, else unpadded.
 ///
 /// A ball is skipped when any of its cells is impassable or is a source itself, when its
 /// slowness varies by more than [`MAX_SLOWNESS_SPREAD`], or when
@@ -43,6 +44,7 @@ pub(crate) fn exact_balls<const D: usize, S: Speed>(
     t: &mut [f64],
     queue: &mut Vec<(usize, usize)>,
     starts: &[(Vec<usize>, usize, f64)],
+    padded: bool,
 ) {
     let side = 2 * BALL_RADIUS + 1;
     // The offsets scanned grow as 7^D: past a few million (8 axes, many sources) the start
@@ -134,8 +136,9 @@ pub(crate) fn exact_balls<const D: usize, S: Speed>(
     }
     for ball in balls {
         for (p, fi, v) in ball {
-            if state[p] != SOURCE || v < t[fi] {
-                t[fi] = v;
+            let ti = if padded { p } else { fi };
+            if state[p] != SOURCE || v < t[ti] {
+                t[ti] = v;
             }
             if state[p] != SOURCE {
                 state[p] = SOURCE;

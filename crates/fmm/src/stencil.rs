@@ -41,6 +41,8 @@ pub(crate) struct Stencil<const D: usize> {
     pub h2: [f64; D],
     /// When all cell sizes are equal: `1 / (k w1)` for k = 1..=D (see [`solve_quadratic`]).
     pub iso1: Option<[f64; D]>,
+    /// The same for second-order differences: `1 / (k w2)`.
+    pub iso2: Option<[f64; D]>,
 }
 
 impl<const D: usize> Stencil<D> {
@@ -66,15 +68,12 @@ impl<const D: usize> Stencil<D> {
             hs[d] = h;
             h2[d] = h / 1.5;
         }
-        let iso1 = if grid.cell().iter().all(|&h| h == grid.cell()[0]) {
-            let mut inv = [0.0; D];
-            for (k, v) in inv.iter_mut().enumerate() {
-                *v = 1.0 / ((k + 1) as f64 * w1[0]);
-            }
-            Some(inv)
-        } else {
-            None
+        let iso = grid.cell().iter().all(|&h| h == grid.cell()[0]);
+        let inverses = |w: f64| -> Option<[f64; D]> {
+            iso.then(|| std::array::from_fn(|k| 1.0 / ((k + 1) as f64 * w)))
         };
+        let iso1 = inverses(w1[0]);
+        let iso2 = inverses(w2[0]);
         Self {
             shape,
             strides,
@@ -85,6 +84,19 @@ impl<const D: usize> Stencil<D> {
             h: hs,
             h2,
             iso1,
+            iso2,
+        }
+    }
+
+    /// The equal-weight table for an update whose finite axes are `first` first-order and
+    /// `second` second-order differences (axes with an infinite neighbour time are never
+    /// used, so their weight does not matter).
+    #[inline(always)]
+    pub fn iso(&self, first: bool, second: bool) -> Option<&[f64; D]> {
+        match (first, second) {
+            (_, false) => self.iso1.as_ref(),
+            (false, true) => self.iso2.as_ref(),
+            (true, true) => None,
         }
     }
 
@@ -278,7 +290,7 @@ pub(crate) fn upwind<const D: usize, const SECOND: bool>(
     let mut c = [f64::INFINITY; D];
     let mut w = st.w1;
     let mut hw = st.h;
-    let mut mixed = false;
+    let (mut first, mut second) = (false, false);
     for d in 0..D {
         let ps = st.pstrides[d];
         let s = st.strides[d];
@@ -294,6 +306,7 @@ pub(crate) fn upwind<const D: usize, const SECOND: bool>(
         };
         let (a1, forward) = if lo <= hi { (lo, false) } else { (hi, true) };
         c[d] = a1;
+        let mut two = false;
         if SECOND && a1 < f64::INFINITY {
             // The first-order neighbour is interior, so its own neighbour on the same side
             // is at worst padding: both indices below are in range.
@@ -308,13 +321,15 @@ pub(crate) fn upwind<const D: usize, const SECOND: bool>(
                     c[d] = (4.0 * a1 - a2) / 3.0;
                     w[d] = st.w2[d];
                     hw[d] = st.h2[d];
-                    mixed = true;
+                    two = true;
                 }
             }
         }
+        second |= two;
+        first |= !two && a1 < f64::INFINITY;
     }
-    // Equal weights only while every axis has the same order and cell size.
-    let iso = if mixed { None } else { st.iso1.as_ref() };
+    // Equal weights only while every axis used has the same order and cell size.
+    let iso = st.iso(first, second);
     solve_quadratic(c, w, hw, slowness, iso)
 }
 

@@ -33,6 +33,51 @@ fn godunov<const D: usize>(st: &Stencil<D>, t: &[f64], p: usize, slowness: f64) 
     solve_quadratic(c, st.w1, st.h, slowness, st.iso1.as_ref())
 }
 
+/// The upwind time of interior cell `p` from all its neighbours: first order (Godunov), or
+/// with `SECOND` Sethian's second-order one-sided difference `(3T - 4a1 + a2) / 2h` on each
+/// axis whose next cell on the upwind side is not later than the first (`a2 <= a1`), the
+/// rule Fast Marching applies to its frozen cells.
+#[inline(always)]
+fn update<const D: usize, const SECOND: bool>(
+    st: &Stencil<D>,
+    t: &[f64],
+    p: usize,
+    slowness: f64,
+) -> f64 {
+    if !SECOND {
+        return godunov(st, t, p, slowness);
+    }
+    let mut c = [f64::INFINITY; D];
+    let mut w = st.w1;
+    let mut hw = st.h;
+    let (mut first, mut second) = (false, false);
+    for d in 0..D {
+        let ps = st.pstrides[d];
+        let (lo, hi) = (t[p - ps], t[p + ps]);
+        let (a1, p2) = if lo <= hi {
+            (lo, p.wrapping_sub(2 * ps))
+        } else {
+            (hi, p + 2 * ps)
+        };
+        c[d] = a1;
+        let mut two = false;
+        // A finite a1 is an interior cell, so the cell beyond it is at worst padding (in
+        // range, infinite).
+        if a1 < f64::INFINITY {
+            let a2 = t[p2];
+            if a2 <= a1 {
+                c[d] = (4.0 * a1 - a2) / 3.0;
+                w[d] = st.w2[d];
+                hw[d] = st.h2[d];
+                two = true;
+            }
+        }
+        second |= two;
+        first |= !two && a1 < f64::INFINITY;
+    }
+    solve_quadratic(c, w, hw, slowness, st.iso(first, second))
+}
+
 /// The unlocked cells: their state bytes plus one flag per padded row (a run along the last
 /// axis), so that a pass skips rows with nothing to do without reading their cells.
 struct Locks<'a, const D: usize> {
@@ -60,12 +105,44 @@ impl<const D: usize> Locks<'_, D> {
             }
         }
     }
+
+    /// Second order: a cell also lends its time to the cells two steps away (as their
+    /// `a2`). Unlocks the passable, non-source cells one and two steps from `p` whose time is
+    /// later than `v` (the least of the old and new time of `p`).
+    #[inline(always)]
+    fn unlock_around2(&mut self, st: &Stencil<D>, t: &[f64], p: usize, row: usize, v: f64) {
+        self.unlock_around(st, t, p, row, v);
+        for d in 0..D {
+            let ps = 2 * st.pstrides[d];
+            let rs = 2 * self.rstrides[d];
+            // Two steps past the border land on padding (or outside, on the first axis).
+            for (q, rq) in [
+                (p.wrapping_sub(ps), row.wrapping_sub(rs)),
+                (p.wrapping_add(ps), row.wrapping_add(rs)),
+            ] {
+                if self.state.get(q) == Some(&LOCKED) && t[q] > v {
+                    self.state[q] = UNLOCKED;
+                    self.pending += 1;
+                    self.rows[rq] = true;
+                }
+            }
+        }
+    }
 }
+
+/// Relative change below which a second-order update does not unlock its neighbours. Second
+/// order is not monotone (a later `a2` makes an earlier `c`), so times may rise as well as
+/// fall and rounding could otherwise keep two cells trading the last bit.
+const SECOND_TOL: f64 = 1e-13;
+
+/// Most passes of a second-order solve, in units of `2^D` (first order needs no cap: its
+/// times only fall). Reached only if the iteration does not settle, which no tested map does.
+const MAX_ROUNDS: usize = 64;
 
 /// Locked sweeping solve. `state` and `t` are padded (`t` infinite on padding and
 /// impassable cells, `state` `BLOCKED` there); `sources` are (padded, unpadded) indices of
 /// cells in state `SOURCE` with their times set; every other passable cell is [`FAR`].
-pub(crate) fn sweep<const D: usize, S: Speed>(
+pub(crate) fn sweep<const D: usize, const SECOND: bool, S: Speed>(
     st: &Stencil<D>,
     state: &mut [u8],
     t: &mut [f64],
@@ -88,12 +165,19 @@ pub(crate) fn sweep<const D: usize, S: Speed>(
         pending: 0,
     };
     for &(p, _) in &sources {
-        locks.unlock_around(st, t, p, p / row_len, t[p]);
+        if SECOND {
+            locks.unlock_around2(st, t, p, p / row_len, t[p]);
+        } else {
+            locks.unlock_around(st, t, p, p / row_len, t[p]);
+        }
     }
 
     let n_last = st.shape[D - 1];
     let mut dirs: usize = 0;
-    while locks.pending > 0 {
+    let max_passes = MAX_ROUNDS << D;
+    let mut passes = 0;
+    while locks.pending > 0 && (!SECOND || passes < max_passes) {
+        passes += 1;
         // One pass: axis d runs backwards when bit d of `dirs` is set.
         let mut idx = [0usize; D];
         'rows: loop {
@@ -120,10 +204,16 @@ pub(crate) fn sweep<const D: usize, S: Speed>(
                     }
                     locks.state[p] = LOCKED;
                     locks.pending -= 1;
-                    let v = godunov(st, t, p, speed.slowness(i0 + k));
-                    if v < t[p] {
+                    let old = t[p];
+                    let v = update::<D, SECOND>(st, t, p, speed.slowness(i0 + k));
+                    if !SECOND {
+                        if v < old {
+                            t[p] = v;
+                            locks.unlock_around(st, t, p, row, v);
+                        }
+                    } else if (v - old).abs() > SECOND_TOL * v.abs().max(1.0) {
                         t[p] = v;
-                        locks.unlock_around(st, t, p, row, v);
+                        locks.unlock_around2(st, t, p, row, v.min(old));
                     }
                 }
             }

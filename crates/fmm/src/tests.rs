@@ -414,3 +414,72 @@ fn eight_axes_solve_in_both_orders() {
         assert!(corner > 2.8 && corner < 4.5, "{order:?}: {corner}");
     }
 }
+
+#[test]
+fn second_order_sweep_matches_second_order_fast_marching() {
+    // The bound documented on `Solver::Sweep`: 1e-11 relative, walls and several sources
+    // included.
+    let cases: Vec<(Vec<usize>, Vec<f64>, f64)> = vec![
+        (vec![300], vec![0.5], 0.0),
+        (vec![120, 90], vec![1.0], 0.0),
+        (vec![120, 90], vec![0.3, 1.7], 0.25),
+        (vec![40, 30, 20], vec![1.0, 0.5, 2.0], 0.2),
+        (vec![7, 6, 5, 6, 5, 4], vec![1.0], 0.1),
+    ];
+    for (k, (shape, cell, walls)) in cases.into_iter().enumerate() {
+        let speed = random_map(&shape, &cell, walls, 17 + k as u64);
+        let mut sources: Vec<Source> = Vec::new();
+        let mut seed = 99 + k as u64;
+        while sources.len() < 3 {
+            let idx: Vec<usize> = shape
+                .iter()
+                .map(|&n| ((noise(&mut seed) * n as f64) as usize).min(n - 1))
+                .collect();
+            if *speed.get(&idx).unwrap() > 0.0 {
+                sources.push(Source {
+                    cell: idx,
+                    time: noise(&mut seed),
+                });
+            }
+        }
+        let fm = solve(&speed, &sources, &opts(Order::Second, Solver::FastMarching)).unwrap();
+        let sw = solve(&speed, &sources, &opts(Order::Second, Solver::Sweep)).unwrap();
+        // Measured: at most 4.1e-13 on these maps.
+        let diff = max_rel_diff(&fm, &sw);
+        assert!(diff <= 1e-11, "case {k} {shape:?}: {diff:e}");
+    }
+    for n in [101usize, 401] {
+        let c = n / 2;
+        let speed = ones(&[n, n]);
+        let fm = solve(
+            &speed,
+            &[Source::at(&[c, c])],
+            &opts(Order::Second, Solver::FastMarching),
+        )
+        .unwrap();
+        let sw = solve(
+            &speed,
+            &[Source::at(&[c, c])],
+            &opts(Order::Second, Solver::Sweep),
+        )
+        .unwrap();
+        // The same arithmetic in the same order along every ray: equal to the last bit.
+        assert_eq!(fm, sw, "point source, {n}x{n}");
+    }
+}
+
+#[test]
+fn second_order_sweep_is_independent_of_tie_order() {
+    // Two sources side by side at the same time, then a slow cell: the second-order time
+    // there is (2h/3)/F, from the one-sided difference over both sources. Fast Marching
+    // reaches it only if it happens to freeze the farther source first; the sweep's fixed
+    // point does not depend on that order.
+    let speed = Grid::from_vec(&[3], &[1.0], vec![1.0, 1.0, 0.05]).unwrap();
+    let sources = [Source::at(&[0]), Source::at(&[1])];
+    let sw = solve(&speed, &sources, &opts(Order::Second, Solver::Sweep)).unwrap();
+    let want = (2.0 / 3.0) / 0.05;
+    assert!((sw.data()[2] - want).abs() < 1e-12, "{}", sw.data()[2]);
+    let fm = solve(&speed, &sources, &opts(Order::Second, Solver::FastMarching)).unwrap();
+    let v = fm.data()[2];
+    assert!((v - want).abs() < 1e-12 || (v - 20.0).abs() < 1e-12, "{v}");
+}

@@ -125,22 +125,32 @@ fn check(p: &Problem, t: &Grid<f64>) -> Result<(), String> {
 }
 
 fn check_all(p: &Problem) -> Result<(), TestCaseError> {
-    let mut first_order = Vec::new();
+    // Per order: Fast Marching first (all_options lists it first), then the others.
+    let mut by_order: Vec<(Order, Vec<Grid<f64>>)> = Vec::new();
     for o in all_options() {
         let t = solve(&p.speed, &p.sources, &o).map_err(|e| TestCaseError::fail(e.to_string()))?;
         check(p, &t).map_err(|e| TestCaseError::fail(format!("{o:?}: {e}")))?;
-        if o.order == Order::First {
-            first_order.push(t);
+        match by_order.iter_mut().find(|(order, _)| *order == o.order) {
+            Some((_, v)) => v.push(t),
+            None => by_order.push((o.order, vec![t])),
         }
     }
-    // Untidy's and Sweep's documented bound against exact Fast Marching: 1e-12 relative.
-    for other in &first_order[1..] {
-        for (a, b) in first_order[0].data().iter().zip(other.data()) {
-            if a.is_finite() || b.is_finite() {
-                prop_assert!(
-                    (a - b).abs() <= 1e-12 * a.abs().max(1.0),
-                    "{b} vs fast marching {a}"
-                );
+    // The documented bounds against exact Fast Marching of the same order: 1e-12 relative
+    // for first order (Untidy, Sweep), 1e-11 for second order (Sweep; Untidy runs exact
+    // second-order Fast Marching).
+    for (order, solves) in &by_order {
+        let bound = if *order == Order::First { 1e-12 } else { 1e-11 };
+        if *order == Order::Second && p.sources.len() > 1 {
+            continue;
+        }
+        for other in &solves[1..] {
+            for (a, b) in solves[0].data().iter().zip(other.data()) {
+                if a.is_finite() || b.is_finite() {
+                    prop_assert!(
+                        (a - b).abs() <= bound * a.abs().max(1.0),
+                        "{order:?}: {b} vs fast marching {a}"
+                    );
+                }
             }
         }
     }
