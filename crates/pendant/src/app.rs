@@ -8,10 +8,10 @@ use std::time::Duration;
 
 use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use driver::{Arm, ArmCommand, ArmState, Phase, Refusal, TeachParams};
+use planner::trajectory::TimingLimits;
 use planner::{Demonstration, LearningParams, Path, Plan, Task};
 
 use crate::recorder::Recorder;
-use crate::replay::TimingLimits;
 use crate::sim::{JogDirection, SimControls};
 use crate::worker::{Job, Outcome, Setup, Worker};
 

@@ -24,7 +24,6 @@
 
 mod app;
 pub mod recorder;
-pub mod replay;
 pub mod sim;
 mod ui;
 pub mod worker;

@@ -11,7 +11,7 @@ use arm::{ArmModel, Joints};
 use driver::Trajectory;
 use planner::{Demonstration, Environment, LearningParams, Path, Plan, Task};
 
-use crate::replay::{TimingLimits, joint_path, time_scale};
+use planner::trajectory::{TimingLimits, joint_path, time_scale};
 
 /// What the worker is asked to do.
 #[derive(Debug, Clone)]

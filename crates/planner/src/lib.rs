@@ -20,7 +20,9 @@ pub mod path;
 pub mod picture;
 pub mod plan;
 pub mod space;
+pub mod stream;
 pub mod task;
+pub mod trajectory;
 
 pub use demo::Demonstration;
 pub use descent::Field;
@@ -30,4 +32,6 @@ pub use learn::{Learned, Stage, learn};
 pub use path::Path;
 pub use plan::{Plan, learn_only, learn_task, plan_task, task_goal};
 pub use space::{Axis, Space, Unit};
+pub use stream::{Pacer, StreamError, StreamReport, WallPacer, stream};
 pub use task::{Connect, LearningParams, PathParams, Task};
+pub use trajectory::{ReplayError, TimingLimits, joint_path, time_scale};

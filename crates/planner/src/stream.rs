@@ -1,0 +1,167 @@
+//! Streaming a timed trajectory into an arm: one `track` request, then watching the arm's
+//! published state until the last setpoint is done, reporting progress on the way and naming
+//! why when the arm stops, refuses or drops out of tracking.
+//!
+//! Waiting goes through a [`Pacer`] passed in, never the wall clock directly, so the same code
+//! runs against a real arm ([`WallPacer`]) and in tests on simulated time (a pacer that steps
+//! a [`driver::FakeArm`]).
+
+use std::time::Duration;
+
+use canopen::clock::Clock;
+use driver::{Arm, ArmError, ArmState, Phase, StopReason, TrackProgress, Trajectory};
+
+/// How streaming waits: the time on the arm's clock and a way to let time pass.
+pub trait Pacer {
+    /// Now, on the clock the arm's states are stamped with.
+    fn now(&self) -> Duration;
+    /// Let `dt` pass (sleep on the wall clock, or step a simulation).
+    fn pause(&mut self, dt: Duration);
+}
+
+/// A [`Pacer`] on a real clock: pauses by sleeping the calling thread.
+#[derive(Debug)]
+pub struct WallPacer<'c, C: Clock + ?Sized> {
+    pub clock: &'c C,
+}
+
+impl<C: Clock + ?Sized> Pacer for WallPacer<'_, C> {
+    fn now(&self) -> Duration {
+        self.clock.now()
+    }
+    fn pause(&mut self, dt: Duration) {
+        std::thread::sleep(dt);
+    }
+}
+
+/// Why a trajectory did not run to its end.
+#[derive(Debug, thiserror::Error)]
+pub enum StreamError {
+    #[error("the arm must be holding its pose to start a replay; it is {phase}")]
+    NotHolding { phase: Phase },
+    #[error("the arm did not accept the trajectory: {0}")]
+    Request(#[source] ArmError),
+    #[error("the arm refused the trajectory: {why}")]
+    Refused { why: &'static str },
+    #[error("the arm stopped at setpoint {index} of {len}: {reason}")]
+    Stopped {
+        reason: StopReason,
+        index: usize,
+        len: usize,
+    },
+    #[error("the arm left tracking at setpoint {index} of {len}, now {phase}")]
+    Left {
+        phase: Phase,
+        index: usize,
+        len: usize,
+    },
+    #[error("the trajectory was not done after {after:?} (setpoint {index} of {len})")]
+    Timeout {
+        after: Duration,
+        index: usize,
+        len: usize,
+    },
+}
+
+/// How a streamed trajectory went.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StreamReport {
+    /// From the request to the state that showed the last setpoint done, on the arm's clock.
+    pub duration: Duration,
+    /// Largest `|setpoint - measured position|` over the joints and the states seen while
+    /// tracking, rad.
+    pub max_following_error: f64,
+    /// The state that showed the last setpoint done.
+    pub last: ArmState,
+}
+
+/// How long past the trajectory's own duration streaming waits before giving up: the arm's
+/// loop may start a few cycles late and a loaded machine may deschedule it for a while.
+pub const GRACE: Duration = Duration::from_secs(2);
+
+/// Streams `trajectory` into `arm` (which must be holding, at the trajectory's first point)
+/// and waits, polling the arm's state every `poll` on `pacer`, until its last setpoint is
+/// done. `progress` sees every new [`TrackProgress`] with the state that carried it.
+pub fn stream(
+    arm: &dyn Arm,
+    trajectory: Trajectory,
+    pacer: &mut dyn Pacer,
+    poll: Duration,
+    progress: &mut dyn FnMut(TrackProgress, &ArmState),
+) -> Result<StreamReport, StreamError> {
+    let before = arm.state();
+    if before.phase != Phase::Holding {
+        return Err(StreamError::NotHolding {
+            phase: before.phase,
+        });
+    }
+    let len = trajectory.len();
+    let duration = trajectory.duration();
+    let started = pacer.now();
+    let deadline = duration + GRACE + duration / 4;
+    arm.track(trajectory).map_err(StreamError::Request)?;
+    let mut tracking = false;
+    let mut last_progress: Option<TrackProgress> = None;
+    let mut max_error: f64 = 0.0;
+    loop {
+        let state = arm.state();
+        let index = state.track.map_or(0, |p| p.index);
+        if let Some(r) = state.last_refusal
+            && r.request == "track"
+            && before.last_refusal != Some(r)
+        {
+            return Err(StreamError::Refused { why: r.why });
+        }
+        // Progress of this trajectory: seen while tracking, or done once its time has passed
+        // (a trajectory shorter than one poll may finish between two looks).
+        let ours = state.track.filter(|p| {
+            p.len == len
+                && (tracking
+                    || state.phase == Phase::Tracking
+                    || state.time.saturating_sub(before.time) >= duration)
+        });
+        match state.phase {
+            Phase::Tracking => {
+                tracking = true;
+                max_error = max_error.max((state.setpoint - state.position).amax());
+            }
+            Phase::QuickStopped { reason } => {
+                return Err(StreamError::Stopped { reason, index, len });
+            }
+            Phase::Holding => {}
+            phase => return Err(StreamError::Left { phase, index, len }),
+        }
+        if let Some(p) = ours
+            && last_progress != Some(p)
+        {
+            progress(p, &state);
+            last_progress = Some(p);
+        }
+        if let Some(p) = ours
+            && p.done()
+            && state.phase == Phase::Holding
+        {
+            return Ok(StreamReport {
+                duration: pacer.now().saturating_sub(started),
+                max_following_error: max_error,
+                last: state,
+            });
+        }
+        if tracking && state.phase == Phase::Holding && ours.is_none_or(|p| !p.done()) {
+            return Err(StreamError::Left {
+                phase: state.phase,
+                index,
+                len,
+            });
+        }
+        let waited = pacer.now().saturating_sub(started);
+        if waited >= deadline {
+            return Err(StreamError::Timeout {
+                after: waited,
+                index,
+                len,
+            });
+        }
+        pacer.pause(poll);
+    }
+}

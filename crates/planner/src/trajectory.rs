@@ -1,0 +1,736 @@
+//! From a planned path to a trajectory the arm can stream: inverse kinematics of each path
+//! point seeded with the previous configuration (from the current one), then time scaling
+//! along the joint path under each joint's velocity, acceleration and jerk limits, sampled at
+//! the arm's cycle period. [`crate::stream`] sends the result into an arm.
+//!
+//! Time scaling runs in two stages.
+//!
+//! 1. The fastest rest-to-rest speed profile along the joint polyline under the velocity and
+//!    acceleration limits: each segment bounds the path speed by `min_i vmax_i / |u_i|` and the
+//!    path acceleration by `min_i amax_i / |u_i|` (u the segment's unit direction); a forward
+//!    and a backward pass give the profile, constant path acceleration within a segment. Its
+//!    acceleration jumps from 0 to the limit at the start and back at the end (and at every
+//!    switch in between): an infinite jerk, a knock in the gearboxes at each end of a replay.
+//! 2. The sampled joint positions of that profile go through two moving averages in time, of
+//!    lengths `T1 = max_i 2 amax_i / jmax_i` and `T2 = T1 / 2` (the FIR form of a jerk-limited
+//!    profile). An average of bounded values is bounded by the same bound, so the velocity
+//!    stays within its limit; the acceleration of the averaged motion is the difference of two
+//!    velocities `T1` apart over `T1`, within its limit; the jerk is the difference of two
+//!    accelerations over `T1`, at most `2 amax / T1 = jmax` (at the ends, where the
+//!    acceleration only rises from 0, half that). The motion still starts and ends at rest at
+//!    the same configurations and lasts `T1 + T2` longer. The averaging also rounds the
+//!    polyline's corners (the velocity kinks of stage 1) by a distance of order
+//!    `curvature · (v T1)² / 24`; consecutive path points are one descent step apart, so the
+//!    corners are slight.
+//!
+//! The sampled result is checked against the velocity and acceleration limits by finite
+//! differences (what the drives see); where corners made it exceed them, the whole profile is
+//! slowed and timed again.
+//!
+//! The error type keeps the name it had in the pendant, [`ReplayError`]: `TrajectoryError`
+//! is the driver's error for a malformed [`Trajectory`], which this one wraps.
+
+use std::time::Duration;
+
+use arm::{ArmModel, Joints, MANFRED_DOF, TaskSpace, TaskSpaceError};
+use driver::{Trajectory, TrajectoryError, TrajectoryPoint};
+
+use crate::path::Path;
+
+/// Why a path cannot be turned into a trajectory.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error("path point {index} ({point:?}) has no joint configuration: {source}")]
+    Ik {
+        index: usize,
+        point: Vec<f64>,
+        #[source]
+        source: TaskSpaceError,
+    },
+    #[error("the path is empty")]
+    EmptyPath,
+    #[error("q{joint}: {what} limit {value} must be positive and finite")]
+    BadLimit {
+        joint: usize,
+        what: &'static str,
+        value: f64,
+    },
+    #[error("speed override {0} must lie in (0, 1]")]
+    BadSpeed(f64),
+    #[error("the timed trajectory has {points} points, more than {max}")]
+    TooLong { points: usize, max: usize },
+    #[error(
+        "q{joint}: the timed trajectory still exceeds its {what} limit by a factor {ratio:.3} after slowing down"
+    )]
+    LimitUnmet {
+        joint: usize,
+        what: &'static str,
+        ratio: f64,
+    },
+    #[error(transparent)]
+    Trajectory(#[from] TrajectoryError),
+}
+
+/// Each joint's velocity (rad/s), acceleration (rad/s²) and jerk (rad/s³) limit for timing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimingLimits {
+    pub velocity: Joints,
+    pub acceleration: Joints,
+    pub jerk: Joints,
+}
+
+/// The jerk limit [`TimingLimits::from_config`] gives each joint, as the time its
+/// acceleration takes to swing from `-amax` to `+amax`: the arm description names no jerk, and
+/// 0.1 s keeps a replay's ends soft while adding only 0.15 s to it, and keeps the corner
+/// rounding of the averages (see the module documentation) under a millimetre at the tool.
+pub const DEFAULT_JERK_TIME: Duration = Duration::from_millis(100);
+
+impl TimingLimits {
+    /// The limits of an arm's drives; the jerk limit from [`DEFAULT_JERK_TIME`].
+    pub fn from_config(config: &arm::ArmConfig) -> TimingLimits {
+        let mut velocity = Joints::from_element(1.0);
+        let mut acceleration = Joints::from_element(1.0);
+        for (i, j) in config.joints.iter().take(MANFRED_DOF).enumerate() {
+            velocity[i] = j.velocity_max;
+            acceleration[i] = j.acceleration_max;
+        }
+        let jerk = acceleration * (2.0 / DEFAULT_JERK_TIME.as_secs_f64());
+        TimingLimits {
+            velocity,
+            acceleration,
+            jerk,
+        }
+    }
+
+    fn check(&self) -> Result<(), ReplayError> {
+        for i in 0..MANFRED_DOF {
+            for (what, value) in [
+                ("velocity", self.velocity[i]),
+                ("acceleration", self.acceleration[i]),
+                ("jerk", self.jerk[i]),
+            ] {
+                if !(value.is_finite() && value > 0.0) {
+                    return Err(ReplayError::BadLimit {
+                        joint: i + 1,
+                        what,
+                        value,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The limits at a speed override: velocity by `speed`, acceleration by `speed²`, jerk by
+    /// `speed³`, so the profile keeps its shape and only time stretches.
+    fn at_speed(&self, speed: f64) -> TimingLimits {
+        TimingLimits {
+            velocity: self.velocity * speed,
+            acceleration: self.acceleration * (speed * speed),
+            jerk: self.jerk * (speed * speed * speed),
+        }
+    }
+
+    /// The length of the first moving average (the second is half of it): the longest
+    /// `2 amax_i / jmax_i` over the joints.
+    pub fn jerk_time(&self) -> Duration {
+        let t = (0..MANFRED_DOF)
+            .map(|i| 2.0 * self.acceleration[i] / self.jerk[i])
+            .fold(0.0, f64::max);
+        Duration::try_from_secs_f64(t).unwrap_or(Duration::ZERO)
+    }
+}
+
+/// Largest trajectory [`time_scale`] produces (10 min at 250 Hz): a bound on memory for a
+/// path that IK turned into something absurd.
+pub const MAX_POINTS: usize = 150_000;
+
+/// Longest joint-space distance between two knots of the speed profile, rad.
+const MAX_KNOT_SPACING: f64 = 0.002;
+
+/// Times [`time_scale`] slows a profile down that broke a limit at the polyline's corners.
+const RETRIES: usize = 4;
+
+/// Joint configurations along `path`, starting exactly at `start` (the arm's current pose),
+/// each solved from the previous one so the joint path stays on one branch.
+pub fn joint_path(
+    model: &ArmModel,
+    columns: &[String],
+    path: &Path,
+    start: &Joints,
+) -> Result<Vec<Joints>, ReplayError> {
+    if path.is_empty() {
+        return Err(ReplayError::EmptyPath);
+    }
+    // The free coordinates (the other position axis, the orientation) stay where they are now.
+    let space = TaskSpace::new(model, columns, start).map_err(|source| ReplayError::Ik {
+        index: 0,
+        point: path.point(0).to_vec(),
+        source,
+    })?;
+    let mut out = Vec::with_capacity(path.len() + 1);
+    out.push(*start);
+    let mut seed = *start;
+    for (index, p) in path.points().enumerate() {
+        let q = space
+            .from_space(p, &seed)
+            .map_err(|source| ReplayError::Ik {
+                index,
+                point: p.to_vec(),
+                source,
+            })?;
+        out.push(q);
+        seed = q;
+    }
+    Ok(out)
+}
+
+/// The fastest jerk-limited rest-to-rest timing of `waypoints` under `limits` scaled by
+/// `speed` (see the module documentation), sampled every `period`. The first point is
+/// `waypoints[0]` and the last the last waypoint, exactly, both at zero velocity.
+pub fn time_scale(
+    waypoints: &[Joints],
+    limits: &TimingLimits,
+    period: Duration,
+    speed: f64,
+) -> Result<Trajectory, ReplayError> {
+    limits.check()?;
+    if !(speed > 0.0 && speed <= 1.0) {
+        return Err(ReplayError::BadSpeed(speed));
+    }
+    let Some(first) = waypoints.first() else {
+        return Err(ReplayError::EmptyPath);
+    };
+    if period.is_zero() {
+        return Err(TrajectoryError::ZeroPeriod { period }.into());
+    }
+    let profile = Profile::new(waypoints);
+    if profile.lengths.is_empty() {
+        return Ok(Trajectory::new(
+            period,
+            vec![TrajectoryPoint {
+                position: *first,
+                velocity: Joints::zeros(),
+            }],
+        )?);
+    }
+    let target = limits.at_speed(speed);
+    let mut scale = speed;
+    let mut worst = None;
+    for _ in 0..=RETRIES {
+        let points = profile.sample(&limits.at_speed(scale), period)?;
+        let check = check_limits(&points, &target, period);
+        if check.ratio <= 1.0 + 1e-9 {
+            return Ok(Trajectory::new(period, points)?);
+        }
+        // Velocity scales with the speed, acceleration with its square.
+        let factor = if check.what == "velocity" {
+            1.0 / check.ratio
+        } else {
+            1.0 / check.ratio.sqrt()
+        };
+        scale *= 0.99 * factor;
+        worst = Some(check);
+    }
+    let check = worst.unwrap_or(LimitCheck {
+        joint: 0,
+        what: "velocity",
+        ratio: f64::INFINITY,
+    });
+    Err(ReplayError::LimitUnmet {
+        joint: check.joint + 1,
+        what: check.what,
+        ratio: check.ratio,
+    })
+}
+
+/// The joint polyline split into short pieces, with each piece's speed and acceleration bound
+/// as a fraction of the limits (the direction's share of each joint).
+struct Profile {
+    knots: Vec<Joints>,
+    lengths: Vec<f64>,
+    /// Per piece: its unit direction in joint space.
+    directions: Vec<Joints>,
+    /// Per piece: the length of the waypoint segment it is part of.
+    segments: Vec<f64>,
+}
+
+impl Profile {
+    fn new(waypoints: &[Joints]) -> Profile {
+        let mut knots: Vec<Joints> = waypoints.first().copied().into_iter().collect();
+        let mut lengths = Vec::new();
+        let mut directions = Vec::new();
+        let mut segments = Vec::new();
+        for q in waypoints.iter().skip(1) {
+            let Some(last) = knots.last().copied() else {
+                break;
+            };
+            let d = q - last;
+            let len = d.norm();
+            if len < 1e-12 {
+                continue;
+            }
+            // Long segments are split so the speed profile can rise and fall inside them (the
+            // passes set speeds at knots only).
+            let pieces = (len / MAX_KNOT_SPACING).ceil().max(1.0) as usize;
+            for p in 1..=pieces {
+                knots.push(last + d * (p as f64 / pieces as f64));
+                lengths.push(len / pieces as f64);
+                directions.push(d / len);
+                segments.push(len);
+            }
+        }
+        Profile {
+            knots,
+            lengths,
+            directions,
+            segments,
+        }
+    }
+
+    /// Stage 1 sampled every `period`, then stage 2 (the two moving averages).
+    fn sample(
+        &self,
+        limits: &TimingLimits,
+        period: Duration,
+    ) -> Result<Vec<TrajectoryPoint>, ReplayError> {
+        let n = self.knots.len();
+        let (vmax, amax): (Vec<f64>, Vec<f64>) = self
+            .directions
+            .iter()
+            .map(|u| {
+                let mut v = f64::INFINITY;
+                let mut a = f64::INFINITY;
+                for i in 0..MANFRED_DOF {
+                    let ui = u[i].abs();
+                    if ui > 0.0 {
+                        v = v.min(limits.velocity[i] / ui);
+                        a = a.min(limits.acceleration[i] / ui);
+                    }
+                }
+                (v, a)
+            })
+            .unzip();
+        let dt = period.as_secs_f64();
+        let jerk_time = limits.jerk_time().as_secs_f64();
+        let m1 = ((jerk_time / dt).ceil() as usize).max(1);
+        let m2 = ((0.5 * jerk_time / dt).ceil() as usize).max(1);
+        // Speed at each knot: bounded by both adjacent pieces and by the corner there, 0 at
+        // the ends.
+        let mut v = vec![0.0; n];
+        for k in 1..n - 1 {
+            v[k] = vmax[k - 1]
+                .min(vmax[k])
+                .min(self.corner_speed(k, limits, m1 as f64 * dt));
+        }
+        for k in 0..n - 1 {
+            v[k + 1] = v[k + 1].min((v[k] * v[k] + 2.0 * amax[k] * self.lengths[k]).sqrt());
+        }
+        for k in (0..n - 1).rev() {
+            v[k] = v[k].min((v[k + 1] * v[k + 1] + 2.0 * amax[k] * self.lengths[k]).sqrt());
+        }
+        let mut t0 = vec![0.0; n];
+        for k in 0..n - 1 {
+            t0[k + 1] = t0[k] + 2.0 * self.lengths[k] / (v[k] + v[k + 1]);
+        }
+        let total = t0[n - 1];
+        let samples = (total / dt).ceil() + (m1 + m2) as f64;
+        if !(samples.is_finite() && samples < MAX_POINTS as f64) {
+            return Err(ReplayError::TooLong {
+                points: if samples.is_finite() {
+                    samples as usize
+                } else {
+                    usize::MAX
+                },
+                max: MAX_POINTS,
+            });
+        }
+        let raw_len = (total / dt).ceil() as usize + 1;
+        // Positions relative to the start keep the running sums of the averages small.
+        let origin = self.knots[0];
+        let mut position = Vec::with_capacity(raw_len);
+        let mut velocity = Vec::with_capacity(raw_len);
+        let mut k = 0;
+        for j in 0..raw_len {
+            let t = (j as f64 * dt).min(total);
+            while k + 1 < n - 1 && t >= t0[k + 1] {
+                k += 1;
+            }
+            let tau = (t - t0[k]).max(0.0);
+            let len = self.lengths[k];
+            let acc = (v[k + 1] * v[k + 1] - v[k] * v[k]) / (2.0 * len);
+            let s = (v[k] * tau + 0.5 * acc * tau * tau).clamp(0.0, len);
+            let u = self.directions[k];
+            if j + 1 == raw_len {
+                position.push(self.knots[n - 1] - origin);
+                velocity.push(Joints::zeros());
+            } else {
+                position.push(self.knots[k] - origin + u * s);
+                velocity.push(u * (v[k] + acc * tau).max(0.0));
+            }
+        }
+        let position = moving_average(&moving_average(&position, m1), m2);
+        let velocity = moving_average(&moving_average(&velocity, m1), m2);
+        let last = position.len() - 1;
+        Ok(position
+            .iter()
+            .zip(&velocity)
+            .enumerate()
+            .map(|(j, (p, v))| {
+                if j == 0 {
+                    TrajectoryPoint {
+                        position: origin,
+                        velocity: Joints::zeros(),
+                    }
+                } else if j == last {
+                    TrajectoryPoint {
+                        position: self.knots[n - 1],
+                        velocity: Joints::zeros(),
+                    }
+                } else {
+                    TrajectoryPoint {
+                        position: origin + p,
+                        velocity: *v,
+                    }
+                }
+            })
+            .collect())
+    }
+}
+
+impl Profile {
+    /// The fastest speed through knot `k` at which its corner costs each joint at most half its
+    /// acceleration limit once averaged over `window` (the first moving average): the
+    /// direction change `du` makes the velocity jump by `v |du_i|`, which the average spreads
+    /// over the window, `v |du_i| / window`; where corners come closer than `v window` their
+    /// jumps add up, `v² |du_i| / spacing` (the centripetal acceleration of the curve).
+    fn corner_speed(&self, k: usize, limits: &TimingLimits, window: f64) -> f64 {
+        let du = self.directions[k] - self.directions[k - 1];
+        let spacing = 0.5 * (self.segments[k - 1] + self.segments[k]);
+        let mut cap = f64::INFINITY;
+        for i in 0..MANFRED_DOF {
+            let turn = du[i].abs();
+            if turn > 1e-12 {
+                let budget = 0.5 * limits.acceleration[i];
+                cap = cap
+                    .min(budget * window / turn)
+                    .min((budget * spacing / turn).sqrt());
+            }
+        }
+        cap
+    }
+}
+
+/// The causal moving average of `x` over `m` samples, with `x` held at its first value before
+/// it starts and at its last after it ends: `m - 1` samples longer than `x`.
+fn moving_average(x: &[Joints], m: usize) -> Vec<Joints> {
+    let (Some(first), Some(last)) = (x.first(), x.last()) else {
+        return Vec::new();
+    };
+    if m <= 1 {
+        return x.to_vec();
+    }
+    let at = |j: isize| -> Joints {
+        if j < 0 {
+            *first
+        } else {
+            x.get(j as usize).copied().unwrap_or(*last)
+        }
+    };
+    let len = x.len() + m - 1;
+    let mut out = Vec::with_capacity(len);
+    let mut sum = *first * m as f64;
+    let scale = 1.0 / m as f64;
+    for j in 0..len as isize {
+        sum += at(j) - at(j - m as isize);
+        out.push(sum * scale);
+    }
+    out
+}
+
+/// The worst excess of a sampled trajectory over its velocity or acceleration limit.
+#[derive(Debug, Clone, Copy)]
+struct LimitCheck {
+    joint: usize,
+    what: &'static str,
+    ratio: f64,
+}
+
+fn check_limits(points: &[TrajectoryPoint], limits: &TimingLimits, period: Duration) -> LimitCheck {
+    let dt = period.as_secs_f64();
+    let mut worst = LimitCheck {
+        joint: 0,
+        what: "velocity",
+        ratio: 0.0,
+    };
+    for pair in points.windows(2) {
+        for i in 0..MANFRED_DOF {
+            let r = (pair[1].position[i] - pair[0].position[i]).abs() / (dt * limits.velocity[i]);
+            if r > worst.ratio {
+                worst = LimitCheck {
+                    joint: i,
+                    what: "velocity",
+                    ratio: r,
+                };
+            }
+        }
+    }
+    for trio in points.windows(3) {
+        for i in 0..MANFRED_DOF {
+            let a = trio[2].position[i] - 2.0 * trio[1].position[i] + trio[0].position[i];
+            let r = a.abs() / (dt * dt * limits.acceleration[i]);
+            if r > worst.ratio {
+                worst = LimitCheck {
+                    joint: i,
+                    what: "acceleration",
+                    ratio: r,
+                };
+            }
+        }
+    }
+    worst
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn limits() -> TimingLimits {
+        TimingLimits {
+            velocity: Joints::from_element(1.0),
+            acceleration: Joints::from_element(2.0),
+            jerk: Joints::from_element(20.0),
+        }
+    }
+
+    const T: Duration = Duration::from_millis(4);
+
+    fn dt() -> f64 {
+        T.as_secs_f64()
+    }
+
+    /// Velocity, acceleration and jerk of joint `i` by finite differences of the samples.
+    fn differences(traj: &Trajectory, i: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        // The arm rests at the first point before and at the last point after: the drives see
+        // the jump in acceleration where a trajectory starts or ends moving.
+        let pts = traj.points();
+        let rest = |p: &TrajectoryPoint| std::iter::repeat_n(p.position[i], 3);
+        let q: Vec<f64> = rest(traj.first())
+            .chain(pts.iter().map(|p| p.position[i]))
+            .chain(rest(traj.last()))
+            .collect();
+        let d = |x: &[f64]| -> Vec<f64> { x.windows(2).map(|w| (w[1] - w[0]) / dt()).collect() };
+        let v = d(&q);
+        let a = d(&v);
+        let j = d(&a);
+        (v, a, j)
+    }
+
+    fn straight(rad: f64, joint: usize) -> Vec<Joints> {
+        (0..=200)
+            .map(|k| {
+                let mut q = Joints::zeros();
+                q[joint] = rad * k as f64 / 200.0;
+                q
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_long_straight_move_cruises_at_the_limit_and_ramps_at_the_jerk_limit() {
+        // 2 rad on q1: the trapezoid takes 2.5 s (0.5 s up, 1.5 s cruise, 0.5 s down); the
+        // averages (T1 = 2 * 2 / 20 = 0.2 s, T2 = 0.1 s) add 0.3 s.
+        let traj = time_scale(&straight(2.0, 0), &limits(), T, 1.0).unwrap();
+        let secs = traj.duration().as_secs_f64();
+        assert!((secs - 2.8).abs() < 0.02, "{secs}");
+        let (v, a, j) = differences(&traj, 0);
+        let vpeak = v.iter().copied().fold(0.0, f64::max);
+        assert!(vpeak <= 1.0 + 1e-9 && vpeak > 0.99, "velocity peak {vpeak}");
+        let apeak = a.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        assert!(
+            apeak <= 2.0 + 1e-6 && apeak > 1.95,
+            "acceleration peak {apeak}"
+        );
+        // The acceleration swings from +2 to -2 nowhere here: the jerk stays at half its limit.
+        let jpeak = j.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        assert!(jpeak <= 10.0 * 1.01 && jpeak > 9.0, "jerk peak {jpeak}");
+        assert_eq!(traj.last().position[0], 2.0);
+        assert_eq!(traj.first().position, Joints::zeros());
+        assert_eq!(traj.first().velocity, Joints::zeros());
+        assert_eq!(traj.last().velocity, Joints::zeros());
+    }
+
+    #[test]
+    fn a_short_move_that_never_cruises_keeps_the_jerk_within_its_limit() {
+        // 0.1 rad: accelerate then decelerate at once, the acceleration swings by 2 amax.
+        let traj = time_scale(&straight(0.1, 2), &limits(), T, 1.0).unwrap();
+        let (v, a, j) = differences(&traj, 2);
+        assert!(v.iter().all(|x| x.abs() <= 1.0 + 1e-9));
+        assert!(a.iter().all(|x| x.abs() <= 2.0 + 1e-6));
+        let jpeak = j.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        assert!(jpeak <= 20.0 * 1.01, "jerk peak {jpeak}");
+        assert!(jpeak > 12.0, "the limit is not far off either: {jpeak}");
+        assert!((traj.last().position[2] - 0.1).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_speed_override_stretches_time() {
+        let mut end = Joints::zeros();
+        end[2] = 1.0;
+        let full = time_scale(&[Joints::zeros(), end], &limits(), T, 1.0).unwrap();
+        let half = time_scale(&[Joints::zeros(), end], &limits(), T, 0.5).unwrap();
+        let ratio = half.duration().as_secs_f64() / full.duration().as_secs_f64();
+        assert!((ratio - 2.0).abs() < 0.01, "{ratio}");
+        assert!(matches!(
+            time_scale(&[end], &limits(), T, 1.5),
+            Err(ReplayError::BadSpeed(_))
+        ));
+    }
+
+    #[test]
+    fn the_slowest_joint_sets_the_pace() {
+        let mut l = limits();
+        l.velocity[4] = 0.1;
+        let mut end = Joints::zeros();
+        end[0] = 1.0;
+        end[4] = 1.0;
+        let traj = time_scale(&[Joints::zeros(), end], &l, T, 1.0).unwrap();
+        for pair in traj.points().windows(2) {
+            let v = (pair[1].position[4] - pair[0].position[4]) / dt();
+            assert!(v <= 0.1 + 1e-9, "{v}");
+        }
+        assert!(traj.duration().as_secs_f64() > 10.0);
+    }
+
+    #[test]
+    fn bad_limits_are_named() {
+        let mut l = limits();
+        l.acceleration[3] = 0.0;
+        let err = time_scale(&[Joints::zeros()], &l, T, 1.0).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "q4: acceleration limit 0 must be positive and finite"
+        );
+        let mut l = limits();
+        l.jerk[5] = f64::NAN;
+        let err = time_scale(&[Joints::zeros()], &l, T, 1.0).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "q6: jerk limit NaN must be positive and finite"
+        );
+    }
+
+    fn manfred() -> (arm::ArmConfig, ArmModel) {
+        let config = arm::ArmConfig::load(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../config/arm/manfred.toml"
+        ))
+        .unwrap();
+        let model = ArmModel::from_config(&config).unwrap();
+        (config, model)
+    }
+
+    /// A quarter circle of 0.12 m radius in the arm's XZ plane from the tool's position at
+    /// `q0`, in 1 mm steps, as gradient descent would give it.
+    fn arc_from(model: &ArmModel, q0: &Joints) -> Path {
+        let p0 = model.tool_position(q0);
+        let axes = ["x", "z"].map(|n| crate::space::Axis {
+            name: n.to_owned(),
+            unit: crate::space::Unit::Metre,
+        });
+        let mut path = Path::new(axes.to_vec());
+        let r = 0.12;
+        let steps = (0.5 * std::f64::consts::PI * r / 0.001).ceil() as usize;
+        for k in 0..=steps {
+            let phi = 0.5 * std::f64::consts::PI * k as f64 / steps as f64;
+            // Centre at (x0 + r, z0): start at the tool, sweep forward and up.
+            let x = p0.x + r - r * phi.cos();
+            let z = p0.z + r * phi.sin();
+            path.push(&[x, z], (steps - k) as f64);
+        }
+        path
+    }
+
+    #[test]
+    fn an_ik_path_is_timed_within_the_limits_with_no_jerk_spike_at_the_ends() {
+        let (config, model) = manfred();
+        let start = config.home_position().unwrap();
+        let path = arc_from(&model, &start);
+        let columns = ["x".to_owned(), "z".to_owned()];
+        let waypoints = joint_path(&model, &columns, &path, &start).unwrap();
+        let limits = TimingLimits::from_config(&config);
+        let traj = time_scale(&waypoints, &limits, T, 1.0).unwrap();
+
+        // Starts exactly at the arm's configuration, ends exactly at the IK of the last point.
+        assert_eq!(traj.first().position, start);
+        assert_eq!(traj.last().position, *waypoints.last().unwrap());
+        let end = model.tool_position(&traj.last().position);
+        let goal = path.last().unwrap();
+        assert!(
+            (end.x - goal[0]).hypot(end.z - goal[1]) < 1e-4,
+            "{end:?} vs {goal:?}"
+        );
+
+        let ramp = (0.3 / dt()) as usize; // the first and last 0.3 s
+        let mut moving = 0;
+        for i in 0..MANFRED_DOF {
+            let (v, a, j) = differences(&traj, i);
+            let (vmax, amax, jmax) = (limits.velocity[i], limits.acceleration[i], limits.jerk[i]);
+            for (k, x) in v.iter().enumerate() {
+                assert!(x.abs() <= vmax * (1.0 + 1e-9), "q{}: v {x} at {k}", i + 1);
+            }
+            for (k, x) in a.iter().enumerate() {
+                assert!(x.abs() <= amax * (1.0 + 1e-9), "q{}: a {x} at {k}", i + 1);
+            }
+            let ends = j[..ramp].iter().chain(&j[j.len() - ramp..]);
+            let jend = ends.map(|x| x.abs()).fold(0.0, f64::max);
+            let jall = j.iter().map(|x| x.abs()).fold(0.0, f64::max);
+            println!(
+                "q{}: jerk peak {jall:.2} overall, {jend:.2} at the ends",
+                i + 1
+            );
+            assert!(jend <= jmax * 1.02, "q{}: jerk {jend} at the ends", i + 1);
+            assert!(jall <= jmax * 1.05, "q{}: jerk {jall}", i + 1);
+            if (waypoints.last().unwrap()[i] - start[i]).abs() > 0.05 {
+                moving += 1;
+                // The ramp is really used: the first sample's jerk is far below the limit.
+                assert!(j[0].abs() < 0.1 * jmax, "q{}: first jerk {}", i + 1, j[0]);
+            }
+        }
+        assert!(moving >= 2, "the arc moves at least two joints");
+
+        // The smoothed motion stays on the planned path: the tool within 0.5 mm of the arc.
+        let mut worst: f64 = 0.0;
+        for p in traj.points() {
+            let t = model.tool_position(&p.position);
+            let d = crate::path::distance_to_polyline(&[t.x, t.z], path.points());
+            worst = worst.max(d);
+        }
+        println!(
+            "the tool strays at most {:.3} mm from the path",
+            worst * 1e3
+        );
+        assert!(worst < 1e-3, "the tool strays {worst} m from the path");
+    }
+
+    #[test]
+    fn without_the_averages_the_ends_would_jerk() {
+        // What the test above guards against: the bare trapezoid (a tiny jerk time) starts
+        // with the full acceleration within one sample, a jerk of amax / dt.
+        let mut l = limits();
+        l.jerk = Joints::from_element(1e6);
+        let traj = time_scale(&straight(2.0, 0), &l, T, 1.0).unwrap();
+        let (_, _, j) = differences(&traj, 0);
+        let jend = j[..10].iter().map(|x| x.abs()).fold(0.0, f64::max);
+        // amax / (2 dt) = 250 rad/s³ (the first step is half a step of acceleration),
+        // against the 10 rad/s³ of the averaged profile's ends.
+        assert!(jend > 200.0, "{jend}");
+    }
+
+    #[test]
+    fn a_single_waypoint_is_a_single_setpoint() {
+        let traj = time_scale(&[Joints::from_element(0.3)], &limits(), T, 1.0).unwrap();
+        assert_eq!(traj.len(), 1);
+        assert_eq!(traj.first().position, Joints::from_element(0.3));
+    }
+}
