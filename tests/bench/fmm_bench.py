@@ -86,7 +86,9 @@ def main():
     ap.add_argument("--no-skfmm", action="store_true")
     args = ap.parse_args()
 
-    configs = [(1, "fmm"), (1, "untidy"), (2, "fmm")]
+    # Every solver `marcha solve --solver` knows, per order (untidy runs exact Fast Marching
+    # at second order, so it is not timed twice).
+    configs = [(1, "fmm"), (1, "untidy"), (1, "sweep"), (2, "fmm"), (2, "sweep")]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         tiny = os.path.join(tmp, "tiny.npy")
@@ -147,6 +149,30 @@ def main():
         print(
             f"| {r['grid']:<18} | {r['order']:>5} | {r['solver']:<6} | {r['ours']:8.1f} | {sk} "
             f"| {ratio} | {r['bpc']:11.2f} | {r['beyond']:16.2f} | {diff} |"
+        )
+
+    # The fastest solver per grid and order, and how second order compares with the fastest
+    # first order on the same grid (the goal: at most 1.3x).
+    print("\nfastest solver per grid and order")
+    head = (
+        f"| {'grid':<18} | order | {'best':<6} | {'ours ms':>8} | {'scikit-fmm ms':>13} "
+        f"| {'ratio':>6} | {'vs best order 1':>15} |"
+    )
+    print(head)
+    print("|" + "|".join("-" * (len(c)) for c in head.split("|")[1:-1]) + "|")
+    best = {}
+    for r in rows:
+        k = (r["grid"], r["order"])
+        if k not in best or r["ours"] < best[k]["ours"]:
+            best[k] = r
+    for (grid, order), r in best.items():
+        sk = f"{r['skfmm']:13.1f}" if "skfmm" in r else f"{'-':>13}"
+        ratio = f"{r['ratio']:6.2f}" if "ratio" in r else f"{'-':>6}"
+        first = best.get((grid, 1))
+        rel = f"{r['ours'] / first['ours']:14.2f}x" if first else f"{'-':>15}"
+        print(
+            f"| {grid:<18} | {order:>5} | {r['solver']:<6} | {r['ours']:8.1f} | {sk} "
+            f"| {ratio} | {rel} |"
         )
 
 

@@ -39,10 +39,20 @@ pub(crate) struct Stencil<const D: usize> {
     pub h: [f64; D],
     /// `2 h / 3` per axis: `1 / sqrt(w2)`.
     pub h2: [f64; D],
-    /// When all cell sizes are equal: `1 / (k w1)` for k = 1..=D (see [`solve_quadratic`]).
-    pub iso1: Option<[f64; D]>,
-    /// The same for second-order differences: `1 / (k w2)`.
-    pub iso2: Option<[f64; D]>,
+    /// When all cell sizes are equal: the first-order weight and its table (see [`Iso`]).
+    pub iso1: Option<Iso<D>>,
+    /// The same for second-order differences.
+    pub iso2: Option<Iso<D>>,
+}
+
+/// One weight `w` shared by every axis an update uses (equal cell sizes, one order), with
+/// `1 / sqrt(w)` and `1 / (k w)` for k = 1..=D: the divisions of [`solve_quadratic`] become
+/// products, and its steps can run side by side (see there).
+#[derive(Debug, Clone)]
+pub(crate) struct Iso<const D: usize> {
+    pub w: f64,
+    pub hw: f64,
+    pub inv_k: [f64; D],
 }
 
 impl<const D: usize> Stencil<D> {
@@ -69,11 +79,15 @@ impl<const D: usize> Stencil<D> {
             h2[d] = h / 1.5;
         }
         let iso = grid.cell().iter().all(|&h| h == grid.cell()[0]);
-        let inverses = |w: f64| -> Option<[f64; D]> {
-            iso.then(|| std::array::from_fn(|k| 1.0 / ((k + 1) as f64 * w)))
+        let table = |w: f64, hw: f64| -> Option<Iso<D>> {
+            iso.then(|| Iso {
+                w,
+                hw,
+                inv_k: std::array::from_fn(|k| 1.0 / ((k + 1) as f64 * w)),
+            })
         };
-        let iso1 = inverses(w1[0]);
-        let iso2 = inverses(w2[0]);
+        let iso1 = table(w1[0], hs[0]);
+        let iso2 = table(w2[0], h2[0]);
         Self {
             shape,
             strides,
@@ -92,7 +106,7 @@ impl<const D: usize> Stencil<D> {
     /// `second` second-order differences (axes with an infinite neighbour time are never
     /// used, so their weight does not matter).
     #[inline(always)]
-    pub fn iso(&self, first: bool, second: bool) -> Option<&[f64; D]> {
+    pub fn iso(&self, first: bool, second: bool) -> Option<&Iso<D>> {
         match (first, second) {
             (_, false) => self.iso1.as_ref(),
             (false, true) => self.iso2.as_ref(),
@@ -219,16 +233,19 @@ impl Speed for Uniform {
 /// far; infinite `c_d` are never added. Works shifted by the smallest `c` so that the
 /// one-axis case is exactly `c_0 + s / sqrt(w_0)` (the point-source neighbour gets `h / F`).
 /// `hw[d]` is `1 / sqrt(w_d)`, given so the common one-axis case costs a product, not a
-/// square root; `inv_k[k]` is `1 / ((k + 1) w)` when every axis has the same weight `w`
-/// (`iso`), which turns the division of each further step into a product.
+/// square root. With `iso` (every axis used has its weight), `w` and `hw` are not read and
+/// [`solve_iso`] gives the same result to the last bit, faster.
 #[inline(always)]
 pub(crate) fn solve_quadratic<const D: usize>(
     mut c: [f64; D],
     mut w: [f64; D],
     mut hw: [f64; D],
     s: f64,
-    iso: Option<&[f64; D]>,
+    iso: Option<&Iso<D>>,
 ) -> f64 {
+    if let Some(iso) = iso {
+        return solve_iso(c, iso, s);
+    }
     for k in 1..D {
         let mut j = k;
         while j > 0 && c[j - 1] > c[j] {
@@ -264,10 +281,47 @@ pub(crate) fn solve_quadratic<const D: usize>(
         sw = nsw;
         swc = nswc;
         swc2 = nswc2;
-        tau = match iso {
-            Some(inv_k) => (swc + disc.sqrt()) * inv_k[k],
-            None => (swc + disc.sqrt()) / sw,
-        };
+        tau = (swc + disc.sqrt()) / sw;
+    }
+    c0 + tau
+}
+
+/// [`solve_quadratic`] with one weight for every axis: the same arithmetic in the same
+/// order, so the same result to the last bit, but shaped for the processor. The values are
+/// sorted alone (no weights to carry) by a branch-free network, and the solution with `k`
+/// axes is computed for every `k` at once, then the first that fails the test (next `c` not
+/// below it, or no real root) ends the choice. The square roots then no longer wait on each
+/// other: in a sweep, where each cell waits on the one before it, that is most of the time.
+#[inline(always)]
+pub(crate) fn solve_iso<const D: usize>(mut c: [f64; D], iso: &Iso<D>, s: f64) -> f64 {
+    for k in 1..D {
+        for j in (1..=k).rev() {
+            let (a, b) = (c[j - 1], c[j]);
+            let swap = b < a;
+            c[j - 1] = if swap { b } else { a };
+            c[j] = if swap { a } else { b };
+        }
+    }
+    let c0 = c[0];
+    if c0 == f64::INFINITY {
+        return f64::INFINITY;
+    }
+    let s2 = s * s;
+    let w = iso.w;
+    let mut sw = w;
+    let mut swc = 0.0;
+    let mut swc2 = 0.0;
+    let mut tau = iso.hw * s;
+    let mut alive = true;
+    for (k, &inv) in iso.inv_k.iter().enumerate().skip(1) {
+        let ck = c[k] - c0;
+        sw += w;
+        swc += w * ck;
+        swc2 += w * ck * ck;
+        let disc = swc * swc - sw * (swc2 - s2);
+        let next = (swc + disc.sqrt()) * inv;
+        alive = alive && ck < tau && disc >= 0.0;
+        tau = if alive { next } else { tau };
     }
     c0 + tau
 }
@@ -350,7 +404,12 @@ mod tests {
     fn two_equal_axes_give_diagonal_step() {
         let t = solve_quadratic([0.0, 0.0], [1.0, 1.0], [1.0, 1.0], 1.0, None);
         assert!((t - 0.5f64.sqrt()).abs() < 1e-15, "{t}");
-        let iso = solve_quadratic([0.0, 0.0], [1.0, 1.0], [1.0, 1.0], 1.0, Some(&[1.0, 0.5]));
+        let table = Iso {
+            w: 1.0,
+            hw: 1.0,
+            inv_k: [1.0, 0.5],
+        };
+        let iso = solve_quadratic([0.0, 0.0], [1.0, 1.0], [1.0, 1.0], 1.0, Some(&table));
         assert_eq!(iso, t);
     }
 

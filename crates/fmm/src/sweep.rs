@@ -139,6 +139,42 @@ const SECOND_TOL: f64 = 1e-13;
 /// times only fall). Reached only if the iteration does not settle, which no tested map does.
 const MAX_ROUNDS: usize = 64;
 
+/// Updates padded cell `p` (unpadded `i`, in row `row`) if it is unlocked, and unlocks the
+/// neighbours that can gain from its new time.
+///
+/// A pass runs two neighbouring rows side by side, the second one cell behind the first:
+/// each cell still sees exactly the times it would see if the rows ran one after the other
+/// (its neighbour in the first row is done, its neighbour ahead is not), but the two chains
+/// of updates no longer wait on each other, so the processor overlaps them. Along a row each
+/// update waits on the one before it, and that wait is most of a sweep's time.
+#[inline(always)]
+fn visit<const D: usize, const SECOND: bool, S: Speed>(
+    st: &Stencil<D>,
+    locks: &mut Locks<'_, D>,
+    t: &mut [f64],
+    speed: S,
+    p: usize,
+    i: usize,
+    row: usize,
+) {
+    if locks.state[p] != UNLOCKED {
+        return;
+    }
+    locks.state[p] = LOCKED;
+    locks.pending -= 1;
+    let old = t[p];
+    let v = update::<D, SECOND>(st, t, p, speed.slowness(i));
+    if !SECOND {
+        if v < old {
+            t[p] = v;
+            locks.unlock_around(st, t, p, row, v);
+        }
+    } else if (v - old).abs() > SECOND_TOL * v.abs().max(1.0) {
+        t[p] = v;
+        locks.unlock_around2(st, t, p, row, v.min(old));
+    }
+}
+
 /// Locked sweeping solve. `state` and `t` are padded (`t` infinite on padding and
 /// impassable cells, `state` `BLOCKED` there); `sources` are (padded, unpadded) indices of
 /// cells in state `SOURCE` with their times set; every other passable cell is [`FAR`].
@@ -193,29 +229,49 @@ pub(crate) fn sweep<const D: usize, const SECOND: bool, S: Speed>(
                 i0 += k * st.strides[d];
             }
             let row = p0 / row_len;
-            if locks.rows[row] {
-                locks.rows[row] = false;
-                let back = dirs >> (D - 1) & 1 == 1;
-                for k in 0..n_last {
-                    let k = if back { n_last - 1 - k } else { k };
-                    let p = p0 + 1 + k;
-                    if locks.state[p] != UNLOCKED {
-                        continue;
+            let back = dirs >> (D - 1) & 1 == 1;
+            let at = |j: usize| if back { n_last - 1 - j } else { j };
+            // The next row along axis D-2 in this pass's order, run alongside this one one
+            // cell behind (see `visit`), when there is one.
+            let pair = D >= 2 && idx[D.saturating_sub(2)] + 1 < st.shape[D.saturating_sub(2)];
+            if pair {
+                let a = D - 2;
+                let (pb, ib, rb) = if dirs >> a & 1 == 1 {
+                    (
+                        p0 - st.pstrides[a],
+                        i0 - st.strides[a],
+                        row - locks.rstrides[a],
+                    )
+                } else {
+                    (
+                        p0 + st.pstrides[a],
+                        i0 + st.strides[a],
+                        row + locks.rstrides[a],
+                    )
+                };
+                if locks.rows[row] || locks.rows[rb] {
+                    locks.rows[row] = false;
+                    locks.rows[rb] = false;
+                    let ka = at(0);
+                    visit::<D, SECOND, S>(st, &mut locks, t, speed, p0 + 1 + ka, i0 + ka, row);
+                    for j in 1..n_last {
+                        let (ka, kb) = (at(j), at(j - 1));
+                        visit::<D, SECOND, S>(st, &mut locks, t, speed, p0 + 1 + ka, i0 + ka, row);
+                        visit::<D, SECOND, S>(st, &mut locks, t, speed, pb + 1 + kb, ib + kb, rb);
                     }
-                    locks.state[p] = LOCKED;
-                    locks.pending -= 1;
-                    let old = t[p];
-                    let v = update::<D, SECOND>(st, t, p, speed.slowness(i0 + k));
-                    if !SECOND {
-                        if v < old {
-                            t[p] = v;
-                            locks.unlock_around(st, t, p, row, v);
-                        }
-                    } else if (v - old).abs() > SECOND_TOL * v.abs().max(1.0) {
-                        t[p] = v;
-                        locks.unlock_around2(st, t, p, row, v.min(old));
-                    }
+                    let kb = at(n_last - 1);
+                    visit::<D, SECOND, S>(st, &mut locks, t, speed, pb + 1 + kb, ib + kb, rb);
                 }
+            } else if locks.rows[row] {
+                locks.rows[row] = false;
+                for j in 0..n_last {
+                    let k = at(j);
+                    visit::<D, SECOND, S>(st, &mut locks, t, speed, p0 + 1 + k, i0 + k, row);
+                }
+            }
+            if pair {
+                // The partner row is done: skip it.
+                idx[D - 2] += 1;
             }
             // Odometer over every axis but the last.
             let mut d = D - 1;
