@@ -1,9 +1,8 @@
 """Loads an EDS written by this crate with the Python `canopen` package (PyPI), the peer
-tool canopen.md names, and checks what it understood. Not part of `cargo test`:
+tool canopen.md names, and checks what it understood; exits 1 on any mismatch. Run by
+eds-pycanopen.sh next to it (venv, pip install, EDS from the `drive_eds` example):
 
-    cargo run -p canopen --example drive_eds > /tmp/drive.eds
-    python3 -m venv /tmp/pyco && /tmp/pyco/bin/pip install canopen
-    /tmp/pyco/bin/python crates/canopen/tests/eds_pycanopen.py /tmp/drive.eds
+    crates/canopen/tests/eds-pycanopen.sh
 """
 
 import sys
