@@ -2,6 +2,7 @@
 //! own arguments and calls into the library crates; this file only dispatches.
 
 mod cmd;
+mod embedded;
 
 use clap::{Parser, Subcommand};
 

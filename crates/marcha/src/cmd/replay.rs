@@ -1,8 +1,28 @@
+use std::io::IsTerminal;
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::Context;
+use arm::{ArmConfig, ArmModel, TaskSpace};
+use canopen::Clock;
+use driver::{Arm, ArmState, Phase, wait_until};
+use planner::{Pacer, TimingLimits, joint_path, stream, time_scale};
+
+use super::plan::{Progress, ms, print_path, print_task, timed};
+use crate::embedded::ArmStack;
 
 /// Learn from the task, then stream the reproduced path into the arm in cyclic synchronous
-/// position mode, from the arm's current pose, timed under its velocity and acceleration
-/// limits.
+/// position mode, from the arm's current pose, timed under its velocity, acceleration and
+/// jerk limits.
+///
+/// Runs FM Learning on the task's demonstrations (plain FM² at `fm2.sat` when it has none),
+/// brings the arm up and enables it, takes the tool's current position in the task's space as
+/// the start, descends D to the goal, turns the path into joint positions (inverse kinematics
+/// from the current configuration), times it and streams it, one setpoint per control cycle.
+/// Prints the plan, the trajectory and how the replay went: its duration, the largest
+/// following error, and where the tool ended against the goal. Ctrl-C quick-stops the arm.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Task file (TOML).
@@ -14,8 +34,215 @@ pub struct Args {
     /// Arm description (bus and drive settings; it names its URDF).
     #[arg(long, value_name = "FILE", default_value = "config/arm/manfred.toml")]
     pub arm: PathBuf,
+    /// Speed override in (0, 1]: velocity limits times F, acceleration times F², jerk F³.
+    #[arg(long, value_name = "F", default_value_t = 0.5)]
+    pub speed: f64,
 }
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`marcha replay` is not built yet (issue #4)")
+/// How long bring-up and enabling may take before the command gives up.
+const BRING_UP_TIMEOUT: Duration = Duration::from_secs(10);
+const ENABLE_TIMEOUT: Duration = Duration::from_secs(5);
+/// How often the command looks at the arm's state.
+const POLL: Duration = Duration::from_millis(2);
+/// After the last setpoint, how long the drives get to settle before the tool is measured.
+const SETTLE: Duration = Duration::from_millis(500);
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if !(args.speed > 0.0 && args.speed <= 1.0) {
+        anyhow::bail!("--speed {}: give a factor in (0, 1]", args.speed);
+    }
+    let task = planner::Task::load(&args.task)?;
+    let config = ArmConfig::load(&args.arm)
+        .with_context(|| format!("cannot load the arm description {}", args.arm.display()))?;
+    let model = ArmModel::from_config(&config)
+        .with_context(|| format!("cannot build the arm model of {}", args.arm.display()))?;
+    let columns: Vec<String> = task.space.axes().iter().map(|a| a.name.clone()).collect();
+
+    let progress = Progress::new();
+    progress.stage("first wave (obstacles and walls)");
+    let (env, t_first) = timed(|| planner::Environment::from_task(&task))?;
+    let learn = task.learning.is_some() && !task.demonstrations.is_empty();
+    let (w, t_learn) = if learn {
+        progress.stage("learning");
+        let (learned, t) = timed(|| planner::learn_only(&task, &env, &mut |_| {}))?;
+        (learned.w, Some(t))
+    } else {
+        (env.saturated(task.fm2.sat), None)
+    };
+    progress.stage("second wave (from the goal)");
+    let goal = planner::task_goal(&task, &env)?;
+    let (plan, t_second) = timed(|| planner::Plan::new(&task.space, w, &goal))?;
+
+    progress.stage("bringing the arm up");
+    let stack = ArmStack::start(args.iface.as_deref(), &config, &model)?;
+    let arm = &stack.arm;
+    let clock = &*stack.clock;
+    arm.bring_up()?;
+    wait_for(arm, clock, BRING_UP_TIMEOUT, "bring-up", |s| {
+        s.phase == Phase::Disabled
+    })?;
+    arm.enable()?;
+    let held = wait_for(arm, clock, ENABLE_TIMEOUT, "enable", |s| {
+        s.phase == Phase::Holding
+    })?;
+    progress.finish();
+
+    // The start: where the arm holds now, in the task's space.
+    let q0 = held.setpoint;
+    let space = TaskSpace::new(&model, &columns, &q0)
+        .context("the arm's pose has no point in the task's space")?;
+    let start = space.to_space(&q0);
+    let (path, t_descent) = timed(|| plan.path_from(&start, &task.path))
+        .context("no path from the arm's current pose")?;
+    let limits = TimingLimits::from_config(&config);
+    let period = config.cycle_period();
+    let (trajectory, t_timing) = timed(|| {
+        let waypoints = joint_path(&model, &columns, &path, &q0)?;
+        time_scale(&waypoints, &limits, period, args.speed)
+    })?;
+    let points = trajectory.len();
+    let duration = trajectory.duration();
+
+    print_task(&task);
+    match (t_learn, &task.learning) {
+        (Some(t), Some(l)) => println!(
+            "learning  {} ({} demonstrations, aoi {} {u}, sat {})",
+            ms(t),
+            task.demonstrations.len(),
+            l.aoi,
+            l.sat,
+            u = task.space.unit()
+        ),
+        _ => println!(
+            "learning      none (no demonstrations): plain FM², sat {}",
+            task.fm2.sat
+        ),
+    }
+    println!("first wave    {}", ms(t_first));
+    println!("second wave   {}", ms(t_second));
+    println!(
+        "start         {} (the arm's pose)",
+        coordinates(&columns, &start)
+    );
+    print_path("path", &path, &task, t_descent);
+    println!(
+        "trajectory    {points} setpoints every {} ms, {:.3} s at {:.0} % speed, timing {}",
+        period.as_millis(),
+        duration.as_secs_f64(),
+        args.speed * 100.0,
+        ms(t_timing).trim()
+    );
+
+    // Ctrl-C quick-stops the arm; streaming then ends with the stop named.
+    let interrupted = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&interrupted);
+    // A second handler in one process (tests) is refused: Ctrl-C then ends the process, and
+    // the drives stop on the master's lost heartbeat.
+    let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+    let bar = if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(points as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("replay [{bar:40}] {pos}/{len} setpoints {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut pacer = Interruptible {
+        arm,
+        clock,
+        interrupted: &interrupted,
+    };
+    let mut tool_error: f64 = 0.0;
+    let report = stream(arm, trajectory, &mut pacer, POLL, &mut |p, state| {
+        bar.set_position(p.index as u64 + 1);
+        let commanded = model.tool_position(&state.setpoint);
+        tool_error = tool_error.max((commanded - state.tool.translation.vector).norm());
+    });
+    bar.finish_and_clear();
+    let report = report.context("replay failed")?;
+
+    std::thread::sleep(SETTLE);
+    let end = arm.state();
+    let tool = space.to_space(&end.position);
+    let miss = distance(&tool, &goal);
+    println!(
+        "replayed      {:.3} s; following error max {:.2} mrad; tool tracking error max {:.2} mm",
+        report.duration.as_secs_f64(),
+        report.max_following_error * 1e3,
+        tool_error * 1e3
+    );
+    println!(
+        "goal          {}; tool at {}: {:.2} {} from the goal",
+        coordinates(&columns, &goal),
+        coordinates(&columns, &tool),
+        miss * 1e3,
+        if task.space.unit() == planner::Unit::Metre {
+            "mm"
+        } else {
+            "mrad"
+        }
+    );
+    let on = match (&stack.sim, &args.iface) {
+        (Some(_), _) => "the embedded simulated arm".to_owned(),
+        (None, Some(iface)) => format!("the arm on {iface}"),
+        (None, None) => "the arm".to_owned(),
+    };
+    println!("arm           {on}, {}", end.phase);
+    Ok(())
+}
+
+/// `x 0.6200, z 0.0800` for a point of the task's space.
+fn coordinates(columns: &[String], x: &[f64]) -> String {
+    columns
+        .iter()
+        .zip(x)
+        .map(|(c, v)| format!("{c} {v:.4}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Waits for the arm, naming the stop reason when the arm quick-stops on the way.
+fn wait_for(
+    arm: &dyn Arm,
+    clock: &dyn Clock,
+    timeout: Duration,
+    what: &str,
+    done: impl Fn(&ArmState) -> bool,
+) -> anyhow::Result<ArmState> {
+    let state = wait_until(arm, clock, timeout, POLL, what, |s| {
+        done(s) || matches!(s.phase, Phase::QuickStopped { .. })
+    })?;
+    if let Phase::QuickStopped { reason } = state.phase {
+        anyhow::bail!("{what} failed: the arm stopped: {reason}");
+    }
+    Ok(state)
+}
+
+/// The wall clock, with Ctrl-C turned into a quick stop.
+struct Interruptible<'a> {
+    arm: &'a dyn Arm,
+    clock: &'a dyn Clock,
+    interrupted: &'a AtomicBool,
+}
+
+impl Pacer for Interruptible<'_> {
+    fn now(&self) -> Duration {
+        self.clock.now()
+    }
+    fn pause(&mut self, dt: Duration) {
+        if self.interrupted.swap(false, Ordering::SeqCst) {
+            // Refused only when the control loop is gone, which streaming reports next.
+            let _ = self.arm.quick_stop();
+        }
+        std::thread::sleep(dt);
+    }
 }
