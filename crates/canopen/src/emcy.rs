@@ -17,7 +17,7 @@ pub mod code {
     pub const OVER_VOLTAGE: u16 = 0x3210;
     /// Mains under-voltage.
     pub const UNDER_VOLTAGE: u16 = 0x3220;
-    /// Excess ambient temperature.
+    /// Excess temperature of the device (CiA 402; 0x41xx would be the ambient temperature).
     pub const OVER_TEMPERATURE: u16 = 0x4210;
     /// Device hardware.
     pub const HARDWARE: u16 = 0x5000;
@@ -39,6 +39,43 @@ pub mod code {
     pub const FOLLOWING_ERROR: u16 = 0x8611;
     /// Software position limit reached (CiA 402 drive profile).
     pub const POSITION_LIMIT: u16 = 0xFF00;
+}
+
+/// What an error code means, for an operator reading a stop reason: the name of the codes in
+/// [`code`], else the CiA 301 class its upper bits select (table 21), so that a vendor's
+/// specific code still says where to look. The same codes fill 0x603F (CiA 402 error code).
+pub fn meaning(error_code: u16) -> &'static str {
+    match error_code {
+        code::NO_ERROR => "no error",
+        code::OVER_CURRENT => "continuous over-current",
+        code::OVER_VOLTAGE => "mains over-voltage",
+        code::UNDER_VOLTAGE => "mains under-voltage",
+        code::OVER_TEMPERATURE => "excess temperature of the device",
+        code::CAN_OVERRUN => "CAN overrun, messages lost",
+        code::CAN_ERROR_PASSIVE => "CAN in error-passive mode",
+        code::HEARTBEAT => "heartbeat or life guard error",
+        code::BUS_OFF_RECOVERED => "recovered from bus-off",
+        code::PDO_LENGTH => "PDO not processed due to length error",
+        code::PDO_LENGTH_EXCEEDED => "PDO length exceeded",
+        code::FOLLOWING_ERROR => "following error",
+        _ => match error_code >> 8 {
+            0x10 => "generic error",
+            0x20..=0x2F => "current",
+            0x30..=0x3F => "voltage",
+            0x40..=0x4F => "temperature",
+            0x50..=0x5F => "device hardware",
+            0x60..=0x6F => "device software",
+            0x70..=0x7F => "additional modules",
+            0x80 => "monitoring",
+            0x81 => "communication",
+            0x82 => "protocol error",
+            0x83..=0x8F => "monitoring",
+            0x90..=0x9F => "external error",
+            0xF0..=0xFE => "additional functions",
+            0xFF => "device specific",
+            _ => "reserved error code",
+        },
+    }
 }
 
 /// Error register bits (object 0x1001, byte 2 of EMCY).
@@ -135,6 +172,23 @@ impl Emergency {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn error_codes_are_named_by_code_then_by_class() {
+        for (c, want) in [
+            (code::OVER_TEMPERATURE, "excess temperature of the device"),
+            (code::FOLLOWING_ERROR, "following error"),
+            (0x2311, "current"),
+            (0x4110, "temperature"),
+            (0x8150, "communication"),
+            (0x8250, "protocol error"),
+            (0xFF01, "device specific"),
+            (0x0100, "reserved error code"),
+            (0xA000, "reserved error code"),
+        ] {
+            assert_eq!(meaning(c), want, "{c:#06x}");
+        }
+    }
 
     #[test]
     fn emcy_frames_are_byte_exact() {

@@ -88,6 +88,16 @@ pub enum StopReason {
     /// A drive sent its boot-up message while running: it restarted and lost its
     /// configuration; bring the arm up again.
     DriveRestarted { joint: JointIndex },
+    /// A drive sent a frame the master cannot use on one of its COB-IDs: `what` (TPDO1,
+    /// TPDO2, EMCY, heartbeat) with `len` data bytes where its layout needs `expected`. Its
+    /// mapping or firmware disagrees with the bus contract, so its data cannot be trusted.
+    BadFrame {
+        joint: JointIndex,
+        what: &'static str,
+        cob_id: u16,
+        len: u8,
+        expected: u8,
+    },
     /// The CAN controller went bus-off.
     BusOff,
     /// Bring-up failed at `step` on `joint` (where it is one) with the drive in `drive`.
@@ -100,12 +110,18 @@ pub enum StopReason {
     /// configuration: object `index:sub`, with the abort code (`None`: no response in time).
     Configuration {
         joint: JointIndex,
+        /// The drive's CANopen node id, as set on the drive itself.
+        node: u8,
         index: u16,
         sub: u8,
         abort: Option<u32>,
     },
     /// Bring-up found a device that is not a CiA 402 drive (0x1000 device type).
-    NotADrive { joint: JointIndex, device_type: u32 },
+    NotADrive {
+        joint: JointIndex,
+        node: u8,
+        device_type: u32,
+    },
 }
 
 impl fmt::Display for StopReason {
@@ -126,12 +142,18 @@ impl fmt::Display for StopReason {
             StopReason::Emergency { joint, code } => {
                 write!(
                     f,
-                    "q{}: emergency message, error code {code:#06x}",
-                    joint + 1
+                    "q{}: emergency message, error code {code:#06x} ({})",
+                    joint + 1,
+                    canopen::emcy::meaning(*code)
                 )
             }
             StopReason::DriveFault { joint, code } => {
-                write!(f, "q{}: drive fault, error code {code:#06x}", joint + 1)
+                write!(
+                    f,
+                    "q{}: drive fault, error code {code:#06x} ({})",
+                    joint + 1,
+                    canopen::emcy::meaning(*code)
+                )
             }
             StopReason::FollowingError { joint, error } => write!(
                 f,
@@ -159,6 +181,18 @@ impl fmt::Display for StopReason {
                 "q{}: the drive restarted (boot-up while running); bring the arm up again",
                 joint + 1
             ),
+            StopReason::BadFrame {
+                joint,
+                what,
+                cob_id,
+                len,
+                expected,
+            } => write!(
+                f,
+                "q{}: {what} frame {cob_id:#05X} has {len} data bytes, its layout needs {expected}; \
+                 the drive's mapping does not match the bus contract",
+                joint + 1
+            ),
             StopReason::BusOff => write!(f, "CAN bus-off"),
             StopReason::BringUp {
                 step,
@@ -172,28 +206,34 @@ impl fmt::Display for StopReason {
             } => write!(f, "bring-up failed at {step}"),
             StopReason::Configuration {
                 joint,
+                node,
                 index,
                 sub,
                 abort: Some(code),
             } => write!(
                 f,
-                "q{}: configuration of object {index:#06X}:{sub:02X} refused: abort {code:#010X} ({})",
+                "q{} (node {node}): configuration of object {index:#06X}:{sub:02X} refused: abort {code:#010X} ({})",
                 joint + 1,
                 canopen::AbortCode::from_code(*code).message()
             ),
             StopReason::Configuration {
                 joint,
+                node,
                 index,
                 sub,
                 abort: None,
             } => write!(
                 f,
-                "q{}: no answer to the configuration of object {index:#06X}:{sub:02X}",
+                "q{} (node {node}): no answer to the configuration of object {index:#06X}:{sub:02X}",
                 joint + 1
             ),
-            StopReason::NotADrive { joint, device_type } => write!(
+            StopReason::NotADrive {
+                joint,
+                node,
+                device_type,
+            } => write!(
                 f,
-                "q{}: device type {device_type:#010X} is not a CiA 402 drive",
+                "q{} (node {node}): device type {device_type:#010X} is not a CiA 402 drive",
                 joint + 1
             ),
         }

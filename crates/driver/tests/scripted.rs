@@ -175,6 +175,7 @@ fn bring_up_failures_name_the_joint_and_the_object() {
         r.stop_reason(),
         Some(StopReason::Configuration {
             joint: 2,
+            node: 3,
             index: 0x6072,
             sub: 0,
             abort: Some(0x0609_0031)
@@ -182,7 +183,7 @@ fn bring_up_failures_name_the_joint_and_the_object() {
     );
     assert_eq!(
         r.stop_reason().unwrap().to_string(),
-        "q3: configuration of object 0x6072:00 refused: abort 0x06090031 (value of parameter written too high (download only))"
+        "q3 (node 3): configuration of object 0x6072:00 refused: abort 0x06090031 (value of parameter written too high (download only))"
     );
     // An optional object the drive lacks is skipped.
     let mut r = Rig::new();
@@ -209,9 +210,37 @@ fn bring_up_failures_name_the_joint_and_the_object() {
         r.stop_reason(),
         Some(StopReason::NotADrive {
             joint: 0,
+            node: 1,
             device_type: 0x191
         })
     );
+    assert_eq!(
+        r.stop_reason().unwrap().to_string(),
+        "q1 (node 1): device type 0x00000191 is not a CiA 402 drive"
+    );
+    // A drive that never answers one SDO: named with the object after the SDO timeout.
+    let mut r = Rig::new();
+    r.request(ArmCommand::BringUp);
+    r.run_until(
+        100,
+        "configuring",
+        |r| matches!(r.phase(), Phase::BringingUp { step, .. } if step.contains("config")),
+    );
+    r.arm.drives[5].dead = true;
+    r.run_until(200, "sdo timeout", |r| r.stop_reason().is_some());
+    match r.stop_reason() {
+        Some(StopReason::Configuration {
+            joint: 5,
+            node: 6,
+            abort: None,
+            index,
+            sub,
+        }) => assert_eq!(
+            r.stop_reason().unwrap().to_string(),
+            format!("q6 (node 6): no answer to the configuration of object {index:#06X}:{sub:02X}")
+        ),
+        other => panic!("{other:?}"),
+    }
     // A reset goes back offline, and bring-up can be tried again.
     r.request(ArmCommand::FaultReset);
     r.step();
@@ -684,6 +713,206 @@ fn a_requested_quick_stop_is_always_accepted() {
         r.ctrl.state().last_refusal.unwrap().why,
         "reset the quick stop first"
     );
+}
+
+// ---- bad input on the bus, in every mode that moves the arm ------------------------------
+
+/// The modes a fault can strike in.
+#[derive(Debug, Clone, Copy)]
+enum Moving {
+    Hold,
+    Teach,
+    Track,
+}
+
+const MOVING: [Moving; 3] = [Moving::Hold, Moving::Teach, Moving::Track];
+
+impl Rig {
+    /// Holding, then in `mode` for a few cycles: floating in teach mode (the enabling signal
+    /// refreshed for 10 s), or half-way into a 2 s ramp of q2.
+    fn moving(mode: Moving) -> Rig {
+        let mut r = Rig::new();
+        r.holding();
+        match mode {
+            Moving::Hold => {}
+            Moving::Teach => {
+                r.request(ArmCommand::Teach(TeachParams {
+                    enabling_timeout: Duration::from_secs(10),
+                    ..TeachParams::default()
+                }));
+                r.request(ArmCommand::RefreshEnabling);
+                r.arm.drives[0].hand_velocity = 0.1;
+            }
+            Moving::Track => {
+                let t = ramp(joints(HOME), 1, 0.0005, 500, r.period);
+                r.request(ArmCommand::Track(t));
+            }
+        }
+        r.steps(3);
+        assert_eq!(r.phase(), r.expected_phase(mode));
+        r
+    }
+
+    fn expected_phase(&self, mode: Moving) -> Phase {
+        match mode {
+            Moving::Hold => Phase::Holding,
+            Moving::Teach => Phase::Teaching { floating: true },
+            Moving::Track => Phase::Tracking,
+        }
+    }
+
+    /// Puts a raw frame on the bus now, so the controller's next cycle drains it.
+    fn inject(&mut self, raw_id: u32, data: &[u8]) {
+        self.arm.inject(raw_id, data);
+        self.arm.step(&mut self.drives_end, self.clock.now());
+    }
+}
+
+#[test]
+fn frames_for_no_configured_drive_are_ignored_in_every_mode() {
+    for mode in MOVING {
+        let mut r = Rig::moving(mode);
+        let q = r.ctrl.state().position;
+        let frames: [(u32, &[u8]); 8] = [
+            (0x123, &[0xDE, 0xAD]),                                  // no CANopen object
+            (0x7FF, &[]),                                            // highest id, empty
+            (0x1A0, &[0x37, 0x06, 8, 0, 0, 0, 0]),                   // TPDO1 of node 32, not ours
+            (0x0A0, &[0x10]),                                        // EMCY of node 32, short
+            (0x720, &[]),                                            // heartbeat of node 32, empty
+            (0x583, &[0x60, 0x40, 0x60, 0, 0, 0, 0, 0]), // SDO response nobody asked for
+            (0x5FF, &[0xFF; 8]),                         // SDO response of node 127 (the master)
+            (0x183, &[0x37, 0x06, 8, 0x12, 0x34, 0x56, 0x78, 0x9A]), // TPDO1 one byte long
+        ];
+        for _ in 0..20 {
+            for (id, data) in frames {
+                if id == 0x183 {
+                    // CiA 301: a PDO longer than its mapping is used, the rest ignored.
+                    let mut t = r.arm.drives[2].position * INCREMENTS_PER_RAD;
+                    t = t.round();
+                    let mut d = data.to_vec();
+                    d[3..7].copy_from_slice(&(t as i32).to_le_bytes());
+                    r.inject(id, &d);
+                } else {
+                    r.inject(id, data);
+                }
+            }
+            r.step();
+        }
+        assert_eq!(r.phase(), r.expected_phase(mode), "{mode:?}");
+        assert_eq!(r.ctrl.rejected_frames(), 0, "{mode:?}");
+        let moved = r.ctrl.state().position - q;
+        match mode {
+            Moving::Hold => assert!(moved.amax() < 1e-6, "{mode:?}: {moved}"),
+            // 20 cycles at 0.1 rad/s, and 20 points of 0.0005 rad.
+            Moving::Teach => assert!((moved[0] - 0.008).abs() < 1e-3, "{moved}"),
+            Moving::Track => assert!((moved[1] - 0.01).abs() < 1e-3, "{moved}"),
+        }
+    }
+}
+
+#[test]
+fn a_frame_too_short_for_its_layout_stops_the_arm_and_names_the_frame() {
+    // (drive, COB-ID, bytes, what, the layout's length)
+    let cases: [(usize, u32, &[u8], &str, u8); 4] = [
+        (2, 0x183, &[0x37, 0x06, 8, 0, 0], "TPDO1", 7),
+        (4, 0x285, &[0, 0, 0, 0], "TPDO2", 8),
+        (0, 0x081, &[0x10, 0x42], "EMCY", 8),
+        (5, 0x706, &[], "heartbeat", 1),
+    ];
+    for mode in MOVING {
+        for (joint, id, data, what, expected) in cases {
+            let mut r = Rig::moving(mode);
+            r.inject(id, data);
+            r.step();
+            let reason = StopReason::BadFrame {
+                joint,
+                what,
+                cob_id: id as u16,
+                len: data.len() as u8,
+                expected,
+            };
+            assert_eq!(r.stop_reason(), Some(reason), "{mode:?} {what}");
+            assert_eq!(r.ctrl.rejected_frames(), 1);
+            r.assert_quick_stop_within_two_cycles();
+        }
+    }
+    let mut r = Rig::moving(Moving::Hold);
+    r.inject(0x183, &[0x37, 0x06, 8, 0, 0]);
+    r.step();
+    assert_eq!(
+        r.stop_reason().unwrap().to_string(),
+        "q3: TPDO1 frame 0x183 has 5 data bytes, its layout needs 7; the drive's mapping does \
+         not match the bus contract"
+    );
+}
+
+#[test]
+fn bad_frames_during_bring_up_are_counted_not_fatal() {
+    // A drive may still send with its own mapping until the NMT reset reaches it.
+    let mut r = Rig::new();
+    r.request(ArmCommand::BringUp);
+    r.step();
+    r.inject(0x181, &[0x40, 0x02]);
+    r.up();
+    assert_eq!(r.ctrl.rejected_frames(), 1);
+    assert_eq!(r.phase(), Phase::Disabled);
+}
+
+#[test]
+fn a_drive_that_stops_answering_stops_the_others_in_every_mode() {
+    for mode in MOVING {
+        // Dead: no TPDO, no heartbeat.
+        let mut r = Rig::moving(mode);
+        r.arm.drives[3].dead = true;
+        let n = r.run_until(10, "stale", |r| r.stop_reason().is_some());
+        assert!(n <= 6, "{mode:?}: {n} cycles");
+        assert_eq!(
+            r.stop_reason(),
+            Some(StopReason::StaleProcessData {
+                joint: 3,
+                cycles: 5
+            }),
+            "{mode:?}"
+        );
+        r.assert_quick_stop_within_two_cycles();
+        // Only TPDO2 missing: the velocity that damping and the speed watchdog use is stale.
+        let mut r = Rig::moving(mode);
+        r.arm.drives[1].tpdo2_off = true;
+        let n = r.run_until(10, "stale TPDO2", |r| r.stop_reason().is_some());
+        assert!(n <= 6, "{mode:?}: {n} cycles");
+        assert_eq!(
+            r.stop_reason(),
+            Some(StopReason::StaleProcessData {
+                joint: 1,
+                cycles: 5
+            }),
+            "{mode:?}"
+        );
+        r.assert_quick_stop_within_two_cycles();
+    }
+}
+
+#[test]
+fn an_emergency_stops_the_arm_in_every_mode_and_names_the_code() {
+    for mode in MOVING {
+        let mut r = Rig::moving(mode);
+        r.arm.emergency(1, 0x2310);
+        r.arm.step(&mut r.drives_end, r.clock.now());
+        r.step();
+        assert_eq!(
+            r.stop_reason(),
+            Some(StopReason::Emergency {
+                joint: 1,
+                code: 0x2310
+            }),
+            "{mode:?}"
+        );
+        r.assert_quick_stop_within_two_cycles();
+        assert_eq!(
+            r.stop_reason().unwrap().to_string(),
+            "q2: emergency message, error code 0x2310 (continuous over-current)"
+        );
+    }
 }
 
 // ---- allocation -------------------------------------------------------------------------------

@@ -186,7 +186,12 @@ impl Configurator {
                 tx.push(frame);
                 Ok(Progress::Busy)
             }
-            Err(e) => Err(sdo_failure(joint, step_addr(step), &e)),
+            Err(e) => Err(sdo_failure(
+                joint,
+                self.client.server(),
+                step_addr(step),
+                &e,
+            )),
         }
     }
 
@@ -214,7 +219,11 @@ impl Configurator {
                         .and_then(|b| b.try_into().ok())
                         .map_or(0, u32::from_le_bytes);
                     if device_type & 0xFFFF != PROFILE_402 {
-                        return Err(StopReason::NotADrive { joint, device_type });
+                        return Err(StopReason::NotADrive {
+                            joint,
+                            node: self.client.server().get(),
+                            device_type,
+                        });
                     }
                 }
                 self.next += 1;
@@ -236,7 +245,12 @@ impl Configurator {
                     self.next += 1;
                     return self.start_next(joint, steps, now, tx);
                 }
-                Err(sdo_failure(joint, step_addr(current), &error))
+                Err(sdo_failure(
+                    joint,
+                    self.client.server(),
+                    step_addr(current),
+                    &error,
+                ))
             }
         }
     }
@@ -249,13 +263,14 @@ fn step_addr(step: &ConfigStep) -> ObjectAddr {
     }
 }
 
-fn sdo_failure(joint: JointIndex, addr: ObjectAddr, error: &SdoError) -> StopReason {
+fn sdo_failure(joint: JointIndex, node: NodeId, addr: ObjectAddr, error: &SdoError) -> StopReason {
     let abort = match error {
         SdoError::Timeout { .. } => None,
         other => other.abort_code().map(AbortCode::code),
     };
     StopReason::Configuration {
         joint,
+        node: node.get(),
         index: addr.index.0,
         sub: addr.sub.0,
         abort,

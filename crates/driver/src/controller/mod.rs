@@ -54,7 +54,7 @@ pub struct ControllerOptions {
     pub enable_timeout: Duration,
     /// How long `FaultReset` waits for every drive to reach Switch On Disabled.
     pub reset_timeout: Duration,
-    /// Consecutive cycles without a fresh TPDO1 from a drive that stop the arm.
+    /// Consecutive cycles without a fresh TPDO1 and TPDO2 from a drive that stop the arm.
     pub stale_cycles: u32,
     /// The drives' own following-error time out (0x6066), whole milliseconds.
     pub following_error_timeout: Duration,
@@ -155,6 +155,9 @@ struct Measurements {
     drives: [DriveState; MANFRED_DOF],
     /// TPDO1 received this cycle.
     fresh: [bool; MANFRED_DOF],
+    /// TPDO2 received this cycle: the velocity that damping, friction compensation and the
+    /// speed watchdog use comes only from it, so it must be fresh as well.
+    fresh2: [bool; MANFRED_DOF],
 }
 
 /// See the module documentation.
@@ -196,6 +199,7 @@ pub struct Controller {
     state: ArmState,
     cycles: u64,
     bus_errors: u64,
+    rejected_frames: u64,
 }
 
 fn joints_from(f: impl Fn(usize) -> f64) -> Joints {
@@ -294,6 +298,7 @@ impl Controller {
                 error_code: [0; MANFRED_DOF],
                 drives: [DriveState::Offline; MANFRED_DOF],
                 fresh: [false; MANFRED_DOF],
+                fresh2: [false; MANFRED_DOF],
             },
             controlword: [cw::DISABLE_VOLTAGE; MANFRED_DOF],
             controlword_next: [cw::DISABLE_VOLTAGE; MANFRED_DOF],
@@ -303,6 +308,7 @@ impl Controller {
             state,
             cycles: 0,
             bus_errors: 0,
+            rejected_frames: 0,
         })
     }
 
@@ -329,6 +335,13 @@ impl Controller {
     /// Send and receive errors of the bus other than bus-off, since start.
     pub fn bus_errors(&self) -> u64 {
         self.bus_errors
+    }
+
+    /// Frames from a drive that did not have the layout of their COB-ID (a TPDO shorter than
+    /// its mapping, an EMCY that is not 8 bytes, a heartbeat that is not 1 byte), since start.
+    /// Frames on COB-IDs of no configured drive are not counted: they are other nodes' traffic.
+    pub fn rejected_frames(&self) -> u64 {
+        self.rejected_frames
     }
 
     /// Records the overrun count of the thread that runs the controller, for the state.
@@ -358,9 +371,15 @@ impl Controller {
         self.cycles += 1;
         self.alarm = None;
         self.measured.fresh = [false; MANFRED_DOF];
+        self.measured.fresh2 = [false; MANFRED_DOF];
         self.tx.clear();
 
         self.drain(bus, now);
+        for joint in 0..MANFRED_DOF {
+            if self.measured.fresh[joint] && self.measured.fresh2[joint] {
+                self.process_data.received(joint);
+            }
+        }
         if std::mem::take(&mut self.bus_off_pending) || bus.state() == BusState::BusOff {
             self.raise(StopReason::BusOff);
         }
@@ -431,10 +450,11 @@ impl Controller {
                     m.statusword[joint] = t.statusword;
                     m.drives[joint] = process_data::drive_state(t.statusword);
                     m.fresh[joint] = true;
-                    self.process_data.received(joint);
                     if let Life::BringingUp(b) = &mut self.life {
                         b.process_data(joint, 1);
                     }
+                } else {
+                    self.reject(joint, frame, "TPDO1", Tpdo1::LEN);
                 }
             }
             0x280 => {
@@ -443,13 +463,21 @@ impl Controller {
                     m.velocity[joint] = self.scales[joint].velocity_from_drive(t.velocity);
                     m.torque[joint] = self.scales[joint].torque_from_drive(t.torque);
                     m.error_code[joint] = t.error_code;
+                    m.fresh2[joint] = true;
                     if let Life::BringingUp(b) = &mut self.life {
                         b.process_data(joint, 2);
                     }
+                } else {
+                    self.reject(joint, frame, "TPDO2", Tpdo2::LEN);
                 }
             }
             0x700 => {
-                let boot = frame.data().first() == Some(&0);
+                // CiA 301: one byte, the NMT state. Anything else is not a sign of life.
+                let &[state] = frame.data() else {
+                    self.reject(joint, frame, "heartbeat", 1);
+                    return;
+                };
+                let boot = state == 0;
                 match &mut self.life {
                     Life::BringingUp(b) if boot => b.boot_up(joint),
                     Life::Running(_) if boot => self.raise(StopReason::DriveRestarted { joint }),
@@ -457,17 +485,19 @@ impl Controller {
                 }
                 self.heartbeat.beat(joint, now);
             }
-            0x080 => {
-                if let Ok((_, emcy)) = Emergency::decode(frame)
-                    && !emcy.is_reset()
-                    && matches!(self.life, Life::BringingUp(_) | Life::Running(_))
+            0x080 => match Emergency::decode(frame) {
+                Ok((_, emcy))
+                    if !emcy.is_reset()
+                        && matches!(self.life, Life::BringingUp(_) | Life::Running(_)) =>
                 {
                     self.raise(StopReason::Emergency {
                         joint,
                         code: emcy.error_code,
                     });
                 }
-            }
+                Ok(_) => {}
+                Err(_) => self.reject(joint, frame, "EMCY", 8),
+            },
             0x580 => {
                 if let Life::BringingUp(b) = &mut self.life
                     && let Err(reason) =
@@ -477,6 +507,25 @@ impl Controller {
                 }
             }
             _ => {}
+        }
+    }
+
+    /// A frame from drive `joint` on one of its COB-IDs that does not have the layout the
+    /// master needs (`expected` bytes). It is counted; while running it also stops the arm:
+    /// CAN frames are CRC-checked, so a wrong length is a drive configured against another
+    /// mapping, not noise, and that drive's data cannot be trusted. During bring-up it is only
+    /// counted: a drive may still send with its own default mapping until the NMT reset
+    /// reaches it, and bring-up's own time-outs catch a drive whose data never comes right.
+    fn reject(&mut self, joint: usize, frame: &CanFrame, what: &'static str, expected: usize) {
+        self.rejected_frames += 1;
+        if matches!(self.life, Life::Running(_)) {
+            self.raise(StopReason::BadFrame {
+                joint,
+                what,
+                cob_id: frame.id().raw(),
+                len: u8::try_from(frame.data().len()).unwrap_or(u8::MAX),
+                expected: u8::try_from(expected).unwrap_or(u8::MAX),
+            });
         }
     }
 

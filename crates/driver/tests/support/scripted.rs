@@ -2,7 +2,8 @@
 //! sees (boot-up, SDO acknowledgements with a record of every write, NMT, heartbeat, PDOs on
 //! SYNC, the power state machine of the canopen crate) over an ideal joint (CSP: the position
 //! is the target; CST: the joint moves at a scripted speed). Faults are switched on by the
-//! test: silence, death, EMCY, the following-error bit, a drive fault, SDO aborts.
+//! test: silence, death, EMCY, the following-error bit, a drive fault, SDO aborts, a missing
+//! TPDO2, raw frames of any shape.
 
 #![allow(dead_code, clippy::unwrap_used)]
 
@@ -56,6 +57,8 @@ pub struct ScriptedDrive {
     pub following_error_bit: bool,
     /// The joint does not move (a blocked axis).
     pub stuck: bool,
+    /// Sends TPDO1 but no TPDO2 (a drive whose second TPDO was never enabled).
+    pub tpdo2_off: bool,
     pub abort_on: Option<(ObjectAddr, AbortCode)>,
     pub device_type: u32,
     pub syncs: u64,
@@ -83,6 +86,7 @@ impl ScriptedDrive {
             silent: false,
             following_error_bit: false,
             stuck: false,
+            tpdo2_off: false,
             abort_on: None,
             device_type: 0x0002_0192,
             syncs: 0,
@@ -214,7 +218,9 @@ impl ScriptedDrive {
             error_code: self.power.error_code(),
         };
         out.push(tpdo1.to_frame(self.node));
-        out.push(tpdo2.to_frame(self.node));
+        if !self.tpdo2_off {
+            out.push(tpdo2.to_frame(self.node));
+        }
     }
 }
 
@@ -291,6 +297,13 @@ impl ScriptedArm {
 
     pub fn positions(&self) -> [f64; 6] {
         std::array::from_fn(|j| self.drives[j].position)
+    }
+}
+
+impl ScriptedArm {
+    /// Puts a raw frame on the bus at the next step, as if drive or stranger sent it.
+    pub fn inject(&mut self, raw_id: u32, data: &[u8]) {
+        self.out.push(CanFrame::from_raw(raw_id, data).unwrap());
     }
 }
 
