@@ -20,6 +20,10 @@ pub(crate) const BLOCKED: u8 = 3;
 /// A source waiting in the queue: its time is given and never updated.
 pub(crate) const SOURCE: u8 = 4;
 
+/// `1 / 3`: the second-order difference's `(4 a1 - a2) / 3` as a product (a division
+/// would sit on the chain of updates a sweep waits on).
+pub(crate) const ONE_THIRD: f64 = 1.0 / 3.0;
+
 /// Strides and weights for a grid of `D` axes.
 #[derive(Debug, Clone)]
 pub(crate) struct Stencil<const D: usize> {
@@ -246,6 +250,9 @@ pub(crate) fn solve_quadratic<const D: usize>(
     if let Some(iso) = iso {
         return solve_iso(c, iso, s);
     }
+    if D <= 3 {
+        return solve_side_by_side(c, w, hw, s);
+    }
     for k in 1..D {
         let mut j = k;
         while j > 0 && c[j - 1] > c[j] {
@@ -282,6 +289,54 @@ pub(crate) fn solve_quadratic<const D: usize>(
         swc = nswc;
         swc2 = nswc2;
         tau = (swc + disc.sqrt()) / sw;
+    }
+    c0 + tau
+}
+
+/// [`solve_quadratic`] for up to 3 axes with per-axis weights, shaped like [`solve_iso`]
+/// (branch-free sort carrying the weights, every step computed, then chosen): the same
+/// arithmetic, the same result to the last bit. Past 3 axes most updates use only a few, and
+/// the early exit of the loop wins.
+#[inline(always)]
+fn solve_side_by_side<const D: usize>(
+    mut c: [f64; D],
+    mut w: [f64; D],
+    mut hw: [f64; D],
+    s: f64,
+) -> f64 {
+    for k in 1..D {
+        for j in (1..=k).rev() {
+            let swap = c[j] < c[j - 1];
+            let (ca, cb) = (c[j - 1], c[j]);
+            let (wa, wb) = (w[j - 1], w[j]);
+            let (ha, hb) = (hw[j - 1], hw[j]);
+            c[j - 1] = if swap { cb } else { ca };
+            c[j] = if swap { ca } else { cb };
+            w[j - 1] = if swap { wb } else { wa };
+            w[j] = if swap { wa } else { wb };
+            hw[j - 1] = if swap { hb } else { ha };
+            hw[j] = if swap { ha } else { hb };
+        }
+    }
+    let c0 = c[0];
+    if c0 == f64::INFINITY {
+        return f64::INFINITY;
+    }
+    let s2 = s * s;
+    let mut sw = w[0];
+    let mut swc = 0.0;
+    let mut swc2 = 0.0;
+    let mut tau = hw[0] * s;
+    let mut alive = true;
+    for k in 1..D {
+        let ck = c[k] - c0;
+        sw += w[k];
+        swc += w[k] * ck;
+        swc2 += w[k] * ck * ck;
+        let disc = swc * swc - sw * (swc2 - s2);
+        let next = (swc + disc.sqrt()) / sw;
+        alive = alive && ck < tau && disc >= 0.0;
+        tau = if alive { next } else { tau };
     }
     c0 + tau
 }
@@ -372,7 +427,7 @@ pub(crate) fn upwind<const D: usize, const SECOND: bool>(
             if state[p2] == FROZEN {
                 let a2 = t[i2];
                 if a2 <= a1 {
-                    c[d] = (4.0 * a1 - a2) / 3.0;
+                    c[d] = (4.0 * a1 - a2) * ONE_THIRD;
                     w[d] = st.w2[d];
                     hw[d] = st.h2[d];
                     two = true;

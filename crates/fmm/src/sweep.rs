@@ -14,7 +14,7 @@
 //! unlocked, i.e. when no time can drop any more: the unique solution of the first-order
 //! upwind equations.
 
-use crate::stencil::{FAR, Speed, Stencil, TRIAL, solve_quadratic};
+use crate::stencil::{FAR, ONE_THIRD, Speed, Stencil, TRIAL, solve_quadratic};
 
 /// A cell some neighbour of which has dropped since the cell's last update.
 const UNLOCKED: u8 = TRIAL;
@@ -66,7 +66,7 @@ fn update<const D: usize, const SECOND: bool>(
         if a1 < f64::INFINITY {
             let a2 = t[p2];
             if a2 <= a1 {
-                c[d] = (4.0 * a1 - a2) / 3.0;
+                c[d] = (4.0 * a1 - a2) * ONE_THIRD;
                 w[d] = st.w2[d];
                 hw[d] = st.h2[d];
                 two = true;
