@@ -4,8 +4,8 @@
 //!
 //! - [`HeartbeatWatch`]: a drive's heartbeat (0x700 + id) missing for longer than the
 //!   configured drive timeout.
-//! - [`ProcessDataWatch`]: no fresh TPDO1 from a drive for N consecutive cycles (the drive is
-//!   dead, stopped, or its PDOs were lost).
+//! - [`ProcessDataWatch`]: no fresh process data (TPDO1 and TPDO2) from a drive for N
+//!   consecutive cycles (the drive is dead, stopped, or its PDOs were lost).
 //! - [`FollowingErrorWatch`]: |demand - actual| above the joint's window in position modes,
 //!   or the drive's own following-error bit (statusword bit 13).
 //! - [`MotionWatch`]: measured speed above `v_max` in any powered mode, and the measured
@@ -61,7 +61,9 @@ impl HeartbeatWatch {
     }
 }
 
-/// Counts cycles without a fresh TPDO1 per drive.
+/// Counts cycles without fresh process data per drive. The controller reports a drive as
+/// received only when both its TPDOs came in the cycle: positions come from TPDO1, the
+/// velocities teach mode damps with and the speed watchdog checks from TPDO2.
 #[derive(Debug, Clone)]
 pub struct ProcessDataWatch {
     limit: u32,

@@ -915,6 +915,68 @@ fn an_emergency_stops_the_arm_in_every_mode_and_names_the_code() {
     }
 }
 
+/// Random frames (any identifier, any length, drives' COB-IDs favoured) into a running
+/// controller: it never panics, keeps cycling, counts exactly the frames on a drive's COB-IDs
+/// that are too short (or, for EMCY and heartbeat, of the wrong length), and whatever stop the
+/// frames cause leaves every live drive quick-stopped.
+#[test]
+fn random_frames_never_panic_and_every_malformed_one_is_counted() {
+    let mut seed: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut next = move || {
+        // xorshift64*: deterministic, no dependency.
+        seed ^= seed >> 12;
+        seed ^= seed << 25;
+        seed ^= seed >> 27;
+        seed.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    };
+    for mode in MOVING {
+        let mut r = Rig::moving(mode);
+        let mut malformed = 0u64;
+        for cycle in 0..200 {
+            // The drives put this cycle's frames on the bus after the controller's cycle:
+            // it drains them in the next one.
+            let drained = malformed;
+            for _ in 0..next() % 4 {
+                let x = next();
+                let node = 1 + (x % 6) as u32;
+                let id = match (x >> 8) % 6 {
+                    0 => 0x180 + node,
+                    1 => 0x280 + node,
+                    2 => 0x080 + node,
+                    3 => 0x700 + node,
+                    4 => 0x580 + node,
+                    _ => (x >> 16) as u32 & 0x7FF,
+                };
+                let len = ((x >> 32) % 9) as usize;
+                let data: Vec<u8> = (0..len).map(|i| (x >> (40 + i * 3)) as u8).collect();
+                let needs = match id & 0x780 {
+                    _ if !(1..=6).contains(&(id & 0x7F)) => None,
+                    0x180 => Some(len < 7),
+                    0x280 => Some(len < 8),
+                    0x080 => Some(len != 8),
+                    0x700 => Some(len != 1),
+                    _ => None,
+                };
+                if needs == Some(true) {
+                    malformed += 1;
+                }
+                r.arm.inject(id, &data);
+            }
+            r.step();
+            assert_eq!(r.ctrl.rejected_frames(), drained, "{mode:?} cycle {cycle}");
+        }
+        assert!(
+            malformed > 20,
+            "the sweep exercised the rejection ({malformed})"
+        );
+        assert!(r.stop_reason().is_some(), "{mode:?}: {}", r.phase());
+        let t = r.ctrl.state().time;
+        r.steps(3);
+        assert!(r.ctrl.state().time > t, "still cycling");
+        assert!(support::Drives::all_quick_stopped(&r.arm), "{mode:?}");
+    }
+}
+
 // ---- allocation -------------------------------------------------------------------------------
 
 #[test]
