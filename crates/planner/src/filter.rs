@@ -1,5 +1,6 @@
 //! Grid filters the learning steps need: separable Gaussian smoothing (step 6) and
-//! axis-aligned sub-box copies (the windows local waves run on).
+//! axis-aligned sub-box copies and their inverse (the windows local waves and the area of
+//! influence run on).
 
 use fmm::Grid;
 
@@ -76,6 +77,24 @@ pub fn sub_box<T: Copy>(
     Grid::from_vec(&shape, g.cell(), data)
 }
 
+/// Writes `part` into the cells `lo..lo + part.shape()` of `g` (the inverse of [`sub_box`]).
+pub fn paste<T: Copy>(g: &mut Grid<T>, lo: &[usize], part: &Grid<T>) {
+    let n = g.ndim();
+    let row = part.shape()[n - 1];
+    let strides = g.strides().to_vec();
+    let dst = g.data_mut();
+    let mut chunks = part.data().chunks_exact(row);
+    for_each_row(part.shape(), |prefix: &[usize; MAX_DIM]| {
+        let d: usize = (0..n - 1)
+            .map(|a| (prefix[a] + lo[a]) * strides[a])
+            .sum::<usize>()
+            + lo[n - 1];
+        if let Some(src) = chunks.next() {
+            dst[d..d + row].copy_from_slice(src);
+        }
+    });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -103,5 +122,8 @@ mod tests {
         let b = sub_box(&g, &[1, 1], &[3, 3]).unwrap();
         assert_eq!(b.shape(), &[2, 2]);
         assert_eq!(b.data(), &[5, 6, 9, 10]);
+        let mut z = Grid::new(&[3, 4], &[1.0], 0).unwrap();
+        paste(&mut z, &[1, 1], &b);
+        assert_eq!(z.data(), &[0, 0, 0, 0, 0, 5, 6, 0, 0, 9, 10, 0]);
     }
 }

@@ -34,7 +34,7 @@ use fmm::{DistanceMethod, Grid, Source};
 use crate::demo::Demonstration;
 use crate::descent::Field;
 use crate::error::{InputError, PlanError};
-use crate::filter::{gaussian, sub_box};
+use crate::filter::{gaussian, paste, sub_box};
 use crate::fm2::Environment;
 use crate::space::{Idx, MAX_DIM, Space};
 use crate::task::{Connect, LearningParams, PathParams};
@@ -118,31 +118,8 @@ pub fn learn(
         }
     }
 
-    // Step 2.
-    progress(Stage::Dilate);
-    let to_wp = fmm::distance(&wp, DistanceMethod::ExactEdt)?;
-    let dilated = to_wp.map(|&d| d <= params.aoi);
-
-    // Step 3.
-    progress(Stage::Distance);
-    let outside = dilated.map(|&inside| !inside);
-    let mut wp_map = fmm::distance(&outside, DistanceMethod::ExactEdt)?;
-    let max = wp_map
-        .data()
-        .iter()
-        .copied()
-        .filter(|v| v.is_finite())
-        .fold(0.0, f64::max);
-    let everywhere = !outside.data().contains(&true);
-    for v in wp_map.data_mut() {
-        *v = if everywhere {
-            1.0 - sat
-        } else if max > 0.0 {
-            (1.0 - sat) * *v / max
-        } else {
-            0.0
-        };
-    }
+    // Steps 2 and 3, on the box around Wp that the area of influence can reach.
+    let (dilated, wp_map) = influence(space, &wp, params, progress)?;
 
     // Steps 4 and 5.
     progress(Stage::Combine);
@@ -168,6 +145,79 @@ pub fn learn(
         wp_map,
         w,
     })
+}
+
+/// Steps 2 and 3: Wp dilated by `aoi`, and the distance to the edge of the dilated region
+/// rescaled to `[0, 1 - sat]`.
+///
+/// Both distance transforms run on the box of Wp's cells grown by `aoi` plus one cell (clamped
+/// to the grid), not on the whole grid: outside that box no cell is within `aoi` of Wp, so it
+/// is not dilated and its map value is 0. Inside, the results are those of the whole grid:
+/// the nearest Wp cell of any cell lies in the box; and the box's outermost layer (where it
+/// does not touch the grid's border) is outside the dilated region, so for any cell of the
+/// box an outside cell beyond the box has a cell of that layer at least as close (clamp its
+/// out-of-box coordinates to the box). On the paper's maps the box is a fraction of the grid.
+fn influence(
+    space: &Space,
+    wp: &Grid<bool>,
+    params: &LearningParams,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<(Grid<bool>, Grid<f64>), PlanError> {
+    let n = space.ndim();
+    let shape = space.shape();
+    let (mut lo, mut hi) = ([usize::MAX; MAX_DIM], [0usize; MAX_DIM]);
+    let strides = space.strides();
+    for (f, _) in wp.data().iter().enumerate().filter(|(_, b)| **b) {
+        for a in 0..n {
+            let i = (f / strides[a]) % shape[a];
+            lo[a] = lo[a].min(i);
+            hi[a] = hi[a].max(i + 1);
+        }
+    }
+    if lo[0] == usize::MAX {
+        // No cell marked (cannot happen with free demonstrated points): the whole grid.
+        lo = [0; MAX_DIM];
+        hi[..n].copy_from_slice(shape);
+    }
+    let mut whole = true;
+    for a in 0..n {
+        let margin = (params.aoi / space.cell()[a]).ceil() as usize + 1;
+        lo[a] = lo[a].saturating_sub(margin);
+        hi[a] = (hi[a] + margin).min(shape[a]);
+        whole &= lo[a] == 0 && hi[a] == shape[a];
+    }
+    let (lo, hi) = (&lo[..n], &hi[..n]);
+    let local = sub_box(wp, lo, hi)?;
+
+    progress(Stage::Dilate);
+    let to_wp = fmm::distance(&local, DistanceMethod::ExactEdt)?;
+    let local_dilated = to_wp.map(|&d| d <= params.aoi);
+
+    progress(Stage::Distance);
+    let outside = local_dilated.map(|&inside| !inside);
+    let mut local_map = fmm::distance(&outside, DistanceMethod::ExactEdt)?;
+    let max = local_map
+        .data()
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    let everywhere = whole && !outside.data().contains(&true);
+    let sat = params.sat;
+    for v in local_map.data_mut() {
+        *v = if everywhere {
+            1.0 - sat
+        } else if max > 0.0 {
+            (1.0 - sat) * *v / max
+        } else {
+            0.0
+        };
+    }
+    let mut dilated = space.grid(false)?;
+    paste(&mut dilated, lo, &local_dilated);
+    let mut wp_map = space.grid(0.0)?;
+    paste(&mut wp_map, lo, &local_map);
+    Ok((dilated, wp_map))
 }
 
 /// The field name used for a demonstrated point: its columns, `x,z`.
@@ -257,5 +307,89 @@ fn geodesic(
             return Ok(false);
         }
         margin *= 4;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Steps 2 and 3 on the whole grid, as the paper states them.
+    fn influence_on_the_whole_grid(
+        wp: &Grid<bool>,
+        params: &LearningParams,
+    ) -> (Grid<bool>, Grid<f64>) {
+        let to_wp = fmm::distance(wp, DistanceMethod::ExactEdt).unwrap();
+        let dilated = to_wp.map(|&d| d <= params.aoi);
+        let outside = dilated.map(|&inside| !inside);
+        let mut map = fmm::distance(&outside, DistanceMethod::ExactEdt).unwrap();
+        let max = map
+            .data()
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max);
+        let everywhere = !outside.data().contains(&true);
+        for v in map.data_mut() {
+            *v = if everywhere {
+                1.0 - params.sat
+            } else {
+                (1.0 - params.sat) * *v / max
+            };
+        }
+        (dilated, map)
+    }
+
+    fn params(aoi: f64) -> LearningParams {
+        LearningParams {
+            aoi,
+            sat: 0.4,
+            smoothing: 0.0,
+            connect: Connect::Straight,
+        }
+    }
+
+    #[test]
+    fn the_area_of_influence_on_its_box_equals_the_whole_grid_one() {
+        let names = |n: &[&str]| n.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let cases = [
+            // 2-D, Wp in the middle, near a corner, and an aoi that covers everything.
+            (
+                Space::new(&names(&["x", "z"]), &[0.0; 2], &[1.0, 0.8], &[0.01, 0.02]).unwrap(),
+                vec![vec![0.5, 0.4], vec![0.55, 0.42], vec![0.6, 0.3]],
+                0.07,
+            ),
+            (
+                Space::new(&names(&["x", "z"]), &[0.0; 2], &[1.0, 0.8], &[0.01]).unwrap(),
+                vec![vec![0.02, 0.01], vec![0.1, 0.05]],
+                0.1,
+            ),
+            (
+                Space::new(&names(&["x", "z"]), &[0.0; 2], &[0.2, 0.2], &[0.01]).unwrap(),
+                vec![vec![0.1, 0.1]],
+                0.5,
+            ),
+            (
+                Space::new(&names(&["x", "y", "z"]), &[0.0; 3], &[0.4; 3], &[0.01]).unwrap(),
+                vec![vec![0.2, 0.1, 0.3], vec![0.25, 0.12, 0.31]],
+                0.05,
+            ),
+        ];
+        for (space, points, aoi) in cases {
+            let mut wp = space.grid(false).unwrap();
+            for pair in points.windows(2) {
+                straight(&space, &mut wp, &pair[0], &pair[1]);
+            }
+            mark(&space, &mut wp, &points[0]);
+            let p = params(aoi);
+            let (dilated, map) = influence(&space, &wp, &p, &mut |_| {}).unwrap();
+            let (want_dilated, want_map) = influence_on_the_whole_grid(&wp, &p);
+            assert_eq!(dilated, want_dilated, "aoi {aoi}");
+            assert!(dilated.data().contains(&true));
+            for (a, b) in map.data().iter().zip(want_map.data()) {
+                assert_eq!(a, b, "aoi {aoi}");
+            }
+            assert!(map.data().iter().any(|&v| v > 0.0));
+        }
     }
 }
