@@ -15,12 +15,23 @@ struct Tmux {
 }
 
 impl Tmux {
-    fn start(dir: &Path, args: &str) -> Tmux {
-        let name = format!("marcha-pendant-{}", std::process::id());
+    /// The pendant in a new tmux session `tag`, then `EXIT=<status>` on the pane.
+    fn start(tag: &str, dir: &Path, args: &str) -> Tmux {
         let cmd = format!(
             "cd {} && {BIN} pendant {args}; echo EXIT=$?; sleep 60",
             dir.display()
         );
+        Tmux::start_cmd(tag, &cmd)
+    }
+
+    /// The pendant as the pane's own process (`exec`), so `pane_pid` is the pendant's pid.
+    fn start_exec(tag: &str, dir: &Path, args: &str) -> Tmux {
+        let cmd = format!("cd {} && exec {BIN} pendant {args}", dir.display());
+        Tmux::start_cmd(tag, &cmd)
+    }
+
+    fn start_cmd(tag: &str, cmd: &str) -> Tmux {
+        let name = format!("marcha-pendant-{}-{tag}", std::process::id());
         let ok = Command::new("tmux")
             .args([
                 "new-session",
@@ -31,7 +42,7 @@ impl Tmux {
                 "50",
                 "-s",
                 &name,
-                &cmd,
+                cmd,
             ])
             .status()
             .expect("tmux is installed (tests/run.sh installs it)")
@@ -58,6 +69,31 @@ impl Tmux {
             .output()
             .unwrap();
         String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    fn pane_pid(&self) -> u32 {
+        let out = Command::new("tmux")
+            .args(["display-message", "-p", "-t", &self.name, "#{pane_pid}"])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout).trim().parse().unwrap()
+    }
+
+    /// Polls every `every` until `text` shows; returns the screen and when it was captured.
+    fn poll_for(&self, text: &str, timeout: Duration, every: Duration) -> (String, Instant) {
+        let start = Instant::now();
+        loop {
+            let at = Instant::now();
+            let s = self.screen();
+            if s.contains(text) {
+                return (s, at);
+            }
+            assert!(
+                start.elapsed() < timeout,
+                "`{text}` did not appear within {timeout:?}; the screen:\n{s}"
+            );
+            std::thread::sleep(every);
+        }
     }
 
     fn wait_for(&self, text: &str, timeout: Duration) -> String {
@@ -99,7 +135,7 @@ fn args(session: &Path) -> String {
 fn teach_record_learn_and_replay_from_another_pose() {
     let dir = tempfile::tempdir().unwrap();
     let session = dir.path().join("session");
-    let t = Tmux::start(dir.path(), &args(&session));
+    let t = Tmux::start("session", dir.path(), &args(&session));
     let long = Duration::from_secs(30);
     t.wait_for("SPACE = QUICK STOP", long);
     t.wait_for("disabled", long);
@@ -166,4 +202,132 @@ fn a_missing_task_file_is_named_and_the_terminal_is_left_alone() {
     assert!(err.contains("no-such-task.toml"), "{err}");
     // It failed before taking the terminal: no alternate-screen escape was written.
     assert!(!String::from_utf8_lossy(&out.stdout).contains("\u{1b}[?1049h"));
+}
+
+/// `● REC demo-001.csv 3.4 s (171)` on the status bar: the samples the pendant has written.
+fn shown_samples(screen: &str) -> u64 {
+    let rest = screen.split("REC demo-001.csv ").nth(1).unwrap();
+    let open = rest.find('(').unwrap();
+    let close = rest.find(')').unwrap();
+    rest[open + 1..close].parse().unwrap()
+}
+
+/// The durability promise on the real binary: record while the hand moves the arm, SIGKILL
+/// the pendant, and find on disk every sample it had taken (at most the one being taken is
+/// lost), one per sample period of the recording's time; the next start recovers the file.
+#[test]
+fn a_pendant_killed_with_sigkill_leaves_its_samples_and_the_next_start_recovers_them() {
+    const PERIOD: f64 = 0.02; // config/arm/manfred.toml [recorder] sample_period
+    let dir = tempfile::tempdir().unwrap();
+    let session = dir.path().join("session");
+    let t = Tmux::start_exec("kill", dir.path(), &args(&session));
+    let long = Duration::from_secs(30);
+    t.wait_for("disabled", long);
+    t.keys(&["e"]);
+    t.wait_for("holding", long);
+    t.keys(&["t"]);
+    t.wait_for("teaching", long);
+    let pid = t.pane_pid();
+    assert_eq!(
+        std::fs::read_to_string(format!("/proc/{pid}/comm"))
+            .unwrap()
+            .trim(),
+        "marcha"
+    );
+    let sent = Instant::now();
+    t.keys(&["r"]);
+    let (_, seen) = t.poll_for("REC demo-001.csv", long, Duration::from_millis(5));
+    // Move while recording, then let it run to about 3 s.
+    t.keys(&["Right"; 10]);
+    t.keys(&["Down"; 10]);
+    std::thread::sleep(Duration::from_secs(3).saturating_sub(sent.elapsed()));
+    let shown = shown_samples(&t.screen());
+    let ok = Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status()
+        .unwrap()
+        .success();
+    let killed = Instant::now();
+    assert!(ok, "kill -KILL {pid}");
+    // Gone: the pane's process is reaped by tmux.
+    let gone = Instant::now();
+    while std::path::Path::new(&format!("/proc/{pid}/comm")).exists() {
+        assert!(gone.elapsed() < long, "pid {pid} survived SIGKILL");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    drop(t);
+
+    let part = session.join("demo-001.csv.part");
+    assert!(
+        !session.join("demo-001.csv").exists(),
+        "killed, not finished"
+    );
+    let text = std::fs::read_to_string(&part).unwrap();
+    // Each sample is one write of one whole line: a kill cannot tear one.
+    assert!(
+        text.ends_with('\n'),
+        "a torn last line: {:?}",
+        text.lines().last()
+    );
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t,q1,q2,q3,q4,q5,q6,x,y,z"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert!(rows.iter().all(|r| r.len() == 10));
+    let n = rows.len() as u64;
+    // Recording started between `sent` and `seen` and ended at `killed`.
+    let least = killed.duration_since(seen).as_secs_f64();
+    let most = killed.duration_since(sent).as_secs_f64();
+    let due_least = (least / PERIOD).floor() as u64 + 1;
+    let due_most = (most / PERIOD).floor() as u64 + 1;
+    // Each sample falls in its own period slot [k T, (k + 1) T) of the recording's time (it
+    // is taken at the first look at the arm's state after the mark); a slot is empty only
+    // when the sampling thread or the arm's control thread was descheduled for a whole period
+    // (such a sample is never taken, so never on disk), and few are.
+    let slots: Vec<u64> = rows
+        .iter()
+        .map(|r| (r[0] / PERIOD + 1e-9).floor() as u64)
+        .collect();
+    assert!(
+        slots.windows(2).all(|w| w[1] > w[0]),
+        "two samples in one period"
+    );
+    let last_t = rows.last().unwrap()[0];
+    let periods = slots.last().unwrap() + 1;
+    let empty = periods - n;
+    eprintln!(
+        "SIGKILL after {least:.3}..{most:.3} s of recording: {n} samples on disk \
+         ({due_least}..{due_most} due, {shown} shown on the last screen), last t = {last_t:.4} s, \
+         {empty} of {periods} periods empty"
+    );
+    assert!(
+        n >= shown,
+        "the pendant showed {shown} samples, {n} on disk"
+    );
+    assert!(empty <= n / 20, "{empty} of {periods} periods empty");
+    // The file reaches the kill: at most the sample due last is missing.
+    assert!(
+        periods + 1 >= due_least,
+        "the file ends at t = {last_t} s, {due_least} samples were due: more than the last one lost"
+    );
+    assert!(n <= due_most, "{n} samples in {most:.3} s at {PERIOD} s");
+    let moved =
+        (rows.last().unwrap()[7] - rows[0][7]).abs() + (rows.last().unwrap()[9] - rows[0][9]).abs();
+    assert!(
+        moved > 0.02,
+        "the hand moved the tool while recording: {moved} m"
+    );
+
+    // The next start recovers it and says so.
+    let t = Tmux::start("recover", dir.path(), &args(&session));
+    t.wait_for(
+        &format!("recovered demo-001.csv from a killed session: {n} samples"),
+        long,
+    );
+    t.keys(&["q"]);
+    t.wait_for("EXIT=0", long);
+    assert!(!part.exists());
+    let recovered = std::fs::read_to_string(session.join("demo-001.csv")).unwrap();
+    assert_eq!(recovered, text, "a clean kill leaves nothing to trim");
 }

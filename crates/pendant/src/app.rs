@@ -6,13 +6,14 @@ use std::path::{Path as FsPath, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
+use canopen::Clock;
 use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use driver::{Arm, ArmCommand, ArmState, Phase, Refusal, TeachParams};
 use planner::trajectory::TimingLimits;
 use planner::{Demonstration, LearningParams, Path, Plan, Task};
 
-use crate::recorder::Recorder;
 use crate::sim::{JogDirection, SimControls};
+use crate::take::{self, Take};
 use crate::worker::{Job, Outcome, Setup, Worker};
 
 /// How long the UI loop waits for a key before it refreshes the screen and samples the arm.
@@ -226,8 +227,12 @@ pub struct App {
     /// Largest finite D of the plan, for the heat map's scale.
     pub(crate) d_max: f64,
     pub(crate) learned_path: Option<Path>,
+    /// The task's image obstacles on the planner's grid, drawn on the canvas (see `plane`).
+    pub(crate) image_grid: Option<fmm::Grid<bool>>,
     pub(crate) preview: Option<Path>,
-    pub(crate) recorder: Option<Recorder>,
+    pub(crate) recorder: Option<Take>,
+    /// Set: recordings are sampled on the driver's recording thread paced by this clock.
+    record_clock: Option<Arc<dyn Clock>>,
     pub(crate) speed: f64,
     pub(crate) log: VecDeque<LogLine>,
     pub(crate) help: bool,
@@ -296,8 +301,10 @@ impl App {
             plan: None,
             d_max: 1.0,
             learned_path: None,
+            image_grid: None,
             preview: None,
             recorder: None,
+            record_clock: None,
             speed: 0.5,
             log: VecDeque::new(),
             help: false,
@@ -315,9 +322,48 @@ impl App {
             app.demos.len(),
             file_name(&app.config.session)
         ));
+        match crate::plane::image_grid(&app.config.task) {
+            Ok(grid) => app.image_grid = grid,
+            Err(e) => app.log(Level::Warn, format!("cannot draw the image obstacles: {e}")),
+        }
+        app.recover_leftovers();
         app.request(ArmCommand::BringUp, "bring-up");
         app.tick();
         Ok(app)
+    }
+
+    /// Takes the recordings' samples on the driver's recording thread, paced by `clock`,
+    /// instead of once per UI tick: the file writes and their periodic `sync_data` leave the
+    /// UI thread, and a slow frame costs no sample. For an arm on the wall clock (the binary);
+    /// an arm whose time is stepped by its caller is sampled per tick.
+    pub fn record_on_thread(&mut self, clock: Arc<dyn Clock>) {
+        self.record_clock = Some(clock);
+    }
+
+    /// A killed session leaves its recording as `demo-NNN.csv.part`: finish it now (the
+    /// driver's `recover`: a torn last line dropped, atomic rename) and say so.
+    fn recover_leftovers(&mut self) {
+        for result in take::recover_leftovers(&self.config.session) {
+            match result {
+                Ok(r) => {
+                    let torn = if r.dropped_bytes > 0 {
+                        format!(", a torn last line of {} bytes dropped", r.dropped_bytes)
+                    } else {
+                        String::new()
+                    };
+                    self.log(
+                        Level::Warn,
+                        format!(
+                            "recovered {} from a killed session: {} samples{torn} (o loads it)",
+                            file_name(&r.path),
+                            r.samples
+                        ),
+                    );
+                }
+                Err(e) => self.log(Level::Warn, format!("cannot recover a recording: {e}")),
+            }
+        }
+        self.next_demo = next_free_demo(&self.config.session);
     }
 
     /// The UI loop: draw, wait a frame for keys, sample the arm, until quit. The caller owns
@@ -383,11 +429,24 @@ impl App {
             }
             self.last_refusal = state.last_refusal;
         }
-        if let Some(rec) = &mut self.recorder
-            && let Err(e) = rec.offer(&state)
-        {
-            self.log(Level::Fault, format!("recording stopped: {e}"));
-            self.recorder = None;
+        if let Some(rec) = &mut self.recorder {
+            match rec.tick(&state) {
+                Ok(true) => {}
+                Ok(false) => {
+                    if let Some(rec) = self.recorder.take() {
+                        let what = match rec.finish() {
+                            Ok(path) => format!("ended early as {}", file_name(&path)),
+                            Err(e) => e.to_string(),
+                        };
+                        self.log(Level::Fault, format!("recording stopped: {what}"));
+                    }
+                }
+                Err(e) => {
+                    // The `.part` keeps what was written; the next start recovers it.
+                    self.log(Level::Fault, format!("recording stopped: {e}"));
+                    self.recorder = None;
+                }
+            }
         }
         while let Some(outcome) = self.worker.poll() {
             self.collect(outcome);
@@ -583,21 +642,29 @@ impl App {
             }
             return;
         }
-        let target = self
-            .config
-            .session
-            .join(format!("demo-{:03}.csv", self.next_demo));
-        match Recorder::start(&target, self.config.sample_period, self.state.time) {
+        let name = take::demo_name(self.next_demo);
+        match Take::start(
+            &self.config.session,
+            &name,
+            self.config.sample_period,
+            &self.arm,
+            &self.state,
+            self.record_clock.as_ref(),
+        ) {
             Ok(rec) => {
                 self.next_demo += 1;
                 self.info(format!(
                     "recording {} every {} ms",
-                    file_name(&target),
+                    file_name(rec.target()),
                     self.config.sample_period.as_millis()
                 ));
                 self.recorder = Some(rec);
             }
-            Err(e) => self.log(Level::Fault, format!("cannot record: {e}")),
+            Err(e) => {
+                // Skip a name taken meanwhile, so the next press tries a fresh one.
+                self.next_demo = next_free_demo(&self.config.session);
+                self.log(Level::Fault, format!("cannot record: {e}"));
+            }
         }
     }
 
@@ -801,14 +868,17 @@ fn file_name(p: &FsPath) -> String {
 fn next_free_demo(dir: &FsPath) -> usize {
     (1..10_000)
         .find(|k| {
-            let f = dir.join(format!("demo-{k:03}.csv"));
-            !f.exists() && !crate::recorder::part_path(&f).exists()
+            let name = take::demo_name(*k);
+            !dir.join(format!("{name}.csv")).exists()
+                && !dir.join(format!("{name}.csv.part")).exists()
         })
         .unwrap_or(10_000)
 }
 
 fn write_atomic(path: &FsPath, text: &str) -> std::io::Result<()> {
-    let part = crate::recorder::part_path(path);
+    // `.tmp`, not `.part`: a `.part` in the session folder is a recording to recover.
+    let mut part = path.as_os_str().to_os_string();
+    part.push(".tmp");
     std::fs::write(&part, text)?;
     std::fs::rename(&part, path)
 }

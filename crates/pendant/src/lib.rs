@@ -14,7 +14,7 @@
 //! | t | teach mode (gravity compensated) on / off |
 //! | Enter | enabling key: each press or key repeat keeps teach mode floating for the driver's enabling timeout; released, the arm holds |
 //! | arrows, PgUp/PgDn | simulation: move the hand in x / z, y; in teach mode they also count as the enabling key (a terminal repeats only one held key) |
-//! | r | record start / stop (`<session>/demo-NNN.csv`, written as taken) |
+//! | r | record start / stop (`<session>/demo-NNN.csv`, written as taken by the driver's recorder; a `.part` left by a killed session is recovered at the next start) |
 //! | s / o | save the session's task file / reload the session's demonstrations |
 //! | l | learn (FM Learning) |
 //! | `[` `]` / `{` `}` | aoi -/+ 5 mm / sat -/+ 0.05, relearning at once |
@@ -23,8 +23,9 @@
 //! | q, Ctrl-C | quit (the recording is finalised, the arm left holding) |
 
 mod app;
-pub mod recorder;
+mod plane;
 pub mod sim;
+mod take;
 mod ui;
 pub mod worker;
 

@@ -11,10 +11,11 @@ use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style, Stylize};
 use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
-use ratatui::widgets::canvas::{Canvas, Circle, Context, Line as Segment, Rectangle};
-use ratatui::widgets::{Block, Clear, Gauge, Paragraph, Row, Table, Widget};
+use ratatui::widgets::canvas::{Canvas, Circle, Context, Line as Segment, Points, Rectangle};
+use ratatui::widgets::{Block, Clear, Gauge, Paragraph, Row, Table, Widget, Wrap};
 
 use crate::app::{App, KEYS, Level};
+use crate::plane::Slice;
 
 impl Widget for &App {
     fn render(self, area: Rect, buf: &mut Buffer) {
@@ -199,6 +200,19 @@ impl App {
             .collect()
     }
 
+    /// The slice the canvas and the D map show: through the plan's goal once there is a
+    /// plan (the D map's own cells), else the task's goal.
+    pub(crate) fn slice(&self) -> Slice {
+        let space = &self.config.task.space;
+        match &self.plan {
+            Some(plan) => Slice::through(space, Some(plan.goal())),
+            None => {
+                let goal = self.config.task.goal().map(|(g, _)| g);
+                Slice::through(space, goal.as_deref())
+            }
+        }
+    }
+
     fn render_plane(&self, area: Rect, buf: &mut Buffer) {
         let space = &self.config.task.space;
         let (lo, hi) = (space.lower(), space.upper());
@@ -209,22 +223,48 @@ impl App {
             ([lo[0], hi[0]], [-1.0, 1.0])
         };
         let xy = |p: &[f64]| (p[0], if two { p[1] } else { 0.0 });
-        let title = format!(
-            " plane {} / {} · demos yellow, learned cyan, preview magenta ",
+        let slice = self.slice();
+        let cut = slice.label(space);
+        let axes = format!(
+            "{} / {}",
             self.columns.first().map(String::as_str).unwrap_or("?"),
             self.columns.get(1).map(String::as_str).unwrap_or("-")
         );
+        let title = if cut.is_empty() {
+            format!(" plane {axes} · demos yellow, learned cyan, preview magenta ")
+        } else {
+            format!(" plane {axes} at {cut} · demos yellow, learned cyan, preview magenta ")
+        };
+        let block = Block::bordered().title(title);
         let here = self.space_point();
         let goal = self.config.task.goal().map(|(g, _)| g);
-        Canvas::default()
-            .block(Block::bordered().title(title))
+        // Braille: 2 x 4 dots per cell (images exist only in 2-D, without a slice label).
+        let inside = block.inner(area);
+        let image_dots = self.image_grid.as_ref().map_or_else(Vec::new, |grid| {
+            crate::plane::dots(
+                space,
+                grid,
+                2 * usize::from(inside.width),
+                4 * usize::from(inside.height),
+            )
+        });
+        let canvas = Canvas::default()
             .marker(Marker::Braille)
             .x_bounds(x_bounds)
             .y_bounds(y_bounds)
             .paint(|ctx| {
+                if !image_dots.is_empty() {
+                    ctx.draw(&Points {
+                        coords: &image_dots,
+                        color: Color::DarkGray,
+                    });
+                }
                 for o in &self.config.task.obstacles {
                     match o {
                         planner::task::Obstacle::Box { lower, upper } => {
+                            if !slice.cuts_box(lower, upper) {
+                                continue;
+                            }
                             let (x0, y0) = xy(lower);
                             let (x1, y1) = xy(upper);
                             ctx.draw(&Rectangle {
@@ -236,14 +276,18 @@ impl App {
                             });
                         }
                         planner::task::Obstacle::Sphere { centre, radius } => {
+                            let Some(radius) = slice.cut_ball(centre, *radius) else {
+                                continue;
+                            };
                             let (x, y) = xy(centre);
                             ctx.draw(&Circle {
                                 x,
                                 y,
-                                radius: *radius,
+                                radius,
                                 color: Color::Gray,
                             });
                         }
+                        // Drawn above from the occupancy grid.
                         planner::task::Obstacle::Image(_) => {}
                     }
                 }
@@ -266,13 +310,36 @@ impl App {
                     let (x, y) = xy(&here);
                     ctx.print(x, y, Span::styled("@", Style::new().white().bold()));
                 }
-            })
-            .render(area, buf);
+            });
+        if cut.is_empty() {
+            canvas.block(block).render(area, buf);
+            return;
+        }
+        // The title may be cut short on a narrow screen, so the slice is also the first line
+        // inside, wrapped: it is always readable.
+        let inner = block.inner(area);
+        block.render(area, buf);
+        let text = format!("slice {cut} (obstacles cut, paths projected)");
+        let rows = wrapped_rows(&text, inner.width).min(inner.height / 2);
+        let [label, rest] =
+            Layout::vertical([Constraint::Length(rows), Constraint::Fill(1)]).areas(inner);
+        Paragraph::new(text)
+            .style(Style::new().italic())
+            .wrap(Wrap { trim: true })
+            .render(label, buf);
+        canvas.render(rest, buf);
     }
 
     fn render_heat(&self, area: Rect, buf: &mut Buffer) {
         let block = Block::bordered().title(match &self.plan {
-            Some(_) => format!(" learned D (max {:.3}) ", self.d_max),
+            Some(plan) => {
+                let cut = Slice::through(plan.space(), Some(plan.goal())).label(plan.space());
+                if cut.is_empty() {
+                    format!(" learned D (max {:.3}) ", self.d_max)
+                } else {
+                    format!(" learned D (max {:.3}) at {cut} ", self.d_max)
+                }
+            }
             None => " learned D: press l to learn ".to_owned(),
         });
         let inner = block.inner(area);
@@ -386,6 +453,30 @@ fn render_help(area: Rect, buf: &mut Buffer) {
         .render(popup, buf);
 }
 
+/// Lines `text` takes when wrapped at words to `width` columns (as `Wrap` does for text
+/// whose words fit the width).
+fn wrapped_rows(text: &str, width: u16) -> u16 {
+    let width = usize::from(width.max(1));
+    let mut rows = 1u16;
+    let mut used = 0;
+    for word in text.split_whitespace() {
+        let w = word.chars().count();
+        let need = if used == 0 { w } else { used + 1 + w };
+        if need <= width || used == 0 {
+            used = need;
+        } else {
+            rows += 1;
+            used = w;
+        }
+        // A word longer than the line takes the rows it spills over.
+        while used > width {
+            rows += 1;
+            used -= width;
+        }
+    }
+    rows
+}
+
 fn short_drive(d: DriveState) -> &'static str {
     match d {
         DriveState::Offline => "offline",
@@ -444,7 +535,18 @@ fn draw_path(ctx: &mut Context, p: &Path, xy: &dyn Fn(&[f64]) -> (f64, f64), col
 
 #[cfg(test)]
 mod tests {
-    use super::limit_bar;
+    use super::{limit_bar, wrapped_rows};
+
+    #[test]
+    fn wrapped_rows_counts_word_wrapped_lines() {
+        assert_eq!(wrapped_rows("slice z = 0.355 m", 40), 1);
+        assert_eq!(
+            wrapped_rows("slice z = 0.355 m", 9),
+            2,
+            "slice z = / 0.355 m"
+        );
+        assert_eq!(wrapped_rows("abcdefghij", 4), 3);
+    }
 
     #[test]
     fn the_limit_bar_puts_the_marker_where_the_joint_is() {

@@ -66,8 +66,25 @@ struct Rig {
 }
 
 fn rig() -> Rig {
+    rig_with(|_| {})
+}
+
+/// A rig whose session folder `prepare` has filled before the pendant starts.
+fn rig_with(prepare: impl FnOnce(&Path)) -> Rig {
+    rig_on(prepare, config)
+}
+
+/// A rig on the task file `task` as it is.
+fn rig_for(task: &Path) -> Rig {
+    let arm = PathBuf::from(ROOT).join("config/arm/manfred.toml");
+    rig_on(|_| {}, |session| Config::load(task, &arm, session).unwrap())
+}
+
+fn rig_on(prepare: impl FnOnce(&Path), config: impl FnOnce(&Path) -> Config) -> Rig {
     let dir = tempfile::tempdir().unwrap();
     let session = dir.path().join("session");
+    std::fs::create_dir_all(&session).unwrap();
+    prepare(&session);
     let config = config(&session);
     let home =
         Joints::from_column_slice(&[0.0, -1.2, 1.5, -1.9, -std::f64::consts::FRAC_PI_2, 0.0]);
@@ -252,7 +269,7 @@ fn jog_record_and_the_csv_on_disk() {
     }
     let last = rows.last().unwrap();
     assert!((last[7] - x1).abs() < 1e-3 && (last[9] - z1).abs() < 1e-3);
-    assert!(!pendant::recorder::part_path(&file).exists());
+    assert!(!file.with_extension("csv.part").exists());
     assert_eq!(r.app.demonstrations().len(), 1, "{}", r.log());
     assert!(r.log().contains("recorded demo-001.csv"));
 }
@@ -475,4 +492,182 @@ fn the_heat_map_colours_d_and_greys_the_obstacles() {
             < 30
     });
     assert!(near_zero, "no cell near D = 0");
+}
+
+#[test]
+fn a_killed_sessions_recording_is_recovered_at_start() {
+    let header = "t,q1,q2,q3,q4,q5,q6,x,y,z";
+    let row = |t: f64| format!("{t},0,-1.2,1.5,-1.9,-1.57,0,0.5,0.1,0.3\n");
+    let kept: String = (0..3).map(|k| row(0.02 * f64::from(k))).collect();
+    let r = rig_with(|session| {
+        // demo-001 finished; demo-002 killed mid-line; demo-003 is damaged beyond a torn line.
+        std::fs::write(
+            session.join("demo-001.csv"),
+            format!("{header}\n{}", row(0.0)),
+        )
+        .unwrap();
+        std::fs::write(
+            session.join("demo-002.csv.part"),
+            format!("{header}\n{kept}0.06,0,-1.2"),
+        )
+        .unwrap();
+        std::fs::write(session.join("demo-003.csv.part"), "t,q1\n").unwrap();
+    });
+    let log = r.log();
+    assert!(
+        log.contains(
+            "recovered demo-002.csv from a killed session: 3 samples, \
+             a torn last line of 11 bytes dropped (o loads it)"
+        ),
+        "{log}"
+    );
+    assert!(log.contains("cannot recover a recording:"), "{log}");
+    assert!(log.contains("demo-003.csv.part:1: header"), "{log}");
+    assert_eq!(
+        std::fs::read_to_string(r.session.join("demo-002.csv")).unwrap(),
+        format!("{header}\n{kept}")
+    );
+    assert!(!r.session.join("demo-002.csv.part").exists());
+    assert!(
+        r.session.join("demo-003.csv.part").exists(),
+        "a damaged file is left as it was"
+    );
+    // The next recording takes the first free name.
+    let mut r = r;
+    r.ch('e');
+    r.ch('t');
+    r.ch('r');
+    r.run(10);
+    r.ch('r');
+    assert!(r.log().contains("recorded demo-004.csv"), "{}", r.log());
+}
+
+/// The canvas's cells drawn in `colour`, as (column, row) inside the canvas `inner` area.
+fn cells_in(
+    buf: &ratatui::buffer::Buffer,
+    inner: ratatui::layout::Rect,
+    colour: ratatui::style::Color,
+) -> Vec<(u16, u16)> {
+    let mut cells = Vec::new();
+    for y in inner.top()..inner.bottom() {
+        for x in inner.left()..inner.right() {
+            let c = &buf[(x, y)];
+            if c.fg == colour && c.symbol() != " " {
+                cells.push((x - inner.x, y - inner.y));
+            }
+        }
+    }
+    cells
+}
+
+#[test]
+fn image_obstacles_are_drawn_from_the_occupancy_grid() {
+    let task = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/image.toml");
+    let r = rig_for(&task);
+    let screen = r.screen(140, 40);
+    insta::assert_snapshot!("image_obstacle", screen);
+    let mut t = Terminal::new(TestBackend::new(140, 40)).unwrap();
+    t.draw(|f| f.render_widget(&r.app, f.area())).unwrap();
+    // The plane panel: columns 62..101 of the body (rows 1..31), its inside one cell in.
+    let inner = ratatui::layout::Rect::new(63, 2, 37, 28);
+    let dots = cells_in(t.backend().buffer(), inner, ratatui::style::Color::DarkGray);
+    // Back to the task's x, z (the canvas spans x 0.2..0.7, z 0.5 at the top to 0 at the bottom).
+    let world = |(c, r): (u16, u16)| {
+        (
+            0.2 + 0.5 * (f64::from(c) + 0.5) / f64::from(inner.width),
+            0.5 - 0.5 * (f64::from(r) + 0.5) / f64::from(inner.height),
+        )
+    };
+    // tee.png: the bar over x 0.30..0.60, z 0.38..0.42; the stem over x 0.43..0.47, z 0.12..0.38.
+    let in_tee = |(x, z): (f64, f64)| {
+        let slack = 0.02;
+        let bar =
+            (0.30 - slack..0.60 + slack).contains(&x) && (0.38 - slack..0.42 + slack).contains(&z);
+        let stem =
+            (0.43 - slack..0.47 + slack).contains(&x) && (0.12 - slack..0.38 + slack).contains(&z);
+        bar || stem
+    };
+    assert!(
+        dots.len() > 30,
+        "{} cells of image obstacle drawn",
+        dots.len()
+    );
+    for &d in &dots {
+        assert!(
+            in_tee(world(d)),
+            "a dot at {:?} (x, z = {:?}) is off the T",
+            d,
+            world(d)
+        );
+    }
+    let near = |x: f64, z: f64| {
+        dots.iter().any(|&d| {
+            let (dx, dz) = world(d);
+            (dx - x).abs() < 0.02 && (dz - z).abs() < 0.02
+        })
+    };
+    assert!(near(0.32, 0.40) && near(0.58, 0.40), "the bar's ends");
+    assert!(near(0.45, 0.14) && near(0.45, 0.30), "the stem");
+}
+
+#[test]
+fn a_three_axis_space_shows_a_named_slice() {
+    // box3d with its goal lowered to z = 0.25: the slice through the goal's cell (centre
+    // z = 0.255) cuts the ball (centre z 0.2, radius 0.07: a circle of radius 0.043) and the
+    // post (z 0..0.3), as the D map's cells do.
+    let tasks = PathBuf::from(ROOT).join("config/tasks");
+    let arm = PathBuf::from(ROOT).join("config/arm/manfred.toml");
+    let mut r = rig_on(
+        |_| {},
+        |session| {
+            let mut c = Config::load(&tasks.join("box3d.toml"), &arm, session).unwrap();
+            let text = c
+                .task_text
+                .replace("goal = [0.35, 0.35, 0.35]", "goal = [0.35, 0.35, 0.25]");
+            c.task = planner::Task::parse(&text, &tasks.join("box3d.toml"), &tasks).unwrap();
+            c.task_text = text;
+            c
+        },
+    );
+    let screen = r.screen(140, 40);
+    assert!(screen.contains("plane x / y at z = 0.255 m"), "{screen}");
+    // Inside, wrapped to the panel: "slice z = 0.255 m (obstacles cut," / "paths projected)".
+    assert!(
+        screen.contains("│slice z = 0.255 m (obstacles cut,"),
+        "{screen}"
+    );
+    insta::assert_snapshot!("slice_3d", screen);
+    let mut t = Terminal::new(TestBackend::new(140, 40)).unwrap();
+    t.draw(|f| f.render_widget(&r.app, f.area())).unwrap();
+    // The canvas: below the two label rows of the plane panel.
+    let inner = ratatui::layout::Rect::new(63, 4, 37, 26);
+    let grey = cells_in(t.backend().buffer(), inner, ratatui::style::Color::Gray);
+    let world = |(c, r): (u16, u16)| {
+        (
+            0.4 * (f64::from(c) + 0.5) / f64::from(inner.width),
+            0.4 - 0.4 * (f64::from(r) + 0.5) / f64::from(inner.height),
+        )
+    };
+    // Near the cut's circle, radius 0.043, not the ball's own 0.07.
+    let on_ball = |(x, y): (f64, f64)| {
+        let d = ((x - 0.2).powi(2) + (y - 0.2).powi(2)).sqrt();
+        (d - 0.0433).abs() < 0.02
+    };
+    let on_post = |(x, y): (f64, f64)| (0.28..0.37).contains(&x) && (0.03..0.12).contains(&y);
+    assert!(grey.len() > 10, "{} grey cells", grey.len());
+    for &g in &grey {
+        assert!(
+            on_ball(world(g)) || on_post(world(g)),
+            "{g:?} = {:?}",
+            world(g)
+        );
+    }
+    assert!(grey.iter().any(|&g| on_post(world(g))), "the post is cut");
+    r.ch('l');
+    assert!(r.app.settle(Duration::from_secs(60)));
+    let screen = r.screen(140, 40);
+    assert!(
+        screen.contains(") at z = 0.255 m"),
+        "the D map names its slice: {screen}"
+    );
 }

@@ -76,10 +76,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         ControllerOptions::default()
     };
-    let arm = CanopenArm::spawn_with(bus, dyn_clock, &config.arm, model, options)
+    let arm = CanopenArm::spawn_with(bus, Arc::clone(&dyn_clock), &config.arm, model, options)
         .context("cannot start the arm's control loop")?;
     let arm: Arc<dyn driver::Arm> = Arc::new(arm);
     let mut app = pendant::App::new(arm, sim, config).context("cannot start the pendant")?;
+    // The arm's time is this wall clock: sample on the driver's recording thread.
+    app.record_on_thread(dyn_clock);
     pendant::run(&mut app).context("terminal")?;
     Ok(())
 }
