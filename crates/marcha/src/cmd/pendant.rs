@@ -1,13 +1,13 @@
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Duration;
 
 use anyhow::Context;
-use canopen::{CanBus, Clock, InProcessBus, SocketCanBus, SystemClock};
-use driver::{CanopenArm, ControllerOptions};
-
-/// Cycles without fresh process data before the embedded simulator counts as lost (0.2 s at
-/// 250 Hz).
-const EMBEDDED_STALE_CYCLES: u32 = 50;
+use canopen::{
+    BusError, BusState, CanBus, CanFrame, Clock, Filter, InProcessBus, InProcessEndpoint,
+    SocketCanBus, SystemClock,
+};
+use driver::CanopenArm;
 use sim::{HandTarget, SimArm, SimConfig};
 
 /// The terminal teach pendant: teach the arm by hand, record, learn, preview and replay.
@@ -49,33 +49,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             (Box::new(bus), None)
         }
         None => {
-            // The embedded stack: an in-process bus, the simulated arm on its own thread on one
-            // endpoint, the driver's CANopen backend on another.
+            // The embedded stack: the simulated arm in lockstep with the driver's control
+            // loop on an in-process bus (see `Lockstep`).
             let bus = InProcessBus::new(Arc::clone(&clock));
             let sim_config = SimConfig::from_arm(&config.arm, &model)
                 .context("cannot configure the simulated arm")?;
             let sim_arm =
                 SimArm::new(sim_config, &model).context("cannot build the simulated arm")?;
-            let handle = sim::spawn(bus.endpoint(), Arc::clone(&clock), sim_arm)
-                .context("cannot start the simulated arm")?;
-            let hand: Box<dyn pendant::SimControls> = Box::new(SimHand {
-                handle,
-                target: None,
-            });
-            (Box::new(bus.endpoint()), Some(hand))
+            let sim = Arc::new(Mutex::new(sim_arm));
+            let lockstep = Lockstep {
+                driver: bus.endpoint(),
+                drives: bus.endpoint(),
+                sim: Arc::clone(&sim),
+                clock: Arc::clone(&clock),
+            };
+            let hand: Box<dyn pendant::SimControls> = Box::new(SimHand { sim, target: None });
+            (Box::new(lockstep), Some(hand))
         }
     };
-    // The embedded simulator shares this machine's cores with the UI and the planner: a
-    // descheduled simulator thread must not read as a dead drive. A real bus keeps the
-    // driver's defaults.
-    let options = if args.iface.is_none() {
-        ControllerOptions {
-            stale_cycles: EMBEDDED_STALE_CYCLES,
-            ..ControllerOptions::default()
-        }
-    } else {
-        ControllerOptions::default()
-    };
+    // The driver's own watchdog bounds on both stacks: in lockstep the simulated drives
+    // answer every SYNC in the cycle that sends it, as drives on a bus do, so a stale TPDO
+    // means a drive that stopped answering, never a descheduled simulator thread.
+    let options = driver::ControllerOptions::default();
     let arm = CanopenArm::spawn_with(bus, Arc::clone(&dyn_clock), &config.arm, model, options)
         .context("cannot start the arm's control loop")?;
     let arm: Arc<dyn driver::Arm> = Arc::new(arm);
@@ -86,33 +81,106 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Longest the driver's `recv` waits between two steps of the simulated arm: the drives'
+/// own time-driven traffic (boot-up, heartbeats, SDO answers) is at most this late.
+const LOCKSTEP_POLL: Duration = Duration::from_millis(1);
+
+/// The embedded simulated arm stepped by the driver's control thread itself: every frame the
+/// driver sends, and every look it takes at the bus, first runs the simulated drives up to
+/// the clock's now (the plant integrated in its own physics periods), so they answer a SYNC
+/// at once.
+///
+/// Why not a thread of its own (`sim::spawn`): the simulator and the driver both ran on the
+/// wall clock, scheduled independently, and the stale-data watchdog counts the driver's
+/// cycles. On a loaded machine (measured on the 2-core build machine at load 8 to 9, from
+/// `/proc/<pid>/task/*/schedstat`: the simulator thread, which wakes 1000 times a second,
+/// waited on the run queue up to 15 ms at a time within 10 s, the control thread up to 12
+/// ms) a simulator still queued while the control thread ran missed the SYNCs of several
+/// 4 ms cycles in a row and tripped the watchdog's 5 cycles, which had been loosened to 50
+/// cycles for the embedded mode. In lockstep the drives cannot fall behind the driver, so
+/// the driver's default bounds hold. What remains is the control thread's own lateness,
+/// which a real bus has too: under heavier overload (4 more CPU hogs, load 12) it waited up
+/// to 147 ms, past the drives' heartbeat consumer time for the host (150 ms with a 50 ms
+/// producer), and the simulated drives stopped the arm with EMCY 0x8130, as real ones
+/// would. Only real-time scheduling of the control thread helps there.
+struct Lockstep {
+    /// The driver's side of the in-process bus.
+    driver: InProcessEndpoint,
+    /// The simulated drives' side.
+    drives: InProcessEndpoint,
+    sim: Arc<Mutex<SimArm>>,
+    clock: Arc<SystemClock>,
+}
+
+impl Lockstep {
+    fn step_drives(&mut self) -> Result<(), BusError> {
+        let now = self.clock.now();
+        let mut sim = self.sim.lock().unwrap_or_else(PoisonError::into_inner);
+        sim.step(&mut self.drives, now).map_err(|e| BusError::Io {
+            iface: self.driver.name().to_owned(),
+            op: "step the simulated drives",
+            source: std::io::Error::other(e.to_string()),
+        })
+    }
+}
+
+impl CanBus for Lockstep {
+    fn send(&mut self, frame: &CanFrame) -> Result<(), BusError> {
+        self.driver.send(frame)?;
+        self.step_drives()
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<CanFrame>, BusError> {
+        let deadline = self.clock.now() + timeout;
+        loop {
+            self.step_drives()?;
+            let left = deadline.saturating_sub(self.clock.now());
+            if let Some(f) = self.driver.recv(left.min(LOCKSTEP_POLL))? {
+                return Ok(Some(f));
+            }
+            if self.clock.now() >= deadline {
+                return Ok(None);
+            }
+        }
+    }
+
+    fn set_filters(&mut self, filters: &[Filter]) -> Result<(), BusError> {
+        self.driver.set_filters(filters)
+    }
+
+    fn state(&self) -> BusState {
+        self.driver.state()
+    }
+
+    fn name(&self) -> &str {
+        self.driver.name()
+    }
+}
+
 /// The jog keys on the embedded simulator: each press moves the hand's grip point (a
 /// spring-damper on the tool) one step from where it was, or from the tool when it was off.
-#[derive(Debug)]
 struct SimHand {
-    handle: sim::SimHandle,
+    sim: Arc<Mutex<SimArm>>,
     target: Option<[f64; 3]>,
 }
 
 impl pendant::SimControls for SimHand {
     fn jog(&mut self, delta: [f64; 3]) -> Result<(), pendant::JogError> {
-        let from = self.target.unwrap_or_else(|| {
-            let p = self.handle.snapshot().tool_position;
-            [p.x, p.y, p.z]
-        });
+        let mut sim = self.sim.lock().unwrap_or_else(PoisonError::into_inner);
+        let mut point = sim.tool_position();
+        let from = self.target.unwrap_or([point.x, point.y, point.z]);
         let to = [from[0] + delta[0], from[1] + delta[1], from[2] + delta[2]];
-        let mut point = self.handle.snapshot().tool_position;
         (point.x, point.y, point.z) = (to[0], to[1], to[2]);
-        self.handle
-            .set_hand_target(HandTarget::Hold(point))
-            .map_err(|e| pendant::JogError(e.to_string()))?;
+        sim.set_hand_target(HandTarget::Hold(point));
         self.target = Some(to);
         Ok(())
     }
 
     fn release(&mut self) {
         self.target = None;
-        // Only fails when the simulator thread is gone, which the arm's watchdogs report.
-        let _ = self.handle.release_hand();
+        self.sim
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .set_hand_target(HandTarget::Free);
     }
 }
