@@ -1,6 +1,9 @@
 //! The operator's hand: a spring-damper between the tool origin and a moving target, so a
 //! kinesthetic demonstration can happen in simulation. The target follows a scripted
-//! demonstration (a CSV path), the pendant's jog keys, or stays put.
+//! demonstration (a CSV path), the pendant's jog keys, or stays put. [`HandScript`] says when
+//! a scripted hand takes hold and lets go, for a simulator run as its own process
+//! (`marcha sim --hand DEMO.csv`), where no caller is there to set the target at the moment
+//! teaching starts.
 
 use std::path::Path;
 use std::time::Duration;
@@ -259,5 +262,131 @@ impl Hand {
         };
         self.force = f;
         f
+    }
+}
+
+/// When a scripted hand takes hold of the arm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HandStart {
+    /// As soon as every drive is Operation Enabled in cyclic synchronous torque (mode 10):
+    /// the driver's teach mode, where a person would start guiding the arm.
+    Teach,
+    /// This long after the script was given to the simulator, whatever the drives do.
+    After(Duration),
+}
+
+/// Where a [`HandScript`] stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScriptPhase {
+    /// Not holding the arm yet.
+    Waiting,
+    /// Following the demonstration (then holding its last point).
+    Holding,
+    /// Let go for good: the drives left torque mode after the hand took hold.
+    Released,
+}
+
+/// A scripted demonstration with its start condition. Once the hand has taken hold it lets go
+/// for good as soon as the drives leave torque mode after having been in it (hold, track, a
+/// quick stop): a hand left on a position-controlled arm would only fight its loops, and the
+/// replay that follows a teach must not be pulled back to the demonstration's end. A delayed
+/// start that takes hold outside torque mode keeps holding until torque mode comes and goes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandScript {
+    demo: Demonstration,
+    start: HandStart,
+    phase: ScriptPhase,
+    /// Torque mode was seen while holding.
+    taught: bool,
+}
+
+impl HandScript {
+    pub fn new(demo: Demonstration, start: HandStart) -> HandScript {
+        HandScript {
+            demo,
+            start,
+            phase: ScriptPhase::Waiting,
+            taught: false,
+        }
+    }
+
+    pub fn phase(&self) -> ScriptPhase {
+        self.phase
+    }
+
+    pub fn start(&self) -> HandStart {
+        self.start
+    }
+
+    pub fn demonstration(&self) -> &Demonstration {
+        &self.demo
+    }
+
+    /// Advances the script: `elapsed` since it was given, `teaching` whether every drive is
+    /// enabled in torque mode. Returns the hand target to set when the phase changes.
+    pub fn update(&mut self, elapsed: Duration, teaching: bool) -> Option<HandTarget> {
+        match self.phase {
+            ScriptPhase::Waiting => {
+                let go = match self.start {
+                    HandStart::Teach => teaching,
+                    HandStart::After(d) => elapsed >= d,
+                };
+                go.then(|| {
+                    self.phase = ScriptPhase::Holding;
+                    self.taught = teaching;
+                    HandTarget::Script(self.demo.clone())
+                })
+            }
+            ScriptPhase::Holding if teaching => {
+                self.taught = true;
+                None
+            }
+            ScriptPhase::Holding if self.taught => {
+                self.phase = ScriptPhase::Released;
+                Some(HandTarget::Free)
+            }
+            ScriptPhase::Holding | ScriptPhase::Released => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn demo() -> Demonstration {
+        Demonstration::new(
+            vec![0.0, 1.0],
+            vec![Vector3::new(0.5, 0.1, 0.3), Vector3::new(0.6, 0.1, 0.2)],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn teach_start_takes_hold_in_torque_mode_and_lets_go_when_it_ends() {
+        let mut s = HandScript::new(demo(), HandStart::Teach);
+        let t = Duration::from_millis;
+        assert_eq!(s.update(t(0), false), None);
+        assert_eq!(s.update(t(500), false), None);
+        assert_eq!(s.phase(), ScriptPhase::Waiting);
+        assert_eq!(s.update(t(600), true), Some(HandTarget::Script(demo())));
+        assert_eq!(s.update(t(700), true), None);
+        assert_eq!(s.phase(), ScriptPhase::Holding);
+        assert_eq!(s.update(t(900), false), Some(HandTarget::Free));
+        assert_eq!(s.phase(), ScriptPhase::Released);
+        // For good: a second teach is not pulled.
+        assert_eq!(s.update(t(1000), true), None);
+        assert_eq!(s.phase(), ScriptPhase::Released);
+    }
+
+    #[test]
+    fn delayed_start_holds_until_torque_mode_comes_and_goes() {
+        let t = Duration::from_millis;
+        let mut s = HandScript::new(demo(), HandStart::After(t(300)));
+        assert_eq!(s.update(t(299), false), None);
+        assert_eq!(s.update(t(300), false), Some(HandTarget::Script(demo())));
+        assert_eq!(s.update(t(400), false), None);
+        assert_eq!(s.update(t(500), true), None);
+        assert_eq!(s.update(t(600), false), Some(HandTarget::Free));
     }
 }

@@ -29,5 +29,5 @@ pub use drive::PowerState;
 pub use eds::{eds_text, write_eds};
 pub use error::SimError;
 pub use faults::{Fault, NodeFaults};
-pub use hand::{Demonstration, HandTarget};
+pub use hand::{Demonstration, HandScript, HandStart, HandTarget, ScriptPhase};
 pub use runner::{SimHandle, SimSummary, spawn};

@@ -1,9 +1,11 @@
 //! The wall-clock runner: a thread that owns a [`SimArm`] and its bus endpoint, steps it in
 //! physics periods on a clock, and wakes as soon as a frame arrives so a SYNC is answered at
 //! once. Used by `marcha sim --iface vcan0` (on SocketCAN) and by the pendant's embedded mode
-//! (on an in-process bus endpoint). The handle sends it commands (hand, jog, faults) and reads
-//! its latest snapshot; nothing the handle does waits on the simulation.
+//! (on an in-process bus endpoint). The handle sends it commands (hand, jog, faults, a
+//! [`HandScript`] that takes hold when teaching starts) and reads its latest snapshot; nothing
+//! the handle does waits on the simulation.
 
+use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
@@ -12,10 +14,14 @@ use std::time::Duration;
 use canopen::{CanBus, Clock};
 use nalgebra::Vector3;
 
+use crate::drive::PowerState;
 use crate::error::SimError;
 use crate::faults::Fault;
-use crate::hand::HandTarget;
+use crate::hand::{HandScript, HandTarget, ScriptPhase};
 use crate::simarm::{SimArm, SimSnapshot, SimStats};
+
+/// CiA 402 mode of operation: cyclic synchronous torque, the driver's teach mode.
+const MODE_CST: i8 = 10;
 
 /// How often the shared snapshot is refreshed (a pendant redraws at some tens of Hz).
 const SNAPSHOT_PERIOD: Duration = Duration::from_millis(5);
@@ -24,6 +30,7 @@ const SNAPSHOT_PERIOD: Duration = Duration::from_millis(5);
 #[derive(Debug)]
 enum Control {
     Hand(HandTarget),
+    Script(HandScript),
     Inject(Fault, Sender<Result<(), SimError>>),
     ClearFaults(Sender<Result<(), SimError>>),
     Stop,
@@ -45,7 +52,28 @@ pub struct SimSummary {
 pub struct SimHandle {
     tx: Sender<Control>,
     snapshot: Arc<Mutex<SimSnapshot>>,
+    /// The hand script's phase ([`ScriptPhase`] as a number; `NO_SCRIPT` without one).
+    script: Arc<AtomicU8>,
     thread: Option<JoinHandle<Result<SimSummary, SimError>>>,
+}
+
+const NO_SCRIPT: u8 = 0;
+
+fn encode(phase: ScriptPhase) -> u8 {
+    match phase {
+        ScriptPhase::Waiting => 1,
+        ScriptPhase::Holding => 2,
+        ScriptPhase::Released => 3,
+    }
+}
+
+fn decode(code: u8) -> Option<ScriptPhase> {
+    match code {
+        1 => Some(ScriptPhase::Waiting),
+        2 => Some(ScriptPhase::Holding),
+        3 => Some(ScriptPhase::Released),
+        _ => None,
+    }
 }
 
 /// Starts `sim` in a thread named `sim`, on `bus`, timed by `clock`.
@@ -61,15 +89,18 @@ where
     let (tx, rx) = mpsc::channel();
     let snapshot = Arc::new(Mutex::new(sim.snapshot()));
     let shared = Arc::clone(&snapshot);
+    let script = Arc::new(AtomicU8::new(NO_SCRIPT));
+    let script_shared = Arc::clone(&script);
     let thread = std::thread::Builder::new()
         .name("sim".into())
-        .spawn(move || run(bus, clock, sim, rx, shared))
+        .spawn(move || run(bus, clock, sim, rx, shared, script_shared))
         .map_err(|e| SimError::Thread {
             message: format!("cannot start: {e}"),
         })?;
     Ok(SimHandle {
         tx,
         snapshot,
+        script,
         thread: Some(thread),
     })
 }
@@ -85,15 +116,27 @@ fn run<B: CanBus, C: Clock>(
     mut sim: SimArm,
     rx: Receiver<Control>,
     shared: Arc<Mutex<SimSnapshot>>,
+    script_phase: Arc<AtomicU8>,
 ) -> Result<SimSummary, SimError> {
     let period = sim.config().physics_period;
+    // The hand script and when it was given.
+    let mut script: Option<(HandScript, Duration)> = None;
     let mut overruns = 0u64;
     let mut last_publish = Duration::ZERO;
     let mut next = clock.now();
     loop {
         loop {
             match rx.try_recv() {
-                Ok(Control::Hand(t)) => sim.set_hand_target(t),
+                Ok(Control::Hand(t)) => {
+                    // The caller takes over the hand.
+                    script = None;
+                    script_phase.store(NO_SCRIPT, Ordering::Release);
+                    sim.set_hand_target(t);
+                }
+                Ok(Control::Script(s)) => {
+                    script_phase.store(encode(s.phase()), Ordering::Release);
+                    script = Some((s, clock.now()));
+                }
                 Ok(Control::Inject(f, reply)) => {
                     let _ = reply.send(sim.inject(f));
                 }
@@ -117,6 +160,16 @@ fn run<B: CanBus, C: Clock>(
             next = now;
         }
         sim.step(&mut bus, now)?;
+        if let Some((s, given)) = &mut script {
+            let teaching = sim
+                .drives()
+                .iter()
+                .all(|d| d.state() == PowerState::OperationEnabled && d.mode() == MODE_CST);
+            if let Some(target) = s.update(now.saturating_sub(*given), teaching) {
+                sim.set_hand_target(target);
+                script_phase.store(encode(s.phase()), Ordering::Release);
+            }
+        }
         if now.saturating_sub(last_publish) >= SNAPSHOT_PERIOD || last_publish.is_zero() {
             publish(&shared, &sim);
             last_publish = now;
@@ -175,6 +228,17 @@ impl SimHandle {
     /// Sets what the hand does.
     pub fn set_hand_target(&self, target: HandTarget) -> Result<(), SimError> {
         self.send(Control::Hand(target))
+    }
+
+    /// Hands the hand to a script: it takes hold and lets go by itself (see [`HandScript`]).
+    /// A later [`SimHandle::set_hand_target`] (or jog, release) ends the script.
+    pub fn script_hand(&self, script: HandScript) -> Result<(), SimError> {
+        self.send(Control::Script(script))
+    }
+
+    /// Where the hand script stands, `None` without one.
+    pub fn hand_script(&self) -> Option<ScriptPhase> {
+        decode(self.script.load(Ordering::Acquire))
     }
 
     /// Jogs the hand at `velocity` m/s (see [`SimArm::jog`]).

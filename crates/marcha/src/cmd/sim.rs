@@ -12,6 +12,10 @@ use canopen::{SocketCanBus, SystemClock};
 /// Typical use: `ip link add dev vcan0 type vcan && ip link set up vcan0`, then
 /// `marcha sim --iface vcan0` in one terminal and `marcha pendant --iface vcan0` in another.
 /// It runs until Ctrl-C or SIGTERM and prints a summary.
+///
+/// `--hand DEMO.csv` scripts the simulated operator: when teaching starts (or after a delay)
+/// the hand pulls the tool along the demonstration, and it lets go when the drives leave
+/// torque mode, so a separate process (an end-to-end test, a demo) can teach the arm.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// SocketCAN interface to answer on (for example `vcan0`).
@@ -23,6 +27,24 @@ pub struct Args {
     /// Write one CiA 306 EDS file per simulated drive into DIR and exit, for CANopen tools.
     #[arg(long, value_name = "DIR")]
     pub eds: Option<PathBuf>,
+    /// A demonstration for the simulated hand to pull the tool along: a CSV with columns
+    /// `t`, `x`, `y`, `z` (s, m in the arm's base frame; a recording serves).
+    #[arg(long, value_name = "DEMO.csv")]
+    pub hand: Option<PathBuf>,
+    /// When the hand takes hold: `teach` (every drive enabled in cyclic synchronous torque,
+    /// the driver's teach mode) or a delay in seconds after start.
+    #[arg(long, value_name = "teach|SECONDS", default_value = "teach", value_parser = parse_hand_start)]
+    pub hand_start: sim::HandStart,
+}
+
+fn parse_hand_start(s: &str) -> Result<sim::HandStart, String> {
+    if s == "teach" {
+        return Ok(sim::HandStart::Teach);
+    }
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(sim::HandStart::After(Duration::from_secs_f64(v))),
+        _ => Err(format!("`{s}`: give `teach` or a delay in seconds (>= 0)")),
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -40,6 +62,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let Some(iface) = args.iface else {
         anyhow::bail!("give --iface IFACE (or --eds DIR)");
     };
+    let script = match &args.hand {
+        None => None,
+        Some(path) => {
+            let demo = sim::Demonstration::from_csv(path)
+                .with_context(|| format!("reading the hand's demonstration {}", path.display()))?;
+            Some(sim::HandScript::new(demo, args.hand_start))
+        }
+    };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
@@ -53,12 +83,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let rate = 1.0 / config.physics_period.as_secs_f64();
     let arm = sim::SimArm::new(config, &model)?;
     let handle = sim::spawn(bus, SystemClock::new(), arm)?;
+    if let (Some(script), Some(path)) = (script, &args.hand) {
+        let when = match script.start() {
+            sim::HandStart::Teach => "when teaching starts".to_owned(),
+            sim::HandStart::After(d) => format!("after {:.3} s", d.as_secs_f64()),
+        };
+        println!(
+            "marcha sim: the hand will follow {} ({:.3} s) {when}, and let go when torque mode ends",
+            path.display(),
+            script.demonstration().duration()
+        );
+        handle.script_hand(script)?;
+    }
     println!(
         "marcha sim: ready on {iface}: nodes {} (CiA 402), physics at {rate:.0} Hz; Ctrl-C to stop",
         nodes.join(", ")
     );
+    let mut hand = handle.hand_script();
     while !stop.load(Ordering::SeqCst) && !handle.is_finished() {
-        std::thread::sleep(Duration::from_millis(20));
+        std::thread::sleep(Duration::from_millis(5));
+        let now = handle.hand_script();
+        if now != hand {
+            match now {
+                Some(sim::ScriptPhase::Holding) => println!("marcha sim: the hand took hold"),
+                Some(sim::ScriptPhase::Released) => println!("marcha sim: the hand let go"),
+                _ => {}
+            }
+            hand = now;
+        }
     }
     let last = handle.snapshot();
     let summary = handle.join()?;

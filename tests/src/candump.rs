@@ -1,0 +1,79 @@
+//! `candump -L` on the test interface, line-buffered (through `stdbuf -oL`: candump buffers
+//! fully into a pipe), so the log streams in as the frames come and is read back with the
+//! kernel's receive time stamps.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use canopen::{CanBus, CanFrame};
+
+use crate::buslog::{LoggedFrame, parse_candump};
+use crate::process::Process;
+use crate::{E2eError, vcan};
+
+/// The frame a capture sends to see itself running: not a CANopen COB-ID the arm uses (the
+/// master's heartbeat is 0x77F, LSS 0x7E4/0x7E5); filtered out of the log.
+pub const MARKER_ID: u32 = 0x7FF;
+
+/// A running capture.
+#[derive(Debug)]
+pub struct Candump {
+    process: Process,
+    iface: String,
+}
+
+impl Candump {
+    /// Starts the capture and returns once it logged a marker frame, so nothing sent after
+    /// this returns is missed.
+    pub fn start(timeout: Duration) -> Result<Candump, E2eError> {
+        let iface = vcan::iface();
+        let mut command = Command::new("stdbuf");
+        command.args(["-oL", "candump", "-L", &iface]);
+        let mut process = Process::spawn(command)?;
+        let mut bus = vcan::open()?;
+        let marker = CanFrame::from_raw(MARKER_ID, &[0xE2, 0xE0]).map_err(|e| E2eError::Bus {
+            iface: iface.clone(),
+            message: e.to_string(),
+        })?;
+        let needle = format!("{iface} {MARKER_ID:03X}#");
+        let deadline = Instant::now() + timeout;
+        loop {
+            bus.send(&marker).map_err(|e| E2eError::Bus {
+                iface: iface.clone(),
+                message: format!("sending the capture's marker frame: {e}"),
+            })?;
+            match process.wait_for_line(&needle, Duration::from_millis(200)) {
+                Ok(_) => break,
+                Err(E2eError::Timeout { .. }) if Instant::now() < deadline => {}
+                Err(E2eError::Timeout {
+                    program, output, ..
+                }) => {
+                    return Err(E2eError::Timeout {
+                        what: "candump logging its marker frame (is can-utils installed?)".into(),
+                        program,
+                        after: timeout,
+                        output,
+                    });
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(Candump { process, iface })
+    }
+
+    /// Stops the capture (SIGINT: candump flushes and exits) and returns the frames logged,
+    /// markers left out.
+    pub fn stop(mut self) -> Result<Vec<LoggedFrame>, E2eError> {
+        self.process.signal("INT")?;
+        self.process.wait(Duration::from_secs(10))?;
+        let text: Vec<String> = self
+            .process
+            .output()
+            .into_iter()
+            .filter(|l| !l.starts_with("stderr: "))
+            .collect();
+        let frames = parse_candump(&text.join("\n"), Path::new("<candump -L>"), &self.iface)?;
+        Ok(frames.into_iter().filter(|f| f.id != MARKER_ID).collect())
+    }
+}
