@@ -6,6 +6,9 @@ included); scikit-fmm's is `skfmm.travel_time` timed around the call. Our peak m
 the peak resident set of the whole `marcha solve` process (reading, solving, writing),
 divided by the number of cells; "net beyond input" first subtracts the process's fixed
 footprint (the peak of a 1x1 solve) and then the 8 bytes a cell the speed map takes.
+CPU times (our whole process's user + system time, reading and writing included, against
+the CPU time of scikit-fmm's call) are printed too: on a machine shared with other work,
+wall times of both grow with the load, CPU times much less.
 
 The peak is measured through a small launcher process: Linux carries the peak resident
 set of a forked process across exec, so a child forked straight from this (large) Python
@@ -48,12 +51,14 @@ if pid == 0:
     os.execv(sys.argv[1], sys.argv[1:])
 _, status, usage = os.wait4(pid, 0)
 sys.stderr.write("\\nmaxrss_kb %d\\n" % usage.ru_maxrss)
+sys.stderr.write("cpu_ms %.3f\\n" % ((usage.ru_utime + usage.ru_stime) * 1e3))
 sys.exit(os.waitstatus_to_exitcode(status))
 """
 
 
 def run_ours(marcha, speed_path, out_path, centre, order, solver):
-    """One `marcha solve`; returns (solve_ms, peak RSS in bytes)."""
+    """One `marcha solve`; returns (solve_ms, peak RSS in bytes, CPU ms of the whole
+    process: reading, solving and writing)."""
     cmd = [
         marcha, "solve", "--speed", speed_path, "--source", ",".join(map(str, centre)),
         "--order", str(order), "--solver", solver, "--out", out_path,
@@ -65,7 +70,8 @@ def run_ours(marcha, speed_path, out_path, centre, order, solver):
         sys.exit(f"marcha solve failed: {' '.join(cmd)}\n{proc.stderr}")
     ms = next(float(l.split()[1]) for l in proc.stdout.splitlines() if l.startswith("solve_ms "))
     kb = next(int(l.split()[1]) for l in proc.stderr.splitlines() if l.startswith("maxrss_kb "))
-    return ms, kb * 1024
+    cpu = next(float(l.split()[1]) for l in proc.stderr.splitlines() if l.startswith("cpu_ms "))
+    return ms, kb * 1024, cpu
 
 
 def run_skfmm(speed, centre, order):
@@ -73,9 +79,10 @@ def run_skfmm(speed, centre, order):
 
     phi = np.ones_like(speed)
     phi[centre] = 0.0  # the zero contour is the centre cell: a point source at time 0
-    start = time.perf_counter()
+    start, cpu0 = time.perf_counter(), time.process_time()
     t = skfmm.travel_time(phi, speed, dx=1.0, order=order)
-    return (time.perf_counter() - start) * 1e3, np.asarray(t)
+    cpu = (time.process_time() - cpu0) * 1e3
+    return (time.perf_counter() - start) * 1e3, np.asarray(t), cpu
 
 
 def main():
@@ -93,7 +100,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         tiny = os.path.join(tmp, "tiny.npy")
         np.save(tiny, np.ones((1, 1)))
-        _, base_rss = run_ours(args.marcha, tiny, os.path.join(tmp, "tiny-t.npy"), (0, 0), 1, "fmm")
+        _, base_rss, _ = run_ours(args.marcha, tiny, os.path.join(tmp, "tiny-t.npy"), (0, 0), 1, "fmm")
         for name, speed in grids(args.quick):
             speed = np.ascontiguousarray(speed, dtype=np.float64)
             centre = tuple(n // 2 for n in speed.shape)
@@ -103,17 +110,19 @@ def main():
             sk = {}
             if not args.no_skfmm:
                 for order in (1, 2):
-                    times = []
+                    times, cpus = [], []
                     for _ in range(args.runs):
-                        ms, t_sk = run_skfmm(speed, centre, order)
+                        ms, t_sk, cpu = run_skfmm(speed, centre, order)
                         times.append(ms)
-                    sk[order] = (statistics.median(times), t_sk)
+                        cpus.append(cpu)
+                    sk[order] = (statistics.median(times), t_sk, statistics.median(cpus))
             for order, solver in configs:
-                times, rss = [], []
+                times, rss, cpus = [], [], []
                 for _ in range(args.runs):
-                    ms, peak = run_ours(args.marcha, speed_path, out_path, centre, order, solver)
+                    ms, peak, cpu = run_ours(args.marcha, speed_path, out_path, centre, order, solver)
                     times.append(ms)
                     rss.append(peak)
+                    cpus.append(cpu)
                 ours = statistics.median(times)
                 t_ours = np.load(out_path)
                 cells = speed.size
@@ -122,13 +131,15 @@ def main():
                     "order": order,
                     "solver": solver,
                     "ours": ours,
+                    "cpu": statistics.median(cpus),
                     "bpc": max(rss) / cells,
                     "beyond": (max(rss) - base_rss) / cells - 8.0,
                 }
                 if order in sk:
-                    sk_ms, t_sk = sk[order]
+                    sk_ms, t_sk, sk_cpu = sk[order]
                     row["skfmm"] = sk_ms
                     row["ratio"] = sk_ms / ours
+                    row["skfmm_cpu"] = sk_cpu
                     row["diff"] = float(np.max(np.abs(t_ours - t_sk)))
                 rows.append(row)
                 print(f"  done: {name}, order {order}, {solver}", file=sys.stderr, flush=True)
@@ -153,10 +164,12 @@ def main():
 
     # The fastest solver per grid and order, and how second order compares with the fastest
     # first order on the same grid (the issue's goal: at most 1.3x).
-    print("\nfastest solver per grid and order")
+    print("\nfastest solver per grid and order (wall: solve alone; CPU: our whole process,")
+    print("reading and writing included, against scikit-fmm's call: fair on a loaded machine)")
     head = (
         f"| {'grid':<18} | order | {'best':<6} | {'ours ms':>8} | {'scikit-fmm ms':>13} "
-        f"| {'ratio':>6} | {'vs best order 1':>15} |"
+        f"| {'ratio':>6} | {'vs best order 1':>15} | {'ours CPU ms':>11} "
+        f"| {'scikit CPU ms':>13} | {'CPU ratio':>9} |"
     )
     print(head)
     print("|" + "|".join("-" * (len(c)) for c in head.split("|")[1:-1]) + "|")
@@ -170,9 +183,11 @@ def main():
         ratio = f"{r['ratio']:6.2f}" if "ratio" in r else f"{'-':>6}"
         first = best.get((grid, 1))
         rel = f"{r['ours'] / first['ours']:14.2f}x" if first else f"{'-':>15}"
+        skc = f"{r['skfmm_cpu']:13.1f}" if "skfmm_cpu" in r else f"{'-':>13}"
+        cr = f"{r['skfmm_cpu'] / r['cpu']:9.2f}" if "skfmm_cpu" in r else f"{'-':>9}"
         print(
             f"| {grid:<18} | {order:>5} | {r['solver']:<6} | {r['ours']:8.1f} | {sk} "
-            f"| {ratio} | {rel} |"
+            f"| {ratio} | {rel} | {r['cpu']:11.1f} | {skc} | {cr} |"
         )
 
 

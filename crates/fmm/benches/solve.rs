@@ -49,7 +49,9 @@ fn bench_solvers(c: &mut Criterion) {
     let configs = [
         ("fmm order 1", Order::First, Solver::FastMarching),
         ("untidy order 1", Order::First, Solver::Untidy),
+        ("sweep order 1", Order::First, Solver::Sweep),
         ("fmm order 2", Order::Second, Solver::FastMarching),
+        ("sweep order 2", Order::Second, Solver::Sweep),
     ];
     for (name, speed) in &maps {
         let centre: Vec<usize> = speed.shape().iter().map(|n| n / 2).collect();

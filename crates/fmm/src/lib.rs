@@ -99,7 +99,15 @@ pub enum Solver {
     /// the sweep gives the order-independent value. Documented bound where the order does
     /// not matter: `|T_sweep - T_fmm| <= 1e-11 max(|T_fmm|, 1)` (measured at most 4.1e-13 on
     /// random maps of 1 to 6 axes with walls and three sources; bit-identical for a point
-    /// source at constant speed), tested there and on random single-source maps.
+    /// source at constant speed), tested there and on random single-source maps. So it keeps
+    /// the point-source accuracy of second-order Fast Marching (max 0.19 / mean 0.10 cells
+    /// from 3 cells out at 2000x2000).
+    ///
+    /// Measured (CPU ms of the solve, `examples/timing.rs`, 2-core machine shared with other
+    /// work; source at the centre), first order sweep / untidy / Fast Marching:
+    /// 2000x2000 speed 1: 116 / 664 / 990; 2000x2000 smooth field: 206 / 809 / 1734;
+    /// 200^3 speed 1: 484 / 3482 / 5733. Second order sweep / Fast Marching: 162 / 1088,
+    /// 283 / 1813, 843 / 6718 (1.4x, 1.4x and 1.7x the first-order sweep).
     Sweep,
 }
 

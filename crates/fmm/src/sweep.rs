@@ -1,18 +1,31 @@
 //! The locked fast sweeping solver (Zhao 2005, with the locks of Bak, McLaughlin and Renzi
-//! 2010), first order: Gauss-Seidel passes over the grid in each of the `2^D` axis
-//! orderings, updating only the cells that a neighbour's change has unlocked.
+//! 2010), first and second order: Gauss-Seidel passes over the grid in each of the `2^D`
+//! axis orderings, updating only the cells that a neighbour's change has unlocked.
 //!
 //! Why it is here: a queue-driven solver visits the cells along the wave front, which in 3-D
 //! is a sphere of a hundred thousand cells whose neighbours lie in other planes, so nearly
-//! every visit waits on memory. A sweep walks memory in order (three planes in cache), so
-//! the same first-order update costs a fraction of the time; the price is the passes that
-//! find nothing to do, cheap because whole rows with no unlocked cell are skipped by a flag.
+//! every visit waits on memory (profiled: a third of the untidy solver's time on one load).
+//! A sweep walks memory in order (three planes in cache), so the same update costs a
+//! fraction of the time; the price is the passes that find nothing to do, cheap because
+//! whole rows with no unlocked cell are skipped by a flag, and the cells a pass sets from
+//! the wrong side before the pass from the right side corrects them. Measured on the maps
+//! of issue 3 (point source at the centre): 4 passes and 1.25 updates a cell at 2000x2000
+//! speed 1, 12 passes and 2.3 updates on the smooth field, 8 passes and 1.87 updates at
+//! 200^3; second order about the same counts. What remains is compute: along a row each
+//! update waits on the one before, which is why two rows run side by side (see `visit`).
 //!
-//! The result is the same as Fast Marching's up to rounding, for the reason the
-//! label-correcting solver's is (see `untidy.rs`): every update is the monotone Godunov
+//! First order: the result is the same as Fast Marching's up to rounding, for the reason
+//! the label-correcting solver's is (see `untidy.rs`): every update is the monotone Godunov
 //! update from all neighbours, times only decrease, and the passes stop only when no cell is
 //! unlocked, i.e. when no time can drop any more: the unique solution of the first-order
 //! upwind equations.
+//!
+//! Second order: the same passes with Sethian's second-order update from all neighbours. It
+//! is not monotone, so a time may rise as well as fall; a cell unlocks its neighbours one
+//! and two steps away (it is their `a2`) when its time moves by more than [`SECOND_TOL`]
+//! relative, and the passes stop when none does (capped at [`MAX_ROUNDS`] rounds of `2^D`
+//! passes, never reached on the tested maps). The fixed point is what exact second-order
+//! Fast Marching computes wherever its freezing order does not matter (see `Solver::Sweep`).
 
 use crate::stencil::{FAR, ONE_THIRD, Speed, Stencil, TRIAL, solve_quadratic};
 
