@@ -56,14 +56,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .context("cannot configure the simulated arm")?;
             let sim_arm =
                 SimArm::new(sim_config, &model).context("cannot build the simulated arm")?;
-            let sim = Arc::new(Mutex::new(sim_arm));
+            let tool = sim_arm.tool_position();
+            let hand = Arc::new(Mutex::new(HandSlot {
+                pending: None,
+                tool: [tool.x, tool.y, tool.z],
+            }));
             let lockstep = Lockstep {
                 driver: bus.endpoint(),
                 drives: bus.endpoint(),
-                sim: Arc::clone(&sim),
+                sim: sim_arm,
+                hand: Arc::clone(&hand),
                 clock: Arc::clone(&clock),
             };
-            let hand: Box<dyn pendant::SimControls> = Box::new(SimHand { sim, target: None });
+            let hand: Box<dyn pendant::SimControls> = Box::new(SimHand {
+                slot: hand,
+                target: None,
+            });
             (Box::new(lockstep), Some(hand))
         }
     };
@@ -108,19 +116,51 @@ struct Lockstep {
     driver: InProcessEndpoint,
     /// The simulated drives' side.
     drives: InProcessEndpoint,
-    sim: Arc<Mutex<SimArm>>,
+    sim: SimArm,
+    hand: Arc<Mutex<HandSlot>>,
     clock: Arc<SystemClock>,
+}
+
+/// What the jog keys and the simulated arm exchange. The control thread only `try_lock`s it:
+/// a UI thread descheduled while holding it must not stall the control loop.
+struct HandSlot {
+    /// A new hand request, applied at the next step.
+    pending: Option<Grip>,
+    /// The tool's position at the latest step (m, base frame).
+    tool: [f64; 3],
+}
+
+/// What the hand is asked to do.
+#[derive(Debug, Clone, Copy)]
+enum Grip {
+    /// Hold the tool at this point (m, base frame).
+    Hold([f64; 3]),
+    Free,
 }
 
 impl Lockstep {
     fn step_drives(&mut self) -> Result<(), BusError> {
+        if let Ok(mut slot) = self.hand.try_lock() {
+            let tool = self.sim.tool_position();
+            match slot.pending.take() {
+                Some(Grip::Hold(at)) => {
+                    let mut point = tool;
+                    (point.x, point.y, point.z) = (at[0], at[1], at[2]);
+                    self.sim.set_hand_target(HandTarget::Hold(point));
+                }
+                Some(Grip::Free) => self.sim.set_hand_target(HandTarget::Free),
+                None => {}
+            }
+            slot.tool = [tool.x, tool.y, tool.z];
+        }
         let now = self.clock.now();
-        let mut sim = self.sim.lock().unwrap_or_else(PoisonError::into_inner);
-        sim.step(&mut self.drives, now).map_err(|e| BusError::Io {
-            iface: self.driver.name().to_owned(),
-            op: "step the simulated drives",
-            source: std::io::Error::other(e.to_string()),
-        })
+        self.sim
+            .step(&mut self.drives, now)
+            .map_err(|e| BusError::Io {
+                iface: self.driver.name().to_owned(),
+                op: "step the simulated drives",
+                source: std::io::Error::other(e.to_string()),
+            })
     }
 }
 
@@ -160,27 +200,25 @@ impl CanBus for Lockstep {
 /// The jog keys on the embedded simulator: each press moves the hand's grip point (a
 /// spring-damper on the tool) one step from where it was, or from the tool when it was off.
 struct SimHand {
-    sim: Arc<Mutex<SimArm>>,
+    slot: Arc<Mutex<HandSlot>>,
     target: Option<[f64; 3]>,
 }
 
 impl pendant::SimControls for SimHand {
     fn jog(&mut self, delta: [f64; 3]) -> Result<(), pendant::JogError> {
-        let mut sim = self.sim.lock().unwrap_or_else(PoisonError::into_inner);
-        let mut point = sim.tool_position();
-        let from = self.target.unwrap_or([point.x, point.y, point.z]);
+        let mut slot = self.slot.lock().unwrap_or_else(PoisonError::into_inner);
+        let from = self.target.unwrap_or(slot.tool);
         let to = [from[0] + delta[0], from[1] + delta[1], from[2] + delta[2]];
-        (point.x, point.y, point.z) = (to[0], to[1], to[2]);
-        sim.set_hand_target(HandTarget::Hold(point));
+        slot.pending = Some(Grip::Hold(to));
         self.target = Some(to);
         Ok(())
     }
 
     fn release(&mut self) {
         self.target = None;
-        self.sim
+        self.slot
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .set_hand_target(HandTarget::Free);
+            .pending = Some(Grip::Free);
     }
 }
