@@ -98,6 +98,13 @@ pub enum StopReason {
         len: u8,
         expected: u8,
     },
+    /// A drive's heartbeat reports it left NMT operational while running (stopped or
+    /// pre-operational): its PDOs no longer run, e.g. because its own consumer of the master's
+    /// heartbeat (0x1016) timed out and 0x1029 took it to pre-operational.
+    LeftOperational {
+        joint: JointIndex,
+        state: canopen::nmt::NmtState,
+    },
     /// The CAN controller went bus-off.
     BusOff,
     /// Bring-up failed at `step` on `joint` (where it is one) with the drive in `drive`.
@@ -191,6 +198,11 @@ impl fmt::Display for StopReason {
                 f,
                 "q{}: {what} frame {cob_id:#05X} has {len} data bytes, its layout needs {expected}; \
                  the drive's mapping does not match the bus contract",
+                joint + 1
+            ),
+            StopReason::LeftOperational { joint, state } => write!(
+                f,
+                "q{}: the drive left NMT operational (its heartbeat says {state})",
                 joint + 1
             ),
             StopReason::BusOff => write!(f, "CAN bus-off"),

@@ -4,6 +4,8 @@ use std::time::Duration;
 
 use arm::Joints;
 
+use crate::JointIndex;
+
 /// One setpoint: joint positions (rad) and the velocities (rad/s) the timing planned there,
 /// which the backend may feed forward.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -12,16 +14,18 @@ pub struct TrajectoryPoint {
     pub velocity: Joints,
 }
 
+/// Why a list of setpoints cannot be streamed; each names the point and joint at fault.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TrajectoryError {
     #[error("a trajectory needs at least one point")]
     Empty,
     #[error("the setpoint period must be positive, got {period:?}")]
     ZeroPeriod { period: Duration },
-    #[error("point {index}, joint q{joint}: {what} is not finite")]
+    /// `joint` counts from 0 like every [`crate::JointIndex`]; the message says `q1`..`q6`.
+    #[error("point {index}, joint q{}: {what} is not finite", joint + 1)]
     NotFinite {
         index: usize,
-        joint: usize,
+        joint: JointIndex,
         what: &'static str,
     },
 }
@@ -45,11 +49,7 @@ impl Trajectory {
         for (index, p) in points.iter().enumerate() {
             for (what, v) in [("position", &p.position), ("velocity", &p.velocity)] {
                 if let Some(joint) = v.iter().position(|x| !x.is_finite()) {
-                    return Err(TrajectoryError::NotFinite {
-                        index,
-                        joint: joint + 1,
-                        what,
-                    });
+                    return Err(TrajectoryError::NotFinite { index, joint, what });
                 }
             }
         }
@@ -115,9 +115,15 @@ mod tests {
             Trajectory::new(ms, vec![point(0.0), bad]),
             Err(TrajectoryError::NotFinite {
                 index: 1,
-                joint: 3,
+                joint: 2,
                 what: "velocity"
             })
+        );
+        assert_eq!(
+            Trajectory::new(ms, vec![point(0.0), bad])
+                .unwrap_err()
+                .to_string(),
+            "point 1, joint q3: velocity is not finite"
         );
     }
 

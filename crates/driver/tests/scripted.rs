@@ -17,6 +17,7 @@ use arm::{ArmModel, Joints};
 use canopen::Clock;
 use canopen::cia402::State;
 use canopen::id::ObjectAddr;
+use canopen::nmt::NmtState;
 use canopen::sdo::AbortCode;
 use driver::{
     ArmCommand, Controller, ControllerOptions, DriveState, Phase, StopReason, TeachParams,
@@ -847,6 +848,45 @@ fn a_frame_too_short_for_its_layout_stops_the_arm_and_names_the_frame() {
 }
 
 #[test]
+fn a_heartbeat_out_of_operational_stops_the_arm_and_an_undefined_one_is_not_a_beat() {
+    for mode in MOVING {
+        for (byte, state) in [(0x7F, NmtState::PreOperational), (0x04, NmtState::Stopped)] {
+            let mut r = Rig::moving(mode);
+            r.inject(0x704, &[byte]);
+            r.step();
+            assert_eq!(
+                r.stop_reason(),
+                Some(StopReason::LeftOperational { joint: 3, state }),
+                "{mode:?}"
+            );
+            r.assert_quick_stop_within_two_cycles();
+        }
+    }
+    let mut r = Rig::moving(Moving::Hold);
+    r.inject(0x704, &[0x7F]);
+    r.step();
+    assert_eq!(
+        r.stop_reason().unwrap().to_string(),
+        "q4: the drive left NMT operational (its heartbeat says pre-operational)"
+    );
+    // Bytes CiA 301 gives no state: counted, no stop, and not taken as a sign of life.
+    let mut r = Rig::moving(Moving::Hold);
+    r.arm.drives[3].silent = true;
+    let mut n = 0;
+    while r.stop_reason().is_none() && n < 50 {
+        r.arm.inject(0x704, &[0x33]);
+        r.step();
+        n += 1;
+    }
+    assert!(matches!(
+        r.stop_reason(),
+        Some(StopReason::HeartbeatLost { joint: 3, .. })
+    ));
+    assert!(n >= 15, "{n} cycles");
+    assert!(r.ctrl.rejected_frames() >= 14);
+}
+
+#[test]
 fn bad_frames_during_bring_up_are_counted_not_fatal() {
     // A drive may still send with its own mapping until the NMT reset reaches it.
     let mut r = Rig::new();
@@ -949,18 +989,19 @@ fn random_frames_never_panic_and_every_malformed_one_is_counted() {
                 };
                 let len = ((x >> 32) % 9) as usize;
                 let data: Vec<u8> = (0..len).map(|i| (x >> (40 + i * 3)) as u8).collect();
+                let data = &data[..];
                 let needs = match id & 0x780 {
                     _ if !(1..=6).contains(&(id & 0x7F)) => None,
                     0x180 => Some(len < 7),
                     0x280 => Some(len < 8),
                     0x080 => Some(len != 8),
-                    0x700 => Some(len != 1),
+                    0x700 => Some(len != 1 || NmtState::from_code(data[0]).is_none()),
                     _ => None,
                 };
                 if needs == Some(true) {
                     malformed += 1;
                 }
-                r.arm.inject(id, &data);
+                r.arm.inject(id, data);
             }
             r.step();
             assert_eq!(r.ctrl.rejected_frames(), drained, "{mode:?} cycle {cycle}");

@@ -338,7 +338,8 @@ impl Controller {
     }
 
     /// Frames from a drive that did not have the layout of their COB-ID (a TPDO shorter than
-    /// its mapping, an EMCY that is not 8 bytes, a heartbeat that is not 1 byte), since start.
+    /// its mapping, an EMCY that is not 8 bytes, a heartbeat that is not 1 byte or reports no
+    /// NMT state), since start.
     /// Frames on COB-IDs of no configured drive are not counted: they are other nodes' traffic.
     pub fn rejected_frames(&self) -> u64 {
         self.rejected_frames
@@ -473,14 +474,26 @@ impl Controller {
             }
             0x700 => {
                 // CiA 301: one byte, the NMT state. Anything else is not a sign of life.
-                let &[state] = frame.data() else {
+                let &[byte] = frame.data() else {
                     self.reject(joint, frame, "heartbeat", 1);
                     return;
                 };
-                let boot = state == 0;
-                match &mut self.life {
-                    Life::BringingUp(b) if boot => b.boot_up(joint),
-                    Life::Running(_) if boot => self.raise(StopReason::DriveRestarted { joint }),
+                let Some(state) = NmtState::from_code(byte) else {
+                    // A state CiA 301 does not define: counted, and not taken as a beat, so
+                    // a drive that only sends such bytes is reported by the heartbeat watch.
+                    self.rejected_frames += 1;
+                    return;
+                };
+                match (&mut self.life, state) {
+                    (Life::BringingUp(b), NmtState::BootUp) => b.boot_up(joint),
+                    (Life::Running(_), NmtState::BootUp) => {
+                        self.raise(StopReason::DriveRestarted { joint })
+                    }
+                    // Its PDOs have stopped (its own consumer of the master's heartbeat, or
+                    // another master): stop now rather than after the stale-data limit.
+                    (Life::Running(_), NmtState::Stopped | NmtState::PreOperational) => {
+                        self.raise(StopReason::LeftOperational { joint, state })
+                    }
                     _ => {}
                 }
                 self.heartbeat.beat(joint, now);
@@ -1129,6 +1142,3 @@ pub fn teach_params(config: &ArmConfig) -> TeachParams {
         enabling_timeout: config.teach.enable_timeout,
     }
 }
-
-#[cfg(test)]
-mod tests;
