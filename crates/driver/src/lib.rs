@@ -25,5 +25,7 @@ pub use controller::{Controller, ControllerOptions, REQUEST_CAPACITY, teach_para
 pub use error::{ArmError, DriverError};
 pub use fake::FakeArm;
 pub use recorder::{Recorder, RecorderError, Recording, recover};
-pub use state::{ArmState, DriveState, JointIndex, Phase, Refusal, StopReason, TrackProgress};
+pub use state::{
+    ArmState, DriveState, JointIndex, Phase, Refusal, SdoFailure, StopReason, TrackProgress,
+};
 pub use trajectory::{Trajectory, TrajectoryError, TrajectoryPoint};

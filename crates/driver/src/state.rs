@@ -113,15 +113,15 @@ pub enum StopReason {
         joint: Option<JointIndex>,
         drive: DriveState,
     },
-    /// Bring-up failed because a drive refused (or never answered) an SDO transfer of its
-    /// configuration: object `index:sub`, with the abort code (`None`: no response in time).
+    /// Bring-up failed on an SDO transfer of a drive's configuration: object `index:sub`, and
+    /// how the transfer ended.
     Configuration {
         joint: JointIndex,
         /// The drive's CANopen node id, as set on the drive itself.
         node: u8,
         index: u16,
         sub: u8,
-        abort: Option<u32>,
+        failure: SdoFailure,
     },
     /// Bring-up found a device that is not a CiA 402 drive (0x1000 device type).
     NotADrive {
@@ -221,24 +221,26 @@ impl fmt::Display for StopReason {
                 node,
                 index,
                 sub,
-                abort: Some(code),
-            } => write!(
-                f,
-                "q{} (node {node}): configuration of object {index:#06X}:{sub:02X} refused: abort {code:#010X} ({})",
-                joint + 1,
-                canopen::AbortCode::from_code(*code).message()
-            ),
-            StopReason::Configuration {
-                joint,
-                node,
-                index,
-                sub,
-                abort: None,
-            } => write!(
-                f,
-                "q{} (node {node}): no answer to the configuration of object {index:#06X}:{sub:02X}",
-                joint + 1
-            ),
+                failure,
+            } => {
+                write!(f, "q{} (node {node}): ", joint + 1)?;
+                match failure {
+                    SdoFailure::NoAnswer => write!(
+                        f,
+                        "no answer to the configuration of object {index:#06X}:{sub:02X}"
+                    ),
+                    SdoFailure::Abort(code) => write!(
+                        f,
+                        "configuration of object {index:#06X}:{sub:02X} refused: abort {code:#010X} ({})",
+                        canopen::AbortCode::from_code(*code).message()
+                    ),
+                    SdoFailure::Garbled(code) => write!(
+                        f,
+                        "configuration of object {index:#06X}:{sub:02X}: the drive's answer broke the SDO protocol; the master aborted with {code:#010X} ({})",
+                        canopen::AbortCode::from_code(*code).message()
+                    ),
+                }
+            }
             StopReason::NotADrive {
                 joint,
                 node,
@@ -250,6 +252,18 @@ impl fmt::Display for StopReason {
             ),
         }
     }
+}
+
+/// How an SDO transfer of a drive's configuration ended, for [`StopReason::Configuration`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SdoFailure {
+    /// No response within the SDO timeout (the drive is silent or not at that node id).
+    NoAnswer,
+    /// The drive refused with this CiA 301 abort code (its object or value is not ours).
+    Abort(u32),
+    /// The drive answered something that is not a valid answer to the transfer; the master
+    /// aborted it with this code.
+    Garbled(u32),
 }
 
 /// A drive's CiA 402 power state as the master last saw it, or `Offline` when it is not heard.

@@ -20,8 +20,8 @@ use canopen::id::ObjectAddr;
 use canopen::nmt::NmtState;
 use canopen::sdo::AbortCode;
 use driver::{
-    ArmCommand, Controller, ControllerOptions, DriveState, Phase, StopReason, TeachParams,
-    Trajectory, TrajectoryPoint,
+    ArmCommand, Controller, ControllerOptions, DriveState, Phase, SdoFailure, StopReason,
+    TeachParams, Trajectory, TrajectoryPoint,
 };
 use support::config;
 use support::scripted::{INCREMENTS_PER_RAD, ScriptedArm};
@@ -179,12 +179,32 @@ fn bring_up_failures_name_the_joint_and_the_object() {
             node: 3,
             index: 0x6072,
             sub: 0,
-            abort: Some(0x0609_0031)
+            failure: SdoFailure::Abort(0x0609_0031)
         })
     );
     assert_eq!(
         r.stop_reason().unwrap().to_string(),
         "q3 (node 3): configuration of object 0x6072:00 refused: abort 0x06090031 (value of parameter written too high (download only))"
+    );
+    // A drive answering with a frame that is no SDO response: the master's abort is named.
+    let mut r = Rig::new();
+    r.arm.drives[1].garble_on = Some(ObjectAddr::new(0x6065, 0));
+    r.request(ArmCommand::BringUp);
+    r.run_until(200, "garbled", |r| r.stop_reason().is_some());
+    assert_eq!(
+        r.stop_reason(),
+        Some(StopReason::Configuration {
+            joint: 1,
+            node: 2,
+            index: 0x6065,
+            sub: 0,
+            failure: SdoFailure::Garbled(0x0504_0001)
+        })
+    );
+    assert_eq!(
+        r.stop_reason().unwrap().to_string(),
+        "q2 (node 2): configuration of object 0x6065:00: the drive's answer broke the SDO \
+         protocol; the master aborted with 0x05040001 (client/server command specifier not valid or unknown)"
     );
     // An optional object the drive lacks is skipped.
     let mut r = Rig::new();
@@ -233,7 +253,7 @@ fn bring_up_failures_name_the_joint_and_the_object() {
         Some(StopReason::Configuration {
             joint: 5,
             node: 6,
-            abort: None,
+            failure: SdoFailure::NoAnswer,
             index,
             sub,
         }) => assert_eq!(

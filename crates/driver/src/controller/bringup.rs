@@ -16,7 +16,7 @@ use canopen::sdo::{AbortCode, SdoClient, SdoError, SdoStep};
 
 use super::ControllerOptions;
 use crate::process_data::mode;
-use crate::state::{DriveState, JointIndex, Phase, StopReason};
+use crate::state::{DriveState, JointIndex, Phase, SdoFailure, StopReason};
 use crate::units::JointScale;
 
 /// 0x1000 device type: the low 16 bits name the device profile; 402 = drives.
@@ -264,16 +264,17 @@ fn step_addr(step: &ConfigStep) -> ObjectAddr {
 }
 
 fn sdo_failure(joint: JointIndex, node: NodeId, addr: ObjectAddr, error: &SdoError) -> StopReason {
-    let abort = match error {
-        SdoError::Timeout { .. } => None,
-        other => other.abort_code().map(AbortCode::code),
+    let failure = match error {
+        SdoError::Timeout { .. } => SdoFailure::NoAnswer,
+        SdoError::ServerAbort { code, .. } => SdoFailure::Abort(code.code()),
+        other => SdoFailure::Garbled(other.abort_code().unwrap_or(AbortCode::General).code()),
     };
     StopReason::Configuration {
         joint,
         node: node.get(),
         index: addr.index.0,
         sub: addr.sub.0,
-        abort,
+        failure,
     }
 }
 

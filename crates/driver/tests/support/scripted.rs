@@ -60,6 +60,8 @@ pub struct ScriptedDrive {
     /// Sends TPDO1 but no TPDO2 (a drive whose second TPDO was never enabled).
     pub tpdo2_off: bool,
     pub abort_on: Option<(ObjectAddr, AbortCode)>,
+    /// Answers a download of this object with a frame no SDO server may send.
+    pub garble_on: Option<ObjectAddr>,
     pub device_type: u32,
     pub syncs: u64,
 }
@@ -88,6 +90,7 @@ impl ScriptedDrive {
             stuck: false,
             tpdo2_off: false,
             abort_on: None,
+            garble_on: None,
             device_type: 0x0002_0192,
             syncs: 0,
         }
@@ -148,6 +151,11 @@ impl ScriptedDrive {
             return;
         };
         let resp = match req {
+            SdoRequest::InitiateDownload { addr, .. } if self.garble_on == Some(addr) => {
+                let cob = 0x580 + u32::from(self.node.get());
+                out.push(CanFrame::from_raw(cob, &[0xE0, 0, 0, 0, 0, 0, 0, 0]).unwrap());
+                return;
+            }
             SdoRequest::InitiateDownload { addr, payload } => {
                 if let Some((a, code)) = self.abort_on
                     && a == addr
