@@ -26,6 +26,13 @@ const POLL: Duration = Duration::from_millis(1);
 /// Losing the drives is still detected well within the 100 ms the fault test asks for.
 pub const STALE_CYCLES: u32 = 15;
 
+/// The master's timeout for each drive's heartbeat (20 ms period) in these tests: 80 ms
+/// instead of manfred.toml's 60 ms, so that, like [`STALE_CYCLES`], it tolerates the
+/// simulator's process being silent for 60 ms (a beat is due every 20 ms, so 60 ms of
+/// silence can end 80 ms after the last beat). Lost drives are reported by the stale process
+/// data first, 60 ms after they went silent.
+pub const DRIVE_HEARTBEAT_TIMEOUT: Duration = Duration::from_millis(80);
+
 /// The controller tuning of the tests: the defaults with [`STALE_CYCLES`].
 pub fn options() -> ControllerOptions {
     ControllerOptions {
@@ -61,7 +68,8 @@ impl Master {
     /// Loads config/arm/manfred.toml and starts the control thread on the interface.
     pub fn start(options: ControllerOptions) -> Result<Master, E2eError> {
         let path = arm_config_path();
-        let config = ArmConfig::load(&path).map_err(arm_err)?;
+        let mut config = ArmConfig::load(&path).map_err(arm_err)?;
+        config.heartbeat.drive_timeout = DRIVE_HEARTBEAT_TIMEOUT;
         let model = ArmModel::from_config(&config).map_err(arm_err)?;
         let driver_model = ArmModel::from_config(&config).map_err(arm_err)?;
         let bus = vcan::open()?;
