@@ -13,9 +13,9 @@ pub mod code {
     pub const GENERIC: u16 = 0x1000;
     /// Continuous over-current (device output side).
     pub const OVER_CURRENT: u16 = 0x2310;
-    /// Mains over-voltage.
+    /// Over-voltage inside the device: the DC link, in CiA 402 (0x31xx would be the mains).
     pub const OVER_VOLTAGE: u16 = 0x3210;
-    /// Mains under-voltage.
+    /// Under-voltage of the DC link (CiA 402).
     pub const UNDER_VOLTAGE: u16 = 0x3220;
     /// Excess temperature of the device (CiA 402; 0x41xx would be the ambient temperature).
     pub const OVER_TEMPERATURE: u16 = 0x4210;
@@ -48,8 +48,8 @@ pub fn meaning(error_code: u16) -> &'static str {
     match error_code {
         code::NO_ERROR => "no error",
         code::OVER_CURRENT => "continuous over-current",
-        code::OVER_VOLTAGE => "mains over-voltage",
-        code::UNDER_VOLTAGE => "mains under-voltage",
+        code::OVER_VOLTAGE => "DC link over-voltage",
+        code::UNDER_VOLTAGE => "DC link under-voltage",
         code::OVER_TEMPERATURE => "excess temperature of the device",
         code::CAN_OVERRUN => "CAN overrun, messages lost",
         code::CAN_ERROR_PASSIVE => "CAN in error-passive mode",

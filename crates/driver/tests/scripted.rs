@@ -907,6 +907,37 @@ fn a_heartbeat_out_of_operational_stops_the_arm_and_an_undefined_one_is_not_a_be
 }
 
 #[test]
+fn an_emergency_during_bring_up_fails_it_with_the_code() {
+    let mut r = Rig::new();
+    r.request(ArmCommand::BringUp);
+    r.run_until(
+        100,
+        "configuring",
+        |r| matches!(r.phase(), Phase::BringingUp { step, .. } if step.contains("config")),
+    );
+    r.arm.emergency(5, 0x3210);
+    r.arm.step(&mut r.drives_end, r.clock.now());
+    r.step();
+    assert_eq!(
+        r.stop_reason(),
+        Some(StopReason::Emergency {
+            joint: 5,
+            code: 0x3210
+        })
+    );
+    assert_eq!(
+        r.stop_reason().unwrap().to_string(),
+        "q6: emergency message, error code 0x3210 (DC link over-voltage)"
+    );
+    // An error reset (code 0) is not an emergency.
+    let mut r = Rig::new();
+    r.holding();
+    r.arm.emergency(5, 0);
+    r.steps(5);
+    assert_eq!(r.phase(), Phase::Holding);
+}
+
+#[test]
 fn bad_frames_during_bring_up_are_counted_not_fatal() {
     // A drive may still send with its own mapping until the NMT reset reaches it.
     let mut r = Rig::new();
