@@ -1,6 +1,7 @@
 //! Every frame decoder of the crate on arbitrary identifiers and payloads: none may panic.
 #![no_main]
 
+use canopen::cia402::process_data::{Rpdo1, Rpdo2, Tpdo1, Tpdo2};
 use canopen::cia402::{Command, State};
 use canopen::emcy::Emergency;
 use canopen::nmt::{Heartbeat, NmtFrame};
@@ -26,6 +27,26 @@ fuzz_target!(|data: &[u8]| {
     let _ = Sync::decode(&frame);
     let _ = SdoRequest::decode(payload);
     let _ = SdoResponse::decode(payload);
+    // The bus contract's payloads: a decoded payload re-encodes to the bytes it came from.
+    fn round_trip<T>(
+        payload: &[u8],
+        decode: fn(&[u8]) -> Option<T>,
+        encode: impl Fn(&T) -> CanFrame,
+        len: usize,
+    ) {
+        match decode(payload) {
+            Some(p) => {
+                assert!(payload.len() >= len);
+                assert_eq!(&encode(&p).data()[..len], &payload[..len]);
+            }
+            None => assert!(payload.len() < len),
+        }
+    }
+    let node = canopen::NodeId::new(1).unwrap();
+    round_trip(payload, Rpdo1::decode, |p| p.to_frame(node), Rpdo1::LEN);
+    round_trip(payload, Rpdo2::decode, |p| p.to_frame(node), Rpdo2::LEN);
+    round_trip(payload, Tpdo1::decode, |p| p.to_frame(node), Tpdo1::LEN);
+    round_trip(payload, Tpdo2::decode, |p| p.to_frame(node), Tpdo2::LEN);
     // Mappings built from the tail bytes, unpacking the payload.
     let entries: Vec<MappingEntry> = data[data.len().min(10)..]
         .chunks_exact(4)
