@@ -9,7 +9,8 @@
 //!    one. The wave runs on a window around the pair (margin: the pair's extent, at least 4
 //!    cells), grown 4-fold until it connects them or covers the grid; points in the same or
 //!    neighbouring cells, where a geodesic and a segment are the same cells, are joined
-//!    straight. `connect = "straight"` joins every pair by its segment (cells that an
+//!    straight, and so are pairs whose first window has one speed everywhere (W capped at
+//!    `sat` away from obstacles), where the geodesic is the segment. `connect = "straight"` joins every pair by its segment (cells that an
 //!    obstacle makes impassable are cleared again in step 5).
 //! 2. **Dilate** Wp with a disc (ball) of radius `aoi`: the cells whose exact Euclidean
 //!    distance to a Wp cell is at most `aoi`.
@@ -220,6 +221,13 @@ fn influence(
     Ok((dilated, wp_map))
 }
 
+/// True when every cell of `speed` has the same, non-zero speed.
+fn uniform(speed: &Grid<f64>) -> bool {
+    let data = speed.data();
+    data.first()
+        .is_some_and(|&v| v > 0.0 && data.iter().all(|&w| w == v))
+}
+
 /// The field name used for a demonstrated point: its columns, `x,z`.
 fn axes_field(space: &Space) -> String {
     space
@@ -283,8 +291,14 @@ fn geodesic(
             hi[a] = (cp[a].max(cq[a]) + margin + 1).min(space.shape()[a]);
             whole &= lo[a] == 0 && hi[a] == space.shape()[a];
         }
-        let window = space.window(&lo[..n], &hi[..n]);
         let local_speed = sub_box(speed, &lo[..n], &hi[..n])?;
+        if uniform(&local_speed) {
+            // At one speed everywhere around the pair the geodesic is the segment (a
+            // first-order wave's descent only approximates it to within a cell).
+            straight(space, wp, p, q);
+            return Ok(true);
+        }
+        let window = space.window(&lo[..n], &hi[..n]);
         let mut source = vec![0; n];
         for a in 0..n {
             source[a] = cq[a] - lo[a];
