@@ -70,30 +70,43 @@ pub trait Arm: Send + Sync {
     /// even be queued (the control loop is gone, the queue is full, the request is malformed).
     fn request(&self, command: ArmCommand) -> Result<(), ArmError>;
 
+    // Shorthands for `request`: each queues the command of the same name (see
+    // [`ArmCommand`] for what it does and when it is refused); the outcome shows in
+    // `state().phase` or `state().last_refusal`, never in the return value.
+
+    /// [`ArmCommand::BringUp`].
     fn bring_up(&self) -> Result<(), ArmError> {
         self.request(ArmCommand::BringUp)
     }
+    /// [`ArmCommand::Enable`].
     fn enable(&self) -> Result<(), ArmError> {
         self.request(ArmCommand::Enable)
     }
+    /// [`ArmCommand::Disable`].
     fn disable(&self) -> Result<(), ArmError> {
         self.request(ArmCommand::Disable)
     }
+    /// [`ArmCommand::Hold`].
     fn hold(&self) -> Result<(), ArmError> {
         self.request(ArmCommand::Hold)
     }
+    /// [`ArmCommand::Teach`].
     fn teach(&self, params: TeachParams) -> Result<(), ArmError> {
         self.request(ArmCommand::Teach(params))
     }
+    /// [`ArmCommand::RefreshEnabling`].
     fn refresh_enabling(&self) -> Result<(), ArmError> {
         self.request(ArmCommand::RefreshEnabling)
     }
+    /// [`ArmCommand::Track`].
     fn track(&self, trajectory: Trajectory) -> Result<(), ArmError> {
         self.request(ArmCommand::Track(trajectory))
     }
+    /// [`ArmCommand::QuickStop`].
     fn quick_stop(&self) -> Result<(), ArmError> {
         self.request(ArmCommand::QuickStop)
     }
+    /// [`ArmCommand::FaultReset`].
     fn fault_reset(&self) -> Result<(), ArmError> {
         self.request(ArmCommand::FaultReset)
     }

@@ -4,6 +4,9 @@ use std::time::Duration;
 
 use crate::{Phase, TrajectoryError};
 
+/// Why an [`crate::Arm`] request could not even be queued, or a wait gave up. What the control
+/// loop does with a queued request (refusal, quick stop) shows in the published state instead,
+/// because it is decided a cycle later on the control thread.
 #[derive(Debug, thiserror::Error)]
 pub enum ArmError {
     #[error("the arm's control loop is not running (it stopped or was never started)")]

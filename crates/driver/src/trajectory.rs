@@ -39,6 +39,9 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// Checks what the control loop could not recover from mid-stream: a zero period, no
+    /// points, a non-finite value (NaN would reach the drive as increment 0, infinity as the
+    /// end of the encoder range).
     pub fn new(period: Duration, points: Vec<TrajectoryPoint>) -> Result<Self, TrajectoryError> {
         if period.is_zero() {
             return Err(TrajectoryError::ZeroPeriod { period });

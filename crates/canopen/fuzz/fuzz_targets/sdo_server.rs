@@ -25,7 +25,11 @@ fn node() -> Option<DeviceNode> {
             ..CommProfile::default()
         },
     );
-    drive::add_objects(&mut od, &[Mode::CyclicSyncPosition, Mode::CyclicSyncTorque], 1000);
+    drive::add_objects(
+        &mut od,
+        &[Mode::CyclicSyncPosition, Mode::CyclicSyncTorque],
+        1000,
+    );
     let mut n = DeviceNode::new(id, od);
     n.set_write_guard(drive::write_guard());
     Some(n)
@@ -43,15 +47,17 @@ fuzz_target!(|data: &[u8]| {
         let [sel, dt, rest @ ..] = rec else { break };
         now += Duration::from_millis(u64::from(*dt));
         let id = match sel & 0x7 {
-            0 => 0x000, // NMT
-            1 => 0x080, // SYNC
+            0 => 0x000,     // NMT
+            1 => 0x080,     // SYNC
             2..=4 => 0x605, // SDO request to us
-            5 => 0x205, // RPDO1
-            6 => 0x701, // somebody's heartbeat
-            _ => 0x305, // RPDO2
+            5 => 0x205,     // RPDO1
+            6 => 0x701,     // somebody's heartbeat
+            _ => 0x305,     // RPDO2
         };
         let len = usize::from(sel >> 4).min(8).min(rest.len());
-        let Ok(f) = CanFrame::from_raw(id, &rest[..len]) else { continue };
+        let Ok(f) = CanFrame::from_raw(id, &rest[..len]) else {
+            continue;
+        };
         out.clear();
         node.handle_frame(&f, now, &mut out);
         drive.update(node.od_mut());
