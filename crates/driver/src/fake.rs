@@ -187,7 +187,7 @@ impl Arm for FakeArm {
             }
             ArmCommand::RefreshEnabling => {
                 if let (Phase::Teaching { .. }, Some(params)) = (state.phase, &inner.teach) {
-                    inner.enabled_until = state.time + params.enabling_timeout;
+                    inner.enabled_until = state.time.saturating_add(params.enabling_timeout);
                 }
             }
             ArmCommand::Track(trajectory) => {
@@ -273,6 +273,15 @@ mod tests {
             arm.step(DT);
         }
         assert_eq!(arm.state().phase, Phase::Teaching { floating: false });
+        // Any enabling timeout, even one no clock reaches, is accepted without overflow.
+        arm.teach(TeachParams {
+            enabling_timeout: Duration::MAX,
+            ..TeachParams::default()
+        })
+        .unwrap();
+        arm.refresh_enabling().unwrap();
+        arm.step(DT);
+        assert_eq!(arm.state().phase, Phase::Teaching { floating: true });
     }
 
     #[test]

@@ -409,6 +409,19 @@ fn teach_streams_gravity_damping_and_friction_only_while_enabling_is_fresh() {
 }
 
 #[test]
+fn an_enabling_timeout_of_any_length_floats_without_overflow() {
+    let mut r = Rig::new();
+    r.holding();
+    r.request(ArmCommand::Teach(TeachParams {
+        enabling_timeout: Duration::MAX,
+        ..TeachParams::default()
+    }));
+    r.request(ArmCommand::RefreshEnabling);
+    r.steps(20);
+    assert_eq!(r.phase(), Phase::Teaching { floating: true });
+}
+
+#[test]
 fn track_sends_one_setpoint_per_cycle_in_order_then_holds_the_last() {
     let mut r = Rig::new();
     r.holding();

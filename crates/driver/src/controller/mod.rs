@@ -618,7 +618,7 @@ impl Controller {
                     ..
                 }) = &mut self.life
                 {
-                    *enabled_until = Some(now + params.enabling_timeout);
+                    *enabled_until = Some(now.saturating_add(params.enabling_timeout));
                 }
             }
             ArmCommand::Track(trajectory) => {
