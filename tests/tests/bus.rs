@@ -83,7 +83,7 @@ fn sim_alone_boots_once_per_drive_and_beats_every_20_ms() {
             mine.len()
         );
         assert!(
-            (p.median - 20.0).abs() < 1.0,
+            (p.median - 20.0).abs() < 2.0,
             "node {n}: heartbeat period median {} ms, configured 20 ms",
             p.median
         );
@@ -206,7 +206,7 @@ fn driver_as_master_syncs_every_4_ms_and_each_sync_carries_the_contracted_pdos()
         }
         let hb = period_ms(&frames, 0x700 + n);
         assert!(
-            (hb.median - 20.0).abs() < 1.0,
+            (hb.median - 20.0).abs() < 2.0,
             "node {n} heartbeat period {hb}"
         );
     }

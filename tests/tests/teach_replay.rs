@@ -96,9 +96,16 @@ fn teach_learn_and_replay_through_real_frames() {
             }
         })
     };
-    ok(sim
+    if let Err(e) = sim
         .process
-        .wait_for_line("the hand took hold", Duration::from_secs(10)));
+        .wait_for_line("the hand took hold", Duration::from_secs(10))
+    {
+        let s = arm.state();
+        panic!(
+            "{e}\nthe arm meanwhile: {}, drives {:?}, overruns {}",
+            s.phase, s.drives, s.overruns
+        );
+    }
     let until = Instant::now() + Duration::from_secs_f64(DEMO_SECONDS + 1.0);
     while Instant::now() < until {
         let phase = arm.state().phase;

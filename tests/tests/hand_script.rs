@@ -1,0 +1,107 @@
+//! The simulator's scripted hand (what `marcha sim --hand DEMO.csv` runs) against the driver
+//! on the in-process bus: it takes hold when the driver enters teach mode, pulls the tool
+//! along the demonstration, and lets go when the driver holds again. No vcan needed; the
+//! watchdogs are loosened because both run on the wall clock of a shared machine, and this
+//! test is about the hand, not timing.
+
+// A test file: failing loudly is the point.
+#![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use arm::{ArmConfig, ArmModel, Joints};
+use canopen::{Clock, InProcessBus, SystemClock};
+use driver::{Arm, CanopenArm, ControllerOptions, Phase, wait_until};
+use nalgebra::Vector3;
+use sim::{Demonstration, HandScript, HandStart, ScriptPhase, SimArm, SimConfig};
+
+#[test]
+fn the_hand_takes_hold_in_teach_mode_pulls_and_lets_go_on_hold() {
+    let mut config = ArmConfig::load(e2e::arm_config_path()).unwrap();
+    config.heartbeat.drive_timeout = Duration::from_millis(500);
+    config.heartbeat.master_timeout = Duration::from_millis(500);
+    let model = ArmModel::from_config(&config).unwrap();
+    let clock = Arc::new(SystemClock::new());
+    let bus = InProcessBus::new(Arc::clone(&clock));
+    let sim_arm = SimArm::new(SimConfig::from_arm(&config, &model).unwrap(), &model).unwrap();
+    let handle = sim::spawn(bus.endpoint(), Arc::clone(&clock), sim_arm).unwrap();
+    let options = ControllerOptions {
+        stale_cycles: 100,
+        ..ControllerOptions::default()
+    };
+    let arm = CanopenArm::spawn_with(
+        Box::new(bus.endpoint()),
+        clock.clone(),
+        &config,
+        model.clone(),
+        options,
+    )
+    .unwrap();
+    let wait = |what: &str, done: &dyn Fn(&driver::ArmState) -> bool| {
+        wait_until(
+            &arm,
+            &*clock,
+            Duration::from_secs(20),
+            Duration::from_millis(2),
+            what,
+            |s| done(s),
+        )
+        .unwrap_or_else(|e| panic!("{e}"))
+    };
+
+    let home = Joints::from_row_slice(&config.home);
+    let p0 = model.tool_position(&home);
+    let p1 = p0 + Vector3::new(0.08, 0.0, -0.05);
+    let demo = Demonstration::new(vec![0.0, 1.0], vec![p0, p1]).unwrap();
+    handle
+        .script_hand(HandScript::new(demo, HandStart::Teach))
+        .unwrap();
+
+    arm.bring_up().unwrap();
+    wait("bring-up", &|s| s.phase == Phase::Disabled);
+    arm.enable().unwrap();
+    wait("enable", &|s| s.phase == Phase::Holding);
+    std::thread::sleep(Duration::from_millis(200));
+    assert_eq!(
+        handle.hand_script(),
+        Some(ScriptPhase::Waiting),
+        "not in hold mode"
+    );
+
+    arm.teach(driver::teach_params(&config)).unwrap();
+    let t0 = clock.now();
+    while clock.now() - t0 < Duration::from_secs(2) {
+        arm.refresh_enabling().unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(
+        handle.hand_script(),
+        Some(ScriptPhase::Holding),
+        "took hold in teach mode"
+    );
+    let moved = (handle.snapshot().tool_position - p0).norm();
+    let to_end = (handle.snapshot().tool_position - p1).norm();
+    println!(
+        "hand script: the tool moved {:.1} mm, ends {:.1} mm from the demonstration's end",
+        moved * 1e3,
+        to_end * 1e3
+    );
+    assert!(
+        to_end < 0.01,
+        "the hand pulled the tool to the demonstration's end: {to_end} m off"
+    );
+
+    arm.hold().unwrap();
+    wait("hold", &|s| s.phase == Phase::Holding);
+    std::thread::sleep(Duration::from_millis(100));
+    assert_eq!(
+        handle.hand_script(),
+        Some(ScriptPhase::Released),
+        "let go on hold"
+    );
+    assert!(
+        handle.snapshot().hand_target.is_none(),
+        "the hand is off the arm"
+    );
+}
