@@ -1,14 +1,34 @@
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex, PoisonError};
-use std::time::Duration;
+use std::sync::Arc;
 
 use anyhow::Context;
-use canopen::{
-    BusError, BusState, CanBus, CanFrame, Clock, Filter, InProcessBus, InProcessEndpoint,
-    SocketCanBus, SystemClock,
-};
-use driver::CanopenArm;
+use canopen::{CanBus, Clock, InProcessBus, SocketCanBus, SystemClock};
+use driver::{CanopenArm, ControllerOptions};
+
 use sim::{HandTarget, SimArm, SimConfig};
+
+/// Cycles without fresh process data before the embedded simulator counts as lost (0.2 s at
+/// 250 Hz), against the driver's 5 on a real bus.
+///
+/// Why so loose: the simulator and the driver's control loop are two ordinary (SCHED_OTHER)
+/// threads on the same wall clock, scheduled independently, and the watchdog counts the
+/// driver's cycles. The simulator wakes 1000 times a second (its physics period); each wake
+/// waits on the run queue behind whatever else the machine runs. Measured on the 2-core
+/// build machine at load 8 to 9 (`/proc/<pid>/task/*/schedstat`, sampled every 0.5 ms): the
+/// simulator thread's longest run-queue wait was 15 ms within 10 s, nearly the default's
+/// 5 cycles (20 ms), and recordings showed the control loop itself late by a whole 20 ms
+/// period a few times in 3 s; with 4 more CPU hogs (load 12) the control thread waited up
+/// to 147 ms. Sleep granularity is not the cause (a plain thread sleeping 1 ms was at most
+/// 8 ms late in 10 s on the same machine). A bound that tight needs real-time scheduling of
+/// both threads (SCHED_FIFO, which needs privileges the pendant cannot count on).
+///
+/// Tried and dropped: stepping the simulated drives from the control thread itself on each
+/// send and recv (lockstep, so the drives can never lag the driver). It took the stale
+/// watchdog out of play, but the control thread, now doing the physics too (10 % of a core
+/// instead of 1 %), waited longer on the run queue (40 ms within 5 s), and the drives'
+/// consumer of the host's heartbeat (150 ms) stopped the arm with EMCY 0x8130 in 2 of 5
+/// runs of the tmux session test; the threaded simulator with this bound passed every run.
+const EMBEDDED_STALE_CYCLES: u32 = 50;
 
 /// The terminal teach pendant: teach the arm by hand, record, learn, preview and replay.
 ///
@@ -49,36 +69,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             (Box::new(bus), None)
         }
         None => {
-            // The embedded stack: the simulated arm in lockstep with the driver's control
-            // loop on an in-process bus (see `Lockstep`).
+            // The embedded stack: an in-process bus, the simulated arm on its own thread on one
+            // endpoint, the driver's CANopen backend on another.
             let bus = InProcessBus::new(Arc::clone(&clock));
             let sim_config = SimConfig::from_arm(&config.arm, &model)
                 .context("cannot configure the simulated arm")?;
             let sim_arm =
                 SimArm::new(sim_config, &model).context("cannot build the simulated arm")?;
-            let tool = sim_arm.tool_position();
-            let hand = Arc::new(Mutex::new(HandSlot {
-                pending: None,
-                tool: [tool.x, tool.y, tool.z],
-            }));
-            let lockstep = Lockstep {
-                driver: bus.endpoint(),
-                drives: bus.endpoint(),
-                sim: sim_arm,
-                hand: Arc::clone(&hand),
-                clock: Arc::clone(&clock),
-            };
+            let handle = sim::spawn(bus.endpoint(), Arc::clone(&clock), sim_arm)
+                .context("cannot start the simulated arm")?;
             let hand: Box<dyn pendant::SimControls> = Box::new(SimHand {
-                slot: hand,
+                handle,
                 target: None,
             });
-            (Box::new(lockstep), Some(hand))
+            (Box::new(bus.endpoint()), Some(hand))
         }
     };
-    // The driver's own watchdog bounds on both stacks: in lockstep the simulated drives
-    // answer every SYNC in the cycle that sends it, as drives on a bus do, so a stale TPDO
-    // means a drive that stopped answering, never a descheduled simulator thread.
-    let options = driver::ControllerOptions::default();
+    // The embedded simulator shares this machine's cores with the UI and the planner: a
+    // descheduled simulator thread must not read as a dead drive. A real bus keeps the
+    // driver's defaults.
+    let options = if args.iface.is_none() {
+        ControllerOptions {
+            stale_cycles: EMBEDDED_STALE_CYCLES,
+            ..ControllerOptions::default()
+        }
+    } else {
+        ControllerOptions::default()
+    };
     let arm = CanopenArm::spawn_with(bus, Arc::clone(&dyn_clock), &config.arm, model, options)
         .context("cannot start the arm's control loop")?;
     let arm: Arc<dyn driver::Arm> = Arc::new(arm);
@@ -89,136 +106,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Longest the driver's `recv` waits between two steps of the simulated arm: the drives'
-/// own time-driven traffic (boot-up, heartbeats, SDO answers) is at most this late.
-const LOCKSTEP_POLL: Duration = Duration::from_millis(1);
-
-/// The embedded simulated arm stepped by the driver's control thread itself: every frame the
-/// driver sends, and every look it takes at the bus, first runs the simulated drives up to
-/// the clock's now (the plant integrated in its own physics periods), so they answer a SYNC
-/// at once.
-///
-/// Why not a thread of its own (`sim::spawn`): the simulator and the driver both ran on the
-/// wall clock, scheduled independently, and the stale-data watchdog counts the driver's
-/// cycles. On a loaded machine (measured on the 2-core build machine at load 8 to 9, from
-/// `/proc/<pid>/task/*/schedstat`: the simulator thread, which wakes 1000 times a second,
-/// waited on the run queue up to 15 ms at a time within 10 s, the control thread up to 12
-/// ms) a simulator still queued while the control thread ran missed the SYNCs of several
-/// 4 ms cycles in a row and tripped the watchdog's 5 cycles, which had been loosened to 50
-/// cycles for the embedded mode. In lockstep the drives cannot fall behind the driver, so
-/// the driver's default bounds hold. What remains is the control thread's own lateness,
-/// which a real bus has too: under heavier overload (4 more CPU hogs, load 12) it waited up
-/// to 147 ms, past the drives' heartbeat consumer time for the host (150 ms with a 50 ms
-/// producer), and the simulated drives stopped the arm with EMCY 0x8130, as real ones
-/// would. Only real-time scheduling of the control thread helps there.
-struct Lockstep {
-    /// The driver's side of the in-process bus.
-    driver: InProcessEndpoint,
-    /// The simulated drives' side.
-    drives: InProcessEndpoint,
-    sim: SimArm,
-    hand: Arc<Mutex<HandSlot>>,
-    clock: Arc<SystemClock>,
-}
-
-/// What the jog keys and the simulated arm exchange. The control thread only `try_lock`s it:
-/// a UI thread descheduled while holding it must not stall the control loop.
-struct HandSlot {
-    /// A new hand request, applied at the next step.
-    pending: Option<Grip>,
-    /// The tool's position at the latest step (m, base frame).
-    tool: [f64; 3],
-}
-
-/// What the hand is asked to do.
-#[derive(Debug, Clone, Copy)]
-enum Grip {
-    /// Hold the tool at this point (m, base frame).
-    Hold([f64; 3]),
-    Free,
-}
-
-impl Lockstep {
-    fn step_drives(&mut self) -> Result<(), BusError> {
-        if let Ok(mut slot) = self.hand.try_lock() {
-            let tool = self.sim.tool_position();
-            match slot.pending.take() {
-                Some(Grip::Hold(at)) => {
-                    let mut point = tool;
-                    (point.x, point.y, point.z) = (at[0], at[1], at[2]);
-                    self.sim.set_hand_target(HandTarget::Hold(point));
-                }
-                Some(Grip::Free) => self.sim.set_hand_target(HandTarget::Free),
-                None => {}
-            }
-            slot.tool = [tool.x, tool.y, tool.z];
-        }
-        let now = self.clock.now();
-        self.sim
-            .step(&mut self.drives, now)
-            .map_err(|e| BusError::Io {
-                iface: self.driver.name().to_owned(),
-                op: "step the simulated drives",
-                source: std::io::Error::other(e.to_string()),
-            })
-    }
-}
-
-impl CanBus for Lockstep {
-    fn send(&mut self, frame: &CanFrame) -> Result<(), BusError> {
-        self.driver.send(frame)?;
-        self.step_drives()
-    }
-
-    fn recv(&mut self, timeout: Duration) -> Result<Option<CanFrame>, BusError> {
-        let deadline = self.clock.now() + timeout;
-        loop {
-            self.step_drives()?;
-            let left = deadline.saturating_sub(self.clock.now());
-            if let Some(f) = self.driver.recv(left.min(LOCKSTEP_POLL))? {
-                return Ok(Some(f));
-            }
-            if self.clock.now() >= deadline {
-                return Ok(None);
-            }
-        }
-    }
-
-    fn set_filters(&mut self, filters: &[Filter]) -> Result<(), BusError> {
-        self.driver.set_filters(filters)
-    }
-
-    fn state(&self) -> BusState {
-        self.driver.state()
-    }
-
-    fn name(&self) -> &str {
-        self.driver.name()
-    }
-}
-
 /// The jog keys on the embedded simulator: each press moves the hand's grip point (a
 /// spring-damper on the tool) one step from where it was, or from the tool when it was off.
+#[derive(Debug)]
 struct SimHand {
-    slot: Arc<Mutex<HandSlot>>,
+    handle: sim::SimHandle,
     target: Option<[f64; 3]>,
 }
 
 impl pendant::SimControls for SimHand {
     fn jog(&mut self, delta: [f64; 3]) -> Result<(), pendant::JogError> {
-        let mut slot = self.slot.lock().unwrap_or_else(PoisonError::into_inner);
-        let from = self.target.unwrap_or(slot.tool);
+        let from = self.target.unwrap_or_else(|| {
+            let p = self.handle.snapshot().tool_position;
+            [p.x, p.y, p.z]
+        });
         let to = [from[0] + delta[0], from[1] + delta[1], from[2] + delta[2]];
-        slot.pending = Some(Grip::Hold(to));
+        let mut point = self.handle.snapshot().tool_position;
+        (point.x, point.y, point.z) = (to[0], to[1], to[2]);
+        self.handle
+            .set_hand_target(HandTarget::Hold(point))
+            .map_err(|e| pendant::JogError(e.to_string()))?;
         self.target = Some(to);
         Ok(())
     }
 
     fn release(&mut self) {
         self.target = None;
-        self.slot
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .pending = Some(Grip::Free);
+        // Only fails when the simulator thread is gone, which the arm's watchdogs report.
+        let _ = self.handle.release_hand();
     }
 }
