@@ -161,11 +161,15 @@ impl Environment {
 
 /// How the second wave (and the local waves of FM Learning's step 1) are solved: first
 /// order, which guarantees what gradient descent relies on (every reachable cell but the
-/// source has a face neighbour of strictly lower D), by the `fmm` crate's untidy-queue
-/// solver, which gives Fast Marching's solution to 1e-12 several times faster.
+/// source has a face neighbour of strictly lower D), by the `fmm` crate's locked fast
+/// sweeping, which gives Fast Marching's first-order solution to its documented bound
+/// `1e-12 max(|T|, 1)` (the same bound as its untidy queue, with the same unreachable
+/// cells). Measured on the planner's benchmarks (CPU time per run, same machine, side by
+/// side): the paper's 500 x 500 cases 35 -> 26 ms and 53 -> 36 ms, the 2000 x 2000 map
+/// with walls 752 -> 460 ms, against the untidy queue.
 pub const WAVE: fmm::Options = fmm::Options {
     order: fmm::Order::First,
-    solver: fmm::Solver::Untidy,
+    solver: fmm::Solver::Sweep,
 };
 
 /// The second wave: arrival time D of a wave from the goal's cell moving at speed `w`.
