@@ -1,12 +1,13 @@
 //! FM², saturated FM² and FM Learning (the paper's sections II and III), driven by task files,
-//! with the pictures that show them; the path this produces is what the replay step times and
-//! streams into an `Arm`.
+//! with the pictures that show them, and the replay of a path on the arm.
 //!
 //! The pipeline, each stage its own call so a caller can time or show it:
 //! [`Task::load`] (task file and demonstrations) → [`Environment::from_task`] (obstacles,
-//! enlargement, first wave W) → [`learn`] (FM Learning, steps 1-6) or
+//! enlargement, first wave W) → [`learn()`] (FM Learning, steps 1-6) or
 //! [`Environment::saturated`] (plain FM²) → [`Plan::new`] (second wave D) →
-//! [`Plan::path_from`] (gradient descent).
+//! [`Plan::path_from`] (gradient descent) → [`joint_path`] (inverse kinematics from the arm's
+//! configuration) → [`time_scale`] (jerk-limited timing under the joint limits) → [`stream()`]
+//! (one setpoint per control cycle into any `driver::Arm`).
 
 pub mod demo;
 pub mod descent;

@@ -1,7 +1,7 @@
 //! From a planned path to a trajectory the arm can stream: inverse kinematics of each path
 //! point seeded with the previous configuration (from the current one), then time scaling
 //! along the joint path under each joint's velocity, acceleration and jerk limits, sampled at
-//! the arm's cycle period. [`crate::stream`] sends the result into an arm.
+//! the arm's cycle period. [`crate::stream()`] sends the result into an arm.
 //!
 //! Time scaling runs in two stages.
 //!
