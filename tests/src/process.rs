@@ -272,6 +272,10 @@ impl SimProcess {
             .arg("--arm")
             .arg(arm_config_path())
             .args(extra);
+        // A slower physics rate for slow or emulated machines (see `marcha sim --help`).
+        if let Some(hz) = std::env::var_os("MARCHA_E2E_PHYSICS_RATE") {
+            command.arg("--physics-rate").arg(hz);
+        }
         let mut process = Process::spawn(command)?;
         let ready = process.wait_for_line(READY, timeout)?;
         Ok(SimProcess { process, ready })

@@ -77,14 +77,6 @@ fn teach_learn_and_replay_through_real_frames() {
 
     // Teach: the recorder runs while the hand pulls; the enabling key is held throughout.
     let recorder = Recorder::create(dir.path(), "demo", config.recorder.sample_period).unwrap();
-    arm.teach(driver::teach_params(&config)).unwrap();
-    ok(master.wait("teach mode", Duration::from_secs(10), |s| {
-        matches!(
-            s.phase,
-            Phase::Teaching { floating: true } | Phase::QuickStopped { .. }
-        )
-    }));
-    let recording = Recording::start(arm.clone(), master.clock.clone(), recorder).unwrap();
     // The operator's enabling key, held from the start of teaching to its end.
     let key_held = Arc::new(AtomicBool::new(true));
     let key = {
@@ -96,6 +88,14 @@ fn teach_learn_and_replay_through_real_frames() {
             }
         })
     };
+    arm.teach(driver::teach_params(&config)).unwrap();
+    ok(master.wait("teach mode", Duration::from_secs(10), |s| {
+        matches!(
+            s.phase,
+            Phase::Teaching { floating: true } | Phase::QuickStopped { .. }
+        )
+    }));
+    let recording = Recording::start(arm.clone(), master.clock.clone(), recorder).unwrap();
     if let Err(e) = sim
         .process
         .wait_for_line("the hand took hold", Duration::from_secs(10))

@@ -35,6 +35,10 @@ pub struct Args {
     /// the driver's teach mode) or a delay in seconds after start.
     #[arg(long, value_name = "teach|SECONDS", default_value = "teach", value_parser = parse_hand_start)]
     pub hand_start: sim::HandStart,
+    /// Physics and drive-loop rate, Hz (500 to 100000). Lower costs less CPU, for slow or
+    /// emulated machines; the default is the simulator's own (1000 Hz).
+    #[arg(long, value_name = "HZ")]
+    pub physics_rate: Option<f64>,
 }
 
 fn parse_hand_start(s: &str) -> Result<sim::HandStart, String> {
@@ -48,8 +52,14 @@ fn parse_hand_start(s: &str) -> Result<sim::HandStart, String> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (config, model) = sim::SimConfig::load(&args.arm)
+    let (mut config, model) = sim::SimConfig::load(&args.arm)
         .with_context(|| format!("loading the arm {}", args.arm.display()))?;
+    if let Some(hz) = args.physics_rate {
+        if !(hz.is_finite() && (500.0..=100_000.0).contains(&hz)) {
+            anyhow::bail!("--physics-rate {hz}: give a rate from 500 to 100000 Hz");
+        }
+        config.physics_period = Duration::from_secs_f64(1.0 / hz);
+    }
     if let Some(dir) = &args.eds {
         let files = sim::write_eds(dir, &config)?;
         for f in &files {
