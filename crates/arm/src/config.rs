@@ -247,9 +247,11 @@ impl ArmConfig {
         (self.home.len() == N).then(|| JointVector::<N>::from_column_slice(&self.home))
     }
 
-    /// One control cycle.
+    /// One control cycle. [`ArmConfig::load`] checked the rate; a rate set in code to zero,
+    /// a negative or a non-finite value gives a zero period instead of a panic, which the
+    /// driver refuses.
     pub fn cycle_period(&self) -> Duration {
-        Duration::from_secs_f64(1.0 / self.bus.cycle_rate)
+        Duration::try_from_secs_f64(1.0 / self.bus.cycle_rate).unwrap_or(Duration::ZERO)
     }
 
     /// Joint names, root to tool.

@@ -49,6 +49,12 @@ pub enum DriverError {
         field: &'static str,
         problem: String,
     },
+    #[error("{file}: {field}: {problem}")]
+    Config {
+        file: String,
+        field: &'static str,
+        problem: String,
+    },
     #[error("master node id {node}: {problem}")]
     MasterNode { node: u8, problem: &'static str },
     #[error("cannot start the control thread: {0}")]

@@ -292,6 +292,15 @@ fn a_config_the_backend_cannot_drive_is_refused_at_construction() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("not a node id"), "{e}");
+    let mut stopped = config.clone();
+    stopped.bus.cycle_rate = 0.0;
+    let e = Controller::new(&stopped, model(), ControllerOptions::default()).unwrap_err();
+    assert!(
+        e.to_string().ends_with(
+            ": bus.cycle_rate: 0 Hz gives no control cycle: it must be a positive, finite rate"
+        ),
+        "{e}"
+    );
     let mut five = config.clone();
     five.joints.pop();
     let e = Controller::new(&five, model(), ControllerOptions::default()).unwrap_err();

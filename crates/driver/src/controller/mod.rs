@@ -257,6 +257,16 @@ impl Controller {
                     found: s.len(),
                 })?;
         let period = config.cycle_period();
+        if period.is_zero() {
+            return Err(DriverError::Config {
+                file,
+                field: "bus.cycle_rate",
+                problem: format!(
+                    "{} Hz gives no control cycle: it must be a positive, finite rate",
+                    config.bus.cycle_rate
+                ),
+            });
+        }
         let jc = &config.joints;
         let lower = joints_from(|i| jc[i].position_min);
         let upper = joints_from(|i| jc[i].position_max);
