@@ -12,14 +12,33 @@ use driver::{CanopenArm, ControllerOptions};
 use sim::{SimArm, SimConfig};
 
 /// Cycles without fresh process data before the embedded simulator counts as lost (0.2 s at
-/// 250 Hz). The embedded simulator shares this machine's cores with the UI and the planner: a
-/// descheduled simulator thread must not read as a dead drive. A real bus keeps the driver's
-/// defaults.
+/// 250 Hz), against the driver's 5 on a real bus.
+///
+/// Why so loose: the simulator and the driver's control loop are two ordinary (SCHED_OTHER)
+/// threads on the same wall clock, scheduled independently, and the watchdog counts the
+/// driver's cycles. The simulator wakes 1000 times a second (its physics period); each wake
+/// waits on the run queue behind whatever else the machine runs. Measured on the 2-core
+/// build machine at load 8 to 9 (`/proc/<pid>/task/*/schedstat`, sampled every 0.5 ms): the
+/// simulator thread's longest run-queue wait was 15 ms within 10 s, nearly the default's
+/// 5 cycles (20 ms), and recordings showed the control loop itself late by a whole 20 ms
+/// period a few times in 3 s; with 4 more CPU hogs (load 12) the control thread waited up
+/// to 147 ms. Sleep granularity is not the cause (a plain thread sleeping 1 ms was at most
+/// 8 ms late in 10 s on the same machine). A bound that tight needs real-time scheduling of
+/// both threads (SCHED_FIFO, which needs privileges the pendant cannot count on).
+///
+/// Tried and dropped: stepping the simulated drives from the control thread itself on each
+/// send and recv (lockstep, so the drives can never lag the driver). It took the stale
+/// watchdog out of play, but the control thread, now doing the physics too (10 % of a core
+/// instead of 1 %), waited longer on the run queue (40 ms within 5 s), and the drives'
+/// consumer of the host's heartbeat (150 ms) stopped the arm with EMCY 0x8130 in 2 of 5
+/// runs of the tmux session test; the threaded simulator with this bound passed every run.
 pub const EMBEDDED_STALE_CYCLES: u32 = 50;
 
 /// Heartbeat consumer times on the embedded stack, both ways (the driver watching the drives,
 /// the drives watching the driver): for the same reason, half a second instead of a bus's
-/// few beats. Losing a thread altogether is still caught.
+/// few beats (`marcha replay` on the embedded arm lost a drive's heartbeat after 60 ms at
+/// load 9; the drives' 150 ms consumer of the host's beat stopped the pendant's lockstep
+/// trial). Losing a thread altogether is still caught.
 pub const EMBEDDED_HEARTBEAT_TIMEOUT: Duration = Duration::from_millis(500);
 
 /// A running arm and what it runs on. Fields drop in order: the arm's control loop stops

@@ -2,33 +2,10 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::Context;
-use canopen::{CanBus, Clock, InProcessBus, SocketCanBus, SystemClock};
-use driver::{CanopenArm, ControllerOptions};
+use canopen::Clock;
+use sim::HandTarget;
 
-use sim::{HandTarget, SimArm, SimConfig};
-
-/// Cycles without fresh process data before the embedded simulator counts as lost (0.2 s at
-/// 250 Hz), against the driver's 5 on a real bus.
-///
-/// Why so loose: the simulator and the driver's control loop are two ordinary (SCHED_OTHER)
-/// threads on the same wall clock, scheduled independently, and the watchdog counts the
-/// driver's cycles. The simulator wakes 1000 times a second (its physics period); each wake
-/// waits on the run queue behind whatever else the machine runs. Measured on the 2-core
-/// build machine at load 8 to 9 (`/proc/<pid>/task/*/schedstat`, sampled every 0.5 ms): the
-/// simulator thread's longest run-queue wait was 15 ms within 10 s, nearly the default's
-/// 5 cycles (20 ms), and recordings showed the control loop itself late by a whole 20 ms
-/// period a few times in 3 s; with 4 more CPU hogs (load 12) the control thread waited up
-/// to 147 ms. Sleep granularity is not the cause (a plain thread sleeping 1 ms was at most
-/// 8 ms late in 10 s on the same machine). A bound that tight needs real-time scheduling of
-/// both threads (SCHED_FIFO, which needs privileges the pendant cannot count on).
-///
-/// Tried and dropped: stepping the simulated drives from the control thread itself on each
-/// send and recv (lockstep, so the drives can never lag the driver). It took the stale
-/// watchdog out of play, but the control thread, now doing the physics too (10 % of a core
-/// instead of 1 %), waited longer on the run queue (40 ms within 5 s), and the drives'
-/// consumer of the host's heartbeat (150 ms) stopped the arm with EMCY 0x8130 in 2 of 5
-/// runs of the tmux session test; the threaded simulator with this bound passed every run.
-const EMBEDDED_STALE_CYCLES: u32 = 50;
+use crate::embedded::ArmStack;
 
 /// The terminal teach pendant: teach the arm by hand, record, learn, preview and replay.
 ///
@@ -60,44 +37,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let config = pendant::Config::load(&args.task, &args.arm, &args.session)
         .context("cannot start the pendant")?;
     let model = config.model.clone();
-    let clock = Arc::new(SystemClock::new());
-    let dyn_clock: Arc<dyn Clock> = clock.clone();
-    let (bus, sim): (Box<dyn CanBus>, Option<Box<dyn pendant::SimControls>>) = match &args.iface {
-        Some(iface) => {
-            let bus = SocketCanBus::open(iface)
-                .with_context(|| format!("cannot open the CAN interface {iface}"))?;
-            (Box::new(bus), None)
-        }
-        None => {
-            // The embedded stack: an in-process bus, the simulated arm on its own thread on one
-            // endpoint, the driver's CANopen backend on another.
-            let bus = InProcessBus::new(Arc::clone(&clock));
-            let sim_config = SimConfig::from_arm(&config.arm, &model)
-                .context("cannot configure the simulated arm")?;
-            let sim_arm =
-                SimArm::new(sim_config, &model).context("cannot build the simulated arm")?;
-            let handle = sim::spawn(bus.endpoint(), Arc::clone(&clock), sim_arm)
-                .context("cannot start the simulated arm")?;
-            let hand: Box<dyn pendant::SimControls> = Box::new(SimHand {
-                handle,
-                target: None,
-            });
-            (Box::new(bus.endpoint()), Some(hand))
-        }
-    };
-    // The embedded simulator shares this machine's cores with the UI and the planner: a
-    // descheduled simulator thread must not read as a dead drive. A real bus keeps the
-    // driver's defaults.
-    let options = if args.iface.is_none() {
-        ControllerOptions {
-            stale_cycles: EMBEDDED_STALE_CYCLES,
-            ..ControllerOptions::default()
-        }
-    } else {
-        ControllerOptions::default()
-    };
-    let arm = CanopenArm::spawn_with(bus, Arc::clone(&dyn_clock), &config.arm, model, options)
-        .context("cannot start the arm's control loop")?;
+    // The embedded stack (see `crate::embedded`) without --iface, SocketCAN with it.
+    let ArmStack { arm, sim, clock } = ArmStack::start(args.iface.as_deref(), &config.arm, &model)?;
+    let dyn_clock: Arc<dyn Clock> = clock;
+    let sim = sim.map(|handle| -> Box<dyn pendant::SimControls> {
+        Box::new(SimHand {
+            handle,
+            target: None,
+        })
+    });
     let arm: Arc<dyn driver::Arm> = Arc::new(arm);
     let mut app = pendant::App::new(arm, sim, config).context("cannot start the pendant")?;
     // The arm's time is this wall clock: sample on the driver's recording thread.
