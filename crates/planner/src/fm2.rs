@@ -74,18 +74,15 @@ impl Environment {
                 max = *c;
             }
         }
+        let blocked: Vec<bool> = clearance.iter().map(|&c| c <= 0.0).collect();
         // max is infinite only when nothing is an obstacle: uniform speed 1.
         let scale = if max.is_finite() && max > 0.0 {
             1.0 / max
         } else {
             0.0
         };
-        // One pass for both maps: these grids are the largest the planner touches.
-        let mut blocked = Vec::with_capacity(clearance.len());
         for c in &mut clearance {
-            let b = *c <= 0.0;
-            blocked.push(b);
-            *c = if b {
+            *c = if *c <= 0.0 {
                 0.0
             } else if scale > 0.0 {
                 *c * scale
