@@ -32,8 +32,16 @@ cargo test --workspace --locked
 
 # The tests that need a kernel vcan interface: on the host where its kernel has CAN, else in
 # a QEMU guest (sim/vcan/README.md). A missing vcan0 fails these tests; nothing is skipped.
-say "kernel vcan: canopen's SocketCAN transport suite and can-utils interplay"
-sim/vcan/run-tests.sh -p canopen --features vcan --test vcan --locked
+# In one boot: canopen's SocketCAN transport suite and can-utils interplay; `marcha sim` as its
+# own process checked with candump (boot-ups, heartbeats, SYNC every 4 ms with the contracted
+# PDOs, jitter printed); teach -> record -> learn -> replay through real frames; the simulator
+# killed mid-replay. The simulated arm integrates at 500 Hz there (its default is 1 kHz): the
+# emulated guest is slow, and 500 Hz is still twice the bus rate.
+say "kernel vcan: transport suite, can-utils, marcha sim on the bus, teach-learn-replay, fault"
+# The e2e tests start target/debug/marcha (next to their own binaries; MARCHA_BIN overrides).
+cargo build -p marcha --locked
+MARCHA_E2E_PHYSICS_RATE=500 sim/vcan/run-tests.sh -p canopen -p e2e --features canopen/vcan,e2e/vcan \
+    --test vcan --test bus --test fault --test teach_replay --locked -- --test-threads=1 --nocapture
 
 # A short run of every fuzz target (frame decoders, the SDO server, the EDS reader).
 say "fuzzing (short run)"
@@ -41,3 +49,8 @@ if ! rustup run nightly rustc --version >/dev/null 2>&1; then
     rustup toolchain install nightly --profile minimal
 fi
 bash crates/canopen/fuzz/run-short.sh "${MARCHA_FUZZ_SECONDS:-10}"
+
+# The simulated drives' EDS files read by an independent CANopen implementation (Python
+# `canopen` from PyPI, in a venv under the target directory).
+say "EDS cross-check with Python canopen"
+bash crates/canopen/tests/eds-pycanopen.sh

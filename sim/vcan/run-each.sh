@@ -30,6 +30,31 @@ if (($# == 0 || $# % 2 != 0)); then
 fi
 
 where="${MARCHA_VCAN_WHERE:-?} kernel ${MARCHA_VCAN_KERNEL:-?}, ${MARCHA_VCAN_IFACE:-?}"
+
+# The end-to-end binaries run a 250 Hz master and a 500-1000 Hz simulated arm as ordinary
+# processes. In the TCG guest those shared two emulated CPUs with candump and the test's own
+# threads, and under the default scheduler the simulator went silent for 60-240 ms at a time
+# (measured: "no process data for 15 cycles" in hold); with the binaries (and what they spawn)
+# under SCHED_FIFO the same runs kept every SYNC window. The guest is root and has nothing
+# else to run, so there it is the default; on a host it is used when allowed (root or
+# CAP_SYS_NICE) and said either way. MARCHA_VCAN_RT=0 turns it off, MARCHA_VCAN_RT_PRIO sets
+# the priority (default 20, below the kernel's threaded IRQs at 50).
+rt_prio=${MARCHA_VCAN_RT_PRIO:-20}
+[[ $rt_prio =~ ^[1-9][0-9]?$ ]] || {
+    echo "run-each.sh: MARCHA_VCAN_RT_PRIO must be 1..99, not '$rt_prio'" >&2
+    exit 2
+}
+launcher=()
+if [[ ${MARCHA_VCAN_RT:-1} != 0 ]] && command -v chrt >/dev/null && chrt -f "$rt_prio" true 2>/dev/null; then
+    launcher=(chrt -f "$rt_prio")
+    where+=", SCHED_FIFO $rt_prio"
+else
+    where+=", default scheduling"
+    if [[ ${MARCHA_VCAN_WHERE:-} == guest && ${MARCHA_VCAN_RT:-1} != 0 ]]; then
+        echo "run-each.sh: cannot run under SCHED_FIFO in the guest (chrt missing or refused)" >&2
+        exit 2
+    fi
+fi
 count=0
 first_failure=0
 failures=()
@@ -38,7 +63,7 @@ while (($#)); do
     shift 2
     count=$((count + 1))
     printf '     Running %s (vcan: %s)\n' "$exe" "$where" >&2
-    (cd -- "$dir" && CARGO_MANIFEST_DIR=$dir exec "$exe" "${test_args[@]}")
+    (cd -- "$dir" && CARGO_MANIFEST_DIR=$dir exec "${launcher[@]}" "$exe" "${test_args[@]}")
     rc=$?
     if ((rc != 0)); then
         failures+=("$(basename "$exe") (exit status $rc)")
