@@ -417,8 +417,21 @@ run_in_guest() {
         -virtfs "local,path=${rundir//,/,,},mount_tag=run,security_model=$security_model,id=run0"
     )
 
-    msg "QEMU guest, kernel $kver (TCG, $smp CPUs, $mem MiB), interface $iface; timeout $timeout_s s"
-    timeout -k 10 "$timeout_s" qemu-system-x86_64 "${qemu_args[@]}" </dev/null >"$rundir/qemu.log" 2>&1 &
+    # The guest's tests keep a 250 Hz bus in real time (their binaries run under SCHED_FIFO
+    # inside, run-each.sh); a busy host descheduling the emulated CPUs for 100-200 ms broke
+    # them. A higher CPU weight for QEMU on the host (nice -10: ~10x a normal process's share)
+    # keeps the guest fed while the host builds, without real-time priority that could lock
+    # the host up. Where that is not allowed (not root), QEMU runs at the normal priority.
+    local nice_prefix=()
+    local priority="normal priority"
+    local qemu_nice=${MARCHA_VCAN_NICE:--10}
+    [[ $qemu_nice =~ ^-?[0-9]+$ ]] || usage_error "MARCHA_VCAN_NICE must be a niceness, not '$qemu_nice'"
+    if nice -n "$qemu_nice" true 2>/dev/null; then
+        nice_prefix=(nice -n "$qemu_nice")
+        priority="nice $qemu_nice"
+    fi
+    msg "QEMU guest, kernel $kver (TCG, $smp CPUs, $mem MiB, $priority), interface $iface; timeout $timeout_s s"
+    timeout -k 10 "$timeout_s" "${nice_prefix[@]}" qemu-system-x86_64 "${qemu_args[@]}" </dev/null >"$rundir/qemu.log" 2>&1 &
     qpid=$!
     tail -c +1 -s 0.2 --pid="$qpid" -f "$rundir/out" &
     tail_pids+=($!)

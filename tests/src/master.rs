@@ -18,26 +18,46 @@ use crate::{E2eError, arm_config_path, vcan};
 /// How often waits poll the arm's state.
 const POLL: Duration = Duration::from_millis(1);
 
-/// Consecutive cycles without a drive's TPDO that stop the arm in these tests: 15 (60 ms at
-/// 250 Hz), the same tolerance as the drives' heartbeat timeout in config/arm/manfred.toml,
-/// rather than the driver's default 5 (20 ms). Both processes run on a general-purpose kernel
-/// (in the QEMU guest, under emulation, on a shared 2-core machine), where the simulator's
-/// process was measured silent for 30-190 ms at times; a real-time host keeps the default.
-/// Losing the drives is still detected well within the 100 ms the fault test asks for.
-pub const STALE_CYCLES: u32 = 15;
+/// How soon the tests' master gives up on a silent drive.
+///
+/// Both ends run as ordinary processes on a general-purpose kernel (in the QEMU guest, under
+/// emulation, on a shared 2-core machine). Under SCHED_FIFO in the guest they keep the 250 Hz
+/// bus on a quiet host, but when the host itself is busy it deschedules the guest's CPUs and
+/// the simulator was measured silent for 60-240 ms at times. So the watchdogs are set per test
+/// by what the test is about.
+#[derive(Debug, Clone, Copy)]
+pub struct Watchdogs {
+    /// Consecutive cycles without a drive's TPDOs that stop the arm.
+    pub stale_cycles: u32,
+    /// The master's timeout for each drive's heartbeat (20 ms period).
+    pub drive_heartbeat_timeout: Duration,
+}
 
-/// The master's timeout for each drive's heartbeat (20 ms period) in these tests: 80 ms
-/// instead of manfred.toml's 60 ms, so that, like [`STALE_CYCLES`], it tolerates the
-/// simulator's process being silent for 60 ms (a beat is due every 20 ms, so 60 ms of
-/// silence can end 80 ms after the last beat). Lost drives are reported by the stale process
-/// data first, 60 ms after they went silent.
-pub const DRIVE_HEARTBEAT_TIMEOUT: Duration = Duration::from_millis(80);
+impl Watchdogs {
+    /// For the fault test, whose subject is the stop: 15 cycles (60 ms at 250 Hz, the drives'
+    /// own heartbeat tolerance in config/arm/manfred.toml) rather than the driver's default 5,
+    /// and an 80 ms heartbeat timeout (60 ms of silence can end 80 ms after the last beat).
+    /// A lost simulator is still reported well within the 100 ms the issue asks for.
+    pub const FAULT_DETECTION: Watchdogs = Watchdogs {
+        stale_cycles: 15,
+        drive_heartbeat_timeout: Duration::from_millis(80),
+    };
 
-/// The controller tuning of the tests: the defaults with [`STALE_CYCLES`].
-pub fn options() -> ControllerOptions {
-    ControllerOptions {
-        stale_cycles: STALE_CYCLES,
-        ..ControllerOptions::default()
+    /// For the tests of the frames and of the teach-learn-replay loop, whose subject is not
+    /// the watchdog: the embedded pendant's bounds (50 cycles, 0.2 s; 250 ms heartbeat), so a
+    /// busy host's stall is not taken for a lost drive. The watchdogs' reactions themselves
+    /// are tested deterministically in crates/driver/tests and over vcan by the fault test.
+    pub const TOLERANT: Watchdogs = Watchdogs {
+        stale_cycles: 50,
+        drive_heartbeat_timeout: Duration::from_millis(250),
+    };
+
+    /// The controller tuning: the defaults with these stale cycles.
+    pub fn options(&self) -> ControllerOptions {
+        ControllerOptions {
+            stale_cycles: self.stale_cycles,
+            ..ControllerOptions::default()
+        }
     }
 }
 
@@ -65,11 +85,13 @@ fn arm_err(e: impl std::fmt::Display) -> E2eError {
 }
 
 impl Master {
-    /// Loads config/arm/manfred.toml and starts the control thread on the interface.
-    pub fn start(options: ControllerOptions) -> Result<Master, E2eError> {
+    /// Loads config/arm/manfred.toml and starts the control thread on the interface with
+    /// these watchdogs.
+    pub fn start(watchdogs: Watchdogs) -> Result<Master, E2eError> {
+        let options = watchdogs.options();
         let path = arm_config_path();
         let mut config = ArmConfig::load(&path).map_err(arm_err)?;
-        config.heartbeat.drive_timeout = DRIVE_HEARTBEAT_TIMEOUT;
+        config.heartbeat.drive_timeout = watchdogs.drive_heartbeat_timeout;
         let model = ArmModel::from_config(&config).map_err(arm_err)?;
         let driver_model = ArmModel::from_config(&config).map_err(arm_err)?;
         let bus = vcan::open()?;

@@ -103,7 +103,7 @@ fn sim_alone_boots_once_per_drive_and_beats_every_20_ms() {
 fn driver_as_master_syncs_every_4_ms_and_each_sync_carries_the_contracted_pdos() {
     let _bus = vcan::serial();
     let sim = ok(SimProcess::start(&[], Duration::from_secs(30)));
-    let master = ok(Master::start(e2e::master::options()));
+    let master = ok(Master::start(e2e::master::Watchdogs::TOLERANT));
     let period = master.period();
     assert_eq!(period, Duration::from_millis(4), "manfred.toml: 250 Hz");
     ok(master.bring_up_and_hold(Duration::from_secs(20)));

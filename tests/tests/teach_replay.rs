@@ -71,7 +71,7 @@ fn teach_learn_and_replay_through_real_frames() {
         &["--hand".into(), hand, "--hand-start".into(), "teach".into()],
         Duration::from_secs(30),
     ));
-    let master = ok(Master::start(e2e::master::options()));
+    let master = ok(Master::start(e2e::master::Watchdogs::TOLERANT));
     let arm = master.arm.clone();
     ok(master.bring_up_and_hold(Duration::from_secs(20)));
 
