@@ -7,6 +7,10 @@
 //! - `fm2_2000x2000/both_waves_and_path`: plain FM² on 2000 x 2000 cells with walls and two
 //!   inner walls with doors: rasterising, the first wave, the second wave and the path.
 //!   Goal: at most 600 ms (the fast_methods library's FM² takes 5713 ms here).
+//! - `paper_500x500_cpu/*`: the paper's learn+D+path again, timed by the benchmark thread's
+//!   CPU time (Linux `/proc/thread-self/schedstat`) instead of the wall clock: on a machine
+//!   shared with other work the wall time grows with the load, the CPU time much less, so
+//!   this is the figure to compare side by side there.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -14,7 +18,8 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Duration;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::measurement::{Measurement, ValueFormatter};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use planner::task::Obstacle;
 use planner::{Environment, PathParams, Plan, Space, Task};
 
@@ -39,6 +44,74 @@ fn paper(c: &mut Criterion) {
         });
         g.bench_function(format!("{name}/first_wave"), |b| {
             b.iter(|| black_box(Environment::from_task(&task).unwrap().w().len()))
+        });
+    }
+    g.finish();
+}
+
+/// CPU time of the calling thread, in nanoseconds (the first field of its schedstat).
+struct ThreadCpu;
+
+fn thread_cpu_ns() -> u64 {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").unwrap();
+    text.split_whitespace().next().unwrap().parse().unwrap()
+}
+
+impl Measurement for ThreadCpu {
+    type Intermediate = u64;
+    type Value = u64;
+    fn start(&self) -> u64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, start: u64) -> u64 {
+        thread_cpu_ns() - start
+    }
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+    fn zero(&self) -> u64 {
+        0
+    }
+    fn to_f64(&self, v: &u64) -> f64 {
+        *v as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        &CpuMillis
+    }
+}
+
+/// Prints CPU nanoseconds as milliseconds.
+struct CpuMillis;
+
+impl ValueFormatter for CpuMillis {
+    fn scale_values(&self, _typical: f64, values: &mut [f64]) -> &'static str {
+        for v in values {
+            *v *= 1e-6;
+        }
+        "ms CPU"
+    }
+    fn scale_throughputs(&self, _: f64, _: &Throughput, values: &mut [f64]) -> &'static str {
+        for v in values {
+            *v *= 1e-6;
+        }
+        "ms CPU"
+    }
+    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
+        "ns CPU"
+    }
+}
+
+fn paper_cpu(c: &mut Criterion<ThreadCpu>) {
+    let mut g = c.benchmark_group("paper_500x500_cpu");
+    for name in ["fig10.toml", "fig7-aoi30.toml"] {
+        let task = task(name);
+        let env = Environment::from_task(&task).unwrap();
+        let start = task.demonstrations[0].first().to_vec();
+        g.bench_function(format!("{name}/learn+D+path"), |b| {
+            b.iter(|| {
+                let (_, plan) = planner::learn_task(&task, &env, &mut |_| {}).unwrap();
+                black_box(plan.path_from(&start, &task.path).unwrap().len())
+            })
         });
     }
     g.finish();
@@ -81,4 +154,13 @@ criterion_group! {
         .measurement_time(Duration::from_secs(3));
     targets = paper, big
 }
-criterion_main!(benches);
+criterion_group! {
+    name = cpu;
+    config = Criterion::default()
+        .with_measurement(ThreadCpu)
+        .sample_size(20)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(3));
+    targets = paper_cpu
+}
+criterion_main!(benches, cpu);

@@ -191,8 +191,7 @@ fn influence(
     let local = sub_box(wp, lo, hi)?;
 
     progress(Stage::Dilate);
-    let to_wp = fmm::distance(&local, DistanceMethod::ExactEdt)?;
-    let local_dilated = to_wp.map(|&d| d <= params.aoi);
+    let local_dilated = dilate(&local, params.aoi)?;
 
     progress(Stage::Distance);
     let outside = local_dilated.map(|&inside| !inside);
@@ -219,6 +218,115 @@ fn influence(
     let mut wp_map = space.grid(0.0)?;
     paste(&mut wp_map, lo, &local_map);
     Ok((dilated, wp_map))
+}
+
+/// Step 2: the cells whose distance to a `true` cell of `wp` is at most `aoi`, exactly as
+/// thresholding `fmm::distance(wp, ExactEdt)` at `aoi` decides them.
+///
+/// In 2-D (the paper's maps) without a distance transform: the transform's first pass (along
+/// axis 0) gives each cell `h0^2 d^2`, `d` the cell count to the nearest Wp cell of its
+/// column; here that is two scans over the rows (forward, backward) keeping the last Wp row
+/// per column, which reads the grid in memory order instead of column by column. The second
+/// pass is replaced by its threshold: a cell is dilated when some cell of its row with the
+/// first-pass value `g` is `e` cells away and `sqrt(h1^2 e^2 + g) <= aoi`, the transform's
+/// own expression; each such cell covers the run of its row it reaches. The transform takes
+/// the minimum over the row's cells by a lower envelope of parabolas, which picks the
+/// smallest of these values, so the two agree except where two cells tie to the last bit at
+/// exactly `aoi` (checked against the transform on the tests' maps and the shipped tasks).
+/// The second pass looks each row's cells up in a table of reaches by their row count, so
+/// the whole step is three integer scans of the box: learn+D+path CPU time 34 -> 29.5 ms on
+/// fig7-aoi30, 23 -> 20.5 ms on fig10 (criterion medians, side by side). Other dimensions
+/// use the transform.
+fn dilate(wp: &Grid<bool>, aoi: f64) -> Result<Grid<bool>, PlanError> {
+    if wp.ndim() != 2 {
+        let to_wp = fmm::distance(wp, DistanceMethod::ExactEdt)?;
+        return Ok(to_wp.map(|&d| d <= aoi));
+    }
+    let (rows, cols) = (wp.shape()[0], wp.shape()[1]);
+    let (h0, h1) = (wp.cell()[0], wp.cell()[1]);
+    let (h0sq, h1sq) = (h0 * h0, h1 * h1);
+    let data = wp.data();
+    // First pass: d[i][j], the rows from cell (i, j) to the nearest Wp cell of column j
+    // (u32::MAX when none); the transform's value there is `h0^2 d^2`.
+    const NONE: u32 = u32::MAX;
+    let mut d = vec![NONE; rows * cols];
+    let mut last = vec![NONE; cols];
+    for i in 0..rows {
+        let row = &data[i * cols..(i + 1) * cols];
+        let out = &mut d[i * cols..(i + 1) * cols];
+        for j in 0..cols {
+            if row[j] {
+                last[j] = i as u32;
+            }
+            if last[j] != NONE {
+                out[j] = i as u32 - last[j];
+            }
+        }
+    }
+    last.fill(NONE);
+    for i in (0..rows).rev() {
+        let row = &data[i * cols..(i + 1) * cols];
+        let out = &mut d[i * cols..(i + 1) * cols];
+        for j in 0..cols {
+            if row[j] {
+                last[j] = i as u32;
+            }
+            if last[j] != NONE {
+                out[j] = out[j].min(last[j] - i as u32);
+            }
+        }
+    }
+    // How far along its row a cell `d` rows from Wp reaches: the largest `e` with
+    // `sqrt(h1^2 e^2 + h0^2 d^2) <= aoi`, the transform's own expression; none past the
+    // first `d` that reaches nothing.
+    let reaches = |e: usize, d: u32| {
+        let (e, d) = (e as f64, d as f64);
+        (h1sq * e * e + h0sq * d * d).sqrt() <= aoi
+    };
+    let mut reach: Vec<usize> = Vec::new();
+    while reach.len() < rows && reaches(0, reach.len() as u32) {
+        let g = h0sq * (reach.len() as f64).powi(2);
+        let guess = ((aoi * aoi - g).max(0.0) / h1sq).sqrt().floor();
+        let mut e = if guess.is_finite() {
+            (guess as usize).min(cols)
+        } else {
+            cols
+        };
+        let dv = reach.len() as u32;
+        while e > 0 && !reaches(e, dv) {
+            e -= 1;
+        }
+        while e < cols && reaches(e + 1, dv) {
+            e += 1;
+        }
+        reach.push(e);
+    }
+    // Second pass, thresholded: the union of the runs the cells of a row reach, by the
+    // farthest end of a run starting at each cell and one sweep.
+    let mut dilated = vec![false; rows * cols];
+    let mut ends = vec![0usize; cols];
+    for i in 0..rows {
+        let dr = &d[i * cols..(i + 1) * cols];
+        ends.fill(0);
+        let mut any = false;
+        for (v, &dv) in dr.iter().enumerate() {
+            if let Some(&e) = reach.get(dv as usize) {
+                let lo = v.saturating_sub(e);
+                ends[lo] = ends[lo].max((v + e + 1).min(cols));
+                any = true;
+            }
+        }
+        if !any {
+            continue;
+        }
+        let out = &mut dilated[i * cols..(i + 1) * cols];
+        let mut end = 0;
+        for (j, (o, &e)) in out.iter_mut().zip(&ends).enumerate() {
+            end = end.max(e);
+            *o = j < end;
+        }
+    }
+    Ok(Grid::from_vec(wp.shape(), wp.cell(), dilated)?)
 }
 
 /// True when every cell of `speed` has the same, non-zero speed.
@@ -360,6 +468,56 @@ mod tests {
             sat: 0.4,
             smoothing: 0.0,
             connect: Connect::Straight,
+        }
+    }
+
+    fn dilation_by_the_transform(wp: &Grid<bool>, aoi: f64) -> Grid<bool> {
+        fmm::distance(wp, DistanceMethod::ExactEdt)
+            .unwrap()
+            .map(|&d| d <= aoi)
+    }
+
+    #[test]
+    fn the_dilation_equals_the_thresholded_distance_transform() {
+        // Scattered cells and a diagonal run, square and uneven cells, radii on and off
+        // whole cell counts (where the rounding of the transform decides the border).
+        for cell in [[0.001, 0.001], [0.01, 0.02], [0.003, 0.001]] {
+            let mut wp = Grid::new(&[60, 45], &cell, false).unwrap();
+            for k in 0..40 {
+                wp.data_mut()[(k * 37 + 11) % (60 * 45)] = true;
+                *wp.get_mut(&[k, k]).unwrap() = true;
+            }
+            for aoi in [
+                0.0, 0.001, 0.003, 0.005, 0.0071, 0.01, 0.02, 0.03, 0.035, 1.0,
+            ] {
+                let mine = dilate(&wp, aoi).unwrap();
+                let want = dilation_by_the_transform(&wp, aoi);
+                assert_eq!(mine, want, "cell {cell:?} aoi {aoi}");
+            }
+        }
+        // No Wp cell: nothing dilated.
+        let empty = Grid::new(&[5, 7], &[0.1], false).unwrap();
+        assert!(!dilate(&empty, 1.0).unwrap().data().contains(&true));
+    }
+
+    #[test]
+    fn the_dilation_of_the_shipped_demonstrations_equals_the_transform() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tasks");
+        for name in ["fig7-aoi10.toml", "fig7-aoi30.toml", "fig10.toml"] {
+            let task = crate::task::Task::load(&dir.join(name)).unwrap();
+            let mut wp = task.space.grid(false).unwrap();
+            for demo in &task.demonstrations {
+                for i in 1..demo.len() {
+                    straight(&task.space, &mut wp, demo.point(i - 1), demo.point(i));
+                }
+            }
+            let aoi = task.learning.as_ref().unwrap().aoi;
+            let mine = dilate(&wp, aoi).unwrap();
+            assert_eq!(mine, dilation_by_the_transform(&wp, aoi), "{name}");
+            assert!(
+                mine.data().iter().filter(|&&b| b).count() > 10_000,
+                "{name}"
+            );
         }
     }
 
