@@ -90,7 +90,6 @@ pub fn learn(
         }
     }
     let sat = params.sat;
-    let capped = env.capped(sat);
 
     // Step 1.
     let mut wp = space.grid(false)?;
@@ -103,7 +102,7 @@ pub fn learn(
             match params.connect {
                 Connect::Straight => straight(space, &mut wp, p, q),
                 Connect::Fm2 => {
-                    if !geodesic(space, &capped, &mut wp, p, q)? {
+                    if !geodesic(space, env.w(), sat, &mut wp, p, q)? {
                         return Err(PlanError::DemoDisconnected {
                             file: demo.file.clone(),
                             from: i - 1,
@@ -124,11 +123,17 @@ pub fn learn(
 
     // Steps 4 and 5.
     progress(Stage::Combine);
+    // W capped at `sat` (`Environment::capped`) in the same pass, not as a map of its own.
     let blocked = env.blocked().data();
-    let mut w = capped;
-    for ((w, &p), &b) in w.data_mut().iter_mut().zip(wp_map.data()).zip(blocked) {
-        *w = if b { 0.0 } else { (*w + p).min(1.0) };
-    }
+    let combined = env
+        .w()
+        .data()
+        .iter()
+        .zip(wp_map.data())
+        .zip(blocked)
+        .map(|((&w, &p), &b)| if b { 0.0 } else { (w.min(sat) + p).min(1.0) })
+        .collect();
+    let mut w = Grid::from_vec(space.shape(), space.cell(), combined)?;
 
     // Step 6.
     if params.smoothing > 0.0 {
@@ -372,11 +377,12 @@ fn straight(space: &Space, wp: &mut Grid<bool>, p: &[f64], q: &[f64]) {
     }
 }
 
-/// Marks the FM² geodesic from `p` to `q` on the speed map `speed`; false when no free
-/// passage joins them.
+/// Marks the FM² geodesic from `p` to `q` on the speed map `w` capped at `sat` (capped on
+/// each window only); false when no free passage joins them.
 fn geodesic(
     space: &Space,
-    speed: &Grid<f64>,
+    w: &Grid<f64>,
+    sat: f64,
     wp: &mut Grid<bool>,
     p: &[f64],
     q: &[f64],
@@ -399,7 +405,10 @@ fn geodesic(
             hi[a] = (cp[a].max(cq[a]) + margin + 1).min(space.shape()[a]);
             whole &= lo[a] == 0 && hi[a] == space.shape()[a];
         }
-        let local_speed = sub_box(speed, &lo[..n], &hi[..n])?;
+        let mut local_speed = sub_box(w, &lo[..n], &hi[..n])?;
+        for v in local_speed.data_mut() {
+            *v = v.min(sat);
+        }
         if uniform(&local_speed) {
             // At one speed everywhere around the pair the geodesic is the segment (a
             // first-order wave's descent only approximates it to within a cell).
