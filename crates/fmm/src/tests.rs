@@ -332,8 +332,9 @@ fn max_rel_diff(a: &Grid<f64>, b: &Grid<f64>) -> f64 {
         .fold(0.0, f64::max)
 }
 
-#[test]
-fn untidy_and_sweep_match_fast_marching_within_their_bound() {
+/// The maps the fast solvers are held to their bounds on: 1 to 6 axes, uneven cells, walls,
+/// three sources at random times on free cells each.
+fn bound_cases() -> Vec<(Vec<usize>, Grid<f64>, Vec<Source>)> {
     let cases: Vec<(Vec<usize>, Vec<f64>, f64)> = vec![
         (vec![300], vec![0.5], 0.0),
         (vec![120, 90], vec![1.0], 0.0),
@@ -341,6 +342,7 @@ fn untidy_and_sweep_match_fast_marching_within_their_bound() {
         (vec![40, 30, 20], vec![1.0, 0.5, 2.0], 0.2),
         (vec![7, 6, 5, 6, 5, 4], vec![1.0], 0.1),
     ];
+    let mut out = Vec::new();
     for (k, (shape, cell, walls)) in cases.into_iter().enumerate() {
         let speed = random_map(&shape, &cell, walls, 17 + k as u64);
         let mut sources: Vec<Source> = Vec::new();
@@ -357,6 +359,14 @@ fn untidy_and_sweep_match_fast_marching_within_their_bound() {
                 });
             }
         }
+        out.push((shape, speed, sources));
+    }
+    out
+}
+
+#[test]
+fn untidy_and_sweep_match_fast_marching_within_their_bound() {
+    for (k, (shape, speed, sources)) in bound_cases().into_iter().enumerate() {
         let fm = solve(&speed, &sources, &Options::default()).unwrap();
         for solver in [Solver::Untidy, Solver::Sweep] {
             let un = solve(&speed, &sources, &opts(Order::First, solver)).unwrap();
@@ -419,29 +429,7 @@ fn eight_axes_solve_in_both_orders() {
 fn second_order_sweep_matches_second_order_fast_marching() {
     // The bound documented on `Solver::Sweep`: 1e-11 relative, walls and several sources
     // included.
-    let cases: Vec<(Vec<usize>, Vec<f64>, f64)> = vec![
-        (vec![300], vec![0.5], 0.0),
-        (vec![120, 90], vec![1.0], 0.0),
-        (vec![120, 90], vec![0.3, 1.7], 0.25),
-        (vec![40, 30, 20], vec![1.0, 0.5, 2.0], 0.2),
-        (vec![7, 6, 5, 6, 5, 4], vec![1.0], 0.1),
-    ];
-    for (k, (shape, cell, walls)) in cases.into_iter().enumerate() {
-        let speed = random_map(&shape, &cell, walls, 17 + k as u64);
-        let mut sources: Vec<Source> = Vec::new();
-        let mut seed = 99 + k as u64;
-        while sources.len() < 3 {
-            let idx: Vec<usize> = shape
-                .iter()
-                .map(|&n| ((noise(&mut seed) * n as f64) as usize).min(n - 1))
-                .collect();
-            if *speed.get(&idx).unwrap() > 0.0 {
-                sources.push(Source {
-                    cell: idx,
-                    time: noise(&mut seed),
-                });
-            }
-        }
+    for (k, (shape, speed, sources)) in bound_cases().into_iter().enumerate() {
         let fm = solve(&speed, &sources, &opts(Order::Second, Solver::FastMarching)).unwrap();
         let sw = solve(&speed, &sources, &opts(Order::Second, Solver::Sweep)).unwrap();
         // Measured: at most 4.1e-13 on these maps.
