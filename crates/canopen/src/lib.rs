@@ -12,6 +12,8 @@
 //! (drive profile, device and master side). Every decoder returns a `Result`; no frame can
 //! make this crate panic.
 
+#![warn(missing_docs)]
+
 pub mod bus;
 pub mod cia402;
 pub mod clock;
