@@ -177,7 +177,7 @@ pub const DEFAULT_MASTER: u8 = 0x7F;
 impl SimConfig {
     /// The simulated arm of `config` (whose URDF `model` was built from).
     ///
-    /// Gains: each joint's loop is tuned for a [`LOOP_BANDWIDTH_HZ`] critically damped
+    /// Gains: each joint's loop is tuned for a 15 Hz (`LOOP_BANDWIDTH_HZ`) critically damped
     /// response on its inertia at the home pose (M_ii + armature), as a commissioning
     /// engineer would tune a drive on the assembled arm.
     pub fn from_arm(config: &ArmConfig, model: &ArmModel) -> Result<SimConfig, SimError> {

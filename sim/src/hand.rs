@@ -301,6 +301,8 @@ pub struct HandScript {
 }
 
 impl HandScript {
+    /// A script that is [`ScriptPhase::Waiting`] until `start` says to take hold; `marcha sim
+    /// --hand` and the e2e tests build one and give it to the simulator.
     pub fn new(demo: Demonstration, start: HandStart) -> HandScript {
         HandScript {
             demo,
@@ -310,14 +312,17 @@ impl HandScript {
         }
     }
 
+    /// Where the script stands after the last [`HandScript::update`].
     pub fn phase(&self) -> ScriptPhase {
         self.phase
     }
 
+    /// The start condition it was built with.
     pub fn start(&self) -> HandStart {
         self.start
     }
 
+    /// The demonstration the hand follows once it has taken hold.
     pub fn demonstration(&self) -> &Demonstration {
         &self.demo
     }

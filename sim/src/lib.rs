@@ -13,6 +13,8 @@
 //! 6071/60B2/60FF, TPDO1 = 6041/6061/6064, TPDO2 = 606C/6077/603F, all synchronous on every
 //! SYNC; the drives consume the master's heartbeat (node 0x7F) from power-on.
 
+#![warn(missing_docs)]
+
 pub mod config;
 pub mod drive;
 mod eds;
