@@ -2,13 +2,20 @@
 //! thread, one cycle per period of the clock it is given, and talks to it through a bounded
 //! request queue and a state snapshot, so no caller ever waits on the bus.
 //!
+//! Requests take effect in the order they were made. A quick stop never waits behind the
+//! queue (it is a counter the thread reads every cycle, so a full queue cannot hold it back),
+//! and every queued request carries the count of quick stops made before it: the thread hands
+//! the controller each stop at its place among the queued requests. A `FaultReset` made before
+//! a `QuickStop` is therefore superseded by it (the controller drops what was queued before a
+//! stop), and one made after it clears it.
+//!
 //! Shutdown (on drop): a powered arm is quick-stopped first (with 0x605A = 6 the drives ramp
 //! down and keep holding in Quick Stop Active); the thread cycles until every drive reports it,
 //! at most [`SHUTDOWN_TIMEOUT`] of wall time, then ends. With it ends the master's heartbeat,
 //! so the drives' heartbeat consumers (0x1016) fire after the configured master timeout and
 //! they leave operational as 0x1029 says. An arm that is not powered is left as it is.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
@@ -34,8 +41,9 @@ const SIMULATED_POLL: Duration = Duration::from_micros(100);
 /// See the module documentation.
 #[derive(Debug)]
 pub struct CanopenArm {
-    requests: SyncSender<ArmCommand>,
-    quick_stop: Arc<AtomicBool>,
+    requests: SyncSender<Queued>,
+    /// Quick stops requested so far.
+    quick_stops: Arc<AtomicU64>,
     stop: Arc<AtomicBool>,
     state: Arc<Mutex<ArmState>>,
     thread: Option<JoinHandle<()>>,
@@ -64,7 +72,7 @@ impl CanopenArm {
     ) -> Result<CanopenArm, DriverError> {
         let controller = Controller::new(config, model, options)?;
         let (requests, queue) = mpsc::sync_channel(QUEUE_CAPACITY);
-        let quick_stop = Arc::new(AtomicBool::new(false));
+        let quick_stops = Arc::new(AtomicU64::new(0));
         let stop = Arc::new(AtomicBool::new(false));
         let state = Arc::new(Mutex::new(*controller.state()));
         let worker = Worker {
@@ -72,7 +80,8 @@ impl CanopenArm {
             bus,
             clock,
             queue,
-            quick_stop: Arc::clone(&quick_stop),
+            quick_stops: Arc::clone(&quick_stops),
+            stops_forwarded: 0,
             stop: Arc::clone(&stop),
             state: Arc::clone(&state),
             overruns: 0,
@@ -83,7 +92,7 @@ impl CanopenArm {
             .map_err(DriverError::Thread)?;
         Ok(CanopenArm {
             requests,
-            quick_stop,
+            quick_stops,
             stop,
             state,
             thread: Some(thread),
@@ -106,15 +115,21 @@ impl Arm for CanopenArm {
             return Err(ArmError::Disconnected);
         }
         match &command {
-            // Never queued behind anything: a flag the thread reads first every cycle.
+            // Never queued behind anything: a counter the thread reads every cycle.
             ArmCommand::QuickStop => {
-                self.quick_stop.store(true, Ordering::Release);
+                self.quick_stops.fetch_add(1, Ordering::AcqRel);
                 return Ok(());
             }
             ArmCommand::Teach(params) => check_teach_params(params)?,
             _ => {}
         }
-        self.requests.try_send(command).map_err(|e| match e {
+        // Read before the send: a stop counted here was made before this request.
+        let after_stops = self.quick_stops.load(Ordering::Acquire);
+        let queued = Queued {
+            after_stops,
+            command,
+        };
+        self.requests.try_send(queued).map_err(|e| match e {
             TrySendError::Full(_) => ArmError::QueueFull {
                 capacity: QUEUE_CAPACITY,
             },
@@ -133,13 +148,22 @@ impl Drop for CanopenArm {
     }
 }
 
+/// A request in the queue, with the number of quick stops made before it.
+#[derive(Debug)]
+struct Queued {
+    after_stops: u64,
+    command: ArmCommand,
+}
+
 /// What the control thread owns.
 struct Worker {
     controller: Controller,
     bus: Box<dyn CanBus>,
     clock: Arc<dyn Clock>,
-    queue: Receiver<ArmCommand>,
-    quick_stop: Arc<AtomicBool>,
+    queue: Receiver<Queued>,
+    quick_stops: Arc<AtomicU64>,
+    /// Quick stops handed to the controller so far.
+    stops_forwarded: u64,
     stop: Arc<AtomicBool>,
     state: Arc<Mutex<ArmState>>,
     overruns: u64,
@@ -158,16 +182,30 @@ impl Worker {
         self.shut_down(period);
     }
 
+    /// Hands the controller what was requested since the last cycle, in the order it was
+    /// requested (see the module documentation).
     fn take_requests(&mut self) {
-        if self.quick_stop.swap(false, Ordering::AcqRel) {
-            // A quick stop always finds room: it replaces whatever is queued.
-            let _ = self.controller.request(ArmCommand::QuickStop);
-        }
         // The controller's own queue is larger than ours; it refuses only when more requests
         // arrived in one cycle than both hold together.
-        while let Ok(command) = self.queue.try_recv() {
-            let _ = self.controller.request(command);
+        while let Ok(queued) = self.queue.try_recv() {
+            if queued.after_stops > self.stops_forwarded {
+                self.forward_quick_stop(queued.after_stops);
+            }
+            let _ = self.controller.request(queued.command);
         }
+        // Stops made after the last queued request (or with nothing queued).
+        let stops = self.quick_stops.load(Ordering::Acquire);
+        if stops > self.stops_forwarded {
+            self.forward_quick_stop(stops);
+        }
+    }
+
+    /// One quick stop stands for every stop counted up to `count`: stopping twice in a row
+    /// is stopping once.
+    fn forward_quick_stop(&mut self, count: u64) {
+        // A quick stop always finds room: it replaces whatever is queued before it.
+        let _ = self.controller.request(ArmCommand::QuickStop);
+        self.stops_forwarded = count;
     }
 
     fn cycle(&mut self) {

@@ -10,13 +10,15 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use arm::{ArmModel, Joints};
-use canopen::{Clock, InProcessBus, SimClock, SystemClock};
+use canopen::cia402::State;
+use canopen::{Clock, InProcessBus, InProcessEndpoint, SimClock, SystemClock};
 use driver::{
-    Arm, ArmError, CanopenArm, ControllerOptions, Phase, QUEUE_CAPACITY, StopReason, TeachParams,
-    wait_until,
+    Arm, ArmError, ArmState, CanopenArm, ControllerOptions, Phase, QUEUE_CAPACITY, StopReason,
+    TeachParams, wait_until,
 };
 use sim::{PowerState, SimArm, SimConfig};
 use support::config;
+use support::scripted::ScriptedArm;
 
 const POLL: Duration = Duration::from_millis(2);
 
@@ -162,4 +164,130 @@ fn the_queue_is_bounded_a_quick_stop_always_passes_and_drop_never_hangs() {
     let t = Instant::now();
     drop(arm);
     assert!(t.elapsed() < Duration::from_millis(100));
+}
+
+/// `CanopenArm` on a simulated clock with scripted drives the test steps in lock-step: each
+/// step advances time by one period, waits for the control thread's cycle at the new time,
+/// then lets the drives answer it. Requests made between two steps all reach the thread
+/// before the same cycle, so their order is the only thing that decides the outcome.
+struct Lockstep {
+    clock: SimClock,
+    arm: CanopenArm,
+    drives: ScriptedArm,
+    drives_end: InProcessEndpoint,
+    _bus: InProcessBus,
+    period: Duration,
+}
+
+impl Lockstep {
+    fn new() -> Lockstep {
+        let config = config();
+        let model = ArmModel::from_config(&config).unwrap();
+        let clock = SimClock::new();
+        // The default state has time zero: starting later makes the first cycle visible.
+        clock.advance(Duration::from_secs(1));
+        let bus = InProcessBus::new(clock.clone());
+        let drives_end = bus.endpoint();
+        let period = config.cycle_period();
+        let arm = CanopenArm::spawn(
+            Box::new(bus.endpoint()),
+            Arc::new(clock.clone()),
+            &config,
+            model,
+        )
+        .unwrap();
+        let drives = ScriptedArm::new(config.home.clone().try_into().unwrap(), period);
+        let mut l = Lockstep {
+            clock,
+            arm,
+            drives,
+            drives_end,
+            _bus: bus,
+            period,
+        };
+        l.settle();
+        l
+    }
+
+    /// Waits for the control thread's cycle at the clock's time, then steps the drives.
+    fn settle(&mut self) {
+        let now = self.clock.now();
+        let t = Instant::now();
+        while self.arm.state().time < now {
+            assert!(
+                t.elapsed() < Duration::from_secs(5),
+                "no control cycle at {now:?}"
+            );
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        self.drives.step(&mut self.drives_end, now);
+    }
+
+    fn step(&mut self) {
+        self.clock.advance(self.period);
+        self.settle();
+    }
+
+    fn run_until(&mut self, max: usize, what: &str, done: impl Fn(&ArmState) -> bool) {
+        for _ in 0..max {
+            self.step();
+            if done(&self.arm.state()) {
+                return;
+            }
+        }
+        panic!("{what}: not after {max} cycles; {}", self.arm.state().phase);
+    }
+}
+
+const STOPPED: Phase = Phase::QuickStopped {
+    reason: StopReason::Requested,
+};
+
+#[test]
+fn requests_take_effect_in_the_order_they_were_made() {
+    let mut l = Lockstep::new();
+    l.arm.bring_up().unwrap();
+    l.run_until(200, "bring-up", |s| s.phase == Phase::Disabled);
+    l.arm.enable().unwrap();
+    l.run_until(100, "enable", |s| s.phase == Phase::Holding);
+    l.arm.quick_stop().unwrap();
+    l.run_until(2, "quick stop", |s| s.phase == STOPPED);
+
+    // A reset, then a stop, before the same cycle: the stop is the last word and the arm
+    // stays stopped (the thread used to hand over the stop first and then the reset).
+    l.arm.fault_reset().unwrap();
+    l.arm.quick_stop().unwrap();
+    for _ in 0..10 {
+        l.step();
+        assert_eq!(l.arm.state().phase, STOPPED);
+    }
+    for d in &l.drives.drives {
+        assert_eq!(d.state(), State::QuickStopActive);
+        assert_eq!(
+            d.controlwords.last(),
+            Some(&0x0002),
+            "quick stop, never 0x80"
+        );
+    }
+
+    // A stop, then a reset: the reset clears the stop.
+    l.arm.quick_stop().unwrap();
+    l.arm.fault_reset().unwrap();
+    l.run_until(20, "reset", |s| s.phase == Phase::Disabled);
+    assert!(
+        l.drives
+            .drives
+            .iter()
+            .all(|d| d.state() == State::SwitchOnDisabled)
+    );
+
+    // Around a stop on a powered arm: neither the hold queued before it nor the one queued
+    // after it (in the same cycle) keeps the arm from stopping.
+    l.arm.enable().unwrap();
+    l.run_until(100, "enable again", |s| s.phase == Phase::Holding);
+    l.arm.hold().unwrap();
+    l.arm.quick_stop().unwrap();
+    l.arm.hold().unwrap();
+    l.step();
+    assert_eq!(l.arm.state().phase, STOPPED);
 }
