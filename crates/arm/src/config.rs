@@ -18,9 +18,12 @@ use crate::{JointLimits, JointVector};
 /// A config that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// The config file itself cannot be read (missing, unreadable, not UTF-8).
     #[error("{}: cannot read: {source}", path.display())]
     Read {
+        /// The config file, as given to [`ArmConfig::load`].
         path: PathBuf,
+        /// What the OS said.
         #[source]
         source: std::io::Error,
     },
@@ -28,18 +31,27 @@ pub enum ConfigError {
     /// `joints[2].node_id`.
     #[error("{}:{line}: {field}: {message}", path.display())]
     Invalid {
+        /// The config file.
         path: PathBuf,
+        /// 1-based line of the offending value; a missing field is reported at the line of
+        /// its table.
         line: usize,
+        /// Dotted path of the field, `(document)` when the TOML parser names none.
         field: String,
+        /// What is wrong, as the end of a sentence about `field`.
         message: String,
     },
     /// The URDF the config names cannot be read or is not a usable arm; `field` is `urdf`, or
     /// `tool_frame` when the chain to the tool frame is what fails.
     #[error("{}:{line}: {field}: {source}", path.display())]
     Urdf {
+        /// The config file (the URDF's own path is in `source`).
         path: PathBuf,
+        /// 1-based line of the `urdf` or `tool_frame` key in the config file.
         line: usize,
+        /// `urdf` or `tool_frame`.
         field: &'static str,
+        /// What is wrong with the URDF or its chain.
         #[source]
         source: Box<UrdfError>,
     },
@@ -57,9 +69,13 @@ pub struct ArmConfig {
     /// A safe configuration inside the limits, rad: where the simulator starts and what a task
     /// space holds fixed by default.
     pub home: Vec<f64>,
+    /// The `[bus]` table: interface, bit rate, SYNC rate.
     pub bus: BusConfig,
+    /// The `[heartbeat]` table: producer and consumer times on both sides.
     pub heartbeat: HeartbeatConfig,
+    /// The `[teach]` table: what the driver adds to gravity compensation in teach mode.
     pub teach: TeachConfig,
+    /// The `[recorder]` table.
     pub recorder: RecorderConfig,
     /// The drives, root to tool, in the URDF's joint order.
     pub joints: Vec<JointConfig>,
@@ -67,6 +83,7 @@ pub struct ArmConfig {
     source: PathBuf,
 }
 
+/// The CAN bus the drives sit on (`[bus]`).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BusConfig {
@@ -80,6 +97,8 @@ pub struct BusConfig {
     pub cycle_rate: f64,
 }
 
+/// Heartbeat timing (`[heartbeat]`), both directions: the drives watch the master and the
+/// master watches the drives, so either side dying stops the arm.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HeartbeatConfig {
@@ -98,6 +117,8 @@ pub struct HeartbeatConfig {
     pub drive_timeout: Duration,
 }
 
+/// Teach mode (`[teach]`): the arm floats under gravity compensation, and these settle how it
+/// feels in the hand and when it stops floating.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TeachConfig {
@@ -112,6 +133,7 @@ pub struct TeachConfig {
     pub enable_timeout: Duration,
 }
 
+/// The demonstration recorder (`[recorder]`).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RecorderConfig {

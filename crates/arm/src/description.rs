@@ -18,91 +18,187 @@ use crate::JointLimits;
 /// text was given) and the link or joint at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum UrdfError {
+    /// The URDF file cannot be read.
     #[error("{file}: cannot read the URDF: {source}")]
     Read {
+        /// The URDF's path.
         file: String,
+        /// What the OS said.
         #[source]
         source: std::io::Error,
     },
+    /// The text is not URDF XML that `urdf-rs` accepts.
     #[error("{file}: not a valid URDF: {message}")]
-    Parse { file: String, message: String },
+    Parse {
+        /// The URDF's path, or the name its text was given.
+        file: String,
+        /// The parser's message (it carries its own position when it has one).
+        message: String,
+    },
+    /// Two `<link>` elements share a name.
     #[error("{file}: link `{link}` is defined twice")]
-    DuplicateLink { file: String, link: String },
+    DuplicateLink {
+        /// The URDF's path, or the name its text was given.
+        file: String,
+        /// The repeated link name.
+        link: String,
+    },
+    /// Two `<joint>` elements share a name.
     #[error("{file}: joint `{joint}` is defined twice")]
-    DuplicateJoint { file: String, joint: String },
+    DuplicateJoint {
+        /// The URDF's path, or the name its text was given.
+        file: String,
+        /// The repeated joint name.
+        joint: String,
+    },
+    /// A joint's `<parent>` or `<child>` names a link the file does not define.
     #[error("{file}: joint `{joint}` names {role} link `{link}`, which is not defined")]
     MissingLink {
+        /// The URDF's path, or the name its text was given.
         file: String,
+        /// The joint that names the link.
         joint: String,
+        /// `parent` or `child`: which of the joint's elements names it.
         role: &'static str,
+        /// The undefined link name.
         link: String,
     },
+    /// A link hangs from two joints, so the links do not form a tree.
     #[error("{file}: link `{link}` is the child of two joints, `{first}` and `{second}`")]
     TwoParents {
+        /// The URDF's path, or the name its text was given.
         file: String,
+        /// The link with two parents.
         link: String,
+        /// The joint met first in file order.
         first: String,
+        /// The joint met second.
         second: String,
     },
+    /// Every link is some joint's child.
     #[error("{file}: no root link: every link is some joint's child, so the joints form a loop")]
-    NoRoot { file: String },
+    NoRoot {
+        /// The URDF's path, or the name its text was given.
+        file: String,
+    },
+    /// More than one link is no joint's child: the file holds several robots or a detached
+    /// link.
     #[error("{file}: several root links ({roots}): the robot must be one tree")]
-    SeveralRoots { file: String, roots: String },
+    SeveralRoots {
+        /// The URDF's path, or the name its text was given.
+        file: String,
+        /// The root links' names, comma-separated, in file order.
+        roots: String,
+    },
+    /// Walking the joints from the tool up, or the tree down from the root, came back to a
+    /// link: the joints form a cycle.
     #[error("{file}: joints form a loop through link `{link}`")]
-    Loop { file: String, link: String },
+    Loop {
+        /// The URDF's path, or the name its text was given.
+        file: String,
+        /// The link at which the walk gave up.
+        link: String,
+    },
+    /// The tool frame the caller asked for is no link of the file.
     #[error("{file}: tool link `{link}` is not defined")]
-    UnknownTool { file: String, link: String },
+    UnknownTool {
+        /// The URDF's path, or the name its text was given.
+        file: String,
+        /// The requested tool link (`tool_frame` in the arm config).
+        link: String,
+    },
+    /// A prismatic, floating, planar or spherical joint, anywhere in the file (`k` builds the
+    /// whole tree, and our dynamics handle only rotations).
     #[error(
         "{file}: joint `{joint}` is {kind}; the arm model supports revolute, continuous and fixed joints"
     )]
     UnsupportedJoint {
+        /// The URDF's path, or the name its text was given.
         file: String,
+        /// The refused joint.
         joint: String,
+        /// Its URDF `type`: `prismatic`, `floating`, `planar` or `spherical`.
         kind: String,
     },
+    /// A joint with a `<mimic>` element, anywhere in the file.
     #[error("{file}: joint `{joint}` mimics `{target}`; mimic joints are not supported")]
     Mimic {
+        /// The URDF's path, or the name its text was given.
         file: String,
+        /// The mimicking joint.
         joint: String,
+        /// The joint it mimics (which need not exist: `k` would panic on that).
         target: String,
     },
+    /// A moving joint that is not on the chain from the root to the tool (a second arm, a
+    /// gripper finger): the serial-chain dynamics cannot account for it.
     #[error(
         "{file}: joint `{joint}` moves a branch off the chain from `{root}` to `{tool}`; only fixed joints may leave the chain"
     )]
     MovingBranch {
+        /// The URDF's path, or the name its text was given.
         file: String,
+        /// The moving joint off the chain.
         joint: String,
+        /// The root link.
         root: String,
+        /// The tool link.
         tool: String,
     },
+    /// Only fixed joints lie between the root and the tool.
     #[error("{file}: no moving joint between the root `{root}` and the tool `{tool}`")]
     NoJoints {
+        /// The URDF's path, or the name its text was given.
         file: String,
+        /// The root link.
         root: String,
+        /// The tool link.
         tool: String,
     },
+    /// A joint value that would make the kinematics or dynamics meaningless: a non-finite
+    /// origin, a zero axis, bad limits, or (from [`ArmModel::from_description`](crate::ArmModel::from_description))
+    /// a joint that moves no inertia about its axis, which makes M(q) singular.
     #[error("{file}: joint `{joint}`: {field} = {value}: {reason}")]
     InvalidJoint {
+        /// The URDF's path, or the name its text was given.
         file: String,
+        /// The joint at fault.
         joint: String,
+        /// Which value, in URDF words: `origin xyz`, `axis norm`, `limit velocity`, ...
         field: &'static str,
+        /// The offending value (rad, rad/s, N m, m or kg m² as `field` says).
         value: f64,
+        /// What it must be instead.
         reason: &'static str,
     },
+    /// A link's `<inertial>` is not physical: a negative or non-finite mass, a non-finite
+    /// tensor or origin, a negative principal moment or moments that break the triangle
+    /// inequality.
     #[error("{file}: link `{link}`: inertial {field}: {reason}")]
     InvalidInertial {
+        /// The URDF's path, or the name its text was given.
         file: String,
+        /// The link at fault.
         link: String,
+        /// `mass`, `inertia` or `origin`.
         field: &'static str,
+        /// What is wrong, with the offending value.
         reason: String,
     },
+    /// The chain has a different number of moving joints than the model's const `N` (or the
+    /// arm config lists), or `k` orders them differently from ours.
     #[error(
         "{file}: the chain to `{tool}` has {found} moving joints, the model expects {expected}"
     )]
     DofMismatch {
+        /// The URDF's path, or the arm config's when the config's joint list is what
+        /// disagrees.
         file: String,
+        /// The tool link the chain ends at.
         tool: String,
+        /// `N`, the joint count the model was built for.
         expected: usize,
+        /// The moving joints found.
         found: usize,
     },
 }
@@ -119,6 +215,8 @@ pub struct Inertial {
 }
 
 impl Inertial {
+    /// No body at all: the neutral element of [`Inertial::merged`], what a joint carries
+    /// before the links fixed to it are merged in.
     pub const ZERO: Self = Self {
         mass: 0.0,
         com: Vector3::new(0.0, 0.0, 0.0),
@@ -161,6 +259,7 @@ impl Inertial {
 /// One moving joint of the chain and the body it carries.
 #[derive(Debug, Clone)]
 pub struct JointDescription {
+    /// The URDF joint name (what `joints[i].name` in the arm config must match).
     pub name: String,
     /// The URDF link the joint moves (the body frame is this link's frame).
     pub child_link: String,
@@ -182,9 +281,13 @@ pub struct JointDescription {
 pub struct ChainDescription {
     /// The file (or the name given to the text) for error messages.
     pub file: String,
+    /// The URDF's `<robot name>`.
     pub robot_name: String,
+    /// The one link that is no joint's child; every pose is in its frame.
     pub root_link: String,
+    /// The link whose frame is the tool frame (the chain ends here).
     pub tool_link: String,
+    /// The moving joints, root to tool; never empty.
     pub joints: Vec<JointDescription>,
     /// Pose of the tool frame in the last moving body's frame.
     pub tool: Isometry3<f64>,

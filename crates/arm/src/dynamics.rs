@@ -20,15 +20,22 @@ pub const GRAVITY: f64 = 9.81;
 /// Why a dynamics query has no answer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DynamicsError {
+    /// [`Dynamics::forward_dynamics`] could not factor M(q) (Cholesky failed) or its solve
+    /// gave non-finite accelerations.
     #[error(
         "the mass matrix is not positive definite at this configuration (a non-finite joint value, or a joint with no inertia beyond it)"
     )]
     NotPositiveDefinite,
     #[error("payload {field}: {reason}")]
+    /// [`Dynamics::set_payload`] refused the payload; the previous one stays.
     InvalidPayload {
+        /// `mass`, `com` or `inertia`.
         field: &'static str,
+        /// What that field must be.
         reason: &'static str,
     },
+    /// [`Dynamics::set_gravity`] was given a vector with a NaN or infinite component; the
+    /// previous gravity stays.
     #[error("gravity must be a finite vector")]
     InvalidGravity,
 }
@@ -128,6 +135,8 @@ impl<const N: usize> Dynamics<N> {
         Ok(())
     }
 
+    /// The load last set with [`Dynamics::set_payload`] (already folded into the last body's
+    /// inertia), `None` for a bare tool.
     pub fn payload(&self) -> Option<&Payload> {
         self.payload.as_ref()
     }

@@ -29,11 +29,15 @@ impl AxisMask {
 /// A pose for the tool frame and which of its components matter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IkTarget {
+    /// The tool frame's wanted pose in the root link's frame (m); masked-off components are
+    /// ignored.
     pub pose: Isometry3<f64>,
+    /// The components of `pose` the solver must reach.
     pub mask: AxisMask,
 }
 
 impl IkTarget {
+    /// The whole pose, position and orientation.
     pub fn pose(pose: Isometry3<f64>) -> Self {
         Self {
             pose,
@@ -82,13 +86,23 @@ pub enum IkError {
     #[error(
         "no configuration within the joint limits reaches the target from this seed: {position_error:.3e} m and {orientation_error:.3e} rad away after {iterations} iterations"
     )]
+    /// The iteration ran out of [`IkOptions::max_iterations`] or stalled at a local minimum
+    /// (the target is out of reach, or a joint limit blocks the way from this seed).
     NotConverged {
+        /// Remaining distance of the tool origin from the target over the masked
+        /// components, m.
         position_error: f64,
+        /// Remaining rotation angle over the masked components, rad.
         orientation_error: f64,
+        /// Steps taken before giving up.
         iterations: usize,
     },
+    /// A NaN or infinite value in the input; nothing was solved.
     #[error("the {what} has a non-finite component")]
-    NonFinite { what: &'static str },
+    NonFinite {
+        /// `target` (the target pose) or `seed` (the seed configuration).
+        what: &'static str,
+    },
 }
 
 /// Damping bounds (λ², in m² per rad², i.e. the units of JᵀJ).

@@ -11,6 +11,8 @@
 //! every cycle in teach mode; the simulator calls [`Dynamics::forward_dynamics`]; the planner
 //! maps demonstrations and paths through [`TaskSpace`] and [`ArmModel::inverse_kinematics`].
 
+#![warn(missing_docs)]
+
 pub mod config;
 mod description;
 pub mod dynamics;
@@ -52,6 +54,7 @@ pub struct JointLimits {
 }
 
 impl JointLimits {
+    /// Whether `q` (rad) lies within the position limits, ends included; NaN never does.
     pub fn contains(&self, q: f64) -> bool {
         (self.lower..=self.upper).contains(&q)
     }

@@ -16,9 +16,13 @@ use crate::{JointLimits, JointVector};
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("joint `{joint}` at {value} rad is outside [{lower}, {upper}] rad")]
 pub struct LimitViolation {
+    /// The URDF name of the first joint outside its range, root to tool.
     pub joint: String,
+    /// Its position, rad (NaN counts as outside).
     pub value: f64,
+    /// The limits in force, rad.
     pub lower: f64,
+    /// The limits in force, rad.
     pub upper: f64,
 }
 
@@ -28,10 +32,15 @@ pub struct LimitViolation {
     "joint `{joint}`: limits [{lower}, {upper}] rad, {velocity} rad/s, {effort} N m: the position range must be non-empty and not NaN, speed and effort positive"
 )]
 pub struct InvalidLimits {
+    /// The URDF name of the first joint whose limits were refused.
     pub joint: String,
+    /// The refused lower position limit, rad.
     pub lower: f64,
+    /// The refused upper position limit, rad.
     pub upper: f64,
+    /// The refused speed limit, rad/s.
     pub velocity: f64,
+    /// The refused torque limit, N m.
     pub effort: f64,
 }
 
@@ -78,6 +87,9 @@ impl<const N: usize> ArmModel<N> {
         Ok(model)
     }
 
+    /// The model of an already parsed chain, with the URDF's limits. Fails if the chain does
+    /// not have `N` moving joints or a joint moves no inertia about its axis (M(q) would be
+    /// singular and forward dynamics would fail).
     pub fn from_description(description: ChainDescription) -> Result<Self, UrdfError> {
         let kinematics = Kinematics::new(&description)?;
         let dynamics = Dynamics::new(&description)?;
@@ -174,10 +186,13 @@ impl<const N: usize> ArmModel<N> {
         ik::solve(&self.kinematics, &self.limits, target, seed, options)
     }
 
+    /// Forward kinematics and Jacobians, for callers that need more than the tool pose.
     pub fn kinematics(&self) -> &Kinematics<N> {
         &self.kinematics
     }
 
+    /// Gravity torques, mass matrix and forward dynamics, with the payload and gravity set on
+    /// this model.
     pub fn dynamics(&self) -> &Dynamics<N> {
         &self.dynamics
     }

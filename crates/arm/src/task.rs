@@ -23,26 +23,59 @@ pub fn recorded_columns(dof: usize) -> Vec<String> {
 /// A task space that cannot be built, or a point that has no configuration.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TaskSpaceError {
+    /// [`TaskSpace::new`] was given no columns.
     #[error("a task space needs at least one column")]
     Empty,
     #[error(
         "column `{column}` is not a planning coordinate: use x, y, z (tool position) or q1..q{dof} (joints)"
     )]
-    UnknownColumn { column: String, dof: usize },
+    /// A column that is neither `x`, `y`, `z` nor `q1`..`q<dof>` (no leading zeros).
+    UnknownColumn {
+        /// The column as the task wrote it.
+        column: String,
+        /// The arm's joint count, the largest `q` index allowed.
+        dof: usize,
+    },
+    /// The same coordinate appears twice in the columns.
     #[error("column `{column}` is listed twice")]
-    Duplicate { column: String },
+    Duplicate {
+        /// The second occurrence, as written.
+        column: String,
+    },
     #[error(
         "columns `{cartesian}` and `{joint}` mix Cartesian and joint coordinates; a space is one or the other"
     )]
-    Mixed { cartesian: String, joint: String },
+    /// The columns name both tool-position and joint coordinates.
+    Mixed {
+        /// The first Cartesian column met (`x`, `y` or `z`).
+        cartesian: String,
+        /// The first joint column met (`q<i>`).
+        joint: String,
+    },
+    /// [`TaskSpace::from_space`] was given a point with the wrong number of coordinates.
     #[error("a point of this space has {expected} coordinates, got {found}")]
-    Dimension { expected: usize, found: usize },
+    Dimension {
+        /// The space's dimension, [`TaskSpace::dim`].
+        expected: usize,
+        /// The point's length.
+        found: usize,
+    },
+    /// A coordinate of the point given to [`TaskSpace::from_space`] is NaN or infinite.
     #[error("coordinate `{column}` = {value} is not finite")]
-    NonFinite { column: String, value: f64 },
+    NonFinite {
+        /// The column of the first non-finite coordinate.
+        column: String,
+        /// Its value.
+        value: f64,
+    },
+    /// The reference configuration given to [`TaskSpace::new`] lies outside the model's
+    /// limits.
     #[error("reference configuration: {0}")]
     Reference(LimitViolation),
+    /// A point of a joint space puts a joint outside the model's limits.
     #[error("{0}")]
     OutOfLimits(LimitViolation),
+    /// No configuration reaches a point of a Cartesian space from the seed.
     #[error("{0}")]
     Ik(#[from] IkError),
 }
@@ -139,6 +172,7 @@ impl<'m, const N: usize> TaskSpace<'m, N> {
         self
     }
 
+    /// Tolerances and effort for the IK of a Cartesian space (the defaults reach 1e-9 m).
     pub fn with_ik_options(mut self, options: IkOptions) -> Self {
         self.ik = options;
         self
@@ -149,6 +183,7 @@ impl<'m, const N: usize> TaskSpace<'m, N> {
         &self.columns
     }
 
+    /// The number of coordinates of a point: the number of columns.
     pub fn dim(&self) -> usize {
         self.coords.len()
     }
