@@ -13,6 +13,7 @@ pub struct LoggedFrame {
     pub time: f64,
     /// 11-bit identifier.
     pub id: u32,
+    /// Payload, 0 to 8 bytes.
     pub data: Vec<u8>,
 }
 

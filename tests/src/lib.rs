@@ -6,6 +6,8 @@
 //! Everything here waits with a deadline and fails with a message that says what did not
 //! happen and what the processes printed; nothing skips when vcan is missing.
 
+#![warn(missing_docs)]
+
 pub mod buslog;
 pub mod candump;
 pub mod error;

@@ -63,8 +63,11 @@ impl Watchdogs {
 
 /// The driver on the test interface.
 pub struct Master {
+    /// The driver, its control thread running on the interface.
     pub arm: Arc<CanopenArm>,
+    /// The wall clock the driver runs on; states' time stamps are on it.
     pub clock: Arc<SystemClock>,
+    /// config/arm/manfred.toml as loaded, with the test's drive heartbeat timeout applied.
     pub config: ArmConfig,
     /// The arm's model, for kinematics in the test (the driver has its own copy).
     pub model: ArmModel,
@@ -209,6 +212,7 @@ pub struct StateLog {
 }
 
 impl StateLog {
+    /// Starts the polling thread on `arm`; [`StateLog::finish`] (or dropping the log) stops it.
     pub fn start(arm: Arc<dyn Arm>) -> StateLog {
         let stop = Arc::new(AtomicBool::new(false));
         let states = Arc::new(Mutex::new(Vec::with_capacity(1 << 16)));

@@ -121,6 +121,7 @@ impl Process {
         &self.program
     }
 
+    /// The child's OS process id (what [`Process::signal`] passes to `kill`).
     pub fn pid(&self) -> u32 {
         self.child.id()
     }
@@ -253,6 +254,7 @@ impl Drop for Process {
 /// workspace root; returns once it printed its ready line.
 #[derive(Debug)]
 pub struct SimProcess {
+    /// The running `marcha sim`, its output collected.
     pub process: Process,
     /// The ready line.
     pub ready: String,
@@ -262,6 +264,9 @@ pub struct SimProcess {
 pub const READY: &str = "marcha sim: ready on";
 
 impl SimProcess {
+    /// Starts the simulator with `extra` arguments after the fixed ones (and
+    /// `--physics-rate $MARCHA_E2E_PHYSICS_RATE` when that is set), and waits at most
+    /// `timeout` for its [`READY`] line.
     pub fn start(extra: &[String], timeout: Duration) -> Result<SimProcess, E2eError> {
         let mut command = Command::new(marcha_binary()?);
         command

@@ -5,11 +5,17 @@ use std::fmt;
 /// Order statistics of a sample (nearest-rank quantiles).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Summary {
+    /// Sample size, at least 1.
     pub n: usize,
+    /// Smallest value, in the sample's unit.
     pub min: f64,
+    /// Nearest-rank 50th percentile (a sample value, not an interpolation).
     pub median: f64,
+    /// Nearest-rank 99th percentile: the maximum for samples under 100 values.
     pub p99: f64,
+    /// Largest value.
     pub max: f64,
+    /// Arithmetic mean.
     pub mean: f64,
 }
 
