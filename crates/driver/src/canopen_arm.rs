@@ -24,7 +24,7 @@ use std::time::Duration;
 use arm::{ArmConfig, ArmModel};
 use canopen::{CanBus, Clock};
 
-use crate::controller::check_teach_params;
+use crate::controller::{check_bus_for_enable, check_teach_params};
 use crate::{
     Arm, ArmCommand, ArmError, ArmState, Controller, ControllerOptions, DriveState, DriverError,
 };
@@ -121,6 +121,8 @@ impl Arm for CanopenArm {
                 return Ok(());
             }
             ArmCommand::Teach(params) => check_teach_params(params)?,
+            // On the state last published; the controller checks again in its cycle.
+            ArmCommand::Enable => check_bus_for_enable(self.state().bus)?,
             _ => {}
         }
         // Read before the send: a stop counted here was made before this request.

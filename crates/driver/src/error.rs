@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use crate::{Phase, TrajectoryError};
+use crate::{BusState, Phase, TrajectoryError};
 
 /// Why an [`crate::Arm`] request could not even be queued, or a wait gave up. What the control
 /// loop does with a queued request (refusal, quick stop) shows in the published state instead,
@@ -30,6 +30,16 @@ pub enum ArmError {
     },
     #[error("cannot wait for {what} on a simulated clock from here; step the control loop instead")]
     SimulatedClock { what: String },
+    /// The request needs a healthy bus and the master's CAN controller is in `state`
+    /// (error-passive or bus-off); it was not queued. Enable again once
+    /// [`crate::ArmState::bus`] is error-active (or error-warning).
+    #[error(
+        "cannot {request} while the CAN bus is {state}: the drives are powered only on an error-active or error-warning bus"
+    )]
+    BusDegraded {
+        request: &'static str,
+        state: BusState,
+    },
 }
 
 /// Why a [`crate::Controller`] or a [`crate::CanopenArm`] could not be built from an arm's

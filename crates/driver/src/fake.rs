@@ -1,14 +1,18 @@
 //! `FakeArm`: an ideal arm for unit tests of the `Arm` trait's users (the pendant, the planner's
 //! replay). It obeys every request at once, tracks setpoints exactly and floats in teach mode
 //! only while the enabling signal is fresh, like the real backend; it has no bus and no
-//! dynamics. Time moves only when the test calls [`FakeArm::step`].
+//! dynamics. Time moves only when the test calls [`FakeArm::step`]. Its bus state is whatever
+//! the test sets with [`FakeArm::set_bus_state`], and it reacts to it as the controller does.
 
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
 use arm::{ArmModel, Joints, MANFRED_DOF};
 
-use crate::{Arm, ArmCommand, ArmError, ArmState, DriveState, Phase, Refusal, StopReason};
+use crate::controller::check_bus_for_enable;
+use crate::{
+    Arm, ArmCommand, ArmError, ArmState, BusState, DriveState, Phase, Refusal, StopReason,
+};
 use crate::{TeachParams, TrackProgress, Trajectory};
 
 #[derive(Debug)]
@@ -68,6 +72,24 @@ impl FakeArm {
         self.lock().hand_velocity = velocity;
     }
 
+    /// Sets the bus state the fake publishes, with the controller's reaction: error-passive
+    /// or bus-off quick-stop a powered arm (with [`StopReason::BusErrorPassive`] or
+    /// [`StopReason::BusOff`]), and `Enable` is refused while they last.
+    pub fn set_bus_state(&self, bus: BusState) {
+        let mut guard = self.lock();
+        let state = &mut guard.state;
+        state.bus = bus;
+        let reason = match bus {
+            BusState::ErrorActive | BusState::ErrorWarning => return,
+            BusState::ErrorPassive => StopReason::BusErrorPassive,
+            BusState::BusOff => StopReason::BusOff,
+        };
+        if powered(state) {
+            state.phase = Phase::QuickStopped { reason };
+            state.drives = [DriveState::QuickStopActive; MANFRED_DOF];
+        }
+    }
+
     /// Advance the fake's time by `dt` and move the arm accordingly.
     pub fn step(&self, dt: Duration) {
         let mut guard = self.lock();
@@ -117,6 +139,7 @@ fn refuse(state: &mut ArmState, request: &'static str, why: &'static str) {
         at: state.time,
         request,
         why,
+        bus: None,
     });
 }
 
@@ -142,6 +165,9 @@ impl Arm for FakeArm {
             });
         }
         let mut guard = self.lock();
+        if command == ArmCommand::Enable {
+            check_bus_for_enable(guard.state.bus)?;
+        }
         let inner = &mut *guard;
         inner.requests.push(command.clone());
         let stopped = matches!(inner.state.phase, Phase::QuickStopped { .. });
@@ -316,6 +342,35 @@ mod tests {
         assert_eq!(s.phase, Phase::Holding);
         assert!(s.track.unwrap().done());
         assert!((s.position[3] - (q0[3] + 0.05)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_degraded_bus_stops_a_powered_arm_and_refuses_enable() {
+        let arm = fake();
+        arm.bring_up().unwrap();
+        arm.set_bus_state(BusState::ErrorWarning);
+        arm.enable().unwrap();
+        assert_eq!(arm.state().phase, Phase::Holding, "a warning stops nothing");
+        assert_eq!(arm.state().bus, BusState::ErrorWarning);
+        arm.set_bus_state(BusState::ErrorPassive);
+        assert_eq!(
+            arm.state().phase,
+            Phase::QuickStopped {
+                reason: StopReason::BusErrorPassive
+            }
+        );
+        arm.fault_reset().unwrap();
+        assert_eq!(arm.state().phase, Phase::Disabled);
+        assert!(matches!(
+            arm.enable(),
+            Err(ArmError::BusDegraded {
+                request: "enable",
+                state: BusState::ErrorPassive
+            })
+        ));
+        arm.set_bus_state(BusState::ErrorActive);
+        arm.enable().unwrap();
+        assert_eq!(arm.state().phase, Phase::Holding);
     }
 
     #[test]

@@ -29,3 +29,7 @@ pub use state::{
     ArmState, DriveState, JointIndex, Phase, Refusal, SdoFailure, StopReason, TrackProgress,
 };
 pub use trajectory::{Trajectory, TrajectoryError, TrajectoryPoint};
+
+/// The CAN controller state the driver publishes in [`ArmState::bus`] and reacts to: canopen's
+/// own type, re-exported so users of an arm need not depend on the CANopen crate.
+pub use canopen::BusState;

@@ -4,6 +4,7 @@ use std::fmt;
 use std::time::Duration;
 
 use arm::{Isometry3, Joints, MANFRED_DOF};
+use canopen::BusState;
 
 /// A joint, by its position in the chain (0 = the base joint). Printed as `q1`..`q6`, the
 /// names the recorder and the task files use.
@@ -107,6 +108,11 @@ pub enum StopReason {
     },
     /// The CAN controller went bus-off.
     BusOff,
+    /// The CAN controller went error-passive while the drives were powered (or being
+    /// enabled): it can no longer signal the errors it sees and its frames may be lost or
+    /// late, so the master stops commanding before it goes bus-off. See the controller's
+    /// bus-state policy.
+    BusErrorPassive,
     /// Bring-up failed at `step` on `joint` (where it is one) with the drive in `drive`.
     BringUp {
         step: &'static str,
@@ -206,6 +212,10 @@ impl fmt::Display for StopReason {
                 joint + 1
             ),
             StopReason::BusOff => write!(f, "CAN bus-off"),
+            StopReason::BusErrorPassive => write!(
+                f,
+                "CAN bus error-passive: errors go unsignalled, frames may be lost"
+            ),
             StopReason::BringUp {
                 step,
                 joint: Some(j),
@@ -340,6 +350,11 @@ pub struct ArmState {
     pub tool: Isometry3<f64>,
     /// Progress of the trajectory being tracked, or of the last one.
     pub track: Option<TrackProgress>,
+    /// The master's CAN controller state (ISO 11898-1 fault confinement) seen in this cycle.
+    /// Error-warning is only reported; error-passive stops a powered arm and keeps it from
+    /// being enabled; bus-off stops it (see [`StopReason::BusErrorPassive`],
+    /// [`StopReason::BusOff`] and [`crate::ArmError::BusDegraded`]).
+    pub bus: BusState,
     /// Control cycles that started later than their period allowed, since start.
     pub overruns: u64,
     /// The last request the control loop refused, if any, for the operator's log.
@@ -355,6 +370,9 @@ pub struct Refusal {
     pub request: &'static str,
     /// Why, in words an operator can act on.
     pub why: &'static str,
+    /// The bus state the request was refused in, when that state is the reason (an enable
+    /// on an error-passive or bus-off bus); `None` for every other refusal.
+    pub bus: Option<BusState>,
 }
 
 impl fmt::Display for Refusal {
@@ -375,6 +393,7 @@ impl Default for ArmState {
             drives: [DriveState::Offline; MANFRED_DOF],
             tool: Isometry3::identity(),
             track: None,
+            bus: BusState::ErrorActive,
             overruns: 0,
             last_refusal: None,
         }

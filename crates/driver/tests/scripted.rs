@@ -20,8 +20,8 @@ use canopen::id::ObjectAddr;
 use canopen::nmt::NmtState;
 use canopen::sdo::AbortCode;
 use driver::{
-    ArmCommand, Controller, ControllerOptions, DriveState, Phase, SdoFailure, StopReason,
-    TeachParams, Trajectory, TrajectoryPoint,
+    ArmCommand, ArmError, BusState, Controller, ControllerOptions, DriveState, Phase, SdoFailure,
+    StopReason, TeachParams, Trajectory, TrajectoryPoint,
 };
 use support::config;
 use support::scripted::{INCREMENTS_PER_RAD, ScriptedArm};
@@ -637,6 +637,165 @@ fn bus_off_stops_the_arm_at_once_and_the_stop_goes_out_when_the_bus_returns() {
     assert_eq!(r.stop_reason(), Some(StopReason::BusOff));
     r.bus.set_bus_off(false);
     r.assert_quick_stop_within_two_cycles();
+}
+
+// ---- the bus state ------------------------------------------------------------------------
+
+const PASSIVE_STOP: Phase = Phase::QuickStopped {
+    reason: StopReason::BusErrorPassive,
+};
+
+#[test]
+fn error_passive_stops_a_powered_arm_in_the_cycle_it_is_seen_and_the_stop_goes_out() {
+    for mode in MOVING {
+        let mut r = Rig::moving(mode);
+        let track_before = r.ctrl.state().track;
+        r.bus.set_state(BusState::ErrorPassive);
+        r.step();
+        let s = *r.ctrl.state();
+        assert_eq!(s.phase, PASSIVE_STOP, "{mode:?}");
+        assert_eq!(s.bus, BusState::ErrorPassive);
+        // The cycle that saw it sent quick stop to every drive; they apply it at the next
+        // SYNC (the in-process bus still delivers while passive, as a real one mostly does).
+        for d in &r.arm.drives {
+            assert_eq!(
+                d.controlwords.last(),
+                Some(&0x000F),
+                "{mode:?}: not yet applied"
+            );
+        }
+        r.step();
+        for d in &r.arm.drives {
+            assert_eq!(
+                d.controlwords.last(),
+                Some(&0x0002),
+                "{mode:?}: node {}",
+                d.node
+            );
+            assert_eq!(d.state(), State::QuickStopActive, "{mode:?}");
+        }
+        // Nothing more of the trajectory is streamed.
+        let positions = r.arm.positions();
+        r.steps(10);
+        assert_eq!(r.arm.positions(), positions, "{mode:?}");
+        if let Moving::Track = mode {
+            // The cycle that stopped sent no setpoint: the last one sent is still the last.
+            assert_eq!(r.ctrl.state().track, track_before);
+        }
+        assert_eq!(r.phase(), PASSIVE_STOP, "{mode:?}: stays stopped");
+    }
+}
+
+#[test]
+fn error_passive_while_enabling_stops_and_while_disabled_refuses_enable_with_the_state() {
+    let mut r = Rig::new();
+    r.up();
+    r.request(ArmCommand::Enable);
+    r.steps(2);
+    assert!(matches!(
+        r.phase(),
+        Phase::BringingUp {
+            step: "enabling",
+            ..
+        }
+    ));
+    r.bus.set_state(BusState::ErrorPassive);
+    r.step();
+    assert_eq!(r.phase(), PASSIVE_STOP);
+    // Quick stop reaches drives that are not enabled yet: they fall back to Switch On
+    // Disabled (CiA 402 transitions 7 and 10) and none is ever powered.
+    r.steps(5);
+    for d in &r.arm.drives {
+        assert_eq!(d.controlwords.last(), Some(&0x0002), "node {}", d.node);
+        assert_eq!(d.state(), State::SwitchOnDisabled, "node {}", d.node);
+        assert!(!d.controlwords.contains(&0x000F), "node {}", d.node);
+    }
+
+    // A fault reset powers nothing: allowed on a passive bus, the arm comes back disabled.
+    r.request(ArmCommand::FaultReset);
+    r.run_until(20, "reset", |r| r.phase() == Phase::Disabled);
+    r.steps(5);
+    assert_eq!(r.phase(), Phase::Disabled, "a disabled arm is not stopped");
+    // Enable is refused at once, with the state...
+    let err = r.ctrl.request(ArmCommand::Enable).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            ArmError::BusDegraded {
+                request: "enable",
+                state: BusState::ErrorPassive
+            }
+        ),
+        "{err:?}"
+    );
+    assert!(err.to_string().contains("error-passive"), "{err}");
+    // ... and in the cycle, when the bus degraded after the request was queued.
+    r.bus.set_state(BusState::ErrorActive);
+    r.step();
+    r.request(ArmCommand::Enable);
+    r.bus.set_state(BusState::ErrorPassive);
+    r.steps(5);
+    assert_eq!(r.phase(), Phase::Disabled);
+    let refusal = r.ctrl.state().last_refusal.unwrap();
+    assert_eq!(refusal.request, "enable");
+    assert_eq!(refusal.bus, Some(BusState::ErrorPassive));
+    for d in &r.arm.drives {
+        assert_eq!(d.state(), State::SwitchOnDisabled, "never powered");
+    }
+}
+
+#[test]
+fn once_the_bus_is_error_active_again_reset_and_enable_work_as_after_any_stop() {
+    let mut r = Rig::new();
+    r.holding();
+    r.bus.set_state(BusState::ErrorPassive);
+    r.step();
+    assert_eq!(r.phase(), PASSIVE_STOP);
+    // Back to active: the stop stays latched (nothing is undone by itself).
+    r.bus.set_state(BusState::ErrorActive);
+    r.steps(10);
+    assert_eq!(r.phase(), PASSIVE_STOP);
+    assert_eq!(r.ctrl.state().bus, BusState::ErrorActive);
+    r.assert_quick_stop_within_two_cycles();
+    r.request(ArmCommand::Enable);
+    r.step();
+    assert_eq!(
+        r.ctrl.state().last_refusal.unwrap().why,
+        "reset the quick stop first"
+    );
+    r.request(ArmCommand::FaultReset);
+    r.run_until(20, "reset", |r| r.phase() == Phase::Disabled);
+    r.request(ArmCommand::Enable);
+    r.run_until(20, "enabled again", |r| r.phase() == Phase::Holding);
+    for d in &r.arm.drives {
+        assert_eq!(d.state(), State::OperationEnabled);
+    }
+}
+
+#[test]
+fn error_warning_is_published_and_stops_nothing() {
+    for mode in MOVING {
+        let mut r = Rig::moving(mode);
+        r.bus.set_state(BusState::ErrorWarning);
+        r.steps(20);
+        assert_eq!(r.ctrl.state().bus, BusState::ErrorWarning, "{mode:?}");
+        assert_eq!(r.phase(), r.expected_phase(mode), "{mode:?}");
+        for d in &r.arm.drives {
+            assert_eq!(d.state(), State::OperationEnabled, "{mode:?}");
+        }
+        r.bus.set_state(BusState::ErrorActive);
+        r.step();
+        assert_eq!(r.ctrl.state().bus, BusState::ErrorActive);
+    }
+    // Enabling on a warning bus works.
+    let mut r = Rig::new();
+    r.up();
+    r.bus.set_state(BusState::ErrorWarning);
+    r.step();
+    r.request(ArmCommand::Enable);
+    r.run_until(20, "enabled on a warning bus", |r| {
+        r.phase() == Phase::Holding
+    });
 }
 
 #[test]

@@ -10,7 +10,9 @@ use std::time::Duration;
 use arm::{ArmConfig, Joints};
 use canopen::NodeId;
 use canopen::{CanBus, CanFrame, Clock};
-use driver::{ArmCommand, DriveState, Phase, StopReason, TeachParams, Trajectory, TrajectoryPoint};
+use driver::{
+    ArmCommand, BusState, DriveState, Phase, StopReason, TeachParams, Trajectory, TrajectoryPoint,
+};
 use nalgebra::Vector3;
 use sim::{Fault, HandTarget, PowerState, SimArm, SimConfig};
 use support::config;
@@ -338,6 +340,64 @@ fn bus_off_stops_the_arm() {
         Some(StopReason::BusOff),
         "the first cause stays"
     );
+}
+
+#[test]
+fn error_passive_mid_track_stops_the_arm_and_it_is_enabled_again_once_active() {
+    let mut r = Rig::new();
+    r.holding();
+    let q0 = r.ctrl.state().setpoint;
+    let amplitude = Joints::from_row_slice(&[0.4, -0.3, 0.3, 0.5, -0.5, 0.6]);
+    let t = smooth_move(q0, amplitude, 2.0, r.period);
+    let end = t.points()[t.len() - 1].position;
+    r.request(ArmCommand::Track(t));
+    r.steps(250); // 1 s: half-way, at the peak speed
+    assert_eq!(r.phase(), Phase::Tracking);
+    let speed = max_abs(r.arm.plant().qd());
+    let at_stop = r.q();
+    r.bus.set_state(BusState::ErrorPassive);
+    r.step();
+    assert_eq!(r.stop_reason(), Some(StopReason::BusErrorPassive));
+    assert_eq!(r.ctrl.state().bus, BusState::ErrorPassive);
+    r.assert_quick_stop_within_two_cycles();
+    r.steps(125);
+    let coast = max_abs(&(r.q() - at_stop));
+    let rest = max_abs(r.arm.plant().qd());
+    println!(
+        "error-passive at {speed:.3} rad/s: the arm coasted {coast:.4} rad, {rest:.1e} rad/s 0.5 s later"
+    );
+    assert!(speed > 0.4, "the stop came at speed: {speed} rad/s");
+    // Measured: 0.016 rad of coasting, 1.9e-3 rad/s left of the 0.47 rad/s.
+    assert!(rest < 1e-2, "still moving at {rest} rad/s");
+    assert!(coast < 0.1, "coasted {coast} rad");
+    assert!(
+        max_abs(&(r.q() - end)) > 0.2,
+        "the rest of the move never ran"
+    );
+
+    // Back to error-active: reset and enable as after any stop, holding where it stopped.
+    r.bus.set_state(BusState::ErrorActive);
+    r.step();
+    assert_eq!(
+        r.stop_reason(),
+        Some(StopReason::BusErrorPassive),
+        "latched"
+    );
+    let stopped_at = r.q();
+    r.request(ArmCommand::FaultReset);
+    r.run_until(50, "reset", |r| r.phase() == Phase::Disabled);
+    r.request(ArmCommand::Enable);
+    r.run_until(50, "enabled", |r| r.phase() == Phase::Holding);
+    r.steps(50);
+    assert!(
+        r.arm
+            .snapshot()
+            .drives
+            .iter()
+            .all(|d| d.state == PowerState::OperationEnabled)
+    );
+    let moved = max_abs(&(r.q() - stopped_at));
+    assert!(moved < 1e-2, "held where it stopped, moved {moved} rad");
 }
 
 #[test]

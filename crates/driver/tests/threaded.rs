@@ -13,8 +13,8 @@ use arm::{ArmModel, Joints};
 use canopen::cia402::State;
 use canopen::{Clock, InProcessBus, InProcessEndpoint, SimClock, SystemClock};
 use driver::{
-    Arm, ArmError, ArmState, CanopenArm, ControllerOptions, Phase, QUEUE_CAPACITY, StopReason,
-    TeachParams, wait_until,
+    Arm, ArmError, ArmState, BusState, CanopenArm, ControllerOptions, Phase, QUEUE_CAPACITY,
+    StopReason, TeachParams, wait_until,
 };
 use sim::{PowerState, SimArm, SimConfig};
 use support::config;
@@ -175,7 +175,7 @@ struct Lockstep {
     arm: CanopenArm,
     drives: ScriptedArm,
     drives_end: InProcessEndpoint,
-    _bus: InProcessBus,
+    bus: InProcessBus,
     period: Duration,
 }
 
@@ -202,7 +202,7 @@ impl Lockstep {
             arm,
             drives,
             drives_end,
-            _bus: bus,
+            bus,
             period,
         };
         l.settle();
@@ -290,4 +290,29 @@ fn requests_take_effect_in_the_order_they_were_made() {
     l.arm.hold().unwrap();
     l.step();
     assert_eq!(l.arm.state().phase, STOPPED);
+}
+
+#[test]
+fn enable_on_an_error_passive_bus_is_refused_at_the_call_with_the_state() {
+    let mut l = Lockstep::new();
+    l.arm.bring_up().unwrap();
+    l.run_until(200, "bring-up", |s| s.phase == Phase::Disabled);
+    l.bus.set_state(BusState::ErrorPassive);
+    l.step();
+    assert_eq!(l.arm.state().bus, BusState::ErrorPassive);
+    let err = l.arm.enable().unwrap_err();
+    assert!(
+        matches!(
+            err,
+            ArmError::BusDegraded {
+                request: "enable",
+                state: BusState::ErrorPassive
+            }
+        ),
+        "{err:?}"
+    );
+    l.bus.set_state(BusState::ErrorActive);
+    l.step();
+    l.arm.enable().unwrap();
+    l.run_until(100, "enable", |s| s.phase == Phase::Holding);
 }

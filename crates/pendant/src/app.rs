@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use canopen::Clock;
 use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
-use driver::{Arm, ArmCommand, ArmState, Phase, Refusal, TeachParams};
+use driver::{Arm, ArmCommand, ArmState, BusState, Phase, Refusal, TeachParams};
 use planner::trajectory::TimingLimits;
 use planner::{Demonstration, LearningParams, Path, Plan, Task};
 
@@ -241,6 +241,7 @@ pub struct App {
     worker: Worker,
     last_phase: Phase,
     last_refusal: Option<Refusal>,
+    last_bus: BusState,
     next_demo: usize,
 }
 
@@ -313,6 +314,7 @@ impl App {
             worker,
             last_phase: state.phase,
             last_refusal: state.last_refusal,
+            last_bus: state.bus,
             next_demo,
             config,
         };
@@ -404,6 +406,23 @@ impl App {
     pub fn tick(&mut self) {
         self.state = self.arm.state();
         let state = self.state;
+        // The bus first: when it stops the arm, the cause reads before the stop.
+        if state.bus != self.last_bus {
+            let (level, text) = match state.bus {
+                BusState::ErrorActive => (Level::Info, "CAN bus error-active again"),
+                BusState::ErrorWarning => (
+                    Level::Warn,
+                    "CAN bus error-warning: error counters above 96, frames still pass",
+                ),
+                BusState::ErrorPassive => (
+                    Level::Fault,
+                    "CAN bus error-passive: a powered arm is stopped; enabling waits for error-active",
+                ),
+                BusState::BusOff => (Level::Fault, "CAN bus-off"),
+            };
+            self.log(level, text.to_owned());
+            self.last_bus = state.bus;
+        }
         if state.phase != self.last_phase {
             match state.phase {
                 Phase::QuickStopped { reason } => {

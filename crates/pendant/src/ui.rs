@@ -4,7 +4,7 @@
 
 use std::f64::consts::PI;
 
-use driver::{DriveState, Phase};
+use driver::{BusState, DriveState, Phase};
 use planner::Path;
 use ratatui::buffer::Buffer;
 use ratatui::layout::{Constraint, Layout, Rect};
@@ -66,6 +66,19 @@ impl App {
             Span::raw(" "),
             Span::styled(format!(" {phase} "), phase_style(&phase)),
         ];
+        // Shown only when it is news: a warning in the log's warning colour, a bus that has
+        // stopped (or would stop) the arm in its fault colour.
+        match self.state.bus {
+            BusState::ErrorActive => {}
+            BusState::ErrorWarning => spans.push(Span::styled(
+                "  CAN bus error-warning",
+                Style::new().yellow(),
+            )),
+            bus @ (BusState::ErrorPassive | BusState::BusOff) => spans.push(Span::styled(
+                format!("  CAN bus {bus}"),
+                Style::new().red().bold(),
+            )),
+        }
         if let Phase::Teaching { floating } = phase {
             spans.push(Span::raw(if floating {
                 "  enabling: HELD"

@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use arm::{ArmModel, IkOptions, IkTarget, Joints};
 use crossterm::event::{Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
-use driver::{Arm, ArmCommand, FakeArm, Phase};
+use driver::{Arm, ArmCommand, BusState, FakeArm, Phase, StopReason};
 use pendant::{Action, App, Config, JogError, SimControls};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
@@ -188,6 +188,72 @@ fn quick_stop_works_from_every_state_and_needs_a_reset() {
             .count(),
         1
     );
+}
+
+#[test]
+fn the_bus_state_shows_when_not_error_active_and_passive_stops_the_arm() {
+    let status = |r: &Rig| r.screen(140, 40).lines().next().unwrap().to_owned();
+    let mut r = rig();
+    r.ch('e');
+    assert_eq!(r.app.state().phase, Phase::Holding);
+    assert!(!status(&r).contains("CAN"), "{}", status(&r));
+    r.arm.set_bus_state(BusState::ErrorWarning);
+    r.run(1);
+    assert_eq!(
+        r.app.state().phase,
+        Phase::Holding,
+        "a warning stops nothing"
+    );
+    assert!(
+        status(&r).contains("holding   CAN bus error-warning"),
+        "{}",
+        status(&r)
+    );
+    assert!(r.log().contains("CAN bus error-warning"), "{}", r.log());
+    insta::assert_snapshot!("bus_warning", r.screen(140, 40));
+
+    r.arm.set_bus_state(BusState::ErrorPassive);
+    r.run(1);
+    assert_eq!(
+        r.app.state().phase,
+        Phase::QuickStopped {
+            reason: StopReason::BusErrorPassive
+        }
+    );
+    assert!(
+        r.log().contains(
+            "QUICK STOP: CAN bus error-passive: errors go unsignalled, frames may be lost"
+        ),
+        "{}",
+        r.log()
+    );
+    insta::assert_snapshot!("bus_passive", r.screen(140, 40));
+    // Cleared, the enable key names the bus state; once error-active it enables again.
+    r.ch('c');
+    assert_eq!(r.app.state().phase, Phase::Disabled);
+    assert!(
+        status(&r).contains("CAN bus error-passive"),
+        "{}",
+        status(&r)
+    );
+    r.ch('e');
+    assert_eq!(r.app.state().phase, Phase::Disabled);
+    assert!(
+        r.log()
+            .contains("enable: cannot enable while the CAN bus is error-passive"),
+        "{}",
+        r.log()
+    );
+    r.arm.set_bus_state(BusState::ErrorActive);
+    r.run(1);
+    assert!(!status(&r).contains("CAN"), "{}", status(&r));
+    assert!(
+        r.log().contains("CAN bus error-active again"),
+        "{}",
+        r.log()
+    );
+    r.ch('e');
+    assert_eq!(r.app.state().phase, Phase::Holding);
 }
 
 #[test]

@@ -10,6 +10,26 @@
 //! drives sample at SYNC k arrive before cycle k+1. A stop decided in a cycle is on the bus in
 //! that same cycle and in force at the next SYNC.
 //!
+//! Bus state (ISO 11898-1 fault confinement of the master's CAN controller, read from
+//! [`CanBus::state`] after each cycle's drain and published as [`ArmState::bus`]):
+//! - error-warning (an error counter above 96): published only; the pendant warns. Nothing is
+//!   lost yet, and stopping on a warning would stop arms on every noisy but working bus.
+//! - error-passive (a counter above 127): while the drives are powered (holding, teaching,
+//!   tracking) or being enabled, a quick stop with [`StopReason::BusErrorPassive`] in that same
+//!   cycle. A passive node cannot destroy the frames it sees as corrupt and waits before each of
+//!   its own, so setpoints may be lost or late and the next step is bus-off: the master stops
+//!   commanding while it still can. Holding is stopped too: with 0x605A = 6 the drives hold in
+//!   Quick Stop Active on their own, which no longer depends on the master's stream. `Enable`
+//!   is refused while passive: at once with [`ArmError::BusDegraded`] when the last published
+//!   state already says so, else in the cycle (a refusal with `bus` set). A disabled,
+//!   resetting or stopped arm is only published: a fault reset powers nothing, so it is allowed
+//!   on a passive bus and leaves the arm disabled.
+//! - back to error-active (or error-warning): nothing is undone by itself. The stop stays
+//!   latched like every other stop until `FaultReset`, after which `Enable` works again; a
+//!   passive-active flip while stopped or disabled therefore needs no handling of its own.
+//! - bus-off: a quick stop with [`StopReason::BusOff`] in any running mode, sent when the bus
+//!   returns; `Enable` is refused as on a passive bus.
+//!
 //! Once running, a cycle allocates nothing (the transmit buffer and request queue are reserved
 //! up front; a test counts allocations).
 
@@ -192,6 +212,8 @@ pub struct Controller {
     controlword_next: [u16; MANFRED_DOF],
     /// A send failed with bus-off; raised at the next cycle.
     bus_off_pending: bool,
+    /// The bus state read after this cycle's drain (the last cycle's between cycles).
+    bus_state: BusState,
     /// The position demand sent last cycle, if the last cycle sent one.
     last_position_demand: Option<Joints>,
     /// A stop raised while draining (EMCY, boot-up, bus-off), applied by this cycle's logic.
@@ -313,6 +335,7 @@ impl Controller {
             controlword: [cw::DISABLE_VOLTAGE; MANFRED_DOF],
             controlword_next: [cw::DISABLE_VOLTAGE; MANFRED_DOF],
             bus_off_pending: false,
+            bus_state: BusState::ErrorActive,
             last_position_demand: None,
             alarm: None,
             state,
@@ -360,11 +383,14 @@ impl Controller {
         self.state.overruns = overruns;
     }
 
-    /// Queues `command` for the next cycle. Fails only when the request is malformed or the
-    /// queue is full; a quick stop always finds room (it replaces the queue).
+    /// Queues `command` for the next cycle. Fails only when the request is malformed, the
+    /// queue is full, or it is an `Enable` while the bus state seen last cycle forbids power
+    /// ([`ArmError::BusDegraded`]); a quick stop always finds room (it replaces the queue).
     pub fn request(&mut self, command: ArmCommand) -> Result<(), ArmError> {
-        if let ArmCommand::Teach(params) = &command {
-            check_teach_params(params)?;
+        match &command {
+            ArmCommand::Teach(params) => check_teach_params(params)?,
+            ArmCommand::Enable => check_bus_for_enable(self.bus_state)?,
+            _ => {}
         }
         if matches!(command, ArmCommand::QuickStop) {
             self.requests.clear();
@@ -391,8 +417,11 @@ impl Controller {
                 self.process_data.received(joint);
             }
         }
-        if std::mem::take(&mut self.bus_off_pending) || bus.state() == BusState::BusOff {
+        self.bus_state = bus.state();
+        if std::mem::take(&mut self.bus_off_pending) || self.bus_state == BusState::BusOff {
             self.raise(StopReason::BusOff);
+        } else if self.bus_state == BusState::ErrorPassive && self.under_power() {
+            self.raise(StopReason::BusErrorPassive);
         }
         while let Some(command) = self.requests.pop_front() {
             self.apply(command, now);
@@ -419,11 +448,31 @@ impl Controller {
         }
     }
 
+    /// The drives are powered or being powered: what a degraded bus must stop.
+    fn under_power(&self) -> bool {
+        matches!(&self.life, Life::Running(m) if m.powered() || matches!(m, Mode::Enabling { .. }))
+    }
+
     fn refuse(&mut self, now: Duration, request: &'static str, why: &'static str) {
         self.state.last_refusal = Some(Refusal {
             at: now,
             request,
             why,
+            bus: None,
+        });
+    }
+
+    /// A refusal because of the bus state (the request was queued before it was seen).
+    fn refuse_on_bus(&mut self, now: Duration, request: &'static str) {
+        let why = match self.bus_state {
+            BusState::BusOff => "the CAN bus is bus-off: wait for it to return to error-active",
+            _ => "the CAN bus is error-passive: wait for it to return to error-active",
+        };
+        self.state.last_refusal = Some(Refusal {
+            at: now,
+            request,
+            why,
+            bus: Some(self.bus_state),
         });
     }
 
@@ -578,7 +627,9 @@ impl Controller {
             }
             ArmCommand::Enable => match &self.life {
                 Life::Running(Mode::Disabled) => {
-                    if self.measured.drives.contains(&DriveState::Fault) {
+                    if check_bus_for_enable(self.bus_state).is_err() {
+                        self.refuse_on_bus(now, "enable");
+                    } else if self.measured.drives.contains(&DriveState::Fault) {
                         self.refuse(now, "enable", "a drive is in fault: reset it first");
                     } else {
                         let timeout = self.options.enable_timeout;
@@ -1110,7 +1161,20 @@ impl Controller {
         s.velocity = m.velocity;
         s.torque = m.torque;
         s.drives = m.drives;
+        s.bus = self.bus_state;
         s.tool = self.model.dynamics().tool_pose(&m.position);
+    }
+}
+
+/// `Enable` needs a bus that still signals errors and delivers frames: error-active or
+/// error-warning (see the module documentation).
+pub(crate) fn check_bus_for_enable(state: BusState) -> Result<(), ArmError> {
+    match state {
+        BusState::ErrorActive | BusState::ErrorWarning => Ok(()),
+        BusState::ErrorPassive | BusState::BusOff => Err(ArmError::BusDegraded {
+            request: "enable",
+            state,
+        }),
     }
 }
 
