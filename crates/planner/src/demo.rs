@@ -214,9 +214,13 @@ impl Demonstration {
     pub fn points(&self) -> impl ExactSizeIterator<Item = &[f64]> + '_ {
         self.points.chunks_exact(self.ndim.max(1))
     }
+    /// The first sample, where step 1 starts connecting; panics on an empty demonstration
+    /// (only [`Demonstration::from_points`] can build one).
     pub fn first(&self) -> &[f64] {
         self.point(0)
     }
+    /// The last sample: what the goal averages when the task gives none. Panics like
+    /// [`Demonstration::first`].
     pub fn last(&self) -> &[f64] {
         self.point(self.len().saturating_sub(1))
     }

@@ -37,111 +37,256 @@ impl fmt::Display for InputError {
 /// the field's name.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Problem {
+    /// The text is not valid TOML or CSV, or a TOML value has the wrong type or an unknown
+    /// key (`deny_unknown_fields`).
     #[error("{message}")]
-    Syntax { message: String },
+    Syntax {
+        /// The parser's message, without its own location (the [`InputError`] has it).
+        message: String,
+    },
+    /// A file cannot be read (the task file, a demonstration CSV, an occupancy image).
     #[error("cannot read {path}: {message}")]
-    Read { path: PathBuf, message: String },
+    Read {
+        /// The file that failed, resolved against the task file's folder.
+        path: PathBuf,
+        /// What the OS said.
+        message: String,
+    },
+    /// A value that must be strictly positive and finite (a sphere's radius, a step).
     #[error("must be > 0, got {value}")]
-    NotPositive { value: f64 },
+    NotPositive {
+        /// The value as written (may be NaN or infinite).
+        value: f64,
+    },
+    /// A value that must be zero or more and finite (`robot.radius`, `learning.smoothing`).
     #[error("must be >= 0, got {value}")]
-    Negative { value: f64 },
+    Negative {
+        /// The value as written (may be NaN or infinite).
+        value: f64,
+    },
+    /// A value outside a fixed interval (a saturation in (0, 1], an image threshold).
     #[error("must be in {range}, got {value}")]
-    OutOfRange { value: f64, range: &'static str },
+    OutOfRange {
+        /// The value as written.
+        value: f64,
+        /// The allowed interval as the message shows it, e.g. `(0, 1]`.
+        range: &'static str,
+    },
+    /// A point or bound with a different number of values than the space has axes.
     #[error("expected {expected} values (one per axis of the space), got {got}")]
-    Length { expected: usize, got: usize },
+    Length {
+        /// The space's number of axes.
+        expected: usize,
+        /// The number of values written.
+        got: usize,
+    },
+    /// The `[space]` table does not make a space; the field of the [`InputError`] names the
+    /// key (`space.columns`, `space.lower`, `space.upper` or `space.cell`).
     #[error("{0}")]
     Space(#[from] crate::space::SpaceError),
+    /// An obstacle box with `lower >= upper` on some axis.
     #[error("lower bound {lower} of axis {axis} is not below upper bound {upper}")]
-    EmptyBox { axis: usize, lower: f64, upper: f64 },
-    #[error("{value} on axis {axis} ({name}) lies outside the space's bounds [{lower}, {upper}]")]
-    OutsideBounds {
+    EmptyBox {
+        /// 0-based axis, in `space.columns` order.
         axis: usize,
-        name: String,
-        value: f64,
+        /// The box's lower bound on it, space's unit.
         lower: f64,
+        /// The box's upper bound on it, space's unit.
         upper: f64,
     },
+    /// A goal or demonstration point outside `[space.lower, space.upper]`.
+    #[error("{value} on axis {axis} ({name}) lies outside the space's bounds [{lower}, {upper}]")]
+    OutsideBounds {
+        /// 0-based axis of the first coordinate outside.
+        axis: usize,
+        /// That axis's column name.
+        name: String,
+        /// The coordinate, space's unit.
+        value: f64,
+        /// The space's lower bound on that axis.
+        lower: f64,
+        /// The space's upper bound on that axis.
+        upper: f64,
+    },
+    /// A goal or demonstration point on a blocked cell, once obstacles are enlarged by the
+    /// robot's radius.
     #[error(
         "{point:?} lies inside an obstacle (obstacles are enlarged by robot.radius = {radius})"
     )]
-    InsideObstacle { point: Vec<f64>, radius: f64 },
+    InsideObstacle {
+        /// The point, one coordinate per axis, space's unit.
+        point: Vec<f64>,
+        /// `robot.radius`, space's unit.
+        radius: f64,
+    },
+    /// An `[[obstacles.image]]` in a space that is not 2-D.
     #[error("an occupancy image needs a 2-D space, this one has {ndim} axes")]
-    ImageDimension { ndim: usize },
+    ImageDimension {
+        /// The space's number of axes.
+        ndim: usize,
+    },
+    /// An occupancy image that the `png` crate cannot decode.
     #[error("not a valid PNG: {message}")]
-    Image { message: String },
+    Image {
+        /// The decoder's message.
+        message: String,
+    },
+    /// A column the task's `space.columns` (or `t`) needs is not in a CSV's header.
     #[error("the header has no column `{column}` (it has: {header})")]
-    MissingColumn { column: String, header: String },
+    MissingColumn {
+        /// The column looked for.
+        column: String,
+        /// The header as read, comma-separated.
+        header: String,
+    },
+    /// A CSV header names a column twice.
     #[error("column `{column}` appears twice in the header")]
-    DuplicateColumn { column: String },
+    DuplicateColumn {
+        /// The repeated name.
+        column: String,
+    },
+    /// A CSV row with a different number of fields than the header.
     #[error("expected {expected} fields like the header, got {got}")]
-    FieldCount { expected: usize, got: usize },
+    FieldCount {
+        /// Fields in the header.
+        expected: usize,
+        /// Fields in the row.
+        got: usize,
+    },
+    /// A CSV field that does not parse as a number.
     #[error("not a number: {text:?}")]
-    NotNumber { text: String },
+    NotNumber {
+        /// The field as written (trimmed).
+        text: String,
+    },
+    /// A CSV field or TOML value that parses but is NaN or infinite.
     #[error("must be finite, got {text}")]
-    NotFinite { text: String },
+    NotFinite {
+        /// The value as written (CSV) or as Rust prints it (TOML).
+        text: String,
+    },
+    /// A CSV row whose `t` is not after the previous row's.
     #[error("time must increase: {value} s after {previous} s")]
-    TimeNotIncreasing { previous: f64, value: f64 },
+    TimeNotIncreasing {
+        /// The previous row's `t`, s.
+        previous: f64,
+        /// This row's `t`, s.
+        value: f64,
+    },
+    /// A demonstration CSV with a header and no data rows.
     #[error("the file has a header but no samples")]
     NoSamples,
+    /// Planning needs a goal and the task has neither `goal` nor demonstrations.
     #[error("no goal: give `goal` or at least one demonstration (whose last points it averages)")]
     NoGoal,
+    /// `marcha learn` on a task without a `[learning]` table.
     #[error("no [learning] section: `marcha learn` needs aoi and the demonstrations")]
     NoLearning,
+    /// FM Learning on a task whose `learning.demonstrations` is empty.
     #[error("no demonstrations to learn from")]
     NoDemonstrations,
+    /// Any other problem, stated in full by `message` (no code in the planner builds it
+    /// today).
     #[error("{message}")]
-    Invalid { message: String },
+    Invalid {
+        /// The whole problem, as the end of a sentence about the field.
+        message: String,
+    },
 }
 
 /// What can go wrong once the inputs are valid.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
+    /// A task file, demonstration or image was at fault after all (found while planning).
     #[error(transparent)]
     Input(#[from] InputError),
+    /// A start point with the wrong number of coordinates.
     #[error("start {point:?} has {got} coordinates; the space has {ndim} axes")]
     StartAxes {
+        /// The start as given.
         point: Vec<f64>,
+        /// Its length.
         got: usize,
+        /// The space's number of axes.
         ndim: usize,
     },
+    /// A start point outside the space's bounds.
     #[error(
         "start {point:?} lies outside the space (axis {axis}: {value} not in [{lower}, {upper}])"
     )]
     StartOutside {
+        /// The start as given, space's unit.
         point: Vec<f64>,
+        /// 0-based axis of the first coordinate outside.
         axis: usize,
+        /// That coordinate.
         value: f64,
+        /// The space's lower bound on that axis.
         lower: f64,
+        /// The space's upper bound on that axis.
         upper: f64,
     },
+    /// The goal has no cell of the grid (outside the bounds).
     #[error("goal {point:?} lies outside the grid")]
-    GoalOutside { point: Vec<f64> },
+    GoalOutside {
+        /// The goal, space's unit.
+        point: Vec<f64>,
+    },
+    /// The start's cell is blocked (an obstacle enlarged by `robot.radius`, or a wall).
     #[error("start {point:?} lies inside an obstacle (enlarged by the robot radius)")]
-    StartBlocked { point: Vec<f64> },
+    StartBlocked {
+        /// The start, space's unit.
+        point: Vec<f64>,
+    },
+    /// The start is free but the second wave D never reached it: no free passage.
     #[error("the goal cannot be reached from start {point:?}: no free passage connects them")]
-    Unreachable { point: Vec<f64> },
+    Unreachable {
+        /// The start, space's unit.
+        point: Vec<f64>,
+    },
+    /// Gradient descent found neither a gradient step nor a lower neighbour cell: D is not a
+    /// valid arrival-time map (a bug, not a user mistake).
     #[error(
         "gradient descent from {start:?} stopped at {at:?} after {steps} steps without reaching the goal (no lower neighbour: the D map is not a valid arrival-time map)"
     )]
     Stuck {
+        /// The start, space's unit.
         start: Vec<f64>,
+        /// Where the descent stopped.
         at: Vec<f64>,
+        /// Steps taken until then.
         steps: usize,
     },
+    /// Gradient descent exceeded its step cap, which D's drop per step and the cell count
+    /// bound for a valid arrival-time map (again a bug, not a user mistake).
     #[error("gradient descent from {start:?} exceeded {steps} steps")]
-    TooManySteps { start: Vec<f64>, steps: usize },
+    TooManySteps {
+        /// The start, space's unit.
+        start: Vec<f64>,
+        /// The cap that was exceeded.
+        steps: usize,
+    },
+    /// With `learning.connect = "fm2"`, two consecutive demonstrated points have no FM²
+    /// geodesic between them (an obstacle separates them).
     #[error(
         "demonstration {file}: points {from} and {to} (lines {from_line} and {to_line}) are not connected by free space"
     )]
     DemoDisconnected {
+        /// The demonstration's CSV.
         file: PathBuf,
+        /// 0-based index of the first point.
         from: usize,
+        /// 0-based index of the second point (`from + 1`).
         to: usize,
+        /// The first point's CSV line.
         from_line: usize,
+        /// The second point's CSV line.
         to_line: usize,
     },
+    /// The `fmm` crate refused a wave (source, speed map).
     #[error("fast marching failed: {0}")]
     Solve(#[from] fmm::SolveError),
+    /// The `fmm` crate refused to build a grid (shape, size).
     #[error("grid: {0}")]
     Grid(#[from] fmm::GridError),
 }

@@ -98,6 +98,7 @@ impl Environment {
         })
     }
 
+    /// The space the maps are laid over.
     pub fn space(&self) -> &Space {
         &self.space
     }
@@ -107,6 +108,7 @@ impl Environment {
         &self.blocked
     }
 
+    /// How much the obstacles were grown by, space's unit (`robot.radius`).
     pub fn robot_radius(&self) -> f64 {
         self.robot_radius
     }

@@ -58,12 +58,18 @@ pub struct Learned {
 pub enum Stage {
     /// Step 1: `done` of `total` point pairs connected.
     Connect {
+        /// Pairs connected so far, over all demonstrations.
         done: usize,
+        /// Consecutive point pairs in all demonstrations.
         total: usize,
     },
+    /// Step 2 begins: dilating Wp by `aoi`.
     Dilate,
+    /// Step 3 begins: the distance wave inside the area of influence.
     Distance,
+    /// Steps 4 and 5 begin: adding to the capped W and restoring the obstacles.
     Combine,
+    /// Step 6 begins (only when `smoothing` > 0).
     Smooth,
 }
 

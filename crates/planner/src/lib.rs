@@ -9,6 +9,8 @@
 //! configuration) → [`time_scale`] (jerk-limited timing under the joint limits) → [`stream()`]
 //! (one setpoint per control cycle into any `driver::Arm`).
 
+#![warn(missing_docs)]
+
 pub mod demo;
 pub mod descent;
 pub mod error;

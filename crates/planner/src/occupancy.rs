@@ -23,8 +23,11 @@ pub const DEFAULT_THRESHOLD: u8 = 128;
 /// A black-and-white occupancy picture.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OccupancyImage {
+    /// The PNG it was read from, resolved against the task file's folder.
     pub file: PathBuf,
+    /// Pixels across, stretched over axis 0's bounds.
     pub width: usize,
+    /// Pixels down, stretched over axis 1's bounds (top row = upper bound).
     pub height: usize,
     /// Row-major from the top-left pixel.
     pub occupied: Vec<bool>,

@@ -22,23 +22,33 @@ use fmm::npy::{NpyError, write_npy};
 /// Everything that goes into the output folder.
 #[derive(Debug, Clone, Copy)]
 pub struct Outputs<'a> {
+    /// The plan whose W and D are written (`W.npy`, `D.npy`, `W.png`, `D.png`).
     pub plan: &'a Plan,
+    /// FM Learning's intermediate maps (`Wp.png`, `Wp-dilated.png`); `None` for plain FM².
     pub learned: Option<&'a Learned>,
+    /// Demonstrations drawn on the pictures.
     pub demos: &'a [Demonstration],
+    /// One path per start, each written as a CSV and drawn.
     pub paths: &'a [Path],
+    /// Drawn on `D.png` only, not written as CSV.
     pub streamlines: &'a [Path],
 }
 
 /// Why the outputs could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
+    /// Creating the folder or writing a path CSV failed.
     #[error("cannot write {path}: {source}")]
     Io {
+        /// The folder or file.
         path: PathBuf,
+        /// What the OS said.
         source: std::io::Error,
     },
+    /// Writing `W.npy` or `D.npy` failed (the error names the file).
     #[error(transparent)]
     Npy(#[from] NpyError),
+    /// Writing a PNG failed (the error names the file).
     #[error(transparent)]
     Picture(#[from] PictureError),
 }

@@ -14,8 +14,10 @@ pub struct Path {
     points: Vec<f64>,
     values: Vec<f64>,
     /// Descent steps that followed the interpolated gradient / fell back to the steepest
-    /// neighbour (for the summary and for tests).
+    /// neighbour (for the summary and for tests): this one counts the gradient steps.
     pub gradient_steps: usize,
+    /// Descent steps that fell back to the steepest neighbour cell, where the interpolated
+    /// gradient gave no step that lowers D (next to obstacles, at saddles).
     pub neighbour_steps: usize,
 }
 
@@ -45,6 +47,7 @@ impl Path {
     pub fn axes(&self) -> &[Axis] {
         &self.axes
     }
+    /// Coordinates per point: the space's number of axes.
     pub fn ndim(&self) -> usize {
         self.axes.len()
     }
@@ -52,20 +55,24 @@ impl Path {
     pub fn len(&self) -> usize {
         self.values.len()
     }
+    /// Whether the path has no point (a planned path always has at least the start).
     pub fn is_empty(&self) -> bool {
         self.values.is_empty()
     }
-    /// Point `i`, `ndim` coordinates.
+    /// Point `i`, `ndim` coordinates, in the axes' units; panics if `i >= len()`.
     pub fn point(&self, i: usize) -> &[f64] {
         let n = self.ndim();
         &self.points[i * n..(i + 1) * n]
     }
+    /// The points from the start to the goal, `ndim` coordinates each.
     pub fn points(&self) -> impl ExactSizeIterator<Item = &[f64]> + '_ {
         self.points.chunks_exact(self.ndim().max(1))
     }
+    /// The start, `None` for an empty path.
     pub fn first(&self) -> Option<&[f64]> {
         (!self.is_empty()).then(|| self.point(0))
     }
+    /// The end (at or near the goal), `None` for an empty path.
     pub fn last(&self) -> Option<&[f64]> {
         (!self.is_empty()).then(|| self.point(self.len() - 1))
     }

@@ -20,25 +20,36 @@ use crate::space::Space;
 #[derive(Debug, thiserror::Error)]
 #[error("cannot write picture {path}: {message}")]
 pub struct PictureError {
+    /// The PNG being written.
     pub path: PathBuf,
+    /// The OS's or the PNG encoder's message.
     pub message: String,
 }
 
 /// An RGB colour.
 pub type Rgb = [u8; 3];
 
+/// Demonstrations (red), drawn over W, D and the dilated Wp.
 pub const DEMO: Rgb = [230, 40, 40];
+/// Planned paths (cyan).
 pub const PATH: Rgb = [0, 200, 255];
+/// Streamlines of D (white, drawn half transparent).
 pub const STREAM: Rgb = [255, 255, 255];
+/// The goal marker (green).
 pub const GOAL: Rgb = [40, 220, 60];
+/// Start markers (yellow).
 pub const START: Rgb = [255, 210, 0];
+/// Unreachable cells of a colour map (black, like obstacles in W).
 pub const BLOCKED: Rgb = [0, 0, 0];
+/// The cells of Wp, FM Learning's step 1 (white on black).
 pub const WP: Rgb = [255, 255, 255];
 
 /// An RGB image over the slice of a space.
 #[derive(Debug, Clone)]
 pub struct Canvas {
+    /// Pixels across (axis 0); the larger of width and height is 400 to 1000.
     pub width: usize,
+    /// Pixels up (axis 1); at least 40 for the strip of a 1-D space.
     pub height: usize,
     rgb: Vec<u8>,
     /// Cells per pixel on the two drawn axes.

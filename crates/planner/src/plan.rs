@@ -32,6 +32,7 @@ impl Plan {
         })
     }
 
+    /// The space W and D are laid over.
     pub fn space(&self) -> &Space {
         &self.space
     }
@@ -44,9 +45,12 @@ impl Plan {
     pub fn d(&self) -> &Grid<f64> {
         &self.d
     }
+    /// The goal the second wave started from, in the space's coordinates.
     pub fn goal(&self) -> &[f64] {
         &self.goal
     }
+    /// D and W as one field for gradient descent, for callers that descend from many starts
+    /// or sample D between cells.
     pub fn field(&self) -> Field<'_> {
         Field::new(&self.space, &self.d, &self.w)
     }

@@ -26,7 +26,9 @@ pub(crate) type Pt = [f64; MAX_DIM];
 /// of the end effector in metres, `q1`..`q9` joint angles in radians.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Unit {
+    /// `x`, `y`, `z`: the tool position in the arm's root frame, m.
     Metre,
+    /// `q1`..`q9`: joint angles, rad.
     Radian,
 }
 
@@ -58,47 +60,99 @@ impl fmt::Display for Unit {
 /// One axis of the space: the demonstration column it reads and its unit.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Axis {
+    /// The column name (`x`, `q3`, ...), as in the task's `space.columns` and the CSV header.
     pub name: String,
+    /// What the column measures, decided by its name.
     pub unit: Unit,
 }
 
 /// Why a space cannot be built. `axis` is the index into the task's `space.columns`.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SpaceError {
+    /// No columns, or more than [`MAX_DIM`].
     #[error("a space needs 1 to {max} axes, got {got}")]
-    AxisCount { got: usize, max: usize },
+    AxisCount {
+        /// The number of columns given.
+        got: usize,
+        /// [`MAX_DIM`].
+        max: usize,
+    },
+    /// A column that is neither `x`, `y`, `z` nor `q1`..`q9`.
     #[error("axis {axis} ({name}): unknown column; expected x, y, z or q1..q9")]
-    UnknownColumn { axis: usize, name: String },
+    UnknownColumn {
+        /// 0-based index into `space.columns`.
+        axis: usize,
+        /// The column as written.
+        name: String,
+    },
+    /// A column listed twice.
     #[error("axis {axis} ({name}) appears twice")]
-    DuplicateColumn { axis: usize, name: String },
+    DuplicateColumn {
+        /// 0-based index of the second occurrence.
+        axis: usize,
+        /// The repeated column.
+        name: String,
+    },
+    /// Cartesian and joint columns in one space.
     #[error(
         "axis {axis} ({name}) is in {unit} but axis 0 is in {first}; a space is either Cartesian (x, y, z) or joint (q1..q9)"
     )]
     MixedUnits {
+        /// 0-based index of the first column whose unit differs from axis 0's.
         axis: usize,
+        /// That column.
         name: String,
+        /// Its unit.
         unit: Unit,
+        /// Axis 0's unit.
         first: Unit,
     },
     /// `what` is `lower`, `upper` or `cell`.
     #[error("expected {expected} values (one per axis), got {got}")]
     Length {
+        /// Which list: `lower`, `upper` or `cell` (a `cell` list may also have one value).
         what: &'static str,
+        /// The number of axes.
         expected: usize,
+        /// The list's length.
         got: usize,
     },
+    /// `lower >= upper` on an axis.
     #[error("axis {axis}: lower bound {lower} must be below upper bound {upper}")]
-    EmptyBounds { axis: usize, lower: f64, upper: f64 },
+    EmptyBounds {
+        /// 0-based axis.
+        axis: usize,
+        /// Its lower bound, axis unit.
+        lower: f64,
+        /// Its upper bound, axis unit.
+        upper: f64,
+    },
+    /// A NaN or infinite bound (in `lower` or `upper`: the message does not say which).
     #[error("axis {axis}: value {value} is not finite")]
-    NotFinite { axis: usize, value: f64 },
+    NotFinite {
+        /// 0-based axis.
+        axis: usize,
+        /// The bound.
+        value: f64,
+    },
+    /// A cell size that is zero, negative or not finite.
     #[error("axis {axis}: cell size must be > 0, got {value}")]
-    BadCell { axis: usize, value: f64 },
+    BadCell {
+        /// 0-based axis.
+        axis: usize,
+        /// The cell size, axis unit.
+        value: f64,
+    },
+    /// The grid would exceed [`MAX_CELLS`] (the planner's memory budget).
     #[error(
         "the grid would have {cells} cells (shape {shape:?}); at most {max} fit: use larger cells"
     )]
     TooManyCells {
+        /// Total cells (saturates at `u128::MAX`).
         cells: u128,
+        /// Cells per axis.
         shape: Vec<u128>,
+        /// [`MAX_CELLS`].
         max: usize,
     },
 }
@@ -216,15 +270,20 @@ impl Space {
         })
     }
 
+    /// The number of axes, 1 to [`MAX_DIM`].
     pub fn ndim(&self) -> usize {
         self.axes.len()
     }
+    /// The axes, in `space.columns` order (the order of a point's coordinates).
     pub fn axes(&self) -> &[Axis] {
         &self.axes
     }
+    /// Lower bound per axis, in the axes' unit.
     pub fn lower(&self) -> &[f64] {
         &self.lower
     }
+    /// Upper bound per axis, in the axes' unit; the last cell may extend past it (see the
+    /// module documentation).
     pub fn upper(&self) -> &[f64] {
         &self.upper
     }

@@ -22,6 +22,7 @@ pub trait Pacer {
 /// A [`Pacer`] on a real clock: pauses by sleeping the calling thread.
 #[derive(Debug)]
 pub struct WallPacer<'c, C: Clock + ?Sized> {
+    /// The clock the arm stamps its states with (the one it was spawned with).
     pub clock: &'c C,
 }
 
@@ -37,28 +38,51 @@ impl<C: Clock + ?Sized> Pacer for WallPacer<'_, C> {
 /// Why a trajectory did not run to its end.
 #[derive(Debug, thiserror::Error)]
 pub enum StreamError {
+    /// The arm was not in [`Phase::Holding`] when streaming began; nothing was sent.
     #[error("the arm must be holding its pose to start a replay; it is {phase}")]
-    NotHolding { phase: Phase },
+    NotHolding {
+        /// The phase it was in.
+        phase: Phase,
+    },
+    /// [`Arm::track`] returned an error (the request never reached the control loop).
     #[error("the arm did not accept the trajectory: {0}")]
     Request(#[source] ArmError),
+    /// The control loop refused the `track` request (a new refusal appeared in the state).
     #[error("the arm refused the trajectory: {why}")]
-    Refused { why: &'static str },
+    Refused {
+        /// The driver's reason, in operator's words.
+        why: &'static str,
+    },
+    /// The arm quick-stopped while tracking (fault, lost drive, watchdog, operator).
     #[error("the arm stopped at setpoint {index} of {len}: {reason}")]
     Stopped {
+        /// Why the driver stopped.
         reason: StopReason,
+        /// 0-based index of the last setpoint sent (0 before any).
         index: usize,
+        /// Setpoints in the trajectory.
         len: usize,
     },
+    /// The arm went to another phase than tracking, holding or quick stop (e.g. teach,
+    /// disabled), or back to holding before the last setpoint.
     #[error("the arm left tracking at setpoint {index} of {len}, now {phase}")]
     Left {
+        /// The phase it went to.
         phase: Phase,
+        /// 0-based index of the last setpoint sent.
         index: usize,
+        /// Setpoints in the trajectory.
         len: usize,
     },
+    /// The last setpoint was not done within the trajectory's duration plus a quarter plus
+    /// [`GRACE`].
     #[error("the trajectory was not done after {after:?} (setpoint {index} of {len})")]
     Timeout {
+        /// Time waited on the pacer's clock since the request.
         after: Duration,
+        /// 0-based index of the last setpoint sent.
         index: usize,
+        /// Setpoints in the trajectory.
         len: usize,
     },
 }

@@ -41,6 +41,7 @@ pub struct LearningParams {
     pub sat: f64,
     /// Standard deviation of the final Gaussian smoothing in the space's unit; 0 = off.
     pub smoothing: f64,
+    /// How step 1 joins consecutive demonstrated points (`learning.connect`, default FM²).
     pub connect: Connect,
 }
 
@@ -57,9 +58,19 @@ pub struct PathParams {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Obstacle {
     /// Axis-aligned box `[lower, upper]`.
-    Box { lower: Vec<f64>, upper: Vec<f64> },
+    Box {
+        /// Lowest corner, one value per axis, space's unit.
+        lower: Vec<f64>,
+        /// Highest corner; above `lower` on every axis.
+        upper: Vec<f64>,
+    },
     /// Ball (a circle in 2-D, a sphere in 3-D).
-    Sphere { centre: Vec<f64>, radius: f64 },
+    Sphere {
+        /// Centre, one value per axis, space's unit (it may lie outside the bounds).
+        centre: Vec<f64>,
+        /// Radius, space's unit, > 0; `robot.radius` is added when the map is built.
+        radius: f64,
+    },
     /// Occupancy picture stretched over the space's bounds (2-D spaces only).
     Image(crate::occupancy::OccupancyImage),
 }
@@ -70,17 +81,24 @@ pub enum Obstacle {
 pub struct Task {
     /// The task file, as given (errors found later name it).
     pub file: PathBuf,
+    /// The `[space]` table: axes, bounds and grid.
     pub space: Space,
     /// Whether the bounds are walls (see `space.walls` in the format reference).
     pub walls: bool,
     /// Obstacles are enlarged by this much (space's unit).
     pub robot_radius: f64,
+    /// The obstacles as written, boxes first, then spheres, then images (task order within
+    /// each kind).
     pub obstacles: Vec<Obstacle>,
     /// The goal as written in the task, if any (see [`Task::goal`]).
     pub explicit_goal: Option<Vec<f64>>,
+    /// The `[fm2]` table (defaults when absent).
     pub fm2: Fm2Params,
+    /// The `[learning]` table; `None` when the task has none (plain FM² only).
     pub learning: Option<LearningParams>,
+    /// The `[path]` table (defaults when absent).
     pub path: PathParams,
+    /// `learning.demonstrations`, read and checked against the space when the task loaded.
     pub demonstrations: Vec<Demonstration>,
     goal_line: usize,
     demos_line: usize,
@@ -90,7 +108,9 @@ pub struct Task {
 /// Where the goal of a task comes from, for messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GoalSource {
+    /// The task's `goal` key.
     Task,
+    /// No `goal` key: the mean of the demonstrations' last points.
     MeanOfDemonstrations,
 }
 

@@ -40,33 +40,56 @@ use crate::path::Path;
 /// Why a path cannot be turned into a trajectory.
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
+    /// [`joint_path`] found no configuration for a path point (or the task space could not be
+    /// built around the start configuration, reported as point 0).
     #[error("path point {index} ({point:?}) has no joint configuration: {source}")]
     Ik {
+        /// 0-based index of the path point.
         index: usize,
+        /// The point, in the task space's coordinates (m or rad).
         point: Vec<f64>,
+        /// Why the arm model refused it.
         #[source]
         source: TaskSpaceError,
     },
+    /// An empty path or no waypoints.
     #[error("the path is empty")]
     EmptyPath,
+    /// A [`TimingLimits`] entry that is zero, negative or not finite.
     #[error("q{joint}: {what} limit {value} must be positive and finite")]
     BadLimit {
+        /// 1-based joint number, as in `q1`..`q6`.
         joint: usize,
+        /// `velocity`, `acceleration` or `jerk`.
         what: &'static str,
+        /// The limit (rad/s, rad/s² or rad/s³).
         value: f64,
     },
+    /// A speed override outside (0, 1] (NaN included).
     #[error("speed override {0} must lie in (0, 1]")]
     BadSpeed(f64),
+    /// The timed trajectory would exceed [`MAX_POINTS`] samples.
     #[error("the timed trajectory has {points} points, more than {max}")]
-    TooLong { points: usize, max: usize },
+    TooLong {
+        /// Samples it would have (`usize::MAX` when the duration is not finite).
+        points: usize,
+        /// [`MAX_POINTS`].
+        max: usize,
+    },
+    /// After slowing the profile down a few times, the sampled trajectory still breaks a
+    /// limit at the polyline's corners.
     #[error(
         "q{joint}: the timed trajectory still exceeds its {what} limit by a factor {ratio:.3} after slowing down"
     )]
     LimitUnmet {
+        /// 1-based joint number of the worst excess.
         joint: usize,
+        /// `velocity` or `acceleration`.
         what: &'static str,
+        /// Finite-difference value over the limit (scaled by the speed override), > 1.
         ratio: f64,
     },
+    /// The driver refused the trajectory (a zero period, a non-finite sample).
     #[error(transparent)]
     Trajectory(#[from] TrajectoryError),
 }
@@ -74,8 +97,11 @@ pub enum ReplayError {
 /// Each joint's velocity (rad/s), acceleration (rad/s²) and jerk (rad/s³) limit for timing.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimingLimits {
+    /// rad/s per joint, > 0.
     pub velocity: Joints,
+    /// rad/s² per joint, > 0.
     pub acceleration: Joints,
+    /// rad/s³ per joint, > 0; sets the length of the smoothing averages.
     pub jerk: Joints,
 }
 
