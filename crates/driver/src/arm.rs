@@ -41,7 +41,8 @@ pub enum ArmCommand {
     /// NMT, PDO configuration, heartbeats and the drives' power state machine up to the point
     /// where they can be enabled. Progress and failure show in [`ArmState::phase`].
     BringUp,
-    /// Power the drives (CiA 402 Operation Enabled) holding the current pose.
+    /// Power the drives (CiA 402 Operation Enabled) holding the current pose. Refused while
+    /// the master's CAN controller is error-passive or bus-off ([`ArmError::BusDegraded`]).
     Enable,
     /// Remove power from the drives (the brakes, where fitted, take the arm).
     Disable,
@@ -67,7 +68,9 @@ pub trait Arm: Send + Sync {
     fn state(&self) -> ArmState;
 
     /// Queue a request for the control loop's next cycle. Fails only when the request cannot
-    /// even be queued (the control loop is gone, the queue is full, the request is malformed).
+    /// even be queued (the control loop is gone, the queue is full, the request is malformed,
+    /// an `Enable` on a bus the last published state shows degraded). Requests take effect in
+    /// the order they were made.
     fn request(&self, command: ArmCommand) -> Result<(), ArmError>;
 
     // Shorthands for `request`: each queues the command of the same name (see

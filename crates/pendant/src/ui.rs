@@ -1,6 +1,6 @@
-//! How the pendant looks: the status bar (with the quick-stop key always on it), the joints,
-//! the tool pose, the task's plane, the learned D map as a heat image, the replay gauge, the
-//! event log and the help overlay.
+//! How the pendant looks: the status bar (with the quick-stop key always on it, and the CAN
+//! bus state whenever it is not error-active), the joints, the tool pose, the task's plane,
+//! the learned D map as a heat image, the replay gauge, the event log and the help overlay.
 
 use std::f64::consts::PI;
 

@@ -223,6 +223,8 @@ mod tests {
         check(ErrorWarning, CAN_ERR_CRTL, &[0, 0x10], ErrorPassive); // RX passive
         check(ErrorWarning, CAN_ERR_CRTL, &[0, 0x20], ErrorPassive); // TX passive
         check(ErrorPassive, CAN_ERR_CRTL, &[0, 0x40], ErrorActive); // back to active
+        // The kernel reports the new state, also on the way down: passive -> warning.
+        check(ErrorPassive, CAN_ERR_CRTL, &[0, 0x08], ErrorWarning);
         check(ErrorPassive, CAN_ERR_BUSOFF, &[], BusOff);
         check(BusOff, CAN_ERR_RESTARTED, &[], ErrorActive);
         check(ErrorPassive, CAN_ERR_CRTL, &[0, 0x01], ErrorPassive); // overflow: unchanged
