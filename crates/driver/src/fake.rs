@@ -73,18 +73,22 @@ impl FakeArm {
     }
 
     /// Sets the bus state the fake publishes, with the controller's reaction: error-passive
-    /// or bus-off quick-stop a powered arm (with [`StopReason::BusErrorPassive`] or
-    /// [`StopReason::BusOff`]), and `Enable` is refused while they last.
+    /// quick-stops a powered arm ([`StopReason::BusErrorPassive`]), bus-off any arm brought up
+    /// ([`StopReason::BusOff`]), an arm already stopped keeps its first reason, and `Enable`
+    /// is refused while either lasts. A warning, or a return to error-active, changes nothing
+    /// but the published state.
     pub fn set_bus_state(&self, bus: BusState) {
         let mut guard = self.lock();
         let state = &mut guard.state;
         state.bus = bus;
-        let reason = match bus {
-            BusState::ErrorActive | BusState::ErrorWarning => return,
-            BusState::ErrorPassive => StopReason::BusErrorPassive,
-            BusState::BusOff => StopReason::BusOff,
+        let stop = match bus {
+            BusState::ErrorActive | BusState::ErrorWarning => None,
+            BusState::ErrorPassive => powered(state).then_some(StopReason::BusErrorPassive),
+            BusState::BusOff => (state.phase != Phase::Offline).then_some(StopReason::BusOff),
         };
-        if powered(state) {
+        if let Some(reason) = stop
+            && !matches!(state.phase, Phase::QuickStopped { .. })
+        {
             state.phase = Phase::QuickStopped { reason };
             state.drives = [DriveState::QuickStopActive; MANFRED_DOF];
         }
@@ -371,6 +375,15 @@ mod tests {
         arm.set_bus_state(BusState::ErrorActive);
         arm.enable().unwrap();
         assert_eq!(arm.state().phase, Phase::Holding);
+        // Bus-off stops a disabled arm too; the first reason stays.
+        arm.disable().unwrap();
+        arm.set_bus_state(BusState::BusOff);
+        let off = Phase::QuickStopped {
+            reason: StopReason::BusOff,
+        };
+        assert_eq!(arm.state().phase, off);
+        arm.set_bus_state(BusState::ErrorPassive);
+        assert_eq!(arm.state().phase, off);
     }
 
     #[test]

@@ -635,6 +635,14 @@ fn bus_off_stops_the_arm_at_once_and_the_stop_goes_out_when_the_bus_returns() {
     r.bus.set_bus_off(true);
     r.step();
     assert_eq!(r.stop_reason(), Some(StopReason::BusOff));
+    assert_eq!(r.ctrl.state().bus, BusState::BusOff);
+    assert!(matches!(
+        r.ctrl.request(ArmCommand::Enable),
+        Err(ArmError::BusDegraded {
+            state: BusState::BusOff,
+            ..
+        })
+    ));
     r.bus.set_bus_off(false);
     r.assert_quick_stop_within_two_cycles();
 }
