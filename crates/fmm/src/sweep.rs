@@ -67,17 +67,20 @@ fn update<const D: usize, const SECOND: bool>(
     for d in 0..D {
         let ps = st.pstrides[d];
         let (lo, hi) = (t[p - ps], t[p + ps]);
-        let (a1, p2) = if lo <= hi {
-            (lo, p.wrapping_sub(2 * ps))
+        // A finite a1 is an interior cell, so the cell beyond it is at worst padding (in
+        // range, infinite); on the first axis the cell beyond an infinite one may lie
+        // outside the array, hence `get`. Each side reads its own a2 inside its own arm,
+        // so the side is a branch (well predicted: it follows the pass's direction), not a
+        // select the next cell's update would wait on.
+        let (a1, a2) = if lo <= hi {
+            (lo, t.get(p.wrapping_sub(2 * ps)).copied())
         } else {
-            (hi, p + 2 * ps)
+            (hi, t.get(p + 2 * ps).copied())
         };
         c[d] = a1;
         let mut two = false;
-        // A finite a1 is an interior cell, so the cell beyond it is at worst padding (in
-        // range, infinite).
         if a1 < f64::INFINITY {
-            let a2 = t[p2];
+            let a2 = a2.unwrap_or(f64::INFINITY);
             if a2 <= a1 {
                 c[d] = (4.0 * a1 - a2) * ONE_THIRD;
                 w[d] = st.w2[d];
