@@ -44,6 +44,7 @@ pub const EMBEDDED_HEARTBEAT_TIMEOUT: Duration = Duration::from_millis(500);
 /// A running arm and what it runs on. Fields drop in order: the arm's control loop stops
 /// before the simulator it talks to.
 pub struct ArmStack {
+    /// The driver, its control thread running; offline until brought up.
     pub arm: CanopenArm,
     /// The embedded simulator (its hand, its snapshots), when there is one.
     pub sim: Option<sim::SimHandle>,

@@ -1,6 +1,8 @@
 //! `marcha`: the one user-facing binary. Each subcommand lives in `cmd/<name>.rs`, parses its
 //! own arguments and calls into the library crates; this file only dispatches.
 
+#![warn(missing_docs)]
+
 mod cmd;
 mod embedded;
 

@@ -1,3 +1,6 @@
+//! `marcha learn`: FM Learning from a task file's demonstrations, the paths from each start,
+//! and the output folder with the maps and pictures of every step.
+
 use std::path::PathBuf;
 
 use planner::output::{Outputs, STREAMLINES_PER_AXIS, path_file_name, write_outputs};
@@ -27,6 +30,9 @@ pub struct Args {
     pub out: PathBuf,
 }
 
+/// Loads the task (and its demonstrations), learns, plans from each `--start` (or from the
+/// first demonstration's first point when none is given) and writes the output folder;
+/// every error names its file or argument, and `main` prints it.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let progress = Progress::new();
     let task = planner::Task::load(&args.task)?;

@@ -1,3 +1,6 @@
+//! `marcha pendant`: the terminal teach pendant on a real, vcan or embedded simulated arm, and
+//! the jog keys' link to the embedded simulator's hand.
+
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -33,6 +36,8 @@ pub struct Args {
     pub session: PathBuf,
 }
 
+/// Loads the task and arm, starts the arm (embedded simulator or `--iface`), and runs the
+/// terminal pendant until the operator quits.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = pendant::Config::load(&args.task, &args.arm, &args.session)
         .context("cannot start the pendant")?;
@@ -58,7 +63,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// spring-damper on the tool) one step from where it was, or from the tool when it was off.
 #[derive(Debug)]
 struct SimHand {
+    /// The embedded simulator's handle, which steers its hand.
     handle: sim::SimHandle,
+    /// The grip point last set, m in the arm's root frame; `None` until the first jog.
     target: Option<[f64; 3]>,
 }
 

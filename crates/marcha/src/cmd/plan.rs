@@ -1,3 +1,6 @@
+//! `marcha plan`: plain (saturated) FM² from a task file, and the helpers `learn` and
+//! `replay` share with it (start parsing, stage timing, the summary lines, the spinner).
+
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -25,6 +28,8 @@ pub struct Args {
     pub out: PathBuf,
 }
 
+/// Loads the task, runs saturated FM² from `--start` to the goal and writes the output
+/// folder, printing the time of each stage.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let progress = Progress::new();
     let task = planner::Task::load(&args.task)?;
@@ -83,16 +88,20 @@ pub(crate) fn parse_point(text: &str, space: &planner::Space) -> anyhow::Result<
     Ok(values)
 }
 
+/// Runs `f` and measures it on the wall clock, for the stage times the commands print (not
+/// a benchmark: those are in `crates/planner/benches`).
 pub(crate) fn timed<T, E>(f: impl FnOnce() -> Result<T, E>) -> Result<(T, Duration), E> {
     let t0 = Instant::now();
     let out = f()?;
     Ok((out, t0.elapsed()))
 }
 
+/// `d` in milliseconds, right-aligned to line up the summary's columns.
 pub(crate) fn ms(d: Duration) -> String {
     format!("{:9.1} ms", d.as_secs_f64() * 1e3)
 }
 
+/// The summary's `task` line: file, dimension, axes, grid shape and cell size.
 pub(crate) fn print_task(task: &planner::Task) {
     let s = &task.space;
     let names: Vec<&str> = s.axes().iter().map(|a| a.name.as_str()).collect();
@@ -109,6 +118,8 @@ pub(crate) fn print_task(task: &planner::Task) {
     );
 }
 
+/// The summary line of one path (`name` is `path` or `path <k>`): length in the space's
+/// unit, points, how the descent went, and its time `t`.
 pub(crate) fn print_path(name: &str, p: &planner::Path, task: &planner::Task, t: Duration) {
     println!(
         "{name:<13} length {:.4} {}, {} points ({} gradient steps, {} neighbour steps), descent {}",
@@ -121,6 +132,7 @@ pub(crate) fn print_path(name: &str, p: &planner::Path, task: &planner::Task, t:
     );
 }
 
+/// The summary's `wrote` line: every file written, in order.
 pub(crate) fn print_written(files: &[PathBuf]) {
     let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
     println!("wrote         {}", names.join(" "));
@@ -130,6 +142,7 @@ pub(crate) fn print_written(files: &[PathBuf]) {
 pub(crate) struct Progress(Option<indicatif::ProgressBar>);
 
 impl Progress {
+    /// A ticking spinner when stderr is a terminal, nothing otherwise (pipes, CI logs).
     pub(crate) fn new() -> Progress {
         if std::io::stderr().is_terminal() {
             let bar = indicatif::ProgressBar::new_spinner();
@@ -140,12 +153,14 @@ impl Progress {
         }
     }
 
+    /// Names the stage now running.
     pub(crate) fn stage(&self, what: &str) {
         if let Some(b) = &self.0 {
             b.set_message(what.to_string());
         }
     }
 
+    /// Clears the spinner before the summary is printed (also done on drop).
     pub(crate) fn finish(&self) {
         if let Some(b) = &self.0 {
             b.finish_and_clear();

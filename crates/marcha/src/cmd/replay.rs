@@ -1,3 +1,6 @@
+//! `marcha replay`: learn from a task, then bring the arm up and stream the reproduced path
+//! into it from its current pose.
+
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -39,14 +42,17 @@ pub struct Args {
     pub speed: f64,
 }
 
-/// How long bring-up and enabling may take before the command gives up.
+/// How long bring-up may take before the command gives up.
 const BRING_UP_TIMEOUT: Duration = Duration::from_secs(10);
+/// How long enabling the drives may take before the command gives up.
 const ENABLE_TIMEOUT: Duration = Duration::from_secs(5);
 /// How often the command looks at the arm's state.
 const POLL: Duration = Duration::from_millis(2);
 /// After the last setpoint, how long the drives get to settle before the tool is measured.
 const SETTLE: Duration = Duration::from_millis(500);
 
+/// Learns (or plans) from the task, brings the arm up and enables it, replays from the
+/// tool's current position and prints how it went; Ctrl-C quick-stops the arm.
 pub fn run(args: Args) -> anyhow::Result<()> {
     if !(args.speed > 0.0 && args.speed <= 1.0) {
         anyhow::bail!("--speed {}: give a factor in (0, 1]", args.speed);
@@ -202,6 +208,7 @@ fn coordinates(columns: &[String], x: &[f64]) -> String {
         .join(", ")
 }
 
+/// Euclidean distance of two points of the task's space, in its unit.
 fn distance(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
         .zip(b)
@@ -229,8 +236,11 @@ fn wait_for(
 
 /// The wall clock, with Ctrl-C turned into a quick stop.
 struct Interruptible<'a> {
+    /// The arm to quick-stop.
     arm: &'a dyn Arm,
+    /// The arm's clock.
     clock: &'a dyn Clock,
+    /// Set by the Ctrl-C handler, cleared when the quick stop is sent.
     interrupted: &'a AtomicBool,
 }
 

@@ -1,3 +1,6 @@
+//! `marcha sim`: the simulated arm as its own CAN node on a SocketCAN interface, with an
+//! optional scripted hand, or its EDS files.
+
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -41,6 +44,7 @@ pub struct Args {
     pub physics_rate: Option<f64>,
 }
 
+/// `--hand-start`: `teach`, or a delay in seconds (finite, >= 0).
 fn parse_hand_start(s: &str) -> Result<sim::HandStart, String> {
     if s == "teach" {
         return Ok(sim::HandStart::Teach);
@@ -51,6 +55,9 @@ fn parse_hand_start(s: &str) -> Result<sim::HandStart, String> {
     }
 }
 
+/// Writes the EDS files and exits with `--eds`; otherwise answers on `--iface` until Ctrl-C
+/// or SIGTERM, printing a ready line (the e2e tests wait for it), the hand's phases, and a
+/// summary at the end.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (mut config, model) = sim::SimConfig::load(&args.arm)
         .with_context(|| format!("loading the arm {}", args.arm.display()))?;

@@ -34,6 +34,7 @@ pub struct Args {
     pub out: PathBuf,
 }
 
+/// Reads the speed map, solves, writes T and prints `solve_ms <ms>` (the solve alone).
 pub fn run(args: Args) -> anyhow::Result<()> {
     let ms = solve_files(&args)?;
     println!("solve_ms {ms:.3}");
