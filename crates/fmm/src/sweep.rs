@@ -185,9 +185,15 @@ fn visit<const D: usize, const SECOND: bool, S: Speed>(
             t[p] = v;
             locks.unlock_around(st, t, p, row, v);
         }
-    } else if (v - old).abs() > SECOND_TOL * v.abs().max(1.0) {
-        t[p] = v;
-        locks.unlock_around2(st, t, p, row, v.min(old));
+    } else {
+        // Plain comparisons, not `f64::max`/`min`: no time here is NaN, and the NaN
+        // handling of those would cost a third of this test.
+        let size = v.abs();
+        let scale = if size > 1.0 { size } else { 1.0 };
+        if (v - old).abs() > SECOND_TOL * scale {
+            t[p] = v;
+            locks.unlock_around2(st, t, p, row, if v < old { v } else { old });
+        }
     }
 }
 
