@@ -14,7 +14,7 @@ pub enum DecodeError {
     /// Wrong number of data bytes.
     #[error("frame {frame}: expected {expected} data bytes, got {}", frame.len())]
     Length {
-        /// The frame.
+        /// The offending frame as received (its display shows identifier and data).
         frame: CanFrame,
         /// Allowed lengths, e.g. `"8"` or `"0 or 1"`.
         expected: &'static str,
@@ -22,27 +22,28 @@ pub enum DecodeError {
     /// A field holds a value the protocol does not define.
     #[error("frame {frame}: {what} 0x{value:02X} is not valid")]
     Value {
-        /// The frame.
+        /// The offending frame as received.
         frame: CanFrame,
-        /// Which field.
+        /// The field in CiA 301's words: `NMT command specifier`, `NMT node id`, `NMT
+        /// state`, `SYNC counter`.
         what: &'static str,
-        /// Its value.
+        /// The undefined value found in that field.
         value: u32,
     },
     /// The identifier does not belong to this kind of frame.
     #[error("frame {frame} is not a {what} frame")]
     WrongId {
-        /// The frame.
+        /// The frame as received.
         frame: CanFrame,
-        /// What was expected.
+        /// The kind the decoder was asked for: `NMT command`, `heartbeat`, `EMCY`, ...
         what: &'static str,
     },
     /// The SDO layer rejected the bytes.
     #[error("frame {frame}: {source}")]
     Sdo {
-        /// The frame.
+        /// The SDO frame as received.
         frame: CanFrame,
-        /// Why.
+        /// What is wrong with its 8 bytes (command specifier, length, toggle).
         #[source]
         source: SdoFrameError,
     },
@@ -68,34 +69,35 @@ pub enum Message {
     Time(CanFrame),
     /// Emergency from `node`.
     Emcy {
-        /// Sender.
+        /// The node that sent it (from the identifier, 0x080 + node).
         node: NodeId,
-        /// Content.
+        /// Error code, error register and manufacturer bytes.
         emcy: Emergency,
     },
     /// A PDO with a default identifier.
     Pdo {
         /// Rx or Tx (device view).
         direction: PdoDirection,
-        /// 1..=4.
+        /// PDO number 1..=4 (only the four default PDOs of each node have a predefined
+        /// identifier).
         number: u8,
-        /// The node in the identifier.
+        /// The node in the identifier: the receiver of an RPDO, the sender of a TPDO.
         node: NodeId,
         /// The frame (its payload depends on the mapping).
         frame: CanFrame,
     },
     /// SDO request to `node`.
     SdoRequest {
-        /// Server addressed.
+        /// The server addressed (identifier 0x600 + node).
         node: NodeId,
-        /// Request.
+        /// The decoded client request.
         request: SdoRequest,
     },
     /// SDO response from `node`.
     SdoResponse {
-        /// Server answering.
+        /// The server answering (identifier 0x580 + node).
         node: NodeId,
-        /// Response.
+        /// The decoded server response.
         response: SdoResponse,
     },
     /// Heartbeat or boot-up.

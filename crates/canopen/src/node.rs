@@ -34,9 +34,9 @@ pub enum WriteSource {
 pub enum NodeEvent {
     /// The NMT state changed.
     Nmt {
-        /// Previous state.
+        /// The state before the command (or the boot).
         from: NmtState,
-        /// New state.
+        /// The state now: PDOs run only in operational.
         to: NmtState,
     },
     /// NMT reset node: the whole dictionary went back to defaults and the node booted again.
@@ -45,9 +45,9 @@ pub enum NodeEvent {
     ResetCommunication,
     /// An object was written from the bus.
     Written {
-        /// The object.
+        /// The entry written (one event per mapped entry for an RPDO).
         addr: ObjectAddr,
-        /// SDO or RPDO.
+        /// Whether an SDO download or an RPDO wrote it.
         source: WriteSource,
     },
     /// A SYNC arrived (after latched RPDOs were applied and TPDOs sampled).
@@ -57,12 +57,12 @@ pub enum NodeEvent {
     },
     /// A consumed heartbeat timed out (EMCY 0x8130 was sent and 0x1029 applied).
     HeartbeatLost {
-        /// The silent producer.
+        /// The producer that fell silent (for a drive: the master, 0x7F here).
         node: NodeId,
     },
-    /// A lost heartbeat came back.
+    /// A lost heartbeat came back (the node does not undo the 0x1029 reaction by itself).
     HeartbeatRecovered {
-        /// The producer.
+        /// The producer heard again.
         node: NodeId,
     },
     /// An RPDO was too short for its mapping (EMCY 0x8210 was sent).

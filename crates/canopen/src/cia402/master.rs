@@ -11,29 +11,30 @@ use crate::clock::Clock;
 use crate::id::NodeId;
 use crate::sdo::{SdoClient, SdoError};
 
-/// Bring-up failed.
+/// Bring-up of one drive to operation enabled failed; the message names the drive, the
+/// state it stuck in and its last statusword (and 0x603F when non-zero).
 #[derive(Debug, thiserror::Error)]
 pub enum EnableError {
     /// The deadline passed before operation enabled.
     #[error("{node} did not reach operation enabled within {timeout:?}: stuck in {}{}", state_name(*.state), sw_text(*.statusword, *.error_code))]
     Stuck {
-        /// The drive.
+        /// The drive being enabled.
         node: NodeId,
         /// The last state it reported (`None`: never answered or an undefined statusword).
         state: Option<State>,
-        /// The last statusword.
+        /// The last statusword (0x6041) it reported, `None` when none arrived.
         statusword: Option<u16>,
         /// 0x603F at the end, when it could be read.
         error_code: Option<u16>,
-        /// The deadline.
+        /// The time allowed from the first step, as given to [`Enabler::new`].
         timeout: Duration,
     },
     /// An SDO transfer failed during bring-up.
     #[error("bring-up of {node}: {source}")]
     Sdo {
-        /// The drive.
+        /// The drive being enabled.
         node: NodeId,
-        /// The SDO error.
+        /// The failed transfer (it names the object: 0x6041 read or 0x6040 written).
         #[source]
         source: SdoError,
     },
@@ -88,7 +89,7 @@ impl Enabler {
         }
     }
 
-    /// The drive.
+    /// The drive this sequencer enables.
     pub fn node(&self) -> NodeId {
         self.node
     }

@@ -215,23 +215,23 @@ pub enum OdError {
     /// No object at that index.
     #[error("object {addr} does not exist")]
     NoObject {
-        /// The address asked for.
+        /// The address asked for (its index is the one missing).
         addr: ObjectAddr,
     },
     /// The object has no such subindex.
     #[error("object {addr}: subindex does not exist")]
     NoSubIndex {
-        /// The address asked for.
+        /// The address asked for: the index exists, its subindex does not.
         addr: ObjectAddr,
     },
     /// The value has another type than the entry.
     #[error("object {addr} holds {expected:?}, not {got:?}")]
     TypeMismatch {
-        /// The entry.
+        /// The entry accessed.
         addr: ObjectAddr,
-        /// Its type.
+        /// The type the entry was declared with.
         expected: DataType,
-        /// The offered type.
+        /// The type of the value written, or of the Rust type a typed read asked for.
         got: DataType,
     },
 }

@@ -15,11 +15,11 @@ use crate::sdo::{SdoClient, SdoError, SdoStep};
 /// How the master wants one PDO of a device to be.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct PdoSetup {
-    /// Which PDO.
+    /// Which PDO, in the device's view (an RPDO carries setpoints to it).
     pub pdo: Pdo,
     /// Its identifier; `None` for the predefined one of the node.
     pub cob_id: Option<CobId>,
-    /// Transmission type.
+    /// Sub 2 of the communication parameter: synchronous (every n-th SYNC) or event-driven.
     pub transmission: TransmissionType,
     /// TPDO inhibit time in 100 µs (written for TPDOs only).
     pub inhibit_100us: u16,
@@ -32,9 +32,9 @@ pub struct PdoSetup {
 /// One SDO download: where and what.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SdoWrite {
-    /// Object written.
+    /// The object written (a communication or mapping parameter entry of the PDO).
     pub addr: ObjectAddr,
-    /// Little-endian bytes.
+    /// The value as the SDO carries it: little-endian, the entry's size (1, 2 or 4 bytes).
     pub data: Vec<u8>,
 }
 
@@ -63,9 +63,9 @@ impl SdoWrite {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("{pdo} of {node} has no predefined COB-ID: give one")]
 pub struct NoCobId {
-    /// The PDO.
+    /// The PDO to remap, number 5 or above.
     pub pdo: Pdo,
-    /// The node.
+    /// The device it belongs to.
     pub node: NodeId,
 }
 

@@ -229,54 +229,57 @@ impl fmt::Display for MappingEntry {
 /// A PDO-level failure. Names the PDO or entry at fault.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum PdoError {
-    /// More than 64 bits or 8 entries.
+    /// More than 64 bits or 8 entries: the mapping cannot fit one classic CAN frame.
     #[error("mapping of {bits} bits in {entries} entries exceeds 64 bits / 8 entries")]
     TooLong {
-        /// Sum of the entry lengths.
+        /// Sum of the entry lengths, bits.
         bits: u32,
         /// Number of entries.
         entries: usize,
     },
-    /// An entry with length 0.
+    /// An entry with length 0 (the mapping would carry nothing for it).
     #[error("mapping entry {entry} has length 0")]
     ZeroLength {
-        /// The entry.
+        /// The first zero-length entry, as `0xIIIISSLL`.
         entry: MappingEntry,
     },
-    /// A PDO frame shorter than its mapping.
+    /// A received RPDO frame shorter than its mapping (CiA 301 says: do not apply it; the
+    /// device answers with EMCY 0x8210).
     #[error("frame {frame} is shorter than the {bits}-bit mapping of {pdo}")]
     FrameTooShort {
-        /// The PDO.
+        /// The RPDO whose COB-ID the frame carries.
         pdo: Pdo,
-        /// The frame.
+        /// The frame as received.
         frame: CanFrame,
-        /// Mapped bits.
+        /// Bits the mapping needs (the frame has fewer than `bits / 8` bytes, rounded up).
         bits: u32,
     },
-    /// Wrong number of values for the mapping.
+    /// [`PdoMapping::pack`] was given a different number of values than the mapping has
+    /// entries.
     #[error("mapping has {expected} entries, {got} values given")]
     ValueCount {
-        /// Entries.
+        /// Entries in the mapping.
         expected: usize,
-        /// Values.
+        /// Values given.
         got: usize,
     },
-    /// A value does not fit in its entry's bits.
+    /// A value given to [`PdoMapping::pack`] has bits set above its entry's length.
     #[error("value {value:#x} does not fit the {bits} bits of {entry}")]
     ValueTooWide {
-        /// The entry.
+        /// The entry it was packed for.
         entry: MappingEntry,
-        /// Its bit length.
+        /// The entry's length, bits.
         bits: u8,
-        /// The value.
+        /// The raw value (an object's value as its unsigned bit pattern).
         value: u64,
     },
-    /// The dictionary does not describe the PDO properly.
+    /// The dictionary's communication or mapping parameter of the PDO is missing, has the
+    /// wrong type, or describes an invalid mapping.
     #[error("{pdo}: {what}")]
     BadParameter {
-        /// The PDO.
+        /// The PDO whose parameters were read.
         pdo: Pdo,
-        /// What is wrong.
+        /// The dictionary's or mapping's own error, as text (it names the object).
         what: String,
     },
 }
