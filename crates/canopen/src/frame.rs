@@ -24,7 +24,7 @@ pub enum FrameError {
     /// The identifier does not fit in 11 bits.
     #[error("CAN identifier 0x{raw:X} does not fit in 11 bits")]
     IdOutOfRange {
-        /// The rejected identifier.
+        /// The identifier as given, above 0x7FF (29-bit identifiers are not CANopen's).
         raw: u32,
     },
     /// More than 8 data bytes.
@@ -32,7 +32,7 @@ pub enum FrameError {
     TooLong {
         /// Identifier of the frame being built.
         id: CobId,
-        /// Offered number of bytes.
+        /// Data bytes offered, more than 8.
         len: usize,
     },
 }

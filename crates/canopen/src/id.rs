@@ -46,7 +46,7 @@ impl TryFrom<u8> for NodeId {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("node id {raw} is outside 1..=127")]
 pub struct InvalidNodeId {
-    /// The rejected value.
+    /// The value given: 0 (NMT's "all nodes", never an id) or 128..=255.
     pub raw: u8,
 }
 

@@ -45,7 +45,7 @@ impl Sync {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("SYNC counter overflow {value} is invalid: use 0 (no counter) or 2..=240")]
 pub struct BadSyncOverflow {
-    /// The rejected value.
+    /// The value given: 1 or 241..=255.
     pub value: u8,
 }
 

@@ -92,9 +92,9 @@ macro_rules! payload {
 payload! {
     /// RPDO1: what the master commands in the power state machine and in position mode.
     Rpdo1 = rpdo(1) {
-        /// 0x6040.
+        /// 0x6040: the power state machine's command bits (see [`cw`](super::cw)).
         controlword: u16 = obj::CONTROLWORD,
-        /// 0x6060.
+        /// 0x6060: the mode of operation the master asks for (8 = CSP, 10 = CST).
         mode: i8 = obj::MODES_OF_OPERATION,
         /// 0x607A, increments.
         target_position: i32 = obj::TARGET_POSITION,
@@ -116,9 +116,9 @@ payload! {
 payload! {
     /// TPDO1: the drive's power state, mode and position.
     Tpdo1 = tpdo(1) {
-        /// 0x6041.
+        /// 0x6041: the power state and flags (see [`sw`](super::sw)).
         statusword: u16 = obj::STATUSWORD,
-        /// 0x6061.
+        /// 0x6061: the mode the drive reports being in; it confirms a change of 0x6060.
         mode: i8 = obj::MODES_DISPLAY,
         /// 0x6064, increments.
         position: i32 = obj::POSITION_ACTUAL,
@@ -132,7 +132,7 @@ payload! {
         velocity: i32 = obj::VELOCITY_ACTUAL,
         /// 0x6077, per mille of the rated torque.
         torque: i16 = obj::TORQUE_ACTUAL,
-        /// 0x603F.
+        /// 0x603F: the CiA 402 error code of the last fault, 0 when none.
         error_code: u16 = obj::ERROR_CODE,
     }
 }

@@ -232,31 +232,35 @@ pub enum EdsError {
     /// A line that is neither a section header, `key=value`, a comment nor empty.
     #[error("EDS line {line}: {what}")]
     Syntax {
-        /// 1-based line number.
+        /// 1-based line in the EDS text (the caller knows the file's name; this reader is
+        /// given text).
         line: usize,
-        /// What is wrong.
+        /// What is wrong with the line, quoting it.
         what: String,
     },
-    /// A key is missing from a section.
+    /// A key is missing from a section, or a section that an object list names is missing
+    /// altogether.
     #[error("EDS section [{section}]: missing {key}")]
     Missing {
-        /// Section name.
+        /// The section, as written in its header (or the missing section's name,
+        /// e.g. `6041`).
         section: String,
-        /// Key.
+        /// The key as the EDS spells it (`SupportedObjects`, `DataType`, ...), or a
+        /// description of what is missing (`the object's section`).
         key: &'static str,
     },
     /// A key has a value that does not parse.
     #[error("EDS section [{section}] line {line}: {key}={value:?}: {what}")]
     Field {
-        /// Section name.
+        /// The section, as written in its header.
         section: String,
-        /// Line of the key.
+        /// 1-based line of the key.
         line: usize,
-        /// Key.
+        /// The key as the EDS spells it.
         key: String,
-        /// Its value.
+        /// Its value as written (trimmed).
         value: String,
-        /// Why it does not parse.
+        /// What it should be: `not an integer`, `not an object index`, ...
         what: String,
     },
 }
@@ -264,9 +268,9 @@ pub enum EdsError {
 /// One `[section]` of an INI-style file: keys (lower-cased) with value and line.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Section {
-    /// Name as written.
+    /// The name between the brackets, as written (lookups ignore case).
     pub name: String,
-    /// Line of the header.
+    /// 1-based line of the `[name]` header.
     pub line: usize,
     /// `key` (lower case) -> (value, line).
     pub keys: BTreeMap<String, (String, usize)>,

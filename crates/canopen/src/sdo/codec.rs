@@ -151,7 +151,7 @@ pub enum SdoRequest {
         toggle: bool,
         /// No more segments follow.
         last: bool,
-        /// Payload.
+        /// Up to 7 data bytes (the frame's unused bytes are not part of it).
         data: Segment,
     },
     /// Start reading `addr`.
@@ -166,9 +166,9 @@ pub enum SdoRequest {
     },
     /// The client gives up the transfer.
     Abort {
-        /// Object of the transfer.
+        /// The object of the transfer being given up.
         addr: ObjectAddr,
-        /// Why.
+        /// The client's reason (e.g. 0x05040000 on a timeout).
         code: AbortCode,
     },
 }
@@ -199,14 +199,14 @@ pub enum SdoResponse {
         toggle: bool,
         /// No more segments follow.
         last: bool,
-        /// Payload.
+        /// Up to 7 data bytes (the frame's unused bytes are not part of it).
         data: Segment,
     },
     /// The server refuses or gives up.
     Abort {
-        /// Object of the transfer.
+        /// The object of the refused or interrupted transfer.
         addr: ObjectAddr,
-        /// Why.
+        /// The server's reason (no object, read only, wrong length, ...).
         code: AbortCode,
     },
 }
@@ -217,15 +217,16 @@ pub enum SdoFrameError {
     /// SDO frames always carry 8 bytes.
     #[error("SDO frame has {len} bytes, expected 8")]
     Length {
-        /// Received length.
+        /// Data bytes in the frame received.
         len: usize,
     },
     /// A command specifier this implementation does not speak (block transfers, 7).
     #[error("SDO command byte 0x{command:02X} has unsupported specifier {specifier}")]
     UnknownCommand {
-        /// The command byte.
+        /// Byte 0 of the frame as received.
         command: u8,
-        /// Its bits 7..5.
+        /// Its bits 7..5: the client or server command specifier (5 and 6 are the block
+        /// transfers, 7 is undefined).
         specifier: u8,
     },
 }
