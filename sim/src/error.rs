@@ -38,19 +38,20 @@ pub enum SimError {
     /// A demonstration file for the hand could not be read.
     #[error("{}:{line}: {message}", path.display())]
     Script {
-        /// The CSV file.
+        /// The demonstration CSV (`<demonstration>` for one built in code).
         path: PathBuf,
-        /// 1-based line (0 when the file could not be opened).
+        /// 1-based line, the header being line 1 (0 when the file could not be opened or
+        /// the whole demonstration is at fault).
         line: u64,
-        /// What is wrong.
+        /// What is wrong with that line (missing column, not a number, time not increasing).
         message: String,
     },
     /// An EDS file could not be written.
     #[error("{}: cannot write the EDS: {source}", path.display())]
     WriteEds {
-        /// The file.
+        /// The EDS file, or the folder when the folder cannot be created.
         path: PathBuf,
-        /// From the file system.
+        /// What the OS said.
         #[source]
         source: std::io::Error,
     },
@@ -63,7 +64,8 @@ pub enum SimError {
     /// The simulator thread could not be started or has stopped.
     #[error("simulator thread: {message}")]
     Thread {
-        /// What happened.
+        /// Which: it could not be spawned, has stopped, stopped before answering, panicked,
+        /// or was already joined.
         message: String,
     },
 }
