@@ -105,26 +105,37 @@ def main():
             speed = np.ascontiguousarray(speed, dtype=np.float64)
             centre = tuple(n // 2 for n in speed.shape)
             speed_path = os.path.join(tmp, "speed.npy")
-            out_path = os.path.join(tmp, "t.npy")
             np.save(speed_path, speed)
-            sk = {}
-            if not args.no_skfmm:
-                for order in (1, 2):
-                    times, cpus = [], []
-                    for _ in range(args.runs):
-                        ms, t_sk, cpu = run_skfmm(speed, centre, order)
-                        times.append(ms)
-                        cpus.append(cpu)
-                    sk[order] = (statistics.median(times), t_sk, statistics.median(cpus))
-            for order, solver in configs:
-                times, rss, cpus = [], [], []
-                for _ in range(args.runs):
-                    ms, peak, cpu = run_ours(args.marcha, speed_path, out_path, centre, order, solver)
+            # Runs go in rounds, each round running every configuration once, so that a
+            # change in the machine's load falls on all of them alike and the ratios between
+            # them (ours against scikit-fmm, second order against first) stay fair.
+            sk_runs = {order: ([], [], None) for order in (1, 2)} if not args.no_skfmm else {}
+            our_runs = {cfg: ([], [], []) for cfg in configs}
+            out_paths = {cfg: os.path.join(tmp, f"t-{cfg[0]}-{cfg[1]}.npy") for cfg in configs}
+            for r in range(args.runs):
+                for order in list(sk_runs):
+                    ms, t_sk, cpu = run_skfmm(speed, centre, order)
+                    times, cpus, _ = sk_runs[order]
+                    times.append(ms)
+                    cpus.append(cpu)
+                    sk_runs[order] = (times, cpus, t_sk)
+                for cfg in configs:
+                    order, solver = cfg
+                    ms, peak, cpu = run_ours(args.marcha, speed_path, out_paths[cfg], centre, order, solver)
+                    times, rss, cpus = our_runs[cfg]
                     times.append(ms)
                     rss.append(peak)
                     cpus.append(cpu)
+                print(f"  round {r + 1}/{args.runs} done: {name}", file=sys.stderr, flush=True)
+            sk = {
+                order: (statistics.median(times), t_sk, statistics.median(cpus))
+                for order, (times, cpus, t_sk) in sk_runs.items()
+            }
+            for cfg in configs:
+                order, solver = cfg
+                times, rss, cpus = our_runs[cfg]
                 ours = statistics.median(times)
-                t_ours = np.load(out_path)
+                t_ours = np.load(out_paths[cfg])
                 cells = speed.size
                 row = {
                     "grid": name,
@@ -142,7 +153,6 @@ def main():
                     row["skfmm_cpu"] = sk_cpu
                     row["diff"] = float(np.max(np.abs(t_ours - t_sk)))
                 rows.append(row)
-                print(f"  done: {name}, order {order}, {solver}", file=sys.stderr, flush=True)
 
     print(f"\nmedians of {args.runs} runs; ratio = scikit-fmm / ours (higher is better for us)")
     print(f"process footprint of a 1x1 solve: {base_rss / 2**20:.1f} MiB")
