@@ -186,7 +186,7 @@ pub enum UrdfError {
         reason: String,
     },
     /// The chain has a different number of moving joints than the model's const `N` (or the
-    /// arm config lists), or `k` orders them differently from ours.
+    /// arm config lists).
     #[error(
         "{file}: the chain to `{tool}` has {found} moving joints, the model expects {expected}"
     )]
@@ -200,6 +200,28 @@ pub enum UrdfError {
         expected: usize,
         /// The moving joints found.
         found: usize,
+    },
+    /// `k` sees the moving joints of the chain under other names or in another order than
+    /// this crate's walk of the URDF: joint vectors would be applied to the wrong joints, so
+    /// the model refuses to be built (a guard on `k`'s tree building, not a URDF mistake).
+    #[error(
+        "{file}: the chain to `{tool}`: joint {index} is `{found_joint}` for `k` but `{expected_joint}` in the description (k: [{found}], description: [{expected}])"
+    )]
+    JointOrder {
+        /// The URDF's path, or the name its text was given.
+        file: String,
+        /// The tool link the chain ends at.
+        tool: String,
+        /// 0-based position, root to tool, of the first joint that differs.
+        index: usize,
+        /// The description's joint at `index`.
+        expected_joint: String,
+        /// `k`'s joint at `index`.
+        found_joint: String,
+        /// The description's moving joints, root to tool, comma-separated.
+        expected: String,
+        /// `k`'s moving joints, root to tool, comma-separated.
+        found: String,
     },
 }
 
@@ -575,7 +597,12 @@ fn moving_joint(
         (f64::NEG_INFINITY, f64::INFINITY)
     } else {
         if !(l.lower.is_finite() && l.upper.is_finite()) {
-            return Err(bad("limit lower/upper", l.lower, "must be finite"));
+            let (field, value) = if l.lower.is_finite() {
+                ("limit upper", l.upper)
+            } else {
+                ("limit lower", l.lower)
+            };
+            return Err(bad(field, value, "must be finite"));
         }
         if l.lower >= l.upper {
             return Err(bad("limit lower", l.lower, "must be below limit upper"));

@@ -29,12 +29,25 @@ impl<const N: usize> Kinematics<N> {
         let chain = serial_chain(&desc.robot, &desc.tool_link, &desc.file)?;
         let names: Vec<String> = chain.iter_joints().map(|j| j.name.clone()).collect();
         let expected: Vec<&str> = desc.joint_names().collect();
-        if names.len() != N || names != expected {
+        // A count that differs (k's or the description's) is a DOF problem; same count and
+        // another joint somewhere is an order problem, named by the first joint that differs.
+        if let Some(found) = [names.len(), expected.len()].into_iter().find(|&n| n != N) {
             return Err(UrdfError::DofMismatch {
                 file: desc.file.clone(),
                 tool: desc.tool_link.clone(),
                 expected: N,
-                found: names.len(),
+                found,
+            });
+        }
+        if let Some(index) = (0..N).find(|&i| names[i] != expected[i]) {
+            return Err(UrdfError::JointOrder {
+                file: desc.file.clone(),
+                tool: desc.tool_link.clone(),
+                index,
+                expected_joint: expected[index].to_owned(),
+                found_joint: names[index].clone(),
+                expected: expected.join(", "),
+                found: names.join(", "),
             });
         }
         Ok(Self {

@@ -102,6 +102,17 @@ fn broken_urdfs_name_the_problem() {
         "a",
         "joint `j1`: limit lower = 1: must be below limit upper",
     );
+    // The bound at fault is named with its own value, whichever of the two it is.
+    check(
+        &robot("").replace(r#"upper="1""#, r#"upper="inf""#),
+        "a",
+        "joint `j1`: limit upper = inf: must be finite",
+    );
+    check(
+        &robot("").replace(r#"lower="-1""#, r#"lower="NaN""#),
+        "a",
+        "joint `j1`: limit lower = NaN: must be finite",
+    );
     check(
         &robot("").replace(r#"velocity="1""#, r#"velocity="0""#),
         "a",
@@ -191,4 +202,51 @@ fn inertial_frames_are_rotated_as_urdf_rpy_says() {
         .dynamics()
         .mass_matrix(&crate::JointVector::<1>::zeros())[(0, 0)];
     assert!((m - want).abs() < 1e-14, "{m} vs {want}");
+}
+
+/// A two-joint arm `base -> a -> b`.
+fn two_joints() -> String {
+    format!(
+        r#"<robot name="r"><link name="base"/>{}{}{}{}</robot>"#,
+        link("a"),
+        link("b"),
+        revolute("j1", "base", "a"),
+        revolute("j2", "a", "b")
+    )
+}
+
+#[test]
+fn kinematics_refuses_a_description_whose_joint_order_is_not_ks() {
+    use crate::description::{ChainDescription, UrdfError};
+    use crate::kin::Kinematics;
+
+    let desc = ChainDescription::from_str(&two_joints(), "test.urdf", "b").unwrap();
+    assert!(Kinematics::<2>::new(&desc).is_ok());
+    // Same count, another order: not a DOF mismatch, and the message names both orders.
+    let mut swapped = desc.clone();
+    swapped.joints.swap(0, 1);
+    let err = Kinematics::<2>::new(&swapped).unwrap_err();
+    assert!(
+        matches!(&err, UrdfError::JointOrder { index: 0, expected_joint, found_joint, .. }
+            if expected_joint == "j2" && found_joint == "j1"),
+        "{err:?}"
+    );
+    assert_eq!(
+        err.to_string(),
+        "test.urdf: the chain to `b`: joint 0 is `j1` for `k` but `j2` in the description \
+         (k: [j1, j2], description: [j2, j1])"
+    );
+    // A different count is still reported as one, with the count found.
+    let err = Kinematics::<3>::new(&desc).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            UrdfError::DofMismatch {
+                expected: 3,
+                found: 2,
+                ..
+            }
+        ),
+        "{err:?}"
+    );
 }
