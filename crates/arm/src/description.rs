@@ -205,7 +205,9 @@ pub enum UrdfError {
     /// this crate's walk of the URDF: joint vectors would be applied to the wrong joints, so
     /// the model refuses to be built (a guard on `k`'s tree building, not a URDF mistake).
     #[error(
-        "{file}: the chain to `{tool}`: joint {index} is `{found_joint}` for `k` but `{expected_joint}` in the description (k: [{found}], description: [{expected}])"
+        "{file}: the chain to `{tool}`: `k` orders its moving joints [{}], the description [{}] (they differ from joint {index} on)",
+        .found.join(", "),
+        .expected.join(", ")
     )]
     JointOrder {
         /// The URDF's path, or the name its text was given.
@@ -214,14 +216,10 @@ pub enum UrdfError {
         tool: String,
         /// 0-based position, root to tool, of the first joint that differs.
         index: usize,
-        /// The description's joint at `index`.
-        expected_joint: String,
-        /// `k`'s joint at `index`.
-        found_joint: String,
-        /// The description's moving joints, root to tool, comma-separated.
-        expected: String,
-        /// `k`'s moving joints, root to tool, comma-separated.
-        found: String,
+        /// The description's moving joints, root to tool.
+        expected: Vec<String>,
+        /// `k`'s moving joints, root to tool.
+        found: Vec<String>,
     },
 }
 

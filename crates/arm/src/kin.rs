@@ -44,10 +44,8 @@ impl<const N: usize> Kinematics<N> {
                 file: desc.file.clone(),
                 tool: desc.tool_link.clone(),
                 index,
-                expected_joint: expected[index].to_owned(),
-                found_joint: names[index].clone(),
-                expected: expected.join(", "),
-                found: names.join(", "),
+                expected: expected.iter().map(|&j| j.to_owned()).collect(),
+                found: names,
             });
         }
         Ok(Self {

@@ -227,14 +227,14 @@ fn kinematics_refuses_a_description_whose_joint_order_is_not_ks() {
     swapped.joints.swap(0, 1);
     let err = Kinematics::<2>::new(&swapped).unwrap_err();
     assert!(
-        matches!(&err, UrdfError::JointOrder { index: 0, expected_joint, found_joint, .. }
-            if expected_joint == "j2" && found_joint == "j1"),
+        matches!(&err, UrdfError::JointOrder { index: 0, expected, found, .. }
+            if expected == &["j2", "j1"] && found == &["j1", "j2"]),
         "{err:?}"
     );
     assert_eq!(
         err.to_string(),
-        "test.urdf: the chain to `b`: joint 0 is `j1` for `k` but `j2` in the description \
-         (k: [j1, j2], description: [j2, j1])"
+        "test.urdf: the chain to `b`: `k` orders its moving joints [j1, j2], the description \
+         [j2, j1] (they differ from joint 0 on)"
     );
     // A different count is still reported as one, with the count found.
     let err = Kinematics::<3>::new(&desc).unwrap_err();
