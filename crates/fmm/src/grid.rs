@@ -97,7 +97,7 @@ impl<T: Clone> Grid<T> {
 }
 
 impl<T> Grid<T> {
-    /// Number of axes.
+    /// Number of axes, 1 to [`MAX_DIM`].
     pub fn ndim(&self) -> usize {
         self.shape.len()
     }
@@ -112,12 +112,13 @@ impl<T> Grid<T> {
         &self.strides
     }
 
-    /// Cell size per axis (always `ndim` entries).
+    /// Cell size per axis (always `ndim` entries, each finite and positive), in the caller's
+    /// length unit.
     pub fn cell(&self) -> &[f64] {
         &self.cell
     }
 
-    /// Number of cells.
+    /// Number of cells (the product of the shape, at least 1).
     pub fn len(&self) -> usize {
         self.data.len()
     }
@@ -160,7 +161,8 @@ impl<T> Grid<T> {
     /// Multi-index of a flat index, written into `out` (its first `ndim` entries).
     ///
     /// Divides once per axis, so solvers call it only at their edges (sources, reporting).
-    /// A flat index past the end wraps on the first axis; `out` shorter than `ndim` is filled
+    /// A flat index past the end does not wrap: it yields a first-axis index past that axis's
+    /// end (check with [`Grid::flat_index`] if it matters). `out` shorter than `ndim` is filled
     /// as far as it goes.
     pub fn unravel(&self, flat: usize, out: &mut [usize]) {
         let mut rest = flat;
@@ -202,7 +204,9 @@ impl<T> Grid<T> {
         self.shape == other.shape
     }
 
-    /// Centre of a cell in length units, measured from the centre of cell 0 on each axis.
+    /// Centre of a cell in length units, measured from the centre of cell 0 on each axis,
+    /// written into `out` (as many axes as both `idx` and `out` hold). `idx` is not bounds
+    /// checked: an index past the grid gives a position past its edge.
     pub fn position(&self, idx: &[usize], out: &mut [f64]) {
         for ((o, &i), &h) in out.iter_mut().zip(idx).zip(&self.cell) {
             *o = i as f64 * h;

@@ -19,6 +19,8 @@
 //! by one cell on each side of each axis (the padding marked impassable) with precomputed
 //! strides, and the local update is monomorphised per number of axes.
 
+#![warn(missing_docs)]
+
 mod edt;
 mod error;
 pub mod grid;
@@ -129,7 +131,9 @@ impl std::str::FromStr for Solver {
 }
 
 impl Solver {
-    /// Every name [`Solver::from_str`](std::str::FromStr) accepts, one per solver.
+    /// The canonical name of each solver, in variant order, for help texts and
+    /// [`UnknownSolver`]; [`Solver::from_str`](std::str::FromStr) also takes `fast-marching`
+    /// for `fmm`.
     pub const NAMES: &'static [&'static str] = &["fmm", "untidy", "sweep"];
 }
 
@@ -137,14 +141,21 @@ impl Solver {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("unknown solver `{name}` (known: {})", known.join(", "))]
 pub struct UnknownSolver {
+    /// The name as given (e.g. the `--solver` argument).
     pub name: String,
+    /// [`Solver::NAMES`], for the message.
     pub known: &'static [&'static str],
 }
 
-/// How to solve.
+/// The discretisation and the algorithm of a [`solve`]. The default, first-order Fast
+/// Marching, is the reference the other combinations are tested against; the planner's FM²
+/// waves use first-order [`Solver::Sweep`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Options {
+    /// Upwind difference order: accuracy against the cost of the update.
     pub order: Order,
+    /// Algorithm; all of them solve the same discrete equations, within the bounds
+    /// documented on each [`Solver`] variant.
     pub solver: Solver,
 }
 

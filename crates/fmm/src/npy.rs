@@ -14,27 +14,53 @@ use crate::{Grid, GridError};
 /// Why a `.npy` file could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum NpyError {
+    /// Opening, reading, creating, writing or renaming failed at the OS level.
     #[error("{path}: {source}")]
     Io {
+        /// The file read, or when writing, the temporary file beside the destination (the
+        /// destination itself if the final rename fails).
         path: PathBuf,
+        /// What the OS said.
         source: std::io::Error,
     },
+    /// The bytes are not a `.npy` file: bad magic or header, or data shorter than the
+    /// header's shape.
     #[error("{path}: not a NumPy .npy file ({reason})")]
-    Format { path: PathBuf, reason: String },
+    Format {
+        /// The file read.
+        path: PathBuf,
+        /// `npyz`'s message; "data ends early (...)" for a truncated payload.
+        reason: String,
+    },
+    /// An element type this reader does not take (e.g. `<i8` or `<f4` where f64 is read).
     #[error("{path}: dtype is {found}, expected {expected}")]
     Dtype {
+        /// The file read.
         path: PathBuf,
+        /// The header's `descr`, quotes removed (`<i8`, `|b1`, ...).
         found: String,
+        /// What the called reader accepts, in words and NumPy code (`float64 (<f8)`).
         expected: &'static str,
     },
+    /// A Fortran-order array with more than one axis longer than 1 (with at most one such
+    /// axis both orders lay out the same bytes, so those are accepted).
     #[error(
         "{path}: array is in Fortran order; save it in C order (numpy.ascontiguousarray) first"
     )]
-    FortranOrder { path: PathBuf },
+    FortranOrder {
+        /// The file read.
+        path: PathBuf,
+    },
+    /// The header's shape cannot make a [`Grid`] (0 axes, an empty or too long axis, more
+    /// than [`MAX_DIM`](crate::MAX_DIM) axes), or the cell sizes given to
+    /// [`read_npy_with_cell`] do not fit it; checked before the data is read.
     #[error("{path}: shape {shape:?} is not a grid: {source}")]
     Shape {
+        /// The file read.
         path: PathBuf,
+        /// The header's shape, cells per axis.
         shape: Vec<u64>,
+        /// Which layout rule fails.
         source: GridError,
     },
 }
