@@ -1,7 +1,7 @@
 //! Helpers shared by the end-to-end tests in `tests/tests/` (they run over a real kernel vcan
 //! interface, through `sim/vcan/run-tests.sh`): the simulated arm as its own `marcha sim`
-//! process, a `candump` capture and its parsing, the driver on SocketCAN, state logging and
-//! the statistics the tests print.
+//! process, a `candump` capture and its parsing, the driver on SocketCAN, controller error
+//! frames written onto the bus, state logging and the statistics the tests print.
 //!
 //! Everything here waits with a deadline and fails with a message that says what did not
 //! happen and what the processes printed; nothing skips when vcan is missing.
@@ -10,6 +10,7 @@
 
 pub mod buslog;
 pub mod candump;
+pub mod errframe;
 pub mod error;
 pub mod master;
 pub mod process;

@@ -1,0 +1,417 @@
+//! The master's CAN controller state through the real SocketCAN error path: the simulated arm
+//! as its own process (`marcha sim --iface vcan0`), the driver as master on
+//! `canopen::SocketCanBus`, and controller error frames (linux/can/error.h) written onto vcan0
+//! from another raw socket, as a CAN controller's kernel driver emits them. Error-passive
+//! while tracking must be published, stop the arm (`StopReason::BusErrorPassive`) within the
+//! cycle that reads it, put the quick-stop controlword on the wire (seen by `candump`, and the
+//! drives' statuswords answering Quick Stop Active), and refuse `Enable` until the bus is
+//! error-active again; bus-off while holding stops with `StopReason::BusOff`. Prints the time
+//! and the SYNC cycles from the error frame to the stop, and where they were measured.
+//!
+//! Needs a kernel vcan interface: run through sim/vcan/run-tests.sh (tests/run.sh does).
+
+// A test file: failing loudly is the point.
+#![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]
+
+use std::time::Duration;
+
+use canopen::{BusState, Clock};
+use driver::{Arm, ArmError, ArmState, Phase, StopReason};
+use e2e::buslog::{LoggedFrame, SYNC};
+use e2e::candump::Candump;
+use e2e::errframe::{ControllerEvent, ErrorInjector, INJECTION_MARKER_ID};
+use e2e::master::{Master, StateLog, Watchdogs, joint_move};
+use e2e::process::SimProcess;
+use e2e::vcan;
+
+const NODES: [u32; 6] = [1, 2, 3, 4, 5, 6];
+/// CiA 402 quick stop command (controlword bits 0..3 and 7: 0b0xxx_x01x).
+const CW_QUICK_STOP: u16 = 0x0002;
+/// Statusword Quick Stop Active: bits 0..3, 5, 6 = 0b0000_0111.
+const SW_QUICK_STOP_ACTIVE: u16 = 0x0007;
+
+/// The subject is the bus state, not the watchdogs: a busy host descheduling the guest (the
+/// simulator was seen silent for 300 ms under a load of 4.8 on the 2 host cores) must not stop
+/// the arm first. The watchdogs' own reactions are tested by tests/fault.rs.
+const BUS_STATE_TEST: Watchdogs = Watchdogs {
+    stale_cycles: 250,
+    drive_heartbeat_timeout: Duration::from_secs(1),
+};
+
+/// The wall-clock bound on the decision: a stalled guest delays the cycle that reads the
+/// frame (36.9 ms once, with one overrun), so the few-cycles claim is checked in cycles and
+/// this only catches a stop that did not come from the frame. The same bound as the stop after
+/// a lost drive in tests/fault.rs.
+const DECISION_LIMIT: Duration = Duration::from_millis(100);
+
+fn ok<T>(r: Result<T, e2e::E2eError>) -> T {
+    r.unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn word(f: &LoggedFrame) -> u16 {
+    u16::from_le_bytes([f.data[0], f.data[1]])
+}
+
+fn is_rpdo1(f: &LoggedFrame) -> bool {
+    f.id & !0x7F == 0x200 && NODES.contains(&(f.id & 0x7F)) && f.data.len() >= 2
+}
+
+/// What `candump` saw around one injection: the frames after the marker up to the first
+/// SYNC window in which every drive's RPDO1 carries the quick stop.
+struct WireStop {
+    /// SYNCs from the marker to (and including) the SYNC of that window.
+    syncs: usize,
+    /// Kernel time from the marker to the last quick-stop RPDO1 of that window, s.
+    after: f64,
+    /// Each drive's last RPDO1 controlword before the marker.
+    before: Vec<u16>,
+    /// Kernel time from the last SYNC before the marker to the first one after it, s: one
+    /// period unless the master's cycle was late around the injection.
+    sync_gap: f64,
+}
+
+fn wire_stop(frames: &[LoggedFrame], tag: u8) -> WireStop {
+    let at = frames
+        .iter()
+        .position(|f| f.id == INJECTION_MARKER_ID && f.data == [tag])
+        .unwrap_or_else(|| {
+            panic!("no injection marker {INJECTION_MARKER_ID:03X}#{tag:02X} in the log")
+        });
+    let marked = frames[at].time;
+    let before: Vec<u16> = NODES
+        .iter()
+        .map(|&n| {
+            frames[..at]
+                .iter()
+                .rev()
+                .find(|f| f.id == 0x200 + n && f.data.len() >= 2)
+                .map(word)
+                .unwrap_or_else(|| panic!("no RPDO1 of node {n} before the injection"))
+        })
+        .collect();
+    let last_sync = frames[..at]
+        .iter()
+        .rev()
+        .find(|f| f.id == SYNC)
+        .map_or(marked, |f| f.time);
+    let sync_gap = frames[at..]
+        .iter()
+        .find(|f| f.id == SYNC)
+        .map_or(f64::NAN, |f| f.time - last_sync);
+    let mut syncs = 0;
+    let mut stopped: Vec<u32> = Vec::new();
+    for f in &frames[at + 1..] {
+        if f.id == SYNC {
+            syncs += 1;
+            stopped.clear();
+        } else if is_rpdo1(f) && word(f) & 0x8F == CW_QUICK_STOP {
+            stopped.push(f.id & 0x7F);
+            if syncs > 0 && NODES.iter().all(|n| stopped.contains(n)) {
+                return WireStop {
+                    syncs,
+                    after: f.time - marked,
+                    before,
+                    sync_gap,
+                };
+            }
+        }
+    }
+    panic!(
+        "no SYNC window after the injection marker with a quick-stop RPDO1 (controlword \
+         {CW_QUICK_STOP:#06x}) for every drive; {syncs} SYNCs logged after it"
+    );
+}
+
+/// The first state of the run in the stopped phase that the state log caught (the arm was
+/// not stopped before the injection): its time stamp is the cycle that decided the stop, or a
+/// later one when the log's 1 ms poller was descheduled (the wire's time stamps in
+/// [`WireStop`] are the exact measure). With it, how many cycles
+/// began after the injection and published a state still running: 0 when the cycle that
+/// drains the frame first stops (the frame is in the master's socket queue when `write`
+/// returns: loopback delivery runs in the sender's context).
+fn first_stop(states: &[ArmState], fallback: ArmState, injected_at: Duration) -> (ArmState, usize) {
+    let first = states
+        .iter()
+        .find(|s| matches!(s.phase, Phase::QuickStopped { .. }))
+        .copied()
+        .unwrap_or(fallback);
+    let running = states
+        .iter()
+        .filter(|s| s.time > injected_at && s.time < first.time)
+        .count();
+    (first, running)
+}
+
+#[test]
+fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_active() {
+    let _bus = vcan::serial();
+    let sim = ok(SimProcess::start(&[], Duration::from_secs(30)));
+    let master = ok(Master::start(BUS_STATE_TEST));
+    let hold = ok(master.bring_up_and_hold(Duration::from_secs(20)));
+    assert_eq!(hold.bus, BusState::ErrorActive, "bus before the injection");
+    let injector = ok(ErrorInjector::open());
+    let dump = ok(Candump::start(Duration::from_secs(20)));
+
+    let q0 = hold.position;
+    let mut q1 = q0;
+    q1[0] += 0.4;
+    q1[1] += 0.2;
+    let trajectory = ok(joint_move(
+        &q0,
+        &q1,
+        Duration::from_secs(4),
+        master.period(),
+    ));
+    let len = trajectory.len();
+    let log = StateLog::start(master.arm.clone());
+    master.arm.track(trajectory).unwrap();
+    let mid = ok(master.wait(
+        "a quarter of the trajectory",
+        Duration::from_secs(20),
+        |s| {
+            matches!(s.phase, Phase::QuickStopped { .. })
+                || (s.phase == Phase::Tracking
+                    && s.track
+                        .is_some_and(|t| t.len == len && t.fraction() >= 0.25))
+        },
+    ));
+    assert_eq!(mid.phase, Phase::Tracking, "tracking before the injection");
+
+    let overruns_before = master.arm.state().overruns;
+    let injected_at = master.clock.now();
+    ok(injector.send(ControllerEvent::ErrorPassive, 1));
+    let stopped = ok(master.wait(
+        "the stop after the error-passive frame",
+        Duration::from_secs(5),
+        |s| matches!(s.phase, Phase::QuickStopped { .. }),
+    ));
+    let seen = master.clock.now().saturating_sub(injected_at);
+    // The drives answer the quick stop: Quick Stop Active in their TPDO1 statuswords.
+    let quick_stop_active = ok(master.wait(
+        "every drive in Quick Stop Active",
+        Duration::from_secs(5),
+        |s| {
+            s.drives
+                .iter()
+                .all(|&d| d == driver::DriveState::QuickStopActive)
+        },
+    ));
+    let states = log.finish();
+    let (first, running_cycles) = first_stop(&states, stopped, injected_at);
+    let decided = first.time.saturating_sub(injected_at);
+
+    // Enable is refused at once on the published state.
+    let refused = master.arm.enable();
+    assert!(
+        matches!(
+            refused,
+            Err(ArmError::BusDegraded {
+                request: "enable",
+                state: BusState::ErrorPassive
+            })
+        ),
+        "enable on an error-passive bus: {refused:?}"
+    );
+
+    // Back to error-active: the stop stays latched until a fault reset, then enable works.
+    ok(injector.send(ControllerEvent::ErrorActive, 2));
+    let active = ok(master.wait(
+        "the bus back to error-active",
+        Duration::from_secs(5),
+        |s| s.bus == BusState::ErrorActive,
+    ));
+    std::thread::sleep(master.period() * 5);
+    let latched = master.arm.state();
+    master.arm.fault_reset().unwrap();
+    ok(master.wait(
+        "disabled after the fault reset",
+        Duration::from_secs(10),
+        |s| s.phase == Phase::Disabled,
+    ));
+    master.arm.enable().unwrap();
+    let rehold = ok(
+        master.wait("holding again after enable", Duration::from_secs(10), |s| {
+            s.phase == Phase::Holding || matches!(s.phase, Phase::QuickStopped { .. })
+        }),
+    );
+
+    let frames = ok(dump.stop());
+    let out = ok(sim.stop(Duration::from_secs(20)));
+    let wire = wire_stop(&frames, 1);
+    let tpdo_qsa: Vec<u32> = NODES
+        .iter()
+        .copied()
+        .filter(|&n| {
+            frames.iter().any(|f| {
+                f.id == 0x180 + n && f.data.len() >= 2 && word(f) & 0x6F == SW_QUICK_STOP_ACTIVE
+            })
+        })
+        .collect();
+    let Phase::QuickStopped { reason } = first.phase else {
+        unreachable!()
+    };
+    println!(
+        "error-passive frame at {:.1} % of the trajectory on {}: first stopped state \
+         logged {:.1} ms after the frame (cycle time stamp; period {:.1} ms), seen by the test's \
+         wait after {:.1} ms; on the wire the quick stop of all 6 drives followed SYNC #{} after the frame, {:.1} ms after \
+         it (kernel time stamps; SYNC gap across the frame {:.1} ms, control-cycle overruns \
+         {}); reason: {reason}; published bus state {}",
+        mid.track.unwrap().fraction() * 100.0,
+        vcan::place(),
+        decided.as_secs_f64() * 1e3,
+        master.period().as_secs_f64() * 1e3,
+        seen.as_secs_f64() * 1e3,
+        wire.syncs,
+        wire.after * 1e3,
+        wire.sync_gap * 1e3,
+        first.overruns - overruns_before,
+        first.bus,
+    );
+    println!(
+        "sim summary: {}",
+        out.iter()
+            .rev()
+            .take(3)
+            .cloned()
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+
+    assert_eq!(reason, StopReason::BusErrorPassive, "the stop's reason");
+    assert_eq!(first.bus, BusState::ErrorPassive, "published with the stop");
+    assert!(
+        wire.before.iter().all(|&cw| cw & 0x8F == 0x0F),
+        "enable operation on the wire before the frame: {:04X?}",
+        wire.before
+    );
+    // The frame lands between two cycles' drains: the next cycle stops, or the one after
+    // when it arrived during a drain.
+    assert!(
+        wire.syncs <= 2,
+        "the quick stop went out {} SYNC cycles after the error frame (limit 2)",
+        wire.syncs
+    );
+    assert_eq!(
+        running_cycles, 0,
+        "cycles that started after the error frame and did not stop"
+    );
+    assert!(
+        decided < DECISION_LIMIT && wire.after < DECISION_LIMIT.as_secs_f64(),
+        "stop logged {:.1} ms, on the wire {:.1} ms after the error frame",
+        decided.as_secs_f64() * 1e3,
+        wire.after * 1e3
+    );
+    assert_eq!(
+        tpdo_qsa,
+        NODES.to_vec(),
+        "drives reporting Quick Stop Active on the wire"
+    );
+    assert!(
+        quick_stop_active
+            .drives
+            .iter()
+            .all(|&d| d == driver::DriveState::QuickStopActive)
+    );
+    assert_eq!(
+        active.phase, stopped.phase,
+        "error-active undoes nothing by itself"
+    );
+    assert_eq!(
+        latched.phase, stopped.phase,
+        "still stopped 5 cycles after error-active"
+    );
+    assert_eq!(
+        rehold.phase,
+        Phase::Holding,
+        "enable after error-active and a fault reset"
+    );
+}
+
+#[test]
+fn bus_off_on_vcan_stops_the_holding_arm_with_bus_off() {
+    let _bus = vcan::serial();
+    let sim = ok(SimProcess::start(&[], Duration::from_secs(30)));
+    let master = ok(Master::start(BUS_STATE_TEST));
+    ok(master.bring_up_and_hold(Duration::from_secs(20)));
+    let injector = ok(ErrorInjector::open());
+    let dump = ok(Candump::start(Duration::from_secs(20)));
+    let log = StateLog::start(master.arm.clone());
+    std::thread::sleep(master.period() * 10);
+
+    let overruns_before = master.arm.state().overruns;
+    let injected_at = master.clock.now();
+    ok(injector.send(ControllerEvent::BusOff, 3));
+    let stopped = ok(master.wait(
+        "the stop after the bus-off frame",
+        Duration::from_secs(5),
+        |s| matches!(s.phase, Phase::QuickStopped { .. }),
+    ));
+    std::thread::sleep(master.period() * 5);
+    let states = log.finish();
+    let (first, running_cycles) = first_stop(&states, stopped, injected_at);
+    let decided = first.time.saturating_sub(injected_at);
+    let refused = master.arm.enable();
+
+    ok(injector.send(ControllerEvent::Restarted, 4));
+    let restarted = ok(master.wait(
+        "the bus back to error-active after the restart",
+        Duration::from_secs(5),
+        |s| s.bus == BusState::ErrorActive,
+    ));
+    let frames = ok(dump.stop());
+    drop(sim);
+    let wire = wire_stop(&frames, 3);
+    let Phase::QuickStopped { reason } = first.phase else {
+        unreachable!()
+    };
+    println!(
+        "bus-off frame while holding on {}: first stopped state logged {:.1} ms after the frame \
+         (cycle time stamp), quick stop of all 6 drives after SYNC #{} on the wire, {:.1} ms after the \
+         frame (SYNC gap across the frame {:.1} ms, control-cycle overruns {}); reason: \
+         {reason}; published bus state {}",
+        vcan::place(),
+        decided.as_secs_f64() * 1e3,
+        wire.syncs,
+        wire.after * 1e3,
+        wire.sync_gap * 1e3,
+        first.overruns - overruns_before,
+        first.bus,
+    );
+    assert_eq!(reason, StopReason::BusOff, "the stop's reason");
+    assert_eq!(first.bus, BusState::BusOff, "published with the stop");
+    assert!(
+        matches!(
+            refused,
+            Err(ArmError::BusDegraded {
+                request: "enable",
+                state: BusState::BusOff
+            })
+        ),
+        "enable on a bus-off bus: {refused:?}"
+    );
+    assert!(
+        wire.syncs <= 2,
+        "quick stop {} SYNC cycles after bus-off",
+        wire.syncs
+    );
+    assert_eq!(
+        running_cycles, 0,
+        "cycles that started after the bus-off frame and did not stop"
+    );
+    assert!(
+        decided < DECISION_LIMIT && wire.after < DECISION_LIMIT.as_secs_f64(),
+        "stop logged {:.1} ms, on the wire {:.1} ms after the bus-off frame",
+        decided.as_secs_f64() * 1e3,
+        wire.after * 1e3
+    );
+    assert!(
+        matches!(
+            restarted.phase,
+            Phase::QuickStopped {
+                reason: StopReason::BusOff
+            }
+        ),
+        "the restart undoes nothing by itself: {}",
+        restarted.phase
+    );
+}
