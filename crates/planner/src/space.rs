@@ -107,11 +107,19 @@ pub enum SpaceError {
         /// Axis 0's unit.
         first: Unit,
     },
-    /// `what` is `lower`, `upper` or `cell`.
+    /// A `lower` or `upper` list with a different number of values than the space has axes.
     #[error("expected {expected} values (one per axis), got {got}")]
     Length {
-        /// Which list: `lower`, `upper` or `cell` (a `cell` list may also have one value).
+        /// Which list: `lower` or `upper`.
         what: &'static str,
+        /// The number of axes.
+        expected: usize,
+        /// The list's length.
+        got: usize,
+    },
+    /// A `cell` list with neither one value (for every axis) nor one per axis.
+    #[error("expected 1 or {expected} values (one for every axis, or one per axis), got {got}")]
+    CellLength {
         /// The number of axes.
         expected: usize,
         /// The list's length.
@@ -127,9 +135,11 @@ pub enum SpaceError {
         /// Its upper bound, axis unit.
         upper: f64,
     },
-    /// A NaN or infinite bound (in `lower` or `upper`: the message does not say which).
-    #[error("axis {axis}: value {value} is not finite")]
+    /// A NaN or infinite bound.
+    #[error("axis {axis}: {what} bound {value} is not finite")]
     NotFinite {
+        /// Which list holds it: `lower` or `upper`.
+        what: &'static str,
         /// 0-based axis.
         axis: usize,
         /// The bound.
@@ -219,15 +229,14 @@ impl Space {
                 });
             }
             if let Some((axis, &value)) = v.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(SpaceError::NotFinite { axis, value });
+                return Err(SpaceError::NotFinite { what, axis, value });
             }
         }
         let cell: Vec<f64> = match cell.len() {
             1 => vec![cell[0]; ndim],
             n if n == ndim => cell.to_vec(),
             got => {
-                return Err(SpaceError::Length {
-                    what: "cell",
+                return Err(SpaceError::CellLength {
                     expected: ndim,
                     got,
                 });

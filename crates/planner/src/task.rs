@@ -487,11 +487,15 @@ impl RawTask {
                 | E::UnknownColumn { .. }
                 | E::DuplicateColumn { .. }
                 | E::MixedUnits { .. } => (s.columns.span(), "space.columns"),
-                E::Length { what: "upper", .. } => (s.upper.span(), "space.upper"),
-                E::Length { what: "cell", .. } => (s.cell.span(), "space.cell"),
-                E::Length { .. } => (s.lower.span(), "space.lower"),
-                E::NotFinite { .. } | E::EmptyBounds { .. } => (s.lower.span(), "space.lower"),
-                E::BadCell { .. } | E::TooManyCells { .. } => (s.cell.span(), "space.cell"),
+                E::Length { what: "upper", .. } | E::NotFinite { what: "upper", .. } => {
+                    (s.upper.span(), "space.upper")
+                }
+                E::Length { .. } | E::NotFinite { .. } => (s.lower.span(), "space.lower"),
+                // Neither bound alone is wrong; the message names both values.
+                E::EmptyBounds { .. } => (s.lower.span(), "space.lower"),
+                E::CellLength { .. } | E::BadCell { .. } | E::TooManyCells { .. } => {
+                    (s.cell.span(), "space.cell")
+                }
             };
             at.err(span, field, Problem::Space(e))
         })?;

@@ -82,7 +82,15 @@ fn broken_task_files_name_file_line_and_field() {
     );
     check(
         "cell-length.toml",
-        "tests/data/cell-length.toml:5: space.cell: expected 2 values (one per axis), got 3",
+        "tests/data/cell-length.toml:5: space.cell: expected 1 or 2 values (one for every axis, or one per axis), got 3",
+    );
+    check(
+        "upper-infinite.toml",
+        "tests/data/upper-infinite.toml:4: space.upper: axis 1: upper bound inf is not finite",
+    );
+    check(
+        "lower-nan.toml",
+        "tests/data/lower-nan.toml:3: space.lower: axis 0: lower bound NaN is not finite",
     );
     check(
         "cell-type.toml",
