@@ -121,9 +121,15 @@ pub fn stream(
     }
     let len = trajectory.len();
     let duration = trajectory.duration();
+    // The controller refuses a trajectory whose period is not its cycle, so this is the cycle.
+    let cycle = trajectory.period();
     let started = pacer.now();
     let deadline = duration + GRACE + duration / 4;
     arm.track(trajectory).map_err(StreamError::Request)?;
+    // Until the control loop has taken the request, `state.track` is the previous
+    // trajectory's: with the same `len` and done, it would pass for this one's end.
+    let taken_by = started.saturating_add(cycle.saturating_mul(2));
+    let mut taken = false;
     let mut tracking = false;
     let mut last_progress: Option<TrackProgress> = None;
     let mut max_error: f64 = 0.0;
@@ -136,10 +142,19 @@ pub fn stream(
         {
             return Err(StreamError::Refused { why: r.why });
         }
+        // Evidence that the loop took the request: it tracks, its progress moved (only
+        // tracking moves it, and the arm was holding), or the state is stamped two cycles
+        // after the request (requests are taken at the start of the next cycle, so a
+        // trajectory that ran between two looks, or a refusal, shows by then).
+        taken = taken
+            || state.phase == Phase::Tracking
+            || state.track != before.track
+            || state.time >= taken_by;
         // Progress of this trajectory: seen while tracking, or done once its time has passed
         // (a trajectory shorter than one poll may finish between two looks).
         let ours = state.track.filter(|p| {
-            p.len == len
+            taken
+                && p.len == len
                 && (tracking
                     || state.phase == Phase::Tracking
                     || state.time.saturating_sub(before.time) >= duration)
