@@ -38,7 +38,16 @@ pub const SHUTDOWN_TIMEOUT: Duration = Duration::from_millis(250);
 /// How often a control thread on a simulated clock looks whether time has moved.
 const SIMULATED_POLL: Duration = Duration::from_micros(100);
 
-/// See the module documentation.
+/// The [`Arm`] of the CANopen backend: a handle to a [`Controller`] running on its own thread,
+/// one cycle per period of the clock it was given. Requests go through a bounded queue
+/// ([`QUEUE_CAPACITY`]) and take effect in the order they were made; a quick stop bypasses
+/// the queue, so a full queue never holds one back. [`Arm::state`] is the snapshot the thread
+/// published after its last cycle.
+///
+/// Dropping the handle ends the thread: a powered arm is quick-stopped first (for at most
+/// [`SHUTDOWN_TIMEOUT`] of wall time), then the master's heartbeat stops and the drives'
+/// heartbeat consumers take them out of operational. An arm that is not powered is left as
+/// it is.
 #[derive(Debug)]
 pub struct CanopenArm {
     requests: SyncSender<Queued>,
@@ -99,7 +108,8 @@ impl CanopenArm {
         })
     }
 
-    /// Whether the control thread is still running.
+    /// Whether the control thread is still running; false only after it panicked (requests
+    /// then fail with [`ArmError::Disconnected`]).
     pub fn is_running(&self) -> bool {
         self.thread.as_ref().is_some_and(|t| !t.is_finished())
     }

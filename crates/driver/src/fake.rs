@@ -26,7 +26,12 @@ struct Inner {
     requests: Vec<ArmCommand>,
 }
 
-/// See the module documentation.
+/// An ideal, bus-less [`Arm`] for unit tests: requests act at once, inside
+/// [`Arm::request`], and time moves only in [`FakeArm::step`]. Its refusals use the
+/// controller's texts, and `Enable` on a degraded bus fails with [`ArmError::BusDegraded`] as
+/// it does; its checks are simpler in two places: of the teach parameters it checks only
+/// `friction_compensation`, and a trajectory's start is held to the slowest joint's
+/// `velocity_max * period` for every joint.
 #[derive(Debug)]
 pub struct FakeArm {
     model: ArmModel,

@@ -6,6 +6,8 @@
 //! increments and per-mille torques never leave the CANopen backend ([`units`] and
 //! [`process_data`] are the only modules that know them).
 
+#![warn(missing_docs)]
+
 mod arm;
 mod canopen_arm;
 mod controller;

@@ -34,6 +34,8 @@ pub enum DemandMode {
 /// One cycle's setpoints for every joint, SI units.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Demand {
+    /// Which CiA 402 cyclic mode the drives run this cycle, and so which of the fields below
+    /// is the command and which only feed-forward.
     pub mode: DemandMode,
     /// rad. In position mode the target; in torque mode the measured pose, which is what the
     /// drive holds if it falls back to position mode.
@@ -44,14 +46,20 @@ pub struct Demand {
     pub torque: Joints,
 }
 
-/// A demand a guard refused.
+/// Why a rejecting guard refused a demand: the lowest-index joint at fault and the bound it
+/// crossed. The controller turns it into [`crate::StopReason::LimitViolation`] and quick-stops.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[error("q{}: {what} {value:.6} beyond its limit {limit:.6}", joint + 1)]
 pub struct Violation {
+    /// 0-based joint (the message says `q1`..`q6`).
     pub joint: JointIndex,
-    /// `"position"`, `"position step"`, ...
+    /// `"position"` ([`PositionLimit`]) or `"position step per cycle"` ([`StepLimit`]).
     pub what: &'static str,
+    /// For `position` the target, rad (NaN for a NaN target); for a step its size
+    /// `|target - previous|`, rad.
     pub value: f64,
+    /// For `position` the bound crossed (the upper one for NaN), rad; for a step
+    /// `v_max * dt`, rad, without the rounding slack the check allows.
     pub limit: f64,
 }
 
@@ -85,6 +93,8 @@ pub struct PositionLimit<G> {
 }
 
 impl<G: SetpointGuard> PositionLimit<G> {
+    /// Wraps `inner` with the joint range `lower..=upper`, rad (the config's `position_min`
+    /// and `position_max`). Only position-mode targets are judged.
     pub fn new(inner: G, lower: Joints, upper: Joints) -> Self {
         PositionLimit {
             inner,
@@ -92,6 +102,7 @@ impl<G: SetpointGuard> PositionLimit<G> {
             upper,
         }
     }
+    /// The guard this one passes accepted demands to.
     pub fn inner(&self) -> &G {
         &self.inner
     }
@@ -138,7 +149,7 @@ pub struct StepLimit<G> {
 const STEP_SLACK: f64 = 1e-6;
 
 impl<G: SetpointGuard> StepLimit<G> {
-    /// `velocity_max` in rad/s, `dt` the control cycle.
+    /// Wraps `inner`; the largest step is `velocity_max` (rad/s) times `dt`, the control cycle.
     pub fn new(inner: G, velocity_max: Joints, dt: Duration) -> Self {
         StepLimit {
             inner,
@@ -146,6 +157,7 @@ impl<G: SetpointGuard> StepLimit<G> {
             previous: None,
         }
     }
+    /// The guard this one passes accepted demands to.
     pub fn inner(&self) -> &G {
         &self.inner
     }
@@ -192,12 +204,16 @@ pub struct VelocityClamp<G> {
 }
 
 impl<G: SetpointGuard> VelocityClamp<G> {
+    /// Wraps `inner`, clamping to `velocity_max` (rad/s) per joint; a NaN feed-forward becomes
+    /// 0. Each bound must be non-negative and not NaN (the arm config guarantees it): the
+    /// clamp panics otherwise.
     pub fn new(inner: G, velocity_max: Joints) -> Self {
         VelocityClamp {
             inner,
             max: velocity_max,
         }
     }
+    /// The guard this one passes clamped demands to.
     pub fn inner(&self) -> &G {
         &self.inner
     }
@@ -229,6 +245,9 @@ pub struct TorqueClamp<G> {
 }
 
 impl<G: SetpointGuard> TorqueClamp<G> {
+    /// Wraps `inner`, clamping to `torque_max` (N m at the joint) per joint; a NaN torque
+    /// becomes 0. Each bound must be non-negative and not NaN (the arm config guarantees it):
+    /// the clamp panics otherwise.
     pub fn new(inner: G, torque_max: Joints) -> Self {
         TorqueClamp {
             inner,
@@ -236,10 +255,12 @@ impl<G: SetpointGuard> TorqueClamp<G> {
             clamped: [false; MANFRED_DOF],
         }
     }
+    /// The guard this one passes clamped demands to.
     pub fn inner(&self) -> &G {
         &self.inner
     }
-    /// Which joints the last demand clamped.
+    /// Which joints the last demand clamped (a NaN replaced by 0 counts as clamped); all false
+    /// after [`SetpointGuard::restart`].
     pub fn clamped(&self) -> [bool; MANFRED_DOF] {
         self.clamped
     }

@@ -32,23 +32,50 @@ const FIELDS: usize = 1 + MANFRED_DOF + 3;
 /// A recording that cannot be made or recovered. Each names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum RecorderError {
+    /// A file operation failed at the OS level; the `.part` file, if one was made, is left as
+    /// it is for [`recover`].
     #[error("{}: {op}: {source}", path.display())]
     Io {
+        /// The file operated on: the `.part` for create, write, sync, read, truncate and
+        /// rename. Empty only when [`Recording::finish`] finds its thread panicked.
         path: PathBuf,
+        /// The operation, as the message says it (`"create"`, `"write"`, `"sync"`,
+        /// `"rename"`, `"start the recording thread"`, ...).
         op: &'static str,
+        /// What the OS said.
         #[source]
         source: std::io::Error,
     },
+    /// The file a recording would create or become is already there; nothing was touched.
     #[error("{}: already exists; a recording never overwrites a file", path.display())]
-    Exists { path: PathBuf },
+    Exists {
+        /// The existing `NAME.csv` or `NAME.csv.part`.
+        path: PathBuf,
+    },
+    /// [`Recorder::create`] got a name that is not a plain file name.
     #[error("recording name {name:?}: {problem}")]
-    BadName { name: String, problem: &'static str },
+    BadName {
+        /// The name as given, without `.csv`.
+        name: String,
+        /// Which rule it breaks (empty, or a path with `/`, `\`, NUL, `.` or `..`).
+        problem: &'static str,
+    },
+    /// [`Recorder::create`] got a zero sample period.
     #[error("sample period {period:?}: must be positive")]
-    BadPeriod { period: Duration },
+    BadPeriod {
+        /// The period given.
+        period: Duration,
+    },
+    /// [`recover`] found a `.part` it cannot turn into a recording; the file is left as it is.
     #[error("{}:{line}: {problem}", path.display())]
     Corrupt {
+        /// The `.part` file.
         path: PathBuf,
+        /// 1-based line at fault (1 = the header); 0 when the whole file is at fault (not a
+        /// `.part` name, not UTF-8).
         line: usize,
+        /// What is wrong with that line, e.g. its field count or the field that is not a
+        /// number.
         problem: String,
     },
 }
@@ -61,12 +88,16 @@ fn io<'p>(path: &'p Path, op: &'static str) -> impl FnOnce(std::io::Error) -> Re
     }
 }
 
-/// The header line, without its newline.
+/// The header line, without its newline: `t,q1,q2,q3,q4,q5,q6,x,y,z`, the columns
+/// [`arm::recorded_columns`] names for six joints; [`recover`] requires it verbatim.
 pub fn header() -> String {
     recorded_columns(MANFRED_DOF).join(",")
 }
 
-/// Writes one recording. See the module documentation.
+/// Writes one recording, `dir/NAME.csv.part` then `dir/NAME.csv`, from states the caller
+/// hands it ([`Recorder::sample`]); the caller's loop decides when, the arm's time stamps
+/// decide which samples are kept. [`Recording`] runs one on its own thread. Durability and
+/// the no-overwrite rule are in the module documentation.
 #[derive(Debug)]
 pub struct Recorder {
     file: File,
@@ -133,6 +164,7 @@ impl Recorder {
         self
     }
 
+    /// The sample period, on the arm's clock, as given to [`Recorder::create`].
     pub fn period(&self) -> Duration {
         self.period
     }
@@ -142,7 +174,7 @@ impl Recorder {
         self.samples
     }
 
-    /// The file being written.
+    /// `dir/NAME.csv.part`, the file being written (what [`recover`] takes after a crash).
     pub fn part_path(&self) -> &Path {
         &self.part
     }
@@ -367,7 +399,7 @@ impl Recording {
         self.samples.load(Ordering::Acquire)
     }
 
-    /// The file being written.
+    /// `NAME.csv.part`, the file the thread is writing (what [`recover`] takes after a crash).
     pub fn part_path(&self) -> &Path {
         &self.part
     }

@@ -17,8 +17,13 @@ pub enum Phase {
     #[default]
     Offline,
     /// Bring-up in progress: `step` says which part, `joint` which drive, where it is one.
+    /// `Enable` and `FaultReset` show as this phase too while the drives change state.
     BringingUp {
+        /// `"waiting for boot-up"`, `"configuring"`, `"waiting for process data"`,
+        /// `"enabling"` or `"fault reset"`.
         step: &'static str,
+        /// The first drive (lowest index) the step still waits for; `None` when it waits for
+        /// none in particular.
         joint: Option<JointIndex>,
     },
     /// Drives configured and reachable, power off.
@@ -27,11 +32,18 @@ pub enum Phase {
     Holding,
     /// Gravity-compensated teach mode. `floating` is true while the enabling signal is fresh;
     /// when it goes stale the arm holds its pose until it is refreshed again.
-    Teaching { floating: bool },
+    Teaching {
+        /// True while the arm is under torque control and follows the hand; false while it
+        /// holds position.
+        floating: bool,
+    },
     /// Streaming a trajectory.
     Tracking,
     /// Every joint was quick-stopped; [`crate::ArmCommand::FaultReset`] clears it.
-    QuickStopped { reason: StopReason },
+    QuickStopped {
+        /// The first cause seen; later ones while stopped are not recorded.
+        reason: StopReason,
+    },
 }
 
 impl fmt::Display for Phase {
@@ -62,48 +74,96 @@ pub enum StopReason {
     Requested,
     /// A drive's heartbeat did not arrive in time.
     HeartbeatLost {
+        /// The silent drive (the first one found).
         joint: JointIndex,
+        /// Arm time since its last heartbeat (or since monitoring started, for a drive that
+        /// never beat); more than the config's `heartbeat.drive_timeout`.
         silent_for: Duration,
     },
     /// A drive's process data stopped coming (no fresh TPDO for `cycles` cycles).
-    StaleProcessData { joint: JointIndex, cycles: u32 },
-    /// A drive sent an emergency message.
-    Emergency { joint: JointIndex, code: u16 },
-    /// A drive reported a fault (CiA 402 Fault state), with its error code 0x603F.
-    DriveFault { joint: JointIndex, code: u16 },
-    /// The joint lagged its setpoint by more than the following-error window, rad.
-    FollowingError { joint: JointIndex, error: f64 },
-    /// A setpoint broke a position, velocity or torque limit that is enforced by rejection.
-    LimitViolation {
+    StaleProcessData {
+        /// The drive (the first one found).
         joint: JointIndex,
+        /// Consecutive cycles without both TPDO1 and TPDO2 from it: the
+        /// [`crate::ControllerOptions::stale_cycles`] limit when it is raised.
+        cycles: u32,
+    },
+    /// A drive sent an emergency message.
+    Emergency {
+        /// The drive that sent it.
+        joint: JointIndex,
+        /// The EMCY error code (CiA 301 / 402 code, e.g. 0x8611 following error); the message
+        /// says what it means.
+        code: u16,
+    },
+    /// A drive reported a fault (CiA 402 Fault or Fault Reaction Active) while powered or
+    /// being enabled, with its error code 0x603F.
+    DriveFault {
+        /// The drive in fault (the first one found).
+        joint: JointIndex,
+        /// Its error code (0x603F, as mapped in TPDO2).
+        code: u16,
+    },
+    /// The joint lagged its setpoint by more than the following-error window, rad.
+    FollowingError {
+        /// The joint (the first one found).
+        joint: JointIndex,
+        /// Measured minus demanded position, rad, signed, against the demand in force when
+        /// the drive sampled (two cycles back). May lie inside the window when it was the
+        /// drive's own following-error bit that tripped.
+        error: f64,
+    },
+    /// A setpoint broke a position, velocity or torque limit that is enforced by rejection.
+    /// Also raised by the motion watchdog on a measured speed or (while floating in teach
+    /// mode) position out of range.
+    LimitViolation {
+        /// The joint (the lowest index at fault).
+        joint: JointIndex,
+        /// `"position"` or `"position step per cycle"` (a rejected setpoint, see
+        /// [`crate::limits`]), `"measured velocity"` or `"measured position"` (the watchdog).
         what: &'static str,
+        /// The offending value: rad for positions and steps, rad/s for velocity.
         value: f64,
+        /// The bound it crossed, same unit; for velocity, `velocity_max` with the sign of
+        /// `value`.
         limit: f64,
     },
     /// A drive left Operation Enabled on its own while powered, without reporting a fault
     /// (e.g. it quick-stopped because it lost the master's heartbeat).
     DriveDisabled {
+        /// The drive (the first one found).
         joint: JointIndex,
+        /// The state its statusword reports instead of Operation Enabled.
         drive: DriveState,
     },
     /// A drive sent its boot-up message while running: it restarted and lost its
     /// configuration; bring the arm up again.
-    DriveRestarted { joint: JointIndex },
+    DriveRestarted {
+        /// The drive that booted.
+        joint: JointIndex,
+    },
     /// A drive sent a frame the master cannot use on one of its COB-IDs: `what` (TPDO1,
     /// TPDO2, EMCY, heartbeat) with `len` data bytes where its layout needs `expected`. Its
     /// mapping or firmware disagrees with the bus contract, so its data cannot be trusted.
     BadFrame {
+        /// The drive whose COB-ID the frame used.
         joint: JointIndex,
+        /// `"TPDO1"`, `"TPDO2"`, `"EMCY"` or `"heartbeat"`.
         what: &'static str,
+        /// The frame's 11-bit identifier.
         cob_id: u16,
+        /// Data bytes the frame carried.
         len: u8,
+        /// Data bytes its layout needs.
         expected: u8,
     },
     /// A drive's heartbeat reports it left NMT operational while running (stopped or
     /// pre-operational): its PDOs no longer run, e.g. because its own consumer of the master's
     /// heartbeat (0x1016) timed out and 0x1029 took it to pre-operational.
     LeftOperational {
+        /// The drive.
         joint: JointIndex,
+        /// The NMT state its heartbeat reports: stopped or pre-operational.
         state: canopen::nmt::NmtState,
     },
     /// The CAN controller went bus-off.
@@ -115,24 +175,40 @@ pub enum StopReason {
     BusErrorPassive,
     /// Bring-up failed at `step` on `joint` (where it is one) with the drive in `drive`.
     BringUp {
+        /// The step that timed out: `"boot-up after NMT reset communication"`,
+        /// `"first process data after NMT start"`, `"enable (CiA 402 power state machine)"`
+        /// or `"fault reset"` (the last two come after bring-up proper, from `Enable` and
+        /// `FaultReset`).
         step: &'static str,
+        /// The first drive that did not get through the step.
         joint: Option<JointIndex>,
+        /// That drive's power state when the step gave up ([`DriveState::Offline`] when it was
+        /// never heard).
         drive: DriveState,
     },
     /// Bring-up failed on an SDO transfer of a drive's configuration: object `index:sub`, and
     /// how the transfer ended.
     Configuration {
+        /// The drive being configured.
         joint: JointIndex,
         /// The drive's CANopen node id, as set on the drive itself.
         node: u8,
+        /// Object dictionary index of the transfer that failed (e.g. 0x1600 for a PDO
+        /// mapping, 0x6065 for the following-error window).
         index: u16,
+        /// Its sub-index.
         sub: u8,
+        /// How the transfer ended.
         failure: SdoFailure,
     },
     /// Bring-up found a device that is not a CiA 402 drive (0x1000 device type).
     NotADrive {
+        /// The joint the config assigns that node to.
         joint: JointIndex,
+        /// The node id that answered.
         node: u8,
+        /// The 0x1000 value it returned (0 if the answer was shorter than 4 bytes); its low
+        /// 16 bits, the device profile, are not 402.
         device_type: u32,
     },
 }
@@ -277,17 +353,30 @@ pub enum SdoFailure {
 }
 
 /// A drive's CiA 402 power state as the master last saw it, or `Offline` when it is not heard.
+/// Decoded from the statusword of each TPDO1; a drive that falls silent keeps its last state
+/// (the heartbeat and process-data watchdogs report the silence).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum DriveState {
+    /// No TPDO1 from the drive since the controller started or the last bring-up began.
     #[default]
     Offline,
+    /// Initialising; also what a statusword that matches no CiA 402 state decodes to, since
+    /// it allows nothing.
     NotReadyToSwitchOn,
+    /// Powerless, the state after power-up or a fault reset; `Enable` starts from here.
     SwitchOnDisabled,
+    /// Powerless, shutdown command accepted.
     ReadyToSwitchOn,
+    /// High voltage on, no torque.
     SwitchedOn,
+    /// Power on, following the setpoints: the only state a powered arm accepts.
     OperationEnabled,
+    /// Decelerating or, with 0x605A = 6 as the driver configures it, holding after a quick
+    /// stop.
     QuickStopActive,
+    /// A fault was detected and the drive is reacting to it (braking).
     FaultReactionActive,
+    /// Faulted, powerless; needs a fault reset.
     Fault,
 }
 
@@ -326,6 +415,8 @@ impl TrackProgress {
         }
     }
 
+    /// True once the last setpoint has been sent (also for a one-point trajectory before its
+    /// only point is sent).
     pub fn done(&self) -> bool {
         self.index + 1 >= self.len
     }
@@ -336,6 +427,7 @@ impl TrackProgress {
 pub struct ArmState {
     /// Time of the measurement on the arm's clock.
     pub time: Duration,
+    /// Where the life cycle stands, with the stop reason when stopped.
     pub phase: Phase,
     /// Measured joint positions, rad.
     pub position: Joints,
@@ -345,6 +437,7 @@ pub struct ArmState {
     pub torque: Joints,
     /// The setpoint sent last: positions (rad) in position modes, torques (N m) in teach mode.
     pub setpoint: Joints,
+    /// Each drive's CiA 402 power state, from its latest statusword.
     pub drives: [DriveState; MANFRED_DOF],
     /// Tool pose in the arm's base frame (forward kinematics of `position`).
     pub tool: Isometry3<f64>,

@@ -10,22 +10,33 @@ use crate::JointIndex;
 /// which the backend may feed forward.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrajectoryPoint {
+    /// Joint positions, rad: the position target of that cycle. Finite.
     pub position: Joints,
+    /// Joint velocities, rad/s: velocity feed-forward (0x60FF), clamped to each joint's
+    /// `velocity_max` by the backend. Finite.
     pub velocity: Joints,
 }
 
 /// Why a list of setpoints cannot be streamed; each names the point and joint at fault.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TrajectoryError {
+    /// No points: there would be no first setpoint to check against the current pose.
     #[error("a trajectory needs at least one point")]
     Empty,
+    /// A zero period: the points would all fall at one instant.
     #[error("the setpoint period must be positive, got {period:?}")]
-    ZeroPeriod { period: Duration },
+    ZeroPeriod {
+        /// The period given (always zero; kept for the message).
+        period: Duration,
+    },
     /// `joint` counts from 0 like every [`crate::JointIndex`]; the message says `q1`..`q6`.
     #[error("point {index}, joint q{}: {what} is not finite", joint + 1)]
     NotFinite {
+        /// 0-based index of the first point with a NaN or infinite value.
         index: usize,
+        /// 0-based joint of that value.
         joint: JointIndex,
+        /// `"position"` or `"velocity"` (positions are checked first).
         what: &'static str,
     },
 }
@@ -59,23 +70,29 @@ impl Trajectory {
         Ok(Trajectory { period, points })
     }
 
+    /// Time between consecutive setpoints; positive.
     pub fn period(&self) -> Duration {
         self.period
     }
 
+    /// The setpoints in the order they are streamed, one per period; never empty.
     pub fn points(&self) -> &[TrajectoryPoint] {
         &self.points
     }
 
+    /// Number of setpoints, at least 1.
     pub fn len(&self) -> usize {
         self.points.len()
     }
 
+    /// Always false ([`Trajectory::new`] refuses an empty list); here for the `len`
+    /// convention.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
 
-    /// Time from the first setpoint to the last.
+    /// Time from the first setpoint to the last: `period * (len - 1)`, zero for one point
+    /// (saturating the point count at `u32::MAX`).
     pub fn duration(&self) -> Duration {
         self.period * u32::try_from(self.points.len() - 1).unwrap_or(u32::MAX)
     }

@@ -21,7 +21,9 @@ pub struct JointScale {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[error("{field} = {value}: a scale factor must be positive and finite")]
 pub struct BadScale {
+    /// The joint config key: `increments_per_rad` or `rated_torque`.
     pub field: &'static str,
+    /// The value given.
     pub value: f64,
 }
 
@@ -35,6 +37,9 @@ fn round_i16(x: f64) -> i16 {
 }
 
 impl JointScale {
+    /// The scale from `increments_per_rad` (encoder increments per radian at the joint, after
+    /// the gear) and `rated_torque` (N m at the joint the drive calls 1000 per mille); both
+    /// must be positive and finite.
     pub fn new(increments_per_rad: f64, rated_torque: f64) -> Result<JointScale, BadScale> {
         for (field, value) in [
             ("increments_per_rad", increments_per_rad),

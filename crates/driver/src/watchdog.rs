@@ -27,6 +27,8 @@ pub struct HeartbeatWatch {
 }
 
 impl HeartbeatWatch {
+    /// A watch that reports a drive silent for longer than `timeout` (the config's
+    /// `heartbeat.drive_timeout`); disarmed until [`HeartbeatWatch::arm`].
     pub fn new(timeout: Duration) -> Self {
         HeartbeatWatch {
             timeout,
@@ -40,10 +42,13 @@ impl HeartbeatWatch {
         self.last = [Some(now); MANFRED_DOF];
     }
 
+    /// Stops monitoring every drive (at the start of a bring-up, when no drive beats yet).
     pub fn disarm(&mut self) {
         self.last = [None; MANFRED_DOF];
     }
 
+    /// A heartbeat from `joint`'s drive at `now`. Ignored while disarmed or for a joint
+    /// index past the last drive.
     pub fn beat(&mut self, joint: JointIndex, now: Duration) {
         if let Some(last) = self.last.get_mut(joint)
             && last.is_some()
@@ -90,10 +95,14 @@ impl ProcessDataWatch {
         self.fresh = [false; MANFRED_DOF];
     }
 
+    /// Stops reporting, at the start of a bring-up; the next [`ProcessDataWatch::arm`] resets
+    /// the counts.
     pub fn disarm(&mut self) {
         self.armed = false;
     }
 
+    /// Marks `joint`'s drive as having sent fresh data this cycle; an index past the last
+    /// drive is ignored.
     pub fn received(&mut self, joint: JointIndex) {
         if let Some(f) = self.fresh.get_mut(joint) {
             *f = true;
@@ -145,6 +154,8 @@ pub struct FollowingErrorWatch {
 }
 
 impl FollowingErrorWatch {
+    /// A watch with each joint's following-error window, rad (the config's
+    /// `following_error_window`, the same one written to the drives' 0x6065).
     pub fn new(window: Joints) -> Self {
         FollowingErrorWatch {
             window,
@@ -159,6 +170,8 @@ impl FollowingErrorWatch {
         self.sent[self.head] = demand;
     }
 
+    /// Forgets the demands sent, so nothing is checked until position demands have been sent
+    /// again for [`DEMAND_TO_MEASUREMENT_CYCLES`] cycles (at the start of a bring-up).
     pub fn clear(&mut self) {
         self.sent = [None; DEMAND_TO_MEASUREMENT_CYCLES];
     }
@@ -195,6 +208,8 @@ pub struct MotionWatch {
 }
 
 impl MotionWatch {
+    /// A watch with each joint's range `lower..=upper` (rad) and `velocity_max` (rad/s), the
+    /// config's limits.
     pub fn new(lower: Joints, upper: Joints, velocity_max: Joints) -> Self {
         MotionWatch {
             lower,
@@ -203,6 +218,10 @@ impl MotionWatch {
         }
     }
 
+    /// The first joint (lowest index) whose measured `|velocity|` exceeds `velocity_max`, or,
+    /// when `floating`, whose measured `position` is outside its range; the speed of a joint
+    /// is checked before its position. Reported as [`StopReason::LimitViolation`] with `what`
+    /// `"measured velocity"` or `"measured position"`.
     pub fn check(
         &self,
         position: &Joints,

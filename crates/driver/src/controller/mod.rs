@@ -62,7 +62,8 @@ use crate::{
 /// drives at 250 Hz.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ControllerOptions {
-    /// The master's own node id, for its heartbeat (0x700 + id) and the drives' 0x1016.
+    /// The master's own node id, for its heartbeat (0x700 + id) and the drives' 0x1016; in
+    /// 1..=127 and no drive's id, else [`DriverError::MasterNode`].
     pub master_node: u8,
     /// How long the SDO client waits for each response during configuration.
     pub sdo_timeout: Duration,
@@ -180,7 +181,17 @@ struct Measurements {
     fresh2: [bool; MANFRED_DOF],
 }
 
-/// See the module documentation.
+/// The CANopen backend's control loop for one six-joint arm, as a state machine stepped by
+/// time: each [`Controller::cycle`] drains the bus, applies the queued requests, runs
+/// bring-up or the watchdogs and the current mode, and sends SYNC, every drive's RPDOs and
+/// the master's heartbeat. It owns no thread and reads no clock: [`crate::CanopenArm`] runs it
+/// on the wall clock, tests step it on simulated time.
+///
+/// Safety policy it enforces: every demand passes [`crate::limits::Limits`]; a rejection, a
+/// watchdog, an EMCY, a drive fault or restart, and an error-passive (while powered) or
+/// bus-off CAN controller each quick-stop every joint in the cycle they are seen, and the
+/// stop stays latched until [`ArmCommand::FaultReset`]. Error-warning is published only.
+/// Once running, a cycle allocates nothing.
 #[derive(Debug)]
 pub struct Controller {
     model: ArmModel,
@@ -345,7 +356,8 @@ impl Controller {
         })
     }
 
-    /// The control cycle (the SYNC period).
+    /// The control cycle (the SYNC period): `1 / bus.cycle_rate` from the config. A
+    /// [`Trajectory`] to track must have this period.
     pub fn period(&self) -> Duration {
         self.period
     }
@@ -378,7 +390,8 @@ impl Controller {
         self.rejected_frames
     }
 
-    /// Records the overrun count of the thread that runs the controller, for the state.
+    /// Records the overrun count of the thread that runs the controller; published as
+    /// [`ArmState::overruns`] from the next cycle on.
     pub fn set_overruns(&mut self, overruns: u64) {
         self.state.overruns = overruns;
     }
