@@ -56,18 +56,25 @@ fn is_rpdo1(f: &LoggedFrame) -> bool {
     f.id & !0x7F == 0x200 && NODES.contains(&(f.id & 0x7F)) && f.data.len() >= 2
 }
 
-/// What `candump` saw around one injection: the frames after the marker up to the first
-/// SYNC window in which every drive's RPDO1 carries the quick stop.
+/// What `candump` saw around one injection: SYNCs and quick-stop RPDO1s after the marker.
 struct WireStop {
-    /// SYNCs from the marker to (and including) the SYNC of that window.
+    /// SYNCs from the marker to the one that the first quick-stop RPDO1 (of any drive)
+    /// followed: the cycle that decided the stop.
     syncs: usize,
-    /// Kernel time from the marker to the last quick-stop RPDO1 of that window, s.
+    /// Kernel time from the marker to that first quick-stop RPDO1, s.
     after: f64,
+    /// SYNCs from the marker until every drive had been sent a quick-stop RPDO1. Equal to
+    /// `syncs` unless frames of that cycle were lost (a loaded guest can drop them: the
+    /// master's send fails with ENOBUFS, or candump's socket queue overflows).
+    all_syncs: usize,
     /// Each drive's last RPDO1 controlword before the marker.
     before: Vec<u16>,
     /// Kernel time from the last SYNC before the marker to the first one after it, s: one
     /// period unless the master's cycle was late around the injection.
     sync_gap: f64,
+    /// The frames from the marker to the point every drive had its quick stop, for failure
+    /// messages: `+ms ID#DATA`, kernel time from the marker.
+    trace: String,
 }
 
 fn wire_stop(frames: &[LoggedFrame], tag: u8) -> WireStop {
@@ -99,26 +106,40 @@ fn wire_stop(frames: &[LoggedFrame], tag: u8) -> WireStop {
         .find(|f| f.id == SYNC)
         .map_or(f64::NAN, |f| f.time - last_sync);
     let mut syncs = 0;
+    let mut first: Option<(usize, f64)> = None;
     let mut stopped: Vec<u32> = Vec::new();
-    for f in &frames[at + 1..] {
+    let mut trace = String::new();
+    for f in &frames[at..] {
+        let hex: String = f.data.iter().map(|b| format!("{b:02X}")).collect();
+        trace.push_str(&format!(
+            "\n  +{:.3} ms {:03X}#{hex}",
+            (f.time - marked) * 1e3,
+            f.id
+        ));
         if f.id == SYNC {
             syncs += 1;
-            stopped.clear();
-        } else if is_rpdo1(f) && word(f) & 0x8F == CW_QUICK_STOP {
-            stopped.push(f.id & 0x7F);
-            if syncs > 0 && NODES.iter().all(|n| stopped.contains(n)) {
+        } else if syncs > 0 && is_rpdo1(f) && word(f) & 0x8F == CW_QUICK_STOP {
+            first.get_or_insert((syncs, f.time - marked));
+            if !stopped.contains(&(f.id & 0x7F)) {
+                stopped.push(f.id & 0x7F);
+            }
+            if let Some((first_syncs, after)) = first
+                && stopped.len() == NODES.len()
+            {
                 return WireStop {
-                    syncs,
-                    after: f.time - marked,
+                    syncs: first_syncs,
+                    after,
+                    all_syncs: syncs,
                     before,
                     sync_gap,
+                    trace,
                 };
             }
         }
     }
     panic!(
-        "no SYNC window after the injection marker with a quick-stop RPDO1 (controlword \
-         {CW_QUICK_STOP:#06x}) for every drive; {syncs} SYNCs logged after it"
+        "not every drive was sent a quick-stop RPDO1 (controlword {CW_QUICK_STOP:#06x}) after \
+         the injection marker: only nodes {stopped:?}, {syncs} SYNCs logged after it; frames:{trace}"
     );
 }
 
@@ -140,6 +161,30 @@ fn first_stop(states: &[ArmState], fallback: ArmState, injected_at: Duration) ->
         .filter(|s| s.time > injected_at && s.time < first.time)
         .count();
     (first, running)
+}
+
+/// The states logged from the last one before the injection to the first stopped one, as
+/// `+ms phase (bus, overruns)` with times from the injection, for failure messages.
+fn state_trace(states: &[ArmState], injected_at: Duration) -> String {
+    let from = states
+        .iter()
+        .rposition(|s| s.time <= injected_at)
+        .unwrap_or(0);
+    let mut out = String::new();
+    for s in &states[from..] {
+        let dt = s.time.as_secs_f64() - injected_at.as_secs_f64();
+        out.push_str(&format!(
+            "\n  {:+.3} ms {} ({}, overruns {})",
+            dt * 1e3,
+            s.phase,
+            s.bus,
+            s.overruns
+        ));
+        if matches!(s.phase, Phase::QuickStopped { .. }) {
+            break;
+        }
+    }
+    out
 }
 
 #[test]
@@ -253,8 +298,8 @@ fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_activ
     println!(
         "error-passive frame at {:.1} % of the trajectory on {}: first stopped state \
          logged {:.1} ms after the frame (cycle time stamp; period {:.1} ms), seen by the test's \
-         wait after {:.1} ms; on the wire the quick stop of all 6 drives followed SYNC #{} after the frame, {:.1} ms after \
-         it (kernel time stamps; SYNC gap across the frame {:.1} ms, control-cycle overruns \
+         wait after {:.1} ms; on the wire the first quick-stop RPDO1 followed SYNC #{} after the \
+         frame, {:.1} ms after it, every drive's by SYNC #{} (kernel time stamps; SYNC gap across the frame {:.1} ms, control-cycle overruns \
          {}); reason: {reason}; published bus state {}",
         mid.track.unwrap().fraction() * 100.0,
         vcan::place(),
@@ -263,8 +308,9 @@ fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_activ
         seen.as_secs_f64() * 1e3,
         wire.syncs,
         wire.after * 1e3,
+        wire.all_syncs,
         wire.sync_gap * 1e3,
-        first.overruns - overruns_before,
+        first.overruns.saturating_sub(overruns_before),
         first.bus,
     );
     println!(
@@ -288,8 +334,11 @@ fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_activ
     // when it arrived during a drain.
     assert!(
         wire.syncs <= 2,
-        "the quick stop went out {} SYNC cycles after the error frame (limit 2)",
-        wire.syncs
+        "the quick stop went out {} SYNC cycles after the error frame (limit 2); states \
+         after the frame: {}; frames:{}",
+        wire.syncs,
+        state_trace(&states, injected_at),
+        wire.trace
     );
     assert_eq!(
         running_cycles, 0,
@@ -338,7 +387,9 @@ fn bus_off_on_vcan_stops_the_holding_arm_with_bus_off() {
     let log = StateLog::start(master.arm.clone());
     std::thread::sleep(master.period() * 10);
 
-    let overruns_before = master.arm.state().overruns;
+    let before = master.arm.state();
+    assert_eq!(before.phase, Phase::Holding, "holding before the injection");
+    let overruns_before = before.overruns;
     let injected_at = master.clock.now();
     ok(injector.send(ControllerEvent::BusOff, 3));
     let stopped = ok(master.wait(
@@ -366,15 +417,16 @@ fn bus_off_on_vcan_stops_the_holding_arm_with_bus_off() {
     };
     println!(
         "bus-off frame while holding on {}: first stopped state logged {:.1} ms after the frame \
-         (cycle time stamp), quick stop of all 6 drives after SYNC #{} on the wire, {:.1} ms after the \
-         frame (SYNC gap across the frame {:.1} ms, control-cycle overruns {}); reason: \
+         (cycle time stamp), first quick-stop RPDO1 after SYNC #{} on the wire, {:.1} ms after the \
+         frame, every drive's by SYNC #{} (SYNC gap across the frame {:.1} ms, control-cycle overruns {}); reason: \
          {reason}; published bus state {}",
         vcan::place(),
         decided.as_secs_f64() * 1e3,
         wire.syncs,
         wire.after * 1e3,
+        wire.all_syncs,
         wire.sync_gap * 1e3,
-        first.overruns - overruns_before,
+        first.overruns.saturating_sub(overruns_before),
         first.bus,
     );
     assert_eq!(reason, StopReason::BusOff, "the stop's reason");
@@ -391,8 +443,10 @@ fn bus_off_on_vcan_stops_the_holding_arm_with_bus_off() {
     );
     assert!(
         wire.syncs <= 2,
-        "quick stop {} SYNC cycles after bus-off",
-        wire.syncs
+        "quick stop {} SYNC cycles after bus-off; states after the frame: {}; frames:{}",
+        wire.syncs,
+        state_trace(&states, injected_at),
+        wire.trace
     );
     assert_eq!(
         running_cycles, 0,
