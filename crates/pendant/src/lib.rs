@@ -22,6 +22,8 @@
 //! | + / - | speed override |
 //! | q, Ctrl-C | quit (the recording is finalised, the arm left holding) |
 
+#![warn(missing_docs)]
+
 mod app;
 mod plane;
 pub mod sim;

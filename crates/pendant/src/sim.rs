@@ -5,11 +5,17 @@
 /// A jog key's direction in the arm's base frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JogDirection {
+    /// +x (forward on Manfred): the Right arrow.
     XPlus,
+    /// -x: the Left arrow.
     XMinus,
+    /// +y: Page Up.
     YPlus,
+    /// -y: Page Down.
     YMinus,
+    /// +z (up): the Up arrow.
     ZPlus,
+    /// -z: the Down arrow.
     ZMinus,
 }
 
@@ -27,10 +33,14 @@ impl JogDirection {
     }
 }
 
-/// The simulator refused a jog.
+/// The simulator refused a jog (in the binary: its hand command could not reach the
+/// simulator's thread). The pendant logs it as a warning and goes on.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{0}")]
-pub struct JogError(pub String);
+pub struct JogError(
+    /// The simulator's own message, shown after `jog: ` in the log.
+    pub String,
+);
 
 /// The simulated hand: a spring-damper from the tool to a target the jog keys move. Calls
 /// must not block (the adapter forwards them to the simulator's thread).

@@ -18,35 +18,58 @@ use planner::trajectory::{TimingLimits, joint_path, time_scale};
 pub enum Job {
     /// FM Learning on these demonstrations with these parameters, then the second wave.
     Learn {
+        /// Every demonstration to learn from, already in the task's planning space; they
+        /// replace the task file's list for this job.
         demos: Vec<Demonstration>,
+        /// Area of influence and saturation to learn with (replacing the task's
+        /// `[learning]`).
         params: LearningParams,
     },
     /// A path from the arm's configuration `start` down the latest plan, and its timing at
     /// `speed`; `replay` says the app will stream it as soon as it arrives.
     Preview {
+        /// Joint configuration to start from, rad: the arm's measured pose when asked.
         start: Joints,
+        /// Speed override: the timing's `speed` factor on the limits (the pendant's `+`/`-`
+        /// keep it in 0.1..=1.0).
         speed: f64,
+        /// Whether the app streams the result to the arm on arrival (`g`) or only draws it
+        /// (`p`).
         replay: bool,
     },
 }
 
-/// What comes back.
+/// What comes back, one per job, in the order the jobs were sent.
 #[derive(Debug)]
 pub enum Outcome {
+    /// A [`Job::Learn`] succeeded; the worker keeps this plan for later previews.
     Learned {
+        /// The learned plan (both waves), shared with the worker.
         plan: Arc<Plan>,
+        /// How many demonstrations it was learned from.
         demos: usize,
+        /// The parameters it was learned with.
         params: LearningParams,
         /// The path from the start of the latest demonstration, the learned skill itself.
         path: Option<Path>,
     },
+    /// A [`Job::Preview`] succeeded.
     Previewed {
+        /// The path down the plan's D from the start pose to the goal, in the task's planning
+        /// space.
         path: Path,
+        /// That path in joint space, timed for the arm's control cycle at the job's speed.
         trajectory: Trajectory,
+        /// The job's `replay` flag, passed back.
         replay: bool,
     },
     /// A job failed; the message names what and why.
-    Failed { job: &'static str, message: String },
+    Failed {
+        /// `"learn"`, `"preview"` or `"replay"`.
+        job: &'static str,
+        /// The planner's, the task space's or the timing's error message.
+        message: String,
+    },
 }
 
 /// The handle: send jobs, poll outcomes. Dropping it ends the thread after its current job.
@@ -61,13 +84,19 @@ pub struct Worker {
 /// Everything the worker needs that does not change during a session.
 #[derive(Debug, Clone)]
 pub struct Setup {
+    /// The task (planning space, obstacles, path settings); its environment is built on the
+    /// first learn and kept.
     pub task: Task,
+    /// The arm model, for the task-space mapping and the inverse kinematics of previews.
     pub model: ArmModel,
+    /// Joint velocity, acceleration and jerk limits the timing respects at full speed.
     pub limits: TimingLimits,
+    /// The arm's control cycle: a preview's trajectory has one setpoint per period.
     pub period: Duration,
 }
 
 impl Worker {
+    /// Starts the worker thread (`pendant-planner`); fails only when the OS refuses a thread.
     pub fn spawn(setup: Setup) -> Result<Worker, std::io::Error> {
         let (jobs, job_rx) = channel::<Job>();
         let (out_tx, outcomes) = channel::<Outcome>();
