@@ -57,9 +57,13 @@ pub enum Action {
     Preview,
     /// Path from the current pose, streamed to the arm.
     Replay,
-    /// Change the speed override by this many percent.
+    /// Change the speed override by this many percent (kept in 10 % to 100 %, in 10 % steps).
     Speed(i32),
+    /// Show or hide the key overlay (`?`, F1); while it is shown, any other bound key only
+    /// hides it, except the quick stop, which still acts.
     ToggleHelp,
+    /// Leave the UI loop (`q`, Ctrl-C); [`App::shutdown`] then finishes the recording and
+    /// leaves the arm holding.
     Quit,
 }
 
@@ -121,24 +125,38 @@ pub fn action_for(key: &KeyEvent) -> Option<Action> {
     })
 }
 
-/// A session that cannot start.
+/// A session that cannot start: [`Config::load`] or [`App::new`] failed.
 #[derive(Debug, thiserror::Error)]
 pub enum SessionError {
+    /// The task file cannot be used (the planner's error names the file, line and key).
     #[error(transparent)]
     Task(#[from] planner::InputError),
+    /// The arm config cannot be used (the error names the file, line and field).
     #[error(transparent)]
     Arm(#[from] arm::ConfigError),
+    /// The URDF the arm config names cannot be made into a model.
     #[error("{path}: {source}")]
     Urdf {
+        /// The URDF file, resolved against the arm config's folder.
         path: PathBuf,
+        /// What is wrong with it.
         #[source]
         source: Box<arm::UrdfError>,
     },
+    /// The task has no `[learning]` table, so relearning with `[` `]` `{` `}` would have no
+    /// starting values.
     #[error("task {task}: learning parameters are missing ([learning] with aoi and sat)")]
-    NoLearning { task: PathBuf },
+    NoLearning {
+        /// The task file.
+        task: PathBuf,
+    },
+    /// Reading the task file's text, creating the session folder or starting the planning
+    /// thread failed.
     #[error("{path}: {source}")]
     Io {
+        /// The task file, the session folder, or `<planning thread>`.
         path: PathBuf,
+        /// What the OS said.
         #[source]
         source: std::io::Error,
     },
@@ -149,12 +167,19 @@ pub enum SessionError {
 pub struct Config {
     /// The arm description (bus, drives, teach and recorder settings).
     pub arm: arm::ArmConfig,
+    /// The task: planning space, obstacles, demonstrations listed in the file, learning
+    /// parameters.
     pub task: Task,
     /// The task file's text, rewritten by Save.
     pub task_text: String,
+    /// The kinematic and dynamic model built from the arm config's URDF.
     pub model: arm::ArmModel,
+    /// Teach mode settings from the config's `[teach]` (damping, friction compensation,
+    /// enabling timeout), sent with every `t`.
     pub teach: TeachParams,
+    /// The recorder's sample period, from `[recorder]`.
     pub sample_period: Duration,
+    /// Joint limits for timing previews and replays, from the config's joints.
     pub limits: TimingLimits,
     /// The arm's control cycle: replayed trajectories have one setpoint per cycle.
     pub period: Duration,
@@ -203,18 +228,28 @@ impl Config {
 pub struct LogLine {
     /// On the arm's clock.
     pub at: Duration,
+    /// How the log pane marks it.
     pub level: Level,
+    /// The message, one line, for the operator.
     pub text: String,
 }
 
+/// How serious a log line is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Level {
+    /// Progress and results: phase changes, learned, recorded, saved.
     Info,
+    /// Something refused or skipped that the operator can act on (a refused request, a key
+    /// that does nothing now, a file that cannot be read); the arm is unaffected.
     Warn,
+    /// The arm stopped or something was lost: quick stops, a degraded CAN bus, a request that
+    /// could not be queued, a recording that stopped.
     Fault,
 }
 
-/// The pendant. See the crate documentation for the key bindings.
+/// The pendant session: the arm handle, the demonstrations, the plan, the recorder and the
+/// event log, driven by [`App::run`] (or, in tests, [`App::apply`] and [`App::tick`]) and
+/// drawn by its `Widget` impl. See the crate documentation for the key bindings.
 pub struct App {
     pub(crate) arm: Arc<dyn Arm>,
     pub(crate) sim: Option<Box<dyn SimControls>>,
@@ -388,7 +423,8 @@ impl App {
         Ok(())
     }
 
-    /// A terminal event.
+    /// Handles one terminal event: a key press or repeat becomes its [`Action`] (see
+    /// [`action_for`]); key releases and other events are ignored.
     pub fn handle_event(&mut self, event: &Event) {
         if let Event::Key(key) = event
             && let Some(action) = action_for(key)
@@ -828,33 +864,46 @@ impl App {
 
     // Read access for the binary, tests and the renderer.
 
+    /// The arm's state as of the last [`App::tick`] or action.
     pub fn state(&self) -> &ArmState {
         &self.state
     }
+    /// The demonstrations learning uses: the task file's, then those recorded or loaded in
+    /// this session, in that order.
     pub fn demonstrations(&self) -> &[Demonstration] {
         &self.demos
     }
+    /// The current area of influence and saturation (the task's, as changed with `[` `]`
+    /// `{` `}`).
     pub fn learning(&self) -> &LearningParams {
         &self.learning
     }
+    /// The plan of the last successful learn, if any.
     pub fn plan(&self) -> Option<&Plan> {
         self.plan.as_deref()
     }
+    /// The path of the last preview or replay, in the task's planning space; cleared by a new
+    /// learn.
     pub fn preview_path(&self) -> Option<&Path> {
         self.preview.as_ref()
     }
+    /// The speed override for previews and replays, 0.1 to 1.0 (starts at 0.5).
     pub fn speed(&self) -> f64 {
         self.speed
     }
+    /// Whether a demonstration is being recorded.
     pub fn is_recording(&self) -> bool {
         self.recorder.is_some()
     }
+    /// Whether quit was asked for; [`App::run`] returns once it is.
     pub fn should_quit(&self) -> bool {
         self.quit
     }
+    /// Whether the key overlay is shown.
     pub fn help_shown(&self) -> bool {
         self.help
     }
+    /// The event log, oldest first; the last 200 lines are kept.
     pub fn log_lines(&self) -> impl Iterator<Item = &LogLine> {
         self.log.iter()
     }
