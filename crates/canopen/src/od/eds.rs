@@ -500,10 +500,19 @@ pub fn read(text: &str, node: NodeId) -> Result<ObjectDictionary, EdsError> {
                 section: name.clone(),
                 key: "the object's section",
             })?;
-            let kind = match s.get("ObjectType").and_then(|t| parse_int(t, node)) {
-                None | Some((7, _)) => ObjectKind::Var,
-                Some((8, _)) => ObjectKind::Array,
-                Some((9, _)) => ObjectKind::Record,
+            // A missing ObjectType means VAR (CiA 306); one that is written must parse.
+            let object_type = match s.get("ObjectType") {
+                None => None,
+                Some(t) => Some(
+                    parse_int(t, node)
+                        .ok_or_else(|| field_err(s, "ObjectType", "not an integer"))?
+                        .0,
+                ),
+            };
+            let kind = match object_type {
+                None | Some(7) => ObjectKind::Var,
+                Some(8) => ObjectKind::Array,
+                Some(9) => ObjectKind::Record,
                 Some(_) => return Err(field_err(s, "ObjectType", "not 0x7, 0x8 or 0x9")),
             };
             let object = match kind {
@@ -651,5 +660,15 @@ mod tests {
             read(text, n).unwrap_err().to_string(),
             "EDS section [6060]: missing DataType"
         );
+        // An ObjectType that does not parse is reported, not taken as VAR.
+        let text = "[OptionalObjects]\nSupportedObjects=1\n1=0x6060\n\n[6060]\nParameterName=M\nObjectType=0xZ\nDataType=0x0002\nAccessType=rw\nDefaultValue=3\n";
+        assert_eq!(
+            read(text, n).unwrap_err().to_string(),
+            "EDS section [6060] line 7: ObjectType=\"0xZ\": not an integer"
+        );
+        // Missing, it is VAR.
+        let text = "[OptionalObjects]\nSupportedObjects=1\n1=0x6060\n\n[6060]\nParameterName=M\nDataType=0x0002\nAccessType=rw\nDefaultValue=3\n";
+        let od = read(text, n).unwrap();
+        assert_eq!(od.get::<i8>(ObjectAddr::new(0x6060, 0)), Ok(3));
     }
 }
