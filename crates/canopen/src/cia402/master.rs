@@ -45,15 +45,21 @@ fn state_name(s: Option<State>) -> String {
 }
 
 fn sw_text(sw: Option<u16>, code: Option<u16>) -> String {
-    let mut t = String::new();
-    if let Some(sw) = sw {
-        t.push_str(&format!(" (statusword 0x{sw:04X}"));
-        if let Some(c) = code.filter(|c| *c != 0) {
-            t.push_str(&format!(", error code 0x{c:04X}"));
-        }
-        t.push(')');
+    // 0x603F is worth showing even when no statusword came (a drive that answers SDO reads
+    // of its error code but never sends 0x6041 still says why it is stuck).
+    let parts: Vec<String> = [
+        sw.map(|sw| format!("statusword 0x{sw:04X}")),
+        code.filter(|c| *c != 0)
+            .map(|c| format!("error code 0x{c:04X}")),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if parts.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", parts.join(", "))
     }
-    t
 }
 
 /// What to do next.
@@ -279,6 +285,11 @@ mod tests {
         assert_eq!(
             err.to_string(),
             "node 4 did not reach operation enabled within 5ms: stuck in no known state"
+        );
+        // No statusword ever, but 0x603F could be read: the code is kept.
+        assert_eq!(
+            silent.stuck(Some(0x7500)).to_string(),
+            "node 4 did not reach operation enabled within 5ms: stuck in no known state (error code 0x7500)"
         );
     }
 }
