@@ -102,7 +102,7 @@ impl Trajectory {
         &self.points[0]
     }
 
-    /// The last point.
+    /// The last point: where the arm is left holding when tracking ends.
     pub fn last(&self) -> &TrajectoryPoint {
         &self.points[self.points.len() - 1]
     }
