@@ -194,7 +194,7 @@ fn teach_learn_and_replay_through_real_frames() {
     let start = space.to_space(&q0);
     let path = plan.path_from(&start, &task.path).unwrap();
     let waypoints = joint_path(&model, &columns, &path, &q0).unwrap();
-    let limits = TimingLimits::from_config(&config);
+    let limits = TimingLimits::from_config(&config).unwrap();
     let trajectory = time_scale(&waypoints, &limits, master.period(), SPEED).unwrap();
     let duration = trajectory.duration();
     let log = StateLog::start(master.arm.clone());

@@ -143,6 +143,9 @@ pub enum SessionError {
         #[source]
         source: Box<arm::UrdfError>,
     },
+    /// The arm config does not give timing limits for every joint.
+    #[error(transparent)]
+    Timing(#[from] planner::ReplayError),
     /// The task has no `[learning]` table, so relearning with `[` `]` `{` `}` would have no
     /// starting values.
     #[error("task {task}: learning parameters are missing ([learning] with aoi and sat)")]
@@ -216,7 +219,7 @@ impl Config {
                 enabling_timeout: arm_config.teach.enable_timeout,
             },
             sample_period: arm_config.recorder.sample_period,
-            limits: TimingLimits::from_config(&arm_config),
+            limits: TimingLimits::from_config(&arm_config)?,
             period: arm_config.cycle_period(),
             session: session.to_path_buf(),
         })

@@ -187,15 +187,33 @@ impl Demonstration {
 
     /// Builds a demonstration from points directly (tests, generated demonstrations); `t` is
     /// the sample index in seconds and `lines` count from 2 as if written below a header.
-    pub fn from_points(file: &Path, ndim: usize, points: Vec<f64>) -> Demonstration {
-        let n = points.len() / ndim.max(1);
-        Demonstration {
+    /// `points` must hold one or more whole points of `ndim` (at least 1) coordinates: a
+    /// demonstration is never empty, so [`Demonstration::first`] and
+    /// [`Demonstration::last`] always have a sample to give.
+    pub fn from_points(
+        file: &Path,
+        ndim: usize,
+        points: Vec<f64>,
+    ) -> Result<Demonstration, InputError> {
+        if ndim == 0 || points.is_empty() || !points.len().is_multiple_of(ndim) {
+            return Err(InputError {
+                file: file.to_path_buf(),
+                line: 0,
+                field: String::new(),
+                problem: Box::new(Problem::NotPoints {
+                    ndim,
+                    got: points.len(),
+                }),
+            });
+        }
+        let n = points.len() / ndim;
+        Ok(Demonstration {
             file: file.to_path_buf(),
             t: (0..n).map(|i| i as f64).collect(),
             ndim,
-            points: points[..n * ndim].to_vec(),
+            points,
             lines: (2..n + 2).collect(),
-        }
+        })
     }
 
     /// Number of samples.
@@ -206,23 +224,25 @@ impl Demonstration {
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
-    /// Sample `i` in the task's space.
-    pub fn point(&self, i: usize) -> &[f64] {
-        &self.points[i * self.ndim..(i + 1) * self.ndim]
+    /// Sample `i` in the task's space; `None` past the end.
+    pub fn point(&self, i: usize) -> Option<&[f64]> {
+        let n = self.ndim;
+        self.points
+            .get(i.checked_mul(n)?..i.checked_add(1)?.checked_mul(n)?)
     }
     /// All samples in order.
     pub fn points(&self) -> impl ExactSizeIterator<Item = &[f64]> + '_ {
         self.points.chunks_exact(self.ndim.max(1))
     }
-    /// The first sample, where step 1 starts connecting; panics on an empty demonstration
-    /// (only [`Demonstration::from_points`] can build one).
+    /// The first sample, where step 1 starts connecting.
     pub fn first(&self) -> &[f64] {
-        self.point(0)
+        // Never empty: `parse` refuses a file without samples, `from_points` an empty list.
+        &self.points[..self.ndim]
     }
-    /// The last sample: what the goal averages when the task gives none. Panics like
-    /// [`Demonstration::first`].
+    /// The last sample: what the goal averages when the task gives none.
     pub fn last(&self) -> &[f64] {
-        self.point(self.len().saturating_sub(1))
+        // As `first`: at least one whole point of `ndim >= 1` coordinates.
+        &self.points[self.points.len() - self.ndim..]
     }
     /// The CSV line sample `i` was read from.
     pub fn line(&self, i: usize) -> usize {
@@ -234,5 +254,45 @@ impl Demonstration {
             .zip(self.points().skip(1))
             .map(|(a, b)| crate::path::distance(a, b))
             .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn from_points_refuses_what_is_not_one_or_more_whole_points() {
+        let file = Path::new("gen.csv");
+        for (ndim, points) in [(2, vec![]), (2, vec![1.0, 2.0, 3.0]), (0, vec![1.0])] {
+            let got = points.len();
+            let err = Demonstration::from_points(file, ndim, points).unwrap_err();
+            assert_eq!(*err.problem, Problem::NotPoints { ndim, got });
+            assert_eq!(err.file, file);
+        }
+        let err = Demonstration::from_points(file, 2, vec![]).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "gen.csv: 0 coordinates do not make one or more points of 2 coordinates"
+        );
+    }
+
+    #[test]
+    fn a_built_demonstration_has_a_first_and_a_last_sample() {
+        let one = Demonstration::from_points(Path::new("a.csv"), 2, vec![1.0, 2.0]).unwrap();
+        assert_eq!(
+            (one.first(), one.last()),
+            (&[1.0, 2.0][..], &[1.0, 2.0][..])
+        );
+        let three =
+            Demonstration::from_points(Path::new("b.csv"), 2, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+                .unwrap();
+        assert_eq!((three.len(), three.line(2)), (3, 4));
+        assert_eq!(
+            (three.first(), three.last()),
+            (&[1.0, 2.0][..], &[5.0, 6.0][..])
+        );
+        assert_eq!(three.point(1), Some(&[3.0, 4.0][..]));
+        assert_eq!(three.point(3), None);
     }
 }

@@ -173,6 +173,15 @@ pub enum Problem {
         /// This row's `t`, s.
         value: f64,
     },
+    /// [`crate::Demonstration::from_points`] given no point, or coordinates that do not
+    /// make whole points.
+    #[error("{got} coordinates do not make one or more points of {ndim} coordinates")]
+    NotPoints {
+        /// Coordinates per point asked for.
+        ndim: usize,
+        /// Coordinates given.
+        got: usize,
+    },
     /// A demonstration CSV with a header and no data rows.
     #[error("the file has a header but no samples")]
     NoSamples,
@@ -185,13 +194,6 @@ pub enum Problem {
     /// FM Learning on a task whose `learning.demonstrations` is empty.
     #[error("no demonstrations to learn from")]
     NoDemonstrations,
-    /// Any other problem, stated in full by `message` (no code in the planner builds it
-    /// today).
-    #[error("{message}")]
-    Invalid {
-        /// The whole problem, as the end of a sentence about the field.
-        message: String,
-    },
 }
 
 /// What can go wrong once the inputs are valid.

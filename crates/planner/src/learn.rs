@@ -103,8 +103,7 @@ pub fn learn(
     let mut done = 0;
     for demo in demos {
         mark(space, &mut wp, demo.first());
-        for i in 1..demo.len() {
-            let (p, q) = (demo.point(i - 1), demo.point(i));
+        for (i, (p, q)) in (1..).zip(demo.points().zip(demo.points().skip(1))) {
             match params.connect {
                 Connect::Straight => straight(space, &mut wp, p, q),
                 Connect::Fm2 => {
@@ -522,8 +521,8 @@ mod tests {
             let task = crate::task::Task::load(&dir.join(name)).unwrap();
             let mut wp = task.space.grid(false).unwrap();
             for demo in &task.demonstrations {
-                for i in 1..demo.len() {
-                    straight(&task.space, &mut wp, demo.point(i - 1), demo.point(i));
+                for (p, q) in demo.points().zip(demo.points().skip(1)) {
+                    straight(&task.space, &mut wp, p, q);
                 }
             }
             let aoi = task.learning.as_ref().unwrap().aoi;

@@ -59,10 +59,11 @@ impl Path {
     pub fn is_empty(&self) -> bool {
         self.values.is_empty()
     }
-    /// Point `i`, `ndim` coordinates, in the axes' units; panics if `i >= len()`.
-    pub fn point(&self, i: usize) -> &[f64] {
+    /// Point `i`, `ndim` coordinates, in the axes' units; `None` past the end.
+    pub fn point(&self, i: usize) -> Option<&[f64]> {
         let n = self.ndim();
-        &self.points[i * n..(i + 1) * n]
+        self.points
+            .get(i.checked_mul(n)?..i.checked_add(1)?.checked_mul(n)?)
     }
     /// The points from the start to the goal, `ndim` coordinates each.
     pub fn points(&self) -> impl ExactSizeIterator<Item = &[f64]> + '_ {
@@ -70,11 +71,11 @@ impl Path {
     }
     /// The start, `None` for an empty path.
     pub fn first(&self) -> Option<&[f64]> {
-        (!self.is_empty()).then(|| self.point(0))
+        self.point(0)
     }
     /// The end (at or near the goal), `None` for an empty path.
     pub fn last(&self) -> Option<&[f64]> {
-        (!self.is_empty()).then(|| self.point(self.len() - 1))
+        self.point(self.len().checked_sub(1)?)
     }
     /// D at each point (its Lyapunov function): strictly decreasing, 0 at the goal.
     pub fn values(&self) -> &[f64] {
@@ -108,19 +109,18 @@ impl Path {
     /// into `out`. `arc` is [`Path::arc_lengths`], computed once by the caller.
     pub fn sample(&self, arc: &[f64], s: f64, out: &mut [f64]) {
         let n = self.ndim();
-        if self.is_empty() {
+        let (Some(first), Some(last)) = (self.first(), self.last()) else {
             return;
-        }
+        };
         let k = arc.partition_point(|&a| a <= s);
         if k == 0 {
-            out[..n].copy_from_slice(self.point(0));
+            out[..n].copy_from_slice(first);
             return;
         }
-        if k >= self.len() {
-            out[..n].copy_from_slice(self.point(self.len() - 1));
+        let (Some(a), Some(b)) = (self.point(k - 1), self.point(k)) else {
+            out[..n].copy_from_slice(last);
             return;
-        }
-        let (a, b) = (self.point(k - 1), self.point(k));
+        };
         let span = arc[k] - arc[k - 1];
         let f = if span > 0.0 {
             (s - arc[k - 1]) / span
@@ -226,6 +226,22 @@ mod tests {
         assert_eq!(out, [0.0, 0.0]);
         p.sample(&arc, 99.0, &mut out);
         assert_eq!(out, [3.0, 4.0]);
+    }
+
+    #[test]
+    fn points_past_the_end_are_none_not_a_panic() {
+        let p = path(&[[0.0, 1.0], [2.0, 3.0]]);
+        assert_eq!(p.point(1), Some(&[2.0, 3.0][..]));
+        assert_eq!(p.point(2), None);
+        assert_eq!(p.point(usize::MAX), None);
+        let empty = path(&[]);
+        assert_eq!(
+            (empty.point(0), empty.first(), empty.last()),
+            (None, None, None)
+        );
+        let mut out = [7.0; 2];
+        empty.sample(&[], 0.0, &mut out);
+        assert_eq!(out, [7.0; 2]);
     }
 
     #[test]

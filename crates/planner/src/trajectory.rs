@@ -30,6 +30,7 @@
 //! The error type keeps the name it had in the pendant, [`ReplayError`]: `TrajectoryError`
 //! is the driver's error for a malformed [`Trajectory`], which this one wraps.
 
+use std::path::PathBuf;
 use std::time::Duration;
 
 use arm::{ArmModel, Joints, MANFRED_DOF, TaskSpace, TaskSpaceError};
@@ -40,8 +41,7 @@ use crate::path::Path;
 /// Why a path cannot be turned into a trajectory.
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
-    /// [`joint_path`] found no configuration for a path point (or the task space could not be
-    /// built around the start configuration, reported as point 0).
+    /// [`joint_path`] found no configuration for a path point.
     #[error("path point {index} ({point:?}) has no joint configuration: {source}")]
     Ik {
         /// 0-based index of the path point.
@@ -51,6 +51,51 @@ pub enum ReplayError {
         /// Why the arm model refused it.
         #[source]
         source: TaskSpaceError,
+    },
+    /// The start configuration given to [`joint_path`] (the arm's current pose) puts a joint
+    /// outside the model's limits, so no task space can be built around it.
+    #[error("the start configuration is outside the arm's limits: {source}")]
+    StartOutsideLimits {
+        /// The first joint outside, with its value and limits.
+        #[source]
+        source: arm::LimitViolation,
+    },
+    /// The task's columns make no task space of the arm (an unknown, repeated or mixed
+    /// column).
+    #[error("columns {columns:?} make no task space of the arm: {source}")]
+    Columns {
+        /// The columns as given to [`joint_path`].
+        columns: Vec<String>,
+        /// Why the arm model refused them.
+        #[source]
+        source: TaskSpaceError,
+    },
+    /// An arm config whose `joints` list has no entry for one of the arm's joints: its
+    /// velocity and acceleration limits are unknown, and timing must not guess them.
+    #[error(
+        "{}: joints: joint {joint} (q{joint}) is not listed; timing needs its velocity_max and acceleration_max",
+        file.display()
+    )]
+    MissingJoint {
+        /// The arm config file.
+        file: PathBuf,
+        /// 1-based joint number, as in `q1`..`q6`.
+        joint: usize,
+    },
+    /// An arm config whose `joints` list has more entries than the arm has joints.
+    #[error(
+        "{}: joints: `{name}` is joint {joint} but the arm has {dof} joints",
+        file.display()
+    )]
+    ExtraJoint {
+        /// The arm config file.
+        file: PathBuf,
+        /// The first entry past the arm's joints, by its `name`.
+        name: String,
+        /// Its 1-based position in the list.
+        joint: usize,
+        /// The arm's joint count, [`MANFRED_DOF`].
+        dof: usize,
     },
     /// An empty path or no waypoints.
     #[error("the path is empty")]
@@ -112,20 +157,33 @@ pub struct TimingLimits {
 pub const DEFAULT_JERK_TIME: Duration = Duration::from_millis(100);
 
 impl TimingLimits {
-    /// The limits of an arm's drives; the jerk limit from [`DEFAULT_JERK_TIME`].
-    pub fn from_config(config: &arm::ArmConfig) -> TimingLimits {
-        let mut velocity = Joints::from_element(1.0);
-        let mut acceleration = Joints::from_element(1.0);
-        for (i, j) in config.joints.iter().take(MANFRED_DOF).enumerate() {
-            velocity[i] = j.velocity_max;
-            acceleration[i] = j.acceleration_max;
+    /// The limits of an arm's drives; the jerk limit from [`DEFAULT_JERK_TIME`]. The config
+    /// must list exactly the arm's [`MANFRED_DOF`] joints ([`arm::ArmConfig::load`] checks its
+    /// list against the URDF, which may have another count).
+    pub fn from_config(config: &arm::ArmConfig) -> Result<TimingLimits, ReplayError> {
+        let listed = config.joints.len();
+        if listed < MANFRED_DOF {
+            return Err(ReplayError::MissingJoint {
+                file: config.source().to_path_buf(),
+                joint: listed + 1,
+            });
         }
+        if let Some(extra) = config.joints.get(MANFRED_DOF) {
+            return Err(ReplayError::ExtraJoint {
+                file: config.source().to_path_buf(),
+                name: extra.name.clone(),
+                joint: MANFRED_DOF + 1,
+                dof: MANFRED_DOF,
+            });
+        }
+        let velocity = Joints::from_fn(|i, _| config.joints[i].velocity_max);
+        let acceleration = Joints::from_fn(|i, _| config.joints[i].acceleration_max);
         let jerk = acceleration * (2.0 / DEFAULT_JERK_TIME.as_secs_f64());
-        TimingLimits {
+        Ok(TimingLimits {
             velocity,
             acceleration,
             jerk,
-        }
+        })
     }
 
     fn check(&self) -> Result<(), ReplayError> {
@@ -189,10 +247,12 @@ pub fn joint_path(
         return Err(ReplayError::EmptyPath);
     }
     // The free coordinates (the other position axis, the orientation) stay where they are now.
-    let space = TaskSpace::new(model, columns, start).map_err(|source| ReplayError::Ik {
-        index: 0,
-        point: path.point(0).to_vec(),
-        source,
+    let space = TaskSpace::new(model, columns, start).map_err(|e| match e {
+        TaskSpaceError::Reference(source) => ReplayError::StartOutsideLimits { source },
+        source => ReplayError::Columns {
+            columns: columns.to_vec(),
+            source,
+        },
     })?;
     let mut out = Vec::with_capacity(path.len() + 1);
     out.push(*start);
@@ -684,7 +744,7 @@ mod tests {
         let path = arc_from(&model, &start);
         let columns = ["x".to_owned(), "z".to_owned()];
         let waypoints = joint_path(&model, &columns, &path, &start).unwrap();
-        let limits = TimingLimits::from_config(&config);
+        let limits = TimingLimits::from_config(&config).unwrap();
         let traj = time_scale(&waypoints, &limits, T, 1.0).unwrap();
 
         // Starts exactly at the arm's configuration, ends exactly at the IK of the last point.
@@ -758,5 +818,74 @@ mod tests {
         let traj = time_scale(&[Joints::from_element(0.3)], &limits(), T, 1.0).unwrap();
         assert_eq!(traj.len(), 1);
         assert_eq!(traj.first().position, Joints::from_element(0.3));
+    }
+
+    #[test]
+    fn a_start_outside_the_limits_is_named_as_the_start_not_as_a_path_point() {
+        let (config, model) = manfred();
+        let mut start = config.home_position().unwrap();
+        let path = arc_from(&model, &start);
+        let upper = model.limits()[2].upper;
+        start[2] = upper + 0.5;
+        let columns = ["x".to_owned(), "z".to_owned()];
+        let err = joint_path(&model, &columns, &path, &start).unwrap_err();
+        let ReplayError::StartOutsideLimits { source } = &err else {
+            panic!("{err:?}");
+        };
+        assert_eq!(source.joint, model.joint_names()[2]);
+        assert_eq!(source.value, upper + 0.5);
+        assert_eq!(source.upper, upper);
+        assert!(
+            err.to_string().starts_with(&format!(
+                "the start configuration is outside the arm's limits: joint `{}` at {} rad",
+                model.joint_names()[2],
+                upper + 0.5
+            )),
+            "{err}"
+        );
+        // Columns the arm has no coordinate for are the columns' fault, not point 0's either.
+        let start = config.home_position().unwrap();
+        let err = joint_path(&model, &["x".to_owned(), "w".to_owned()], &path, &start).unwrap_err();
+        assert!(
+            matches!(&err, ReplayError::Columns { columns, source: TaskSpaceError::UnknownColumn { column, .. } }
+                if columns == &["x", "w"] && column == "w"),
+            "{err:?}"
+        );
+    }
+
+    #[test]
+    fn a_joint_the_arm_config_does_not_list_is_an_error_not_a_guess() {
+        let (config, _) = manfred();
+        let limits = TimingLimits::from_config(&config).unwrap();
+        assert_eq!(limits.velocity[5], config.joints[5].velocity_max);
+        assert_eq!(limits.acceleration[0], config.joints[0].acceleration_max);
+
+        let mut short = config.clone();
+        short.joints.truncate(4);
+        let err = TimingLimits::from_config(&short).unwrap_err();
+        assert!(
+            matches!(err, ReplayError::MissingJoint { joint: 5, .. }),
+            "{err:?}"
+        );
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "{}: joints: joint 5 (q5) is not listed; timing needs its velocity_max and acceleration_max",
+                config.source().display()
+            )
+        );
+
+        let mut long = config.clone();
+        let mut extra = config.joints[5].clone();
+        extra.name = "gripper_joint".to_owned();
+        long.joints.push(extra);
+        let err = TimingLimits::from_config(&long).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "{}: joints: `gripper_joint` is joint 7 but the arm has 6 joints",
+                config.source().display()
+            )
+        );
     }
 }

@@ -187,7 +187,8 @@ fn random_case(
             // End near the goal, as a demonstration of reaching it would.
             pts.extend(goal.iter().map(|g| g + rng.uniform(-h, h)));
             let demo =
-                Demonstration::from_points(&PathBuf::from(format!("random-{k}.csv")), ndim, pts);
+                Demonstration::from_points(&PathBuf::from(format!("random-{k}.csv")), ndim, pts)
+                    .unwrap();
             if demo.points().all(|p| !env.is_blocked(p) && reachable(p)) {
                 demos.push(demo);
             }

@@ -10,8 +10,8 @@ use std::time::Duration;
 use arm::{ArmConfig, ArmModel, Joints, TaskSpace};
 use canopen::{Clock, InProcessBus, SystemClock};
 use driver::{
-    Arm, ArmState, CanopenArm, ControllerOptions, FakeArm, Phase, StopReason, TrackProgress,
-    Trajectory, TrajectoryPoint, wait_until,
+    Arm, ArmCommand, ArmError, ArmState, CanopenArm, ControllerOptions, FakeArm, Phase, StopReason,
+    TrackProgress, Trajectory, TrajectoryPoint, wait_until,
 };
 use planner::{
     Environment, Pacer, StreamError, TimingLimits, WallPacer, joint_path, plan_task, stream,
@@ -61,7 +61,7 @@ fn default_task_trajectory(model: &ArmModel, q: &Joints, speed: f64) -> (Traject
     let start = space.to_space(q);
     let path = plan.path_from(&start, &task.path).unwrap();
     let waypoints = joint_path(model, &columns, &path, q).unwrap();
-    let limits = TimingLimits::from_config(&config());
+    let limits = TimingLimits::from_config(&config()).unwrap();
     let traj = time_scale(&waypoints, &limits, PERIOD, speed).unwrap();
     (traj, plan.goal().to_vec())
 }
@@ -152,6 +152,91 @@ fn a_trajectory_away_from_the_arm_is_refused_and_a_disabled_arm_is_not_streamed(
         err.to_string(),
         "the arm must be holding its pose to start a replay; it is disabled"
     );
+}
+
+/// A `FakeArm` whose control loop takes requests at its next cycle, as the real one does
+/// (the fake itself obeys at once): until then its state is the one before the request.
+struct NextCycleArm {
+    inner: FakeArm,
+    queued: std::sync::Mutex<Vec<ArmCommand>>,
+}
+
+impl Arm for NextCycleArm {
+    fn state(&self) -> ArmState {
+        self.inner.state()
+    }
+    fn request(&self, command: ArmCommand) -> Result<(), ArmError> {
+        self.queued.lock().unwrap().push(command);
+        Ok(())
+    }
+}
+
+/// One cycle per pause: hand the queued requests to the fake, then step it.
+struct NextCyclePacer<'a>(&'a NextCycleArm);
+
+impl Pacer for NextCyclePacer<'_> {
+    fn now(&self) -> Duration {
+        self.0.inner.state().time
+    }
+    fn pause(&mut self, dt: Duration) {
+        for command in self.0.queued.lock().unwrap().drain(..) {
+            self.0.inner.request(command).unwrap();
+        }
+        self.0.inner.step(dt);
+    }
+}
+
+#[test]
+fn the_previous_trajectorys_end_does_not_pass_for_this_ones_before_the_loop_takes_it() {
+    let (inner, _, home) = holding_fake();
+    let arm = NextCycleArm {
+        inner,
+        queued: std::sync::Mutex::new(Vec::new()),
+    };
+    let at = |position| TrajectoryPoint {
+        position,
+        velocity: Joints::zeros(),
+    };
+    // A one-point trajectory where the arm is: it runs, and leaves its progress, 1 of 1, done.
+    let here = Trajectory::new(PERIOD, vec![at(home)]).unwrap();
+    let report = stream(
+        &arm,
+        here,
+        &mut NextCyclePacer(&arm),
+        PERIOD,
+        &mut |_, _| {},
+    )
+    .unwrap();
+    assert_eq!(report.last.track, Some(TrackProgress { index: 0, len: 1 }));
+    assert_eq!(arm.inner.requests().len(), 3, "bring-up, enable, track");
+
+    // The same length, away from the arm: the loop will refuse it at its next cycle. Until
+    // then the state still shows the first one's progress, done, with the arm holding; that
+    // must not count as this trajectory's end.
+    let far = Trajectory::new(PERIOD, vec![at(home + Joints::from_element(0.5))]).unwrap();
+    let err = stream(&arm, far, &mut NextCyclePacer(&arm), PERIOD, &mut |_, _| {}).unwrap_err();
+    assert!(
+        matches!(err, StreamError::Refused { why } if why.contains("current pose")),
+        "{err}"
+    );
+
+    // And an accepted one of the same length still streams to its end on that loop.
+    let again = Trajectory::new(PERIOD, vec![at(home)]).unwrap();
+    let before = arm.state().time;
+    let report = stream(
+        &arm,
+        again,
+        &mut NextCyclePacer(&arm),
+        PERIOD,
+        &mut |_, _| {},
+    )
+    .unwrap();
+    assert_eq!(arm.inner.requests().len(), 5);
+    assert!(matches!(
+        arm.inner.requests().last(),
+        Some(ArmCommand::Track(_))
+    ));
+    assert!(report.last.time > before, "the loop ran the new request");
 }
 
 #[test]

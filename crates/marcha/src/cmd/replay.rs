@@ -100,7 +100,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let start = space.to_space(&q0);
     let (path, t_descent) = timed(|| plan.path_from(&start, &task.path))
         .context("no path from the arm's current pose")?;
-    let limits = TimingLimits::from_config(&config);
+    let limits = TimingLimits::from_config(&config)?;
     let period = config.cycle_period();
     let (trajectory, t_timing) = timed(|| {
         let waypoints = joint_path(&model, &columns, &path, &q0)?;
