@@ -27,9 +27,19 @@ impl Candump {
     /// Starts the capture and returns once it logged a marker frame, so nothing sent after
     /// this returns is missed.
     pub fn start(timeout: Duration) -> Result<Candump, E2eError> {
+        Candump::start_with(timeout, &[])
+    }
+
+    /// [`Candump::start`] with `options` for candump before the interface, such as
+    /// `["-r", "1048576"]` for a larger socket receive buffer (candump forces it as root):
+    /// a capture descheduled on a loaded machine then loses no frames to a full queue.
+    pub fn start_with(timeout: Duration, options: &[&str]) -> Result<Candump, E2eError> {
         let iface = vcan::iface();
         let mut command = Command::new("stdbuf");
-        command.args(["-oL", "candump", "-L", &iface]);
+        command
+            .args(["-oL", "candump", "-L"])
+            .args(options)
+            .arg(&iface);
         let mut process = Process::spawn(command)?;
         let mut bus = vcan::open()?;
         let marker = CanFrame::from_raw(MARKER_ID, &[0xE2, 0xE0]).map_err(|e| E2eError::Bus {
