@@ -24,7 +24,7 @@ use std::time::Duration;
 use arm::{ArmConfig, ArmModel};
 use canopen::{CanBus, Clock};
 
-use crate::controller::{check_bus_for_enable, check_teach_params};
+use crate::controller::{check_bus_for_enable, check_teach_params, request_name};
 use crate::{
     Arm, ArmCommand, ArmError, ArmState, Controller, ControllerOptions, DriveState, DriverError,
 };
@@ -186,8 +186,9 @@ impl Worker {
         let period = self.controller.period();
         let mut next = self.clock.now();
         while !self.stop.load(Ordering::Acquire) {
-            self.take_requests();
-            self.cycle();
+            let now = self.clock.now();
+            self.take_requests(now);
+            self.cycle(now);
             next += period;
             self.wait(&mut next);
         }
@@ -195,15 +196,21 @@ impl Worker {
     }
 
     /// Hands the controller what was requested since the last cycle, in the order it was
-    /// requested (see the module documentation).
-    fn take_requests(&mut self) {
+    /// requested (see the module documentation). The handle already answered `Ok` for each,
+    /// so one the controller rejects (an `Enable` on a bus that turned error-passive since
+    /// the handle looked, a queue overflow) is published as the state's `last_refusal` at
+    /// `now`, the time of the cycle that would have carried it out.
+    fn take_requests(&mut self, now: Duration) {
         // The controller's own queue is larger than ours; it refuses only when more requests
         // arrived in one cycle than both hold together.
         while let Ok(queued) = self.queue.try_recv() {
             if queued.after_stops > self.stops_forwarded {
                 self.forward_quick_stop(queued.after_stops);
             }
-            let _ = self.controller.request(queued.command);
+            let request = request_name(&queued.command);
+            if let Err(e) = self.controller.request(queued.command) {
+                self.controller.refuse_queued(request, &e, now);
+            }
         }
         // Stops made after the last queued request (or with nothing queued).
         let stops = self.quick_stops.load(Ordering::Acquire);
@@ -220,8 +227,7 @@ impl Worker {
         self.stops_forwarded = count;
     }
 
-    fn cycle(&mut self) {
-        let now = self.clock.now();
+    fn cycle(&mut self, now: Duration) {
         self.controller.cycle(&mut *self.bus, now);
         self.controller.set_overruns(self.overruns);
         let mut shared = self.state.lock().unwrap_or_else(PoisonError::into_inner);
@@ -261,7 +267,8 @@ impl Worker {
         let _ = self.controller.request(ArmCommand::QuickStop);
         let started = self.clock.now();
         loop {
-            self.cycle();
+            let now = self.clock.now();
+            self.cycle(now);
             let stopped = self
                 .controller
                 .state()
@@ -278,5 +285,68 @@ impl Worker {
             }
             std::thread::sleep(period);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{BusState, Phase, Refusal};
+    use canopen::{InProcessBus, SimClock};
+
+    /// The race the handle cannot rule out: it saw an error-active bus and queued `Enable`,
+    /// then a cycle saw the bus error-passive before the thread took the request. The
+    /// controller rejects it at hand-over; the state must say so.
+    #[test]
+    fn a_queued_request_the_controller_rejects_is_published_as_a_refusal() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arm/manfred.toml");
+        let config = ArmConfig::load(file).unwrap();
+        let model = ArmModel::from_config(&config).unwrap();
+        let clock = SimClock::new();
+        clock.advance(Duration::from_secs(1));
+        let bus = InProcessBus::new(clock.clone());
+        let controller = Controller::new(&config, model, ControllerOptions::default()).unwrap();
+        let period = controller.period();
+        let (requests, queue) = mpsc::sync_channel(QUEUE_CAPACITY);
+        let state = Arc::new(Mutex::new(*controller.state()));
+        let mut worker = Worker {
+            controller,
+            bus: Box::new(bus.endpoint()),
+            clock: Arc::new(clock.clone()),
+            queue,
+            quick_stops: Arc::new(AtomicU64::new(0)),
+            stops_forwarded: 0,
+            stop: Arc::new(AtomicBool::new(false)),
+            state: Arc::clone(&state),
+            overruns: 0,
+        };
+        bus.set_state(BusState::ErrorPassive);
+        let seen = clock.now();
+        worker.take_requests(seen);
+        worker.cycle(seen);
+        assert_eq!(state.lock().unwrap().bus, BusState::ErrorPassive);
+        assert_eq!(state.lock().unwrap().last_refusal, None);
+
+        requests
+            .send(Queued {
+                after_stops: 0,
+                command: ArmCommand::Enable,
+            })
+            .unwrap();
+        clock.advance(period);
+        let now = clock.now();
+        worker.take_requests(now);
+        worker.cycle(now);
+        let s = *state.lock().unwrap();
+        assert_eq!(
+            s.last_refusal,
+            Some(Refusal {
+                at: now,
+                request: "enable",
+                why: "the CAN bus is error-passive: wait for it to return to error-active",
+                bus: Some(BusState::ErrorPassive),
+            })
+        );
+        assert_eq!(s.phase, Phase::Offline);
     }
 }

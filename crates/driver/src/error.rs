@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use crate::{BusState, Phase, TrajectoryError};
+use crate::{BusState, Phase};
 
 /// Why an [`crate::Arm`] request could not even be queued, or a wait gave up. What the control
 /// loop does with a queued request (refusal, quick stop) shows in the published state instead,
@@ -24,11 +24,6 @@ pub enum ArmError {
         /// [`crate::REQUEST_CAPACITY`] for a [`crate::Controller`] driven directly.
         capacity: usize,
     },
-    /// A trajectory that cannot be streamed. The arms in this crate never return it (a
-    /// [`crate::Trajectory`] is checked when it is built); the conversion lets a caller that
-    /// builds and requests a trajectory keep one error type.
-    #[error("invalid trajectory: {0}")]
-    Trajectory(#[from] TrajectoryError),
     /// [`ArmCommand::Teach`](crate::ArmCommand::Teach) with parameters the loop must not run
     /// with; checked at the call, so it is never queued.
     #[error("teach parameters: {field} {problem}")]
@@ -86,15 +81,17 @@ pub enum DriverError {
         /// Entries in `joints`.
         found: usize,
     },
-    /// One joint's table cannot be driven: a node id outside 1..=127, or a scale factor
-    /// (`increments_per_rad`, `rated_torque`) that is not positive and finite.
+    /// One joint's table cannot be driven: a node id outside 1..=127, a scale factor
+    /// (`increments_per_rad`, `rated_torque`) that is not positive and finite, or a limit the
+    /// setpoint guards cannot take ([`crate::limits::BoundError`]).
     #[error("{file}: joints[{index}] (q{q}): {field}: {problem}", index = joint, q = joint + 1)]
     Joint {
         /// The arm config file.
         file: String,
         /// 0-based index into `joints` (the message also says `q1`..`q6`).
         joint: usize,
-        /// The key in that joint's table: `node_id`, `increments_per_rad` or `rated_torque`.
+        /// The key in that joint's table: `node_id`, `increments_per_rad`, `rated_torque`,
+        /// `position_min`, `position_max`, `velocity_max` or `torque_max`.
         field: &'static str,
         /// What is wrong, with the value.
         problem: String,
@@ -118,6 +115,15 @@ pub enum DriverError {
         node: u8,
         /// Which rule it breaks.
         problem: &'static str,
+    },
+    /// A [`crate::ControllerOptions`] field the control loop cannot run with (see each
+    /// field's documentation for its range).
+    #[error("controller option {option}: {problem}")]
+    Option {
+        /// The field at fault, e.g. `friction_smoothing`.
+        option: &'static str,
+        /// What is wrong, with the value.
+        problem: String,
     },
     /// The OS refused to spawn [`crate::CanopenArm`]'s control thread.
     #[error("cannot start the control thread: {0}")]

@@ -9,7 +9,8 @@ use std::time::Duration;
 
 use arm::{ArmModel, Joints, MANFRED_DOF};
 
-use crate::controller::check_bus_for_enable;
+use crate::controller::{check_bus_for_enable, check_teach_params};
+use crate::limits::first_jump;
 use crate::{
     Arm, ArmCommand, ArmError, ArmState, BusState, DriveState, Phase, Refusal, StopReason,
 };
@@ -24,14 +25,18 @@ struct Inner {
     track_started: Duration,
     hand_velocity: Joints,
     requests: Vec<ArmCommand>,
+    /// Quick-stopped before being brought up (the controller's failed bring-up): a reset
+    /// returns to offline, not to disabled.
+    failed: bool,
 }
 
 /// An ideal, bus-less [`Arm`] for unit tests: requests act at once, inside
 /// [`Arm::request`], and time moves only in [`FakeArm::step`]. Its refusals use the
-/// controller's texts, and `Enable` on a degraded bus fails with [`ArmError::BusDegraded`] as
-/// it does; its checks are simpler in two places: of the teach parameters it checks only
-/// `friction_compensation`, and a trajectory's start is held to the slowest joint's
-/// `velocity_max * period` for every joint.
+/// controller's texts and its checks (the same functions: teach parameters, a trajectory's
+/// start within each joint's `velocity_max * period` of the pose), `Enable` on a degraded bus
+/// fails with [`ArmError::BusDegraded`] as it does, and a quick stop before bring-up is reset
+/// to offline as the controller's is. It does not check a trajectory's period against a
+/// control cycle: it has none.
 #[derive(Debug)]
 pub struct FakeArm {
     model: ArmModel,
@@ -57,6 +62,7 @@ impl FakeArm {
                 track_started: Duration::ZERO,
                 hand_velocity: Joints::zeros(),
                 requests: Vec::new(),
+                failed: false,
             }),
         }
     }
@@ -165,13 +171,8 @@ impl Arm for FakeArm {
     }
 
     fn request(&self, command: ArmCommand) -> Result<(), ArmError> {
-        if let ArmCommand::Teach(params) = &command
-            && !(0.0..=1.0).contains(&params.friction_compensation)
-        {
-            return Err(ArmError::TeachParams {
-                field: "friction_compensation",
-                problem: format!("must lie in 0..=1, got {}", params.friction_compensation),
-            });
+        if let ArmCommand::Teach(params) = &command {
+            check_teach_params(params)?;
         }
         let mut guard = self.lock();
         if command == ArmCommand::Enable {
@@ -182,8 +183,12 @@ impl Arm for FakeArm {
         let stopped = matches!(inner.state.phase, Phase::QuickStopped { .. });
         let state = &mut inner.state;
         match command {
+            // As the controller: from offline, a failed bring-up or any unpowered mode.
             ArmCommand::BringUp => {
-                if state.phase == Phase::Offline {
+                if powered(state) {
+                    refuse(state, "bring-up", "disable the arm first");
+                } else {
+                    inner.failed = false;
                     state.phase = Phase::Disabled;
                     state.drives = [DriveState::SwitchOnDisabled; MANFRED_DOF];
                 }
@@ -199,7 +204,9 @@ impl Arm for FakeArm {
                 _ => {}
             },
             ArmCommand::Disable => {
-                if !stopped && state.phase != Phase::Offline {
+                if stopped && !inner.failed {
+                    refuse(state, "disable", "reset the quick stop first");
+                } else if !stopped && state.phase != Phase::Offline {
                     state.phase = Phase::Disabled;
                     state.drives = [DriveState::SwitchOnDisabled; MANFRED_DOF];
                 }
@@ -229,15 +236,12 @@ impl Arm for FakeArm {
                 if !powered(state) {
                     refuse(state, "track", "the drives are not enabled");
                 } else {
-                    let jump = (trajectory.first().position - state.position).amax();
-                    let limit = self
-                        .model
-                        .limits()
-                        .iter()
-                        .map(|l| l.velocity)
-                        .fold(f64::INFINITY, f64::min)
-                        * trajectory.period().as_secs_f64();
-                    if jump > limit {
+                    let dt = trajectory.period().as_secs_f64();
+                    let limits = self.model.limits();
+                    let max_step = Joints::from_fn(|j, _| limits[j].velocity * dt);
+                    if first_jump(&state.position, &trajectory.first().position, &max_step)
+                        .is_some()
+                    {
                         refuse(
                             state,
                             "track",
@@ -255,13 +259,23 @@ impl Arm for FakeArm {
                 }
             }
             ArmCommand::QuickStop => {
-                state.phase = Phase::QuickStopped {
-                    reason: StopReason::Requested,
-                };
-                state.drives = [DriveState::QuickStopActive; MANFRED_DOF];
+                if state.phase == Phase::Offline {
+                    inner.failed = true;
+                }
+                if !stopped {
+                    state.phase = Phase::QuickStopped {
+                        reason: StopReason::Requested,
+                    };
+                }
+                if !inner.failed {
+                    state.drives = [DriveState::QuickStopActive; MANFRED_DOF];
+                }
             }
             ArmCommand::FaultReset => {
-                if stopped {
+                if inner.failed {
+                    inner.failed = false;
+                    state.phase = Phase::Offline;
+                } else if stopped {
                     state.phase = Phase::Disabled;
                     state.drives = [DriveState::SwitchOnDisabled; MANFRED_DOF];
                 }
@@ -394,11 +408,78 @@ mod tests {
     #[test]
     fn quick_stop_is_always_accepted_and_needs_a_reset() {
         let arm = fake();
+        // Before bring-up, as the controller: the stop is a failed bring-up, and the reset
+        // goes back offline.
         arm.quick_stop().unwrap();
-        assert!(matches!(arm.state().phase, Phase::QuickStopped { .. }));
+        assert_eq!(arm.state().phase, STOPPED);
+        assert_eq!(arm.state().drives, [DriveState::Offline; MANFRED_DOF]);
         arm.enable().unwrap();
-        assert!(matches!(arm.state().phase, Phase::QuickStopped { .. }));
+        assert_eq!(arm.state().phase, STOPPED);
+        let refusal = arm.state().last_refusal.unwrap();
+        assert_eq!(
+            (refusal.request, refusal.why),
+            ("enable", "reset the quick stop first")
+        );
+        arm.fault_reset().unwrap();
+        assert_eq!(arm.state().phase, Phase::Offline);
+        // Brought up, the reset leaves the arm disabled.
+        arm.bring_up().unwrap();
+        arm.quick_stop().unwrap();
+        assert_eq!(arm.state().phase, STOPPED);
+        arm.disable().unwrap();
+        assert_eq!(arm.state().last_refusal.unwrap().request, "disable");
         arm.fault_reset().unwrap();
         assert_eq!(arm.state().phase, Phase::Disabled);
+    }
+
+    const STOPPED: Phase = Phase::QuickStopped {
+        reason: StopReason::Requested,
+    };
+
+    #[test]
+    fn teach_parameters_are_checked_as_the_controller_checks_them() {
+        let arm = fake();
+        arm.bring_up().unwrap();
+        arm.enable().unwrap();
+        let mut damping = TeachParams::default();
+        damping.damping[3] = -0.1;
+        let zero = TeachParams {
+            enabling_timeout: Duration::ZERO,
+            ..TeachParams::default()
+        };
+        for (params, field) in [(damping, "damping"), (zero, "enabling_timeout")] {
+            match arm.teach(params) {
+                Err(ArmError::TeachParams { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+        assert_eq!(arm.state().phase, Phase::Holding);
+        assert_eq!(arm.requests(), [ArmCommand::BringUp, ArmCommand::Enable]);
+    }
+
+    #[test]
+    fn a_trajectory_start_is_held_to_each_joints_own_step() {
+        let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arm/manfred.urdf");
+        let model = ArmModel::from_urdf_file(urdf, "tool0").unwrap();
+        let mut limits = *model.limits();
+        limits[0].velocity = 1.0; // 0.004 rad per 4 ms cycle; the others pi rad/s, 0.0126 rad
+        let arm = FakeArm::new(model.with_limits(limits).unwrap(), Joints::zeros());
+        arm.bring_up().unwrap();
+        arm.enable().unwrap();
+        let start = |j: usize, step: f64| {
+            let mut q = Joints::zeros();
+            q[j] = step;
+            let p = TrajectoryPoint {
+                position: q,
+                velocity: Joints::zeros(),
+            };
+            Trajectory::new(DT, vec![p, p]).unwrap()
+        };
+        arm.track(start(0, 0.008)).unwrap();
+        assert_eq!(arm.state().phase, Phase::Holding);
+        assert_eq!(arm.state().last_refusal.unwrap().request, "track");
+        // 0.008 rad on q2 is within its own step (the slowest joint's would refuse it).
+        arm.track(start(1, 0.008)).unwrap();
+        assert_eq!(arm.state().phase, Phase::Tracking);
     }
 }

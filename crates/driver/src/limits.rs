@@ -63,6 +63,36 @@ pub struct Violation {
     pub limit: f64,
 }
 
+/// Why a guard cannot be built: a bound that would make its check meaningless or panic
+/// (`f64::clamp` panics on a negative or NaN bound). Named by the arm config's key, so the
+/// controller can report the field of the joint table at fault.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("q{}: {bound} {value} {problem}", joint + 1)]
+pub struct BoundError {
+    /// 0-based joint (the message says `q1`..`q6`).
+    pub joint: JointIndex,
+    /// The bound, by its arm-config key: `position_min`, `position_max`, `velocity_max` or
+    /// `torque_max`.
+    pub bound: &'static str,
+    /// The value given.
+    pub value: f64,
+    /// Which rule it breaks, the end of a sentence after the value.
+    pub problem: &'static str,
+}
+
+/// Every joint's `bound` is non-negative and not NaN (infinite is allowed: no limit).
+fn non_negative(values: &Joints, bound: &'static str) -> Result<(), BoundError> {
+    match values.iter().position(|v| v.is_nan() || *v < 0.0) {
+        Some(joint) => Err(BoundError {
+            joint,
+            bound,
+            value: values[joint],
+            problem: "is not a non-negative number",
+        }),
+        None => Ok(()),
+    }
+}
+
 /// A stage of the setpoint chain.
 pub trait SetpointGuard {
     /// Checks `demand` given the `measured` joint positions, adjusts it where this guard
@@ -94,13 +124,34 @@ pub struct PositionLimit<G> {
 
 impl<G: SetpointGuard> PositionLimit<G> {
     /// Wraps `inner` with the joint range `lower..=upper`, rad (the config's `position_min`
-    /// and `position_max`). Only position-mode targets are judged.
-    pub fn new(inner: G, lower: Joints, upper: Joints) -> Self {
-        PositionLimit {
+    /// and `position_max`). Only position-mode targets are judged. Fails on a NaN bound or
+    /// a `lower` above `upper`: no target could pass, or NaN would let every target pass.
+    pub fn new(inner: G, lower: Joints, upper: Joints) -> Result<Self, BoundError> {
+        for joint in 0..MANFRED_DOF {
+            let (lo, hi) = (lower[joint], upper[joint]);
+            let fault = if lo.is_nan() {
+                Some(("position_min", lo, "is not a number"))
+            } else if hi.is_nan() {
+                Some(("position_max", hi, "is not a number"))
+            } else if lo > hi {
+                Some(("position_min", lo, "is above position_max"))
+            } else {
+                None
+            };
+            if let Some((bound, value, problem)) = fault {
+                return Err(BoundError {
+                    joint,
+                    bound,
+                    value,
+                    problem,
+                });
+            }
+        }
+        Ok(PositionLimit {
             inner,
             lower,
             upper,
-        }
+        })
     }
     /// The guard this one passes accepted demands to.
     pub fn inner(&self) -> &G {
@@ -150,12 +201,14 @@ const STEP_SLACK: f64 = 1e-6;
 
 impl<G: SetpointGuard> StepLimit<G> {
     /// Wraps `inner`; the largest step is `velocity_max` (rad/s) times `dt`, the control cycle.
-    pub fn new(inner: G, velocity_max: Joints, dt: Duration) -> Self {
-        StepLimit {
+    /// Fails on a negative or NaN `velocity_max` (a NaN bound would pass every step).
+    pub fn new(inner: G, velocity_max: Joints, dt: Duration) -> Result<Self, BoundError> {
+        non_negative(&velocity_max, "velocity_max")?;
+        Ok(StepLimit {
             inner,
             max_step: velocity_max * dt.as_secs_f64(),
             previous: None,
-        }
+        })
     }
     /// The guard this one passes accepted demands to.
     pub fn inner(&self) -> &G {
@@ -205,13 +258,13 @@ pub struct VelocityClamp<G> {
 
 impl<G: SetpointGuard> VelocityClamp<G> {
     /// Wraps `inner`, clamping to `velocity_max` (rad/s) per joint; a NaN feed-forward becomes
-    /// 0. Each bound must be non-negative and not NaN (the arm config guarantees it): the
-    /// clamp panics otherwise.
-    pub fn new(inner: G, velocity_max: Joints) -> Self {
-        VelocityClamp {
+    /// 0. Fails on a bound that is negative or NaN, which `f64::clamp` cannot take.
+    pub fn new(inner: G, velocity_max: Joints) -> Result<Self, BoundError> {
+        non_negative(&velocity_max, "velocity_max")?;
+        Ok(VelocityClamp {
             inner,
             max: velocity_max,
-        }
+        })
     }
     /// The guard this one passes clamped demands to.
     pub fn inner(&self) -> &G {
@@ -246,14 +299,14 @@ pub struct TorqueClamp<G> {
 
 impl<G: SetpointGuard> TorqueClamp<G> {
     /// Wraps `inner`, clamping to `torque_max` (N m at the joint) per joint; a NaN torque
-    /// becomes 0. Each bound must be non-negative and not NaN (the arm config guarantees it):
-    /// the clamp panics otherwise.
-    pub fn new(inner: G, torque_max: Joints) -> Self {
-        TorqueClamp {
+    /// becomes 0. Fails on a bound that is negative or NaN, which `f64::clamp` cannot take.
+    pub fn new(inner: G, torque_max: Joints) -> Result<Self, BoundError> {
+        non_negative(&torque_max, "torque_max")?;
+        Ok(TorqueClamp {
             inner,
             max: torque_max,
             clamped: [false; MANFRED_DOF],
-        }
+        })
     }
     /// The guard this one passes clamped demands to.
     pub fn inner(&self) -> &G {
@@ -286,26 +339,29 @@ impl<G: SetpointGuard> SetpointGuard for TorqueClamp<G> {
     }
 }
 
+/// The first joint whose move from `from` to `to` is longer than its `max_step` (rad), if
+/// any: a position stream (a trajectory) must start within one cycle's step of the position
+/// in force, or its first setpoint would be a jump [`StepLimit`] rejects mid-stream. The
+/// controller and [`crate::FakeArm`] both refuse a track with it.
+pub(crate) fn first_jump(from: &Joints, to: &Joints, max_step: &Joints) -> Option<JointIndex> {
+    (0..MANFRED_DOF).find(|&j| (to[j] - from[j]).abs() > max_step[j])
+}
+
 /// The chain the CANopen backend applies to every demand, outermost first.
 pub type Limits = PositionLimit<StepLimit<VelocityClamp<TorqueClamp<Unguarded>>>>;
 
-/// Builds [`Limits`] from per-joint bounds.
+/// Builds [`Limits`] from per-joint bounds; fails on the first bound a guard cannot take
+/// (see each guard's `new`).
 pub fn limits(
     lower: Joints,
     upper: Joints,
     velocity_max: Joints,
     torque_max: Joints,
     dt: Duration,
-) -> Limits {
-    PositionLimit::new(
-        StepLimit::new(
-            VelocityClamp::new(TorqueClamp::new(Unguarded, torque_max), velocity_max),
-            velocity_max,
-            dt,
-        ),
-        lower,
-        upper,
-    )
+) -> Result<Limits, BoundError> {
+    let torque = TorqueClamp::new(Unguarded, torque_max)?;
+    let velocity = VelocityClamp::new(torque, velocity_max)?;
+    PositionLimit::new(StepLimit::new(velocity, velocity_max, dt)?, lower, upper)
 }
 
 #[cfg(test)]
@@ -322,6 +378,44 @@ mod tests {
             Joints::from_element(10.0),
             DT,
         )
+        .unwrap()
+    }
+
+    #[test]
+    fn bounds_a_guard_cannot_take_are_refused_at_construction() {
+        let ok = Joints::from_element(1.0);
+        let mut negative = ok;
+        negative[2] = -1.0;
+        assert_eq!(
+            limits(-ok, ok, ok, negative, DT).unwrap_err(),
+            BoundError {
+                joint: 2,
+                bound: "torque_max",
+                value: -1.0,
+                problem: "is not a non-negative number",
+            }
+        );
+        let mut nan = ok;
+        nan[5] = f64::NAN;
+        let e = limits(-ok, ok, nan, ok, DT).unwrap_err();
+        assert_eq!((e.joint, e.bound), (5, "velocity_max"));
+        assert!(e.value.is_nan());
+        assert_eq!(
+            e.to_string(),
+            "q6: velocity_max NaN is not a non-negative number"
+        );
+        let e = limits(ok, -ok, ok, ok, DT).unwrap_err();
+        assert_eq!((e.joint, e.bound, e.value), (0, "position_min", 1.0));
+        let e = limits(-ok, nan, ok, ok, DT).unwrap_err();
+        assert_eq!((e.joint, e.bound), (5, "position_max"));
+        assert!(VelocityClamp::new(Unguarded, negative).is_err());
+        assert!(StepLimit::new(Unguarded, nan, DT).is_err());
+        // Infinite bounds mean no limit and are accepted.
+        let inf = Joints::from_element(f64::INFINITY);
+        let mut g = limits(-inf, inf, inf, inf, DT).unwrap();
+        let mut d = at(0.0);
+        d.torque[0] = 1e9;
+        assert_eq!(g.check(d, &Joints::zeros()).unwrap().torque[0], 1e9);
     }
 
     fn at(q: f64) -> Demand {

@@ -29,6 +29,15 @@ pub enum TrajectoryError {
         /// The period given (always zero; kept for the message).
         period: Duration,
     },
+    /// `period * (points - 1)`, the time the trajectory spans, does not fit a [`Duration`]
+    /// (or the count a `u32`): a period no control cycle has, from a unit mix-up upstream.
+    #[error("{points} points {period:?} apart span more time than a Duration holds")]
+    TooLong {
+        /// The period given.
+        period: Duration,
+        /// The number of points given.
+        points: usize,
+    },
     /// `joint` counts from 0 like every [`crate::JointIndex`]; the message says `q1`..`q6`.
     #[error("point {index}, joint q{}: {what} is not finite", joint + 1)]
     NotFinite {
@@ -46,13 +55,15 @@ pub enum TrajectoryError {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     period: Duration,
+    /// `period * (points.len() - 1)`, checked to fit when built.
+    duration: Duration,
     points: Vec<TrajectoryPoint>,
 }
 
 impl Trajectory {
     /// Checks what the control loop could not recover from mid-stream: a zero period, no
     /// points, a non-finite value (NaN would reach the drive as increment 0, infinity as the
-    /// end of the encoder range).
+    /// end of the encoder range), and a span `period * (len - 1)` that overflows.
     pub fn new(period: Duration, points: Vec<TrajectoryPoint>) -> Result<Self, TrajectoryError> {
         if period.is_zero() {
             return Err(TrajectoryError::ZeroPeriod { period });
@@ -67,7 +78,18 @@ impl Trajectory {
                 }
             }
         }
-        Ok(Trajectory { period, points })
+        let duration = u32::try_from(points.len() - 1)
+            .ok()
+            .and_then(|steps| period.checked_mul(steps))
+            .ok_or(TrajectoryError::TooLong {
+                period,
+                points: points.len(),
+            })?;
+        Ok(Trajectory {
+            period,
+            duration,
+            points,
+        })
     }
 
     /// Time between consecutive setpoints; positive.
@@ -91,10 +113,9 @@ impl Trajectory {
         self.points.is_empty()
     }
 
-    /// Time from the first setpoint to the last: `period * (len - 1)`, zero for one point
-    /// (saturating the point count at `u32::MAX`).
+    /// Time from the first setpoint to the last: `period * (len - 1)`, zero for one point.
     pub fn duration(&self) -> Duration {
-        self.period * u32::try_from(self.points.len() - 1).unwrap_or(u32::MAX)
+        self.duration
     }
 
     /// The first point (a trajectory is never empty).
@@ -144,6 +165,32 @@ mod tests {
                 .unwrap_err()
                 .to_string(),
             "point 1, joint q3: velocity is not finite"
+        );
+    }
+
+    #[test]
+    fn a_span_that_overflows_is_an_error_not_a_panic() {
+        let huge = Duration::MAX / 2;
+        let e = Trajectory::new(huge, vec![point(0.0); 4]).unwrap_err();
+        assert_eq!(
+            e,
+            TrajectoryError::TooLong {
+                period: huge,
+                points: 4
+            }
+        );
+        // One point spans nothing, whatever the period; two span one period.
+        assert_eq!(
+            Trajectory::new(Duration::MAX, vec![point(0.0)])
+                .unwrap()
+                .duration(),
+            Duration::ZERO
+        );
+        assert_eq!(
+            Trajectory::new(huge, vec![point(0.0), point(0.0)])
+                .unwrap()
+                .duration(),
+            huge
         );
     }
 

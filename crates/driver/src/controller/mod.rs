@@ -65,7 +65,8 @@ pub struct ControllerOptions {
     /// The master's own node id, for its heartbeat (0x700 + id) and the drives' 0x1016; in
     /// 1..=127 and no drive's id, else [`DriverError::MasterNode`].
     pub master_node: u8,
-    /// How long the SDO client waits for each response during configuration.
+    /// How long the SDO client waits for each response during configuration. Positive, as
+    /// are the four time-outs below ([`ControllerOptions::check`]).
     pub sdo_timeout: Duration,
     /// How long bring-up waits for every boot-up after NMT reset communication.
     pub boot_timeout: Duration,
@@ -75,13 +76,15 @@ pub struct ControllerOptions {
     pub enable_timeout: Duration,
     /// How long `FaultReset` waits for every drive to reach Switch On Disabled.
     pub reset_timeout: Duration,
-    /// Consecutive cycles without a fresh TPDO1 and TPDO2 from a drive that stop the arm.
+    /// Consecutive cycles without a fresh TPDO1 and TPDO2 from a drive that stop the arm;
+    /// at least 1.
     pub stale_cycles: u32,
-    /// The drives' own following-error time out (0x6066), whole milliseconds.
+    /// The drives' own following-error time out (0x6066, a u16 of milliseconds): whole
+    /// milliseconds in 1..=65535.
     pub following_error_timeout: Duration,
     /// Speed (rad/s) over which the Coulomb friction compensation of teach mode reaches its
     /// full value, as `tanh(qd / smoothing)`: it keeps the compensation from chattering around
-    /// rest, where the measured speed is mostly encoder noise.
+    /// rest, where the measured speed is mostly encoder noise. Positive and finite.
     pub friction_smoothing: f64,
 }
 
@@ -98,6 +101,57 @@ impl Default for ControllerOptions {
             following_error_timeout: Duration::from_millis(20),
             friction_smoothing: 0.05,
         }
+    }
+}
+
+impl ControllerOptions {
+    /// Checks every field against the range its documentation gives, naming the first one
+    /// out of range ([`DriverError::Option`], or [`DriverError::MasterNode`] for a
+    /// `master_node` outside 1..=127). [`Controller::new`] calls it: a zero
+    /// `friction_smoothing` would make teach mode's friction term NaN, which the torque clamp
+    /// turns into 0 N m on every joint, dropping the gravity compensation of a floating arm.
+    pub fn check(&self) -> Result<(), DriverError> {
+        let bad = |option: &'static str, problem: String| DriverError::Option { option, problem };
+        if NodeId::new(self.master_node).is_none() {
+            return Err(DriverError::MasterNode {
+                node: self.master_node,
+                problem: "is not a node id in 1..=127",
+            });
+        }
+        for (option, timeout) in [
+            ("sdo_timeout", self.sdo_timeout),
+            ("boot_timeout", self.boot_timeout),
+            ("first_data_timeout", self.first_data_timeout),
+            ("enable_timeout", self.enable_timeout),
+            ("reset_timeout", self.reset_timeout),
+        ] {
+            if timeout.is_zero() {
+                return Err(bad(option, "must be positive, got 0 s".to_owned()));
+            }
+        }
+        if self.stale_cycles == 0 {
+            return Err(bad(
+                "stale_cycles",
+                "must be at least 1 cycle, got 0".to_owned(),
+            ));
+        }
+        let fe = self.following_error_timeout;
+        if !fe.subsec_nanos().is_multiple_of(1_000_000)
+            || !(1..=u128::from(u16::MAX)).contains(&fe.as_millis())
+        {
+            return Err(bad(
+                "following_error_timeout",
+                format!("must be whole milliseconds in 1..=65535 (0x6066 is a u16), got {fe:?}"),
+            ));
+        }
+        let s = self.friction_smoothing;
+        if !(s.is_finite() && s > 0.0) {
+            return Err(bad(
+                "friction_smoothing",
+                format!("must be a positive, finite speed in rad/s, got {s}"),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -261,6 +315,7 @@ impl Controller {
             field,
             problem,
         };
+        options.check()?;
         let master = NodeId::new(options.master_node).ok_or(DriverError::MasterNode {
             node: options.master_node,
             problem: "is not a node id in 1..=127",
@@ -313,8 +368,15 @@ impl Controller {
             u16::try_from(config.heartbeat.master_producer.as_millis()).unwrap_or(u16::MAX);
         let mut state = ArmState::default();
         state.tool = model.dynamics().tool_pose(&state.position);
+        let limits =
+            limits::limits(lower, upper, vmax, tmax, period).map_err(|e| DriverError::Joint {
+                file: file.clone(),
+                joint: e.joint,
+                field: e.bound,
+                problem: format!("{} {}", e.value, e.problem),
+            })?;
         Ok(Controller {
-            limits: limits::limits(lower, upper, vmax, tmax, period),
+            limits,
             heartbeat: HeartbeatWatch::new(config.heartbeat.drive_timeout),
             process_data: ProcessDataWatch::new(options.stale_cycles),
             following: FollowingErrorWatch::new(window),
@@ -477,15 +539,37 @@ impl Controller {
 
     /// A refusal because of the bus state (the request was queued before it was seen).
     fn refuse_on_bus(&mut self, now: Duration, request: &'static str) {
-        let why = match self.bus_state {
-            BusState::BusOff => "the CAN bus is bus-off: wait for it to return to error-active",
-            _ => "the CAN bus is error-passive: wait for it to return to error-active",
-        };
-        self.state.last_refusal = Some(Refusal {
-            at: now,
-            request,
-            why,
-            bus: Some(self.bus_state),
+        self.state.last_refusal = Some(bus_refusal(now, request, self.bus_state));
+    }
+
+    /// Records, as [`ArmState::last_refusal`], a request that [`Controller::request`]
+    /// rejected with `error` after the caller of an [`crate::Arm`] had already been told it
+    /// was queued ([`crate::CanopenArm`] checks on the last published state, its thread hands
+    /// the request over a cycle later): the published state is then the only place it can show.
+    /// `request` is the request's name ([`request_name`]).
+    pub(crate) fn refuse_queued(&mut self, request: &'static str, error: &ArmError, now: Duration) {
+        self.state.last_refusal = Some(match error {
+            ArmError::BusDegraded { state, .. } => bus_refusal(now, request, *state),
+            ArmError::QueueFull { .. } => Refusal {
+                at: now,
+                request,
+                why: "more requests arrived in one cycle than the control loop queues",
+                bus: None,
+            },
+            ArmError::TeachParams { .. } => Refusal {
+                at: now,
+                request,
+                why: "the teach parameters are out of range",
+                bus: None,
+            },
+            ArmError::Disconnected | ArmError::Timeout { .. } | ArmError::SimulatedClock { .. } => {
+                Refusal {
+                    at: now,
+                    request,
+                    why: "the control loop could not take it",
+                    bus: None,
+                }
+            }
         });
     }
 
@@ -706,9 +790,8 @@ impl Controller {
                     );
                 } else {
                     let from = self.position_reference();
-                    let max_step = *self.limits.inner().max_step();
-                    let jump = trajectory.first().position - from;
-                    if (0..MANFRED_DOF).any(|j| jump[j].abs() > max_step[j]) {
+                    let max_step = self.limits.inner().max_step();
+                    if limits::first_jump(&from, &trajectory.first().position, max_step).is_some() {
                         self.refuse(
                             now,
                             "track",
@@ -1179,6 +1262,35 @@ impl Controller {
     }
 }
 
+/// The refusal of `request` because the bus is in `bus` (error-passive or bus-off).
+fn bus_refusal(at: Duration, request: &'static str, bus: BusState) -> Refusal {
+    let why = match bus {
+        BusState::BusOff => "the CAN bus is bus-off: wait for it to return to error-active",
+        _ => "the CAN bus is error-passive: wait for it to return to error-active",
+    };
+    Refusal {
+        at,
+        request,
+        why,
+        bus: Some(bus),
+    }
+}
+
+/// A request's name as refusals give it.
+pub(crate) fn request_name(command: &ArmCommand) -> &'static str {
+    match command {
+        ArmCommand::BringUp => "bring-up",
+        ArmCommand::Enable => "enable",
+        ArmCommand::Disable => "disable",
+        ArmCommand::Hold => "hold",
+        ArmCommand::Teach(_) => "teach",
+        ArmCommand::RefreshEnabling => "refresh enabling",
+        ArmCommand::Track(_) => "track",
+        ArmCommand::QuickStop => "quick stop",
+        ArmCommand::FaultReset => "fault reset",
+    }
+}
+
 /// `Enable` needs a bus that still signals errors and delivers frames: error-active or
 /// error-warning (see the module documentation).
 pub(crate) fn check_bus_for_enable(state: BusState) -> Result<(), ArmError> {
@@ -1227,5 +1339,142 @@ pub fn teach_params(config: &ArmConfig) -> TeachParams {
         damping: joints_from(|i| config.teach.damping.get(i).copied().unwrap_or(0.0)),
         friction_compensation: config.teach.friction_compensation,
         enabling_timeout: config.teach.enable_timeout,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config() -> ArmConfig {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arm/manfred.toml");
+        ArmConfig::load(file).unwrap()
+    }
+
+    fn build(options: ControllerOptions) -> Result<Controller, DriverError> {
+        let config = config();
+        let model = ArmModel::from_config(&config).unwrap();
+        Controller::new(&config, model, options)
+    }
+
+    fn option_at_fault(options: ControllerOptions) -> &'static str {
+        match build(options) {
+            Err(DriverError::Option { option, .. }) => option,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn options_the_loop_cannot_run_with_are_refused_by_name() {
+        let d = ControllerOptions::default;
+        assert!(build(d()).is_ok());
+        for smoothing in [0.0, -0.05, f64::NAN, f64::INFINITY] {
+            let o = ControllerOptions {
+                friction_smoothing: smoothing,
+                ..d()
+            };
+            assert_eq!(option_at_fault(o), "friction_smoothing", "{smoothing}");
+        }
+        let e = build(ControllerOptions {
+            friction_smoothing: 0.0,
+            ..d()
+        })
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "controller option friction_smoothing: must be a positive, finite speed in rad/s, got 0"
+        );
+        let zero = Duration::ZERO;
+        let cases = [
+            (
+                ControllerOptions {
+                    sdo_timeout: zero,
+                    ..d()
+                },
+                "sdo_timeout",
+            ),
+            (
+                ControllerOptions {
+                    boot_timeout: zero,
+                    ..d()
+                },
+                "boot_timeout",
+            ),
+            (
+                ControllerOptions {
+                    first_data_timeout: zero,
+                    ..d()
+                },
+                "first_data_timeout",
+            ),
+            (
+                ControllerOptions {
+                    enable_timeout: zero,
+                    ..d()
+                },
+                "enable_timeout",
+            ),
+            (
+                ControllerOptions {
+                    reset_timeout: zero,
+                    ..d()
+                },
+                "reset_timeout",
+            ),
+            (
+                ControllerOptions {
+                    stale_cycles: 0,
+                    ..d()
+                },
+                "stale_cycles",
+            ),
+            (
+                ControllerOptions {
+                    following_error_timeout: zero,
+                    ..d()
+                },
+                "following_error_timeout",
+            ),
+            (
+                ControllerOptions {
+                    following_error_timeout: Duration::from_micros(20_500),
+                    ..d()
+                },
+                "following_error_timeout",
+            ),
+            (
+                ControllerOptions {
+                    following_error_timeout: Duration::from_secs(66),
+                    ..d()
+                },
+                "following_error_timeout",
+            ),
+        ];
+        for (options, field) in cases {
+            assert_eq!(option_at_fault(options), field);
+        }
+        assert!(matches!(
+            build(ControllerOptions {
+                master_node: 0,
+                ..d()
+            }),
+            Err(DriverError::MasterNode { node: 0, .. })
+        ));
+    }
+
+    #[test]
+    fn a_joint_limit_the_guards_cannot_take_names_the_joint_and_key() {
+        let mut config = config();
+        config.joints[3].torque_max = -1.0;
+        let model = ArmModel::from_config(&config).unwrap_or_else(|_| {
+            // The model may refuse the limit itself; the controller must too.
+            ArmModel::from_config(&self::tests::config()).unwrap()
+        });
+        match Controller::new(&config, model, ControllerOptions::default()) {
+            Err(DriverError::Joint { joint, field, .. }) => {
+                assert_eq!((joint, field), (3, "torque_max"))
+            }
+            other => panic!("{other:?}"),
+        }
     }
 }
