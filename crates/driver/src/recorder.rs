@@ -37,7 +37,8 @@ pub enum RecorderError {
     #[error("{}: {op}: {source}", path.display())]
     Io {
         /// The file operated on: the `.part` for create, write, sync, read, truncate and
-        /// rename. Empty only when [`Recording::finish`] finds its thread panicked.
+        /// rename, and when [`Recording::finish`] finds its thread panicked (what it wrote
+        /// until then is there, for [`recover`]).
         path: PathBuf,
         /// The operation, as the message says it (`"create"`, `"write"`, `"sync"`,
         /// `"rename"`, `"start the recording thread"`, ...).
@@ -420,8 +421,9 @@ impl Recording {
         self.stop.store(true, Ordering::Release);
         match self.thread.take().map(JoinHandle::join) {
             Some(Ok(result)) => result?.finish(),
+            // The `.part` holds what was written before the panic: the file to recover.
             Some(Err(_)) | None => Err(RecorderError::Io {
-                path: PathBuf::new(),
+                path: self.part.clone(),
                 op: "join the recording thread",
                 source: std::io::Error::other("the recording thread panicked"),
             }),
@@ -541,6 +543,39 @@ mod tests {
         let x: f64 = got[1].split(',').nth(7).unwrap().parse().unwrap();
         let tool = fake.state().tool.translation.vector;
         assert!((x - tool.x).abs() < 1e-12, "x is the tool position");
+    }
+
+    /// An arm whose snapshot panics: what a bug in an `Arm` impl does to the recording
+    /// thread.
+    struct PanickingArm;
+
+    impl Arm for PanickingArm {
+        fn state(&self) -> ArmState {
+            panic!("state() of a broken arm")
+        }
+        fn request(&self, _: crate::ArmCommand) -> Result<(), crate::ArmError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_panicked_recording_thread_is_reported_with_the_part_path() {
+        let dir = tempfile::tempdir().unwrap();
+        let recorder = Recorder::create(dir.path(), "broken", Duration::from_millis(20)).unwrap();
+        let clock: Arc<dyn Clock> = Arc::new(canopen::SystemClock::new());
+        let recording = Recording::start(Arc::new(PanickingArm), clock, recorder).unwrap();
+        let part = recording.part_path().to_owned();
+        while recording.is_running() {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        match recording.finish() {
+            Err(RecorderError::Io { path, op, .. }) => {
+                assert_eq!(path, part);
+                assert_eq!(path, dir.path().join("broken.csv.part"));
+                assert_eq!(op, "join the recording thread");
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
