@@ -10,6 +10,8 @@
 //! (on a real bus each controller reports only its own state). Sockets without an error
 //! filter, `candump` without `-e` among them, never see it.
 
+use std::time::{Duration, Instant};
+
 use socketcan::{CanErrorFrame, CanFrame, CanSocket, EmbeddedFrame, Socket, SocketOptions};
 
 use crate::{E2eError, vcan};
@@ -68,16 +70,24 @@ impl ControllerEvent {
     }
 }
 
-/// A raw socket on the test interface that writes error frames (and their markers). It
-/// receives nothing (its filter drops every frame), so its queue never fills.
+/// A raw socket on the test interface that writes error frames (and their markers), and a
+/// second one, the witness, that receives the error frames back as every other error-filtered
+/// socket does. The writer receives nothing (its filter drops every frame).
+///
+/// The witness is there because `write` returning does not mean the frame was delivered: the
+/// kernel loops a frame back through `netif_rx`, and when its bottom half is deferred to
+/// ksoftirqd, which the tests' SCHED_FIFO processes can starve on a loaded guest, delivery
+/// waited 400 ms once while the master kept running. Every matching socket is served in the
+/// same receive pass, so once the witness has the frame the master's socket has it too.
 #[derive(Debug)]
 pub struct ErrorInjector {
     socket: CanSocket,
+    witness: CanSocket,
     iface: String,
 }
 
 impl ErrorInjector {
-    /// Opens the socket on [`vcan::iface`].
+    /// Opens both sockets on [`vcan::iface`].
     pub fn open() -> Result<ErrorInjector, E2eError> {
         let iface = vcan::iface();
         let bus_err = |what: &str, e: std::io::Error| E2eError::Bus {
@@ -88,28 +98,83 @@ impl ErrorInjector {
         socket
             .set_filter_drop_all()
             .map_err(|e| bus_err("drop every received frame", e))?;
-        Ok(ErrorInjector { socket, iface })
+        let witness = CanSocket::open(&iface).map_err(|e| bus_err("open the witness", e))?;
+        witness
+            .set_filter_drop_all()
+            .map_err(|e| bus_err("drop every data frame at the witness", e))?;
+        witness
+            .set_error_filter(CAN_ERR_CRTL | CAN_ERR_BUSOFF | CAN_ERR_RESTARTED)
+            .map_err(|e| bus_err("subscribe the witness to controller errors", e))?;
+        Ok(ErrorInjector {
+            socket,
+            witness,
+            iface,
+        })
     }
 
-    /// Writes the marker data frame [`INJECTION_MARKER_ID`] with `tag` as its payload, then
-    /// the error frame of `event`.
-    pub fn send(&self, event: ControllerEvent, tag: u8) -> Result<(), E2eError> {
-        let bus_err = |what: String| E2eError::Bus {
+    fn bus_err(&self, message: String) -> E2eError {
+        E2eError::Bus {
             iface: self.iface.clone(),
-            message: what,
-        };
+            message,
+        }
+    }
+
+    /// Writes the marker data frame [`INJECTION_MARKER_ID`] with `tag` as its payload, so a
+    /// `candump` log (which does not show error frames) marks a point of the injection.
+    pub fn mark(&self, tag: u8) -> Result<(), E2eError> {
         let marker = socketcan::StandardId::new(INJECTION_MARKER_ID as u16)
             .and_then(|id| socketcan::CanDataFrame::new(id, &[tag]))
-            .ok_or_else(|| bus_err(format!("cannot build the marker {INJECTION_MARKER_ID:03X}")))?;
+            .ok_or_else(|| {
+                self.bus_err(format!("cannot build the marker {INJECTION_MARKER_ID:03X}"))
+            })?;
         self.socket
             .write_frame(&CanFrame::Data(marker))
-            .map_err(|e| bus_err(format!("writing the marker {INJECTION_MARKER_ID:03X}: {e}")))?;
+            .map_err(|e| self.bus_err(format!("writing the marker {INJECTION_MARKER_ID:03X}: {e}")))
+    }
+
+    /// Writes the marker `tag`, then the error frame of `event`.
+    pub fn send(&self, event: ControllerEvent, tag: u8) -> Result<(), E2eError> {
+        self.mark(tag)?;
         let (bits, data) = event.bits_and_data();
         let frame = CanErrorFrame::new_error(bits, &data)
-            .map_err(|e| bus_err(format!("cannot build the {event:?} error frame: {e}")))?;
+            .map_err(|e| self.bus_err(format!("cannot build the {event:?} error frame: {e}")))?;
         self.socket
             .write_frame(&frame)
-            .map_err(|e| bus_err(format!("writing the {event:?} error frame: {e}")))
+            .map_err(|e| self.bus_err(format!("writing the {event:?} error frame: {e}")))
+    }
+
+    /// Waits at most `timeout` until the witness receives the error frame of `event` (earlier
+    /// error frames it still holds are skipped).
+    pub fn await_delivery(
+        &self,
+        event: ControllerEvent,
+        timeout: Duration,
+    ) -> Result<(), E2eError> {
+        let (bits, data) = event.bits_and_data();
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(self.bus_err(format!(
+                    "the {event:?} error frame did not come back to the witness socket within \
+                     {} ms",
+                    timeout.as_millis()
+                )));
+            }
+            match self.witness.read_frame_timeout(left) {
+                Ok(CanFrame::Error(e)) if e.error_bits() == bits && e.data() == data => {
+                    return Ok(());
+                }
+                Ok(_) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e)
+                    if e.kind() == std::io::ErrorKind::TimedOut
+                        || e.kind() == std::io::ErrorKind::WouldBlock => {}
+                Err(e) => {
+                    return Err(self.bus_err(format!("reading the witness socket: {e}")));
+                }
+            }
+        }
     }
 }
 

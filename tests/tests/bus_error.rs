@@ -5,8 +5,11 @@
 //! while tracking must be published, stop the arm (`StopReason::BusErrorPassive`) within the
 //! cycle that reads it, put the quick-stop controlword on the wire (seen by `candump`, and the
 //! drives' statuswords answering Quick Stop Active), and refuse `Enable` until the bus is
-//! error-active again; bus-off while holding stops with `StopReason::BusOff`. Prints the time
-//! and the SYNC cycles from the error frame to the stop, and where they were measured.
+//! error-active again (then, after a fault reset, `Enable` is taken); bus-off while holding
+//! stops with `StopReason::BusOff` and refuses `Enable` likewise. The cycle counts start at
+//! the frame's delivery, which a second socket witnesses (errframe.rs: on a loaded guest the
+//! kernel delivered it up to 400 ms after the write). Prints the delivery delay, the time and
+//! the SYNC cycles from the delivery to the stop, and where they were measured.
 //!
 //! Needs a kernel vcan interface: run through sim/vcan/run-tests.sh (tests/run.sh does).
 
@@ -42,10 +45,10 @@ const BUS_STATE_TEST: Watchdogs = Watchdogs {
 /// for tens of milliseconds and its default queue lost frames (the injection marker once).
 const CAPTURE_OPTIONS: &[&str] = &["-r", "4194304"];
 
-/// The wall-clock bound on the decision: a stalled guest delays the cycle that reads the
-/// frame (36.9 ms once, with one overrun), so the few-cycles claim is checked in cycles and
-/// this only catches a stop that did not come from the frame. The same bound as the stop after
-/// a lost drive in tests/fault.rs.
+/// The wall-clock bound on the decision, from the frame's delivery: a stalled guest delays the
+/// cycle that reads the frame (36.9 ms once, with one overrun), so the few-cycles claim is
+/// checked in cycles and this only catches a stop that did not come from the frame. The same
+/// bound as the stop after a lost drive in tests/fault.rs.
 const DECISION_LIMIT: Duration = Duration::from_millis(100);
 
 fn ok<T>(r: Result<T, e2e::E2eError>) -> T {
@@ -60,34 +63,40 @@ fn is_rpdo1(f: &LoggedFrame) -> bool {
     f.id & !0x7F == 0x200 && NODES.contains(&(f.id & 0x7F)) && f.data.len() >= 2
 }
 
-/// What `candump` saw around one injection: SYNCs and quick-stop RPDO1s after the marker.
+/// What `candump` saw around one injection, between the marker written before the error
+/// frame (`tag`) and the first quick-stop RPDO1s, counted in SYNCs from the marker written once
+/// the witness socket had the frame back (`tag | 0x80`): from there the master's socket holds
+/// it, so a cycle that starts later stops.
 struct WireStop {
-    /// SYNCs from the marker to the one that the first quick-stop RPDO1 (of any drive)
-    /// followed: the cycle that decided the stop.
+    /// SYNCs after the delivery marker up to the first quick-stop RPDO1 (of any drive): 0 when
+    /// the stopping cycle was logged before that marker, 1 when it was the next cycle, 2 when
+    /// a cycle that had drained before the delivery sent its frames after the marker.
     syncs: usize,
-    /// Kernel time from the marker to that first quick-stop RPDO1, s.
+    /// Kernel time from the marker before the error frame to that first quick-stop RPDO1, s:
+    /// the kernel's delivery delay included.
     after: f64,
-    /// SYNCs from the marker until every drive had been sent a quick-stop RPDO1. Equal to
-    /// `syncs` unless frames of that cycle were lost (a loaded guest can drop them: the
-    /// master's send fails with ENOBUFS, or candump's socket queue overflows).
+    /// SYNCs after the delivery marker until every drive had been sent a quick-stop RPDO1.
+    /// Equal to `syncs` unless frames of that cycle were lost (a loaded guest can drop them:
+    /// the master's send fails with ENOBUFS, or the kernel's backlog overflows).
     all_syncs: usize,
-    /// Each drive's last RPDO1 controlword before the marker.
+    /// Each drive's last RPDO1 controlword before the marker before the error frame.
     before: Vec<u16>,
-    /// Kernel time from the last SYNC before the marker to the first one after it, s: one
-    /// period unless the master's cycle was late around the injection.
-    sync_gap: f64,
-    /// The frames from the marker to the point every drive had its quick stop, for failure
-    /// messages: `+ms ID#DATA`, kernel time from the marker.
+    /// The frames from the first marker to the point every drive had its quick stop, for
+    /// failure messages: `+ms ID#DATA`, kernel time from the first marker.
     trace: String,
 }
 
 fn wire_stop(frames: &[LoggedFrame], tag: u8) -> WireStop {
-    let at = frames
-        .iter()
-        .position(|f| f.id == INJECTION_MARKER_ID && f.data == [tag])
-        .unwrap_or_else(|| {
-            panic!("no injection marker {INJECTION_MARKER_ID:03X}#{tag:02X} in the log")
-        });
+    let find = |tag: u8| {
+        frames
+            .iter()
+            .position(|f| f.id == INJECTION_MARKER_ID && f.data == [tag])
+            .unwrap_or_else(|| {
+                panic!("no injection marker {INJECTION_MARKER_ID:03X}#{tag:02X} in the log")
+            })
+    };
+    let at = find(tag);
+    let delivered = find(tag | 0x80);
     let marked = frames[at].time;
     let before: Vec<u16> = NODES
         .iter()
@@ -100,20 +109,12 @@ fn wire_stop(frames: &[LoggedFrame], tag: u8) -> WireStop {
                 .unwrap_or_else(|| panic!("no RPDO1 of node {n} before the injection"))
         })
         .collect();
-    let last_sync = frames[..at]
-        .iter()
-        .rev()
-        .find(|f| f.id == SYNC)
-        .map_or(marked, |f| f.time);
-    let sync_gap = frames[at..]
-        .iter()
-        .find(|f| f.id == SYNC)
-        .map_or(f64::NAN, |f| f.time - last_sync);
+    let mut syncs_logged = 0;
     let mut syncs = 0;
     let mut first: Option<(usize, f64)> = None;
     let mut stopped: Vec<u32> = Vec::new();
     let mut trace = String::new();
-    for f in &frames[at..] {
+    for (i, f) in frames.iter().enumerate().skip(at) {
         let hex: String = f.data.iter().map(|b| format!("{b:02X}")).collect();
         trace.push_str(&format!(
             "\n  +{:.3} ms {:03X}#{hex}",
@@ -121,8 +122,11 @@ fn wire_stop(frames: &[LoggedFrame], tag: u8) -> WireStop {
             f.id
         ));
         if f.id == SYNC {
-            syncs += 1;
-        } else if syncs > 0 && is_rpdo1(f) && word(f) & 0x8F == CW_QUICK_STOP {
+            syncs_logged += 1;
+            if i > delivered {
+                syncs += 1;
+            }
+        } else if syncs_logged > 0 && is_rpdo1(f) && word(f) & 0x8F == CW_QUICK_STOP {
             first.get_or_insert((syncs, f.time - marked));
             if !stopped.contains(&(f.id & 0x7F)) {
                 stopped.push(f.id & 0x7F);
@@ -135,7 +139,6 @@ fn wire_stop(frames: &[LoggedFrame], tag: u8) -> WireStop {
                     after,
                     all_syncs: syncs,
                     before,
-                    sync_gap,
                     trace,
                 };
             }
@@ -143,20 +146,22 @@ fn wire_stop(frames: &[LoggedFrame], tag: u8) -> WireStop {
     }
     panic!(
         "not every drive was sent a quick-stop RPDO1 (controlword {CW_QUICK_STOP:#06x}) after \
-         the injection marker: only nodes {stopped:?}, {syncs} SYNCs logged after it; \
+         the injection marker: only nodes {stopped:?}, {syncs_logged} SYNCs logged after it; \
          frames:{trace}"
     );
 }
 
 /// The first state of the run in the stopped phase that the state log caught (the arm was
 /// not stopped before the injection): its time stamp is the cycle that decided the stop, or a
-/// later one when the log's 1 ms poller was descheduled (the wire's time stamps in
-/// [`WireStop`] are the exact measure). With it, how many cycles began after `written_at`
-/// (the clock read once the injector's `write` returned) and published a state still
-/// running: 0 when the cycle that drains the frame first stops (the frame is normally in the
-/// master's socket queue when `write` returns: `can_send` loops it back through `netif_rx`,
-/// whose bottom half runs as the sender leaves it).
-fn first_stop(states: &[ArmState], fallback: ArmState, written_at: Duration) -> (ArmState, usize) {
+/// later one when the log's 1 ms poller was descheduled. With it, how many cycles began after
+/// `delivered_at` (the clock read once the witness socket had the error frame, so the master's
+/// socket had it too) and published a state still running: 0 when the first cycle that can
+/// drain the frame stops.
+fn first_stop(
+    states: &[ArmState],
+    fallback: ArmState,
+    delivered_at: Duration,
+) -> (ArmState, usize) {
     let first = states
         .iter()
         .find(|s| matches!(s.phase, Phase::QuickStopped { .. }))
@@ -164,7 +169,7 @@ fn first_stop(states: &[ArmState], fallback: ArmState, written_at: Duration) -> 
         .unwrap_or(fallback);
     let running = states
         .iter()
-        .filter(|s| s.time > written_at && s.time < first.time)
+        .filter(|s| s.time > delivered_at && s.time < first.time)
         .count();
     (first, running)
 }
@@ -232,6 +237,9 @@ fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_activ
     let injected_at = master.clock.now();
     ok(injector.send(ControllerEvent::ErrorPassive, 1));
     let written_at = master.clock.now();
+    ok(injector.await_delivery(ControllerEvent::ErrorPassive, Duration::from_secs(5)));
+    let delivered_at = master.clock.now();
+    ok(injector.mark(1 | 0x80));
     let stopped = ok(master.wait(
         "the stop after the error-passive frame",
         Duration::from_secs(5),
@@ -249,8 +257,8 @@ fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_activ
         },
     ));
     let states = log.finish();
-    let (first, running_cycles) = first_stop(&states, stopped, written_at);
-    let decided = first.time.saturating_sub(written_at);
+    let (first, running_cycles) = first_stop(&states, stopped, delivered_at);
+    let decided = first.time.saturating_sub(delivered_at);
 
     // Enable is refused at once on the published state.
     let refused = master.arm.enable();
@@ -306,23 +314,22 @@ fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_activ
         unreachable!()
     };
     println!(
-        "error-passive frame at {:.1} % of the trajectory on {}: on the wire (kernel time \
-         stamps) the first quick-stop RPDO1 followed SYNC #{} after the frame, {:.1} ms after \
-         it, every drive's by SYNC #{} (SYNC gap across the frame {:.1} ms); first stopped state \
-         logged {:.1} ms after the injector's write returned, {:.1} ms after it began (cycle time \
-         stamps; period {:.1} ms; control-cycle overruns {}); seen by the test's wait after \
-         {:.1} ms; reason: {reason}; published bus state {}",
+        "error-passive frame at {:.1} % of the trajectory on {}: the kernel delivered it {:.1} ms \
+         after the write returned; first stopped state logged {:.1} ms after the delivery (cycle \
+         time stamp; period {:.1} ms; control-cycle overruns {}), seen by the test's wait \
+         {:.1} ms after the write began; on the wire (kernel time stamps) the first quick-stop \
+         RPDO1 followed SYNC #{} after the delivery, {:.1} ms after the write, every drive's by \
+         SYNC #{}; reason: {reason}; published bus state {}",
         mid.track.unwrap().fraction() * 100.0,
         vcan::place(),
-        wire.syncs,
-        wire.after * 1e3,
-        wire.all_syncs,
-        wire.sync_gap * 1e3,
+        delivered_at.saturating_sub(written_at).as_secs_f64() * 1e3,
         decided.as_secs_f64() * 1e3,
-        first.time.saturating_sub(injected_at).as_secs_f64() * 1e3,
         master.period().as_secs_f64() * 1e3,
         first.overruns.saturating_sub(overruns_before),
         seen.as_secs_f64() * 1e3,
+        wire.syncs,
+        wire.after * 1e3,
+        wire.all_syncs,
         first.bus,
     );
     assert_eq!(reason, StopReason::BusErrorPassive, "the stop's reason");
@@ -332,25 +339,24 @@ fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_activ
         "enable operation on the wire before the frame: {:04X?}",
         wire.before
     );
-    // The frame lands between two cycles' drains: the next cycle stops, or the one after
-    // when it arrived during a drain.
+    // Counted from the delivery marker: the first cycle that drains the frame stops (0 or 1
+    // SYNC), 2 when a cycle that drained just before the delivery sent its SYNC after it.
     assert!(
         wire.syncs <= 2,
-        "the quick stop went out {} SYNC cycles after the error frame (limit 2); states \
-         after the frame: {}; frames:{}",
+        "the quick stop went out {} SYNC cycles after the error frame was delivered (limit \
+         2); states after the frame: {}; frames:{}",
         wire.syncs,
         state_trace(&states, injected_at),
         wire.trace
     );
     assert_eq!(
         running_cycles, 0,
-        "cycles that started after the error frame and did not stop"
+        "cycles that started after the error frame was delivered and did not stop"
     );
     assert!(
-        decided < DECISION_LIMIT && wire.after < DECISION_LIMIT.as_secs_f64(),
-        "stop logged {:.1} ms, on the wire {:.1} ms after the error frame",
-        decided.as_secs_f64() * 1e3,
-        wire.after * 1e3
+        decided < DECISION_LIMIT,
+        "stop logged {:.1} ms after the error frame was delivered",
+        decided.as_secs_f64() * 1e3
     );
     assert_eq!(
         tpdo_qsa,
@@ -403,6 +409,9 @@ fn bus_off_on_vcan_stops_the_holding_arm_with_bus_off() {
     let injected_at = master.clock.now();
     ok(injector.send(ControllerEvent::BusOff, 3));
     let written_at = master.clock.now();
+    ok(injector.await_delivery(ControllerEvent::BusOff, Duration::from_secs(5)));
+    let delivered_at = master.clock.now();
+    ok(injector.mark(3 | 0x80));
     let stopped = ok(master.wait(
         "the stop after the bus-off frame",
         Duration::from_secs(5),
@@ -410,8 +419,8 @@ fn bus_off_on_vcan_stops_the_holding_arm_with_bus_off() {
     ));
     std::thread::sleep(master.period() * 5);
     let states = log.finish();
-    let (first, running_cycles) = first_stop(&states, stopped, written_at);
-    let decided = first.time.saturating_sub(written_at);
+    let (first, running_cycles) = first_stop(&states, stopped, delivered_at);
+    let decided = first.time.saturating_sub(delivered_at);
     let refused = master.arm.enable();
 
     ok(injector.send(ControllerEvent::Restarted, 4));
@@ -427,19 +436,18 @@ fn bus_off_on_vcan_stops_the_holding_arm_with_bus_off() {
         unreachable!()
     };
     println!(
-        "bus-off frame while holding on {}: on the wire (kernel time stamps) the first \
-         quick-stop RPDO1 followed SYNC #{} after the frame, {:.1} ms after it, every drive's \
-         by SYNC #{} (SYNC gap across the frame {:.1} ms); first stopped state logged {:.1} ms \
-         after the injector's write returned, {:.1} ms after it began (control-cycle overruns \
-         {}); reason: {reason}; published bus state {}",
+        "bus-off frame while holding on {}: the kernel delivered it {:.1} ms after the write \
+         returned; first stopped state logged {:.1} ms after the delivery (cycle time stamp; \
+         control-cycle overruns {}); on the wire (kernel time stamps) the first quick-stop RPDO1 \
+         followed SYNC #{} after the delivery, {:.1} ms after the write, every drive's by SYNC \
+         #{}; reason: {reason}; published bus state {}",
         vcan::place(),
+        delivered_at.saturating_sub(written_at).as_secs_f64() * 1e3,
+        decided.as_secs_f64() * 1e3,
+        first.overruns.saturating_sub(overruns_before),
         wire.syncs,
         wire.after * 1e3,
         wire.all_syncs,
-        wire.sync_gap * 1e3,
-        decided.as_secs_f64() * 1e3,
-        first.time.saturating_sub(injected_at).as_secs_f64() * 1e3,
-        first.overruns.saturating_sub(overruns_before),
         first.bus,
     );
     assert_eq!(reason, StopReason::BusOff, "the stop's reason");
@@ -463,13 +471,12 @@ fn bus_off_on_vcan_stops_the_holding_arm_with_bus_off() {
     );
     assert_eq!(
         running_cycles, 0,
-        "cycles that started after the bus-off frame and did not stop"
+        "cycles that started after the bus-off frame was delivered and did not stop"
     );
     assert!(
-        decided < DECISION_LIMIT && wire.after < DECISION_LIMIT.as_secs_f64(),
-        "stop logged {:.1} ms, on the wire {:.1} ms after the bus-off frame",
-        decided.as_secs_f64() * 1e3,
-        wire.after * 1e3
+        decided < DECISION_LIMIT,
+        "stop logged {:.1} ms after the bus-off frame was delivered",
+        decided.as_secs_f64() * 1e3
     );
     assert!(
         matches!(
