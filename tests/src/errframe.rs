@@ -75,10 +75,11 @@ impl ControllerEvent {
 /// socket does. The writer receives nothing (its filter drops every frame).
 ///
 /// The witness is there because `write` returning does not mean the frame was delivered: the
-/// kernel loops a frame back through `netif_rx`, and when its bottom half is deferred to
-/// ksoftirqd, which the tests' SCHED_FIFO processes can starve on a loaded guest, delivery
-/// waited 400 ms once while the master kept running. Every matching socket is served in the
-/// same receive pass, so once the witness has the frame the master's socket has it too.
+/// kernel loops a frame back through `netif_rx`, whose receive work can wait (most likely for
+/// ksoftirqd, which the tests' SCHED_FIFO processes starve on a loaded guest): delivery came
+/// 39 to 430 ms after the write in runs on a busy host while the master kept running. Every
+/// matching socket is served in the same receive pass, so once the witness has the frame the
+/// master's socket has it too.
 #[derive(Debug)]
 pub struct ErrorInjector {
     socket: CanSocket,
