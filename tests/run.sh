@@ -37,11 +37,11 @@ cargo test --workspace --locked
 # PDOs, jitter printed); teach -> record -> learn -> replay through real frames; the simulator
 # killed mid-replay. The simulated arm integrates at 500 Hz there (its default is 1 kHz): the
 # emulated guest is slow, and 500 Hz is still twice the bus rate.
-say "kernel vcan: transport suite, can-utils, marcha sim on the bus, teach-learn-replay, fault"
+say "kernel vcan: transport suite, can-utils, marcha sim on the bus, teach-learn-replay, fault, bus errors"
 # The e2e tests start target/debug/marcha (next to their own binaries; MARCHA_BIN overrides).
 cargo build -p marcha --locked
 MARCHA_E2E_PHYSICS_RATE=500 sim/vcan/run-tests.sh -p canopen -p e2e --features canopen/vcan,e2e/vcan \
-    --test vcan --test bus --test fault --test teach_replay --locked -- --test-threads=1 --nocapture
+    --test vcan --test bus --test fault --test bus_error --test teach_replay --locked -- --test-threads=1 --nocapture
 
 # A short run of every fuzz target (frame decoders, the SDO server, the EDS reader).
 say "fuzzing (short run)"
