@@ -32,10 +32,10 @@ const CAN_ERR_CRTL_ACTIVE: u8 = 0x40;
 /// The controller state changes the tests report.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ControllerEvent {
-    /// `CAN_ERR_CRTL`, data[1] = `CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE`: both
+    /// `CAN_ERR_CRTL`, `data[1]` = `CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE`: both
     /// error counters above 127.
     ErrorPassive,
-    /// `CAN_ERR_CRTL`, data[1] = `CAN_ERR_CRTL_ACTIVE`: back to error-active.
+    /// `CAN_ERR_CRTL`, `data[1]` = `CAN_ERR_CRTL_ACTIVE`: back to error-active.
     ErrorActive,
     /// `CAN_ERR_BUSOFF`: the transmit error counter passed 255.
     BusOff,
