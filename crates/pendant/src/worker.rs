@@ -3,7 +3,8 @@
 //! come back over another and the app picks them up with `try_recv` each frame.
 
 use std::sync::Arc;
-use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, TryRecvError, channel};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -72,13 +73,17 @@ pub enum Outcome {
     },
 }
 
-/// The handle: send jobs, poll outcomes. Dropping it ends the thread after its current job.
+/// The handle: send jobs, poll outcomes. Dropping it ends the thread after its current job;
+/// jobs still queued are discarded (nobody is left to collect their outcomes, and a learn
+/// can take seconds).
 #[derive(Debug)]
 pub struct Worker {
     jobs: Option<Sender<Job>>,
     outcomes: Receiver<Outcome>,
     thread: Option<JoinHandle<()>>,
     busy: usize,
+    /// Set on drop: the thread takes no further job.
+    closing: Arc<AtomicBool>,
 }
 
 /// Everything the worker needs that does not change during a session.
@@ -98,16 +103,28 @@ pub struct Setup {
 impl Worker {
     /// Starts the worker thread (`pendant-planner`); fails only when the OS refuses a thread.
     pub fn spawn(setup: Setup) -> Result<Worker, std::io::Error> {
+        let mut env: Option<Environment> = None;
+        let mut plan: Option<Arc<Plan>> = None;
+        Worker::spawn_with(move |job| run(&setup, &mut env, &mut plan, job))
+    }
+
+    /// The worker thread with `work` doing each job (the planner in [`Worker::spawn`]).
+    fn spawn_with(
+        work: impl FnMut(Job) -> Outcome + Send + 'static,
+    ) -> Result<Worker, std::io::Error> {
         let (jobs, job_rx) = channel::<Job>();
         let (out_tx, outcomes) = channel::<Outcome>();
+        let closing = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&closing);
         let thread = std::thread::Builder::new()
             .name("pendant-planner".to_owned())
-            .spawn(move || serve(setup, job_rx, out_tx))?;
+            .spawn(move || serve(work, &job_rx, &out_tx, &flag))?;
         Ok(Worker {
             jobs: Some(jobs),
             outcomes,
             thread: Some(thread),
             busy: 0,
+            closing,
         })
     }
 
@@ -141,17 +158,25 @@ impl Worker {
     }
 
     /// Wait up to `timeout` for the next outcome (tests and shutdown only; never the UI loop).
+    /// Like [`Worker::poll`], a thread that is gone leaves nothing busy.
     pub fn wait(&mut self, timeout: Duration) -> Option<Outcome> {
-        let o = self.outcomes.recv_timeout(timeout).ok();
-        if o.is_some() {
-            self.busy = self.busy.saturating_sub(1);
+        match self.outcomes.recv_timeout(timeout) {
+            Ok(o) => {
+                self.busy = self.busy.saturating_sub(1);
+                Some(o)
+            }
+            Err(RecvTimeoutError::Timeout) => None,
+            Err(RecvTimeoutError::Disconnected) => {
+                self.busy = 0;
+                None
+            }
         }
-        o
     }
 }
 
 impl Drop for Worker {
     fn drop(&mut self) {
+        self.closing.store(true, Ordering::Release);
         self.jobs = None;
         if let Some(t) = self.thread.take() {
             // The thread ends after its current job; a panic in it has been reported already.
@@ -160,44 +185,60 @@ impl Drop for Worker {
     }
 }
 
-fn serve(setup: Setup, jobs: Receiver<Job>, out: Sender<Outcome>) {
-    let mut env: Option<Environment> = None;
-    let mut plan: Option<Arc<Plan>> = None;
+/// The thread's loop: one job at a time, in order, until the handle is dropped (`closing`,
+/// checked before each job, so queued jobs are discarded) or its channels close.
+fn serve(
+    mut work: impl FnMut(Job) -> Outcome,
+    jobs: &Receiver<Job>,
+    out: &Sender<Outcome>,
+    closing: &AtomicBool,
+) {
     while let Ok(job) = jobs.recv() {
-        let outcome = match job {
-            Job::Learn { demos, params } => learn(&setup, &mut env, demos, params)
-                .map(|(p, outcome)| {
-                    plan = Some(p);
-                    outcome
-                })
-                .map_err(|message| Outcome::Failed {
-                    job: "learn",
-                    message,
-                }),
-            Job::Preview {
-                start,
-                speed,
-                replay,
-            } => match &plan {
-                None => Err(Outcome::Failed {
-                    job: "preview",
-                    message: "nothing learned yet: record a demonstration and learn first"
-                        .to_owned(),
-                }),
-                Some(p) => {
-                    preview(&setup, p, &start, speed, replay).map_err(|message| Outcome::Failed {
-                        job: if replay { "replay" } else { "preview" },
-                        message,
-                    })
-                }
-            },
-        };
-        let msg = match outcome {
-            Ok(o) | Err(o) => o,
-        };
-        if out.send(msg).is_err() {
+        if closing.load(Ordering::Acquire) {
             return;
         }
+        if out.send(work(job)).is_err() {
+            return;
+        }
+    }
+}
+
+/// One job with the planner; the environment and the latest plan carry over between jobs.
+fn run(
+    setup: &Setup,
+    env: &mut Option<Environment>,
+    plan: &mut Option<Arc<Plan>>,
+    job: Job,
+) -> Outcome {
+    let outcome = match job {
+        Job::Learn { demos, params } => learn(setup, env, demos, params)
+            .map(|(p, outcome)| {
+                *plan = Some(p);
+                outcome
+            })
+            .map_err(|message| Outcome::Failed {
+                job: "learn",
+                message,
+            }),
+        Job::Preview {
+            start,
+            speed,
+            replay,
+        } => match plan {
+            None => Err(Outcome::Failed {
+                job: "preview",
+                message: "nothing learned yet: record a demonstration and learn first".to_owned(),
+            }),
+            Some(p) => {
+                preview(setup, p, &start, speed, replay).map_err(|message| Outcome::Failed {
+                    job: if replay { "replay" } else { "preview" },
+                    message,
+                })
+            }
+        },
+    };
+    match outcome {
+        Ok(o) | Err(o) => o,
     }
 }
 
@@ -265,4 +306,79 @@ fn preview(
         trajectory,
         replay,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+    use std::sync::mpsc::sync_channel;
+
+    fn failed(job: &'static str) -> Outcome {
+        Outcome::Failed {
+            job,
+            message: String::new(),
+        }
+    }
+
+    fn preview() -> Job {
+        Job::Preview {
+            start: Joints::zeros(),
+            speed: 1.0,
+            replay: false,
+        }
+    }
+
+    #[test]
+    fn drop_finishes_the_current_job_and_discards_the_queued_ones() {
+        let (started_tx, started) = sync_channel::<()>(0);
+        let (release, release_rx) = sync_channel::<()>(0);
+        let ran = Arc::new(Mutex::new(0));
+        let count = Arc::clone(&ran);
+        let mut worker = Worker::spawn_with(move |_| {
+            let mut n = count.lock().unwrap();
+            *n += 1;
+            if *n == 1 {
+                drop(n);
+                started_tx.send(()).unwrap();
+                release_rx.recv().unwrap();
+            }
+            failed("preview")
+        })
+        .unwrap();
+        for _ in 0..3 {
+            assert!(worker.submit(preview()));
+        }
+        started.recv().unwrap(); // the first job is running, two wait
+        let closing = Arc::clone(&worker.closing);
+        let releaser = std::thread::spawn(move || {
+            // Lets the current job end once the handle is being dropped.
+            while !closing.load(Ordering::Acquire) {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            release.send(()).unwrap();
+        });
+        drop(worker);
+        releaser.join().unwrap();
+        assert_eq!(*ran.lock().unwrap(), 1, "queued jobs ran after the drop");
+    }
+
+    #[test]
+    fn wait_clears_busy_when_the_thread_is_gone() {
+        let (jobs, _job_rx) = channel::<Job>();
+        let (out_tx, outcomes) = channel::<Outcome>();
+        out_tx.send(failed("learn")).unwrap();
+        drop(out_tx);
+        let mut worker = Worker {
+            jobs: Some(jobs),
+            outcomes,
+            thread: None,
+            busy: 3,
+            closing: Arc::new(AtomicBool::new(false)),
+        };
+        assert!(worker.wait(Duration::from_millis(10)).is_some());
+        assert_eq!(worker.busy(), 2);
+        assert!(worker.wait(Duration::from_millis(10)).is_none());
+        assert_eq!(worker.busy(), 0, "no thread is left to answer");
+    }
 }
