@@ -123,16 +123,6 @@ pub enum SolveError {
         /// Multi-index of the first cell whose speed is negative, NaN or infinite.
         cell: Vec<usize>,
     },
-    /// Two grids that must match cell for cell do not. No function of this crate returns
-    /// it today ([`solve`](crate::solve) and [`distance`](crate::distance) take one grid);
-    /// it is public for callers that pair grids of their own.
-    #[error("grid shapes differ: expected {expected:?}, got {got:?}")]
-    ShapeMismatch {
-        /// Cells per axis of the reference grid.
-        expected: Vec<usize>,
-        /// Cells per axis of the grid that differs.
-        got: Vec<usize>,
-    },
     /// The result grid could not be built. The solvers build it with the input's shape and
     /// cell sizes, which were already valid, so this is not expected in practice; it carries
     /// the layout error rather than a panic.

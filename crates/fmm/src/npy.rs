@@ -52,8 +52,7 @@ pub enum NpyError {
         path: PathBuf,
     },
     /// The header's shape cannot make a [`Grid`] (0 axes, an empty or too long axis, more
-    /// than [`MAX_DIM`](crate::MAX_DIM) axes), or the cell sizes given to
-    /// [`read_npy_with_cell`] do not fit it; checked before the data is read.
+    /// than [`MAX_DIM`](crate::MAX_DIM) axes); checked before the data is read.
     #[error("{path}: shape {shape:?} is not a grid: {source}")]
     Shape {
         /// The file read.
@@ -61,6 +60,22 @@ pub enum NpyError {
         /// The header's shape, cells per axis.
         shape: Vec<u64>,
         /// Which layout rule fails.
+        source: GridError,
+    },
+    /// The cell sizes given to [`read_npy_with_cell`] do not fit the file's shape: neither
+    /// one size nor one per axis ([`GridError::CellCount`], checked before the data is
+    /// read), or a size that is not finite and positive ([`GridError::BadCell`]). The file
+    /// is fine; the caller's sizes are at fault.
+    #[error("{path}: cell sizes {cell:?} for shape {shape:?}: {source}")]
+    Cell {
+        /// The file read.
+        path: PathBuf,
+        /// The header's shape, cells per axis.
+        shape: Vec<u64>,
+        /// The cell sizes given.
+        cell: Vec<f64>,
+        /// [`GridError::CellCount`] (names the count expected and got) or
+        /// [`GridError::BadCell`].
         source: GridError,
     },
 }
@@ -146,11 +161,26 @@ fn read_vec<T: npyz::Deserialize>(
 /// grid of cell size `cell` (one entry, or one per axis).
 pub fn read_npy_with_cell(path: &Path, cell: &[f64]) -> Result<Grid<f64>, NpyError> {
     let (npy, shape) = open(path, &["<f8", ">f8"], "float64 (<f8)")?;
-    let data = read_vec::<f64>(path, npy)?;
-    Grid::from_vec(&shape, cell, data).map_err(|source| NpyError::Shape {
+    let cell_err = |source| NpyError::Cell {
         path: path.to_path_buf(),
         shape: shape.iter().map(|&n| n as u64).collect(),
+        cell: cell.to_vec(),
         source,
+    };
+    if cell.len() != 1 && cell.len() != shape.len() {
+        return Err(cell_err(GridError::CellCount {
+            ndim: shape.len(),
+            got: cell.len(),
+        }));
+    }
+    let data = read_vec::<f64>(path, npy)?;
+    Grid::from_vec(&shape, cell, data).map_err(|source| match source {
+        GridError::CellCount { .. } | GridError::BadCell { .. } => cell_err(source),
+        _ => NpyError::Shape {
+            path: path.to_path_buf(),
+            shape: shape.iter().map(|&n| n as u64).collect(),
+            source,
+        },
     })
 }
 
@@ -334,6 +364,44 @@ mod tests {
                 ..
             }
         ));
+
+        // Cell sizes that do not fit are the caller's, and the message says so.
+        let p = write(
+            "grid.npy",
+            &npy_bytes(
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (2, 3), }",
+                &f64_payload(&[0.0; 6]),
+            ),
+        );
+        let err = read_npy_with_cell(&p, &[0.1, 0.2, 0.3]).unwrap_err();
+        assert!(
+            matches!(
+                &err,
+                NpyError::Cell {
+                    source: GridError::CellCount { ndim: 2, got: 3 },
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "{}: cell sizes [0.1, 0.2, 0.3] for shape [2, 3]: expected 1 or 2 cell sizes (one per axis), got 3",
+                p.display()
+            )
+        );
+        assert!(matches!(
+            read_npy_with_cell(&p, &[0.1, -1.0]).unwrap_err(),
+            NpyError::Cell {
+                source: GridError::BadCell { axis: 1, .. },
+                ..
+            }
+        ));
+        assert_eq!(
+            read_npy_with_cell(&p, &[0.1, 0.2]).unwrap().shape(),
+            &[2, 3]
+        );
 
         let p = write(
             "empty.npy",
