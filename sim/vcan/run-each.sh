@@ -55,22 +55,50 @@ else
         exit 2
     fi
 fi
+# A binary that fails is run again, up to MARCHA_VCAN_RETRIES more times (default 1), and
+# counts as passed only if a later run passes; every failed attempt stays in the log and the
+# summary names the binaries that needed one. Why: the end-to-end binaries hold a 4 ms control
+# loop to its watchdogs inside an emulated (TCG) guest, and when the host is busy the guest
+# itself is descheduled (measured: 200 ms to 1 s without a frame at host load 4-6, every
+# end-to-end test alike). A defect fails every attempt; a starved guest rarely twice.
+retries=${MARCHA_VCAN_RETRIES:-1}
+[[ $retries =~ ^[0-9]$ ]] || {
+    echo "run-each.sh: MARCHA_VCAN_RETRIES must be 0..9, not '$retries'" >&2
+    exit 2
+}
 count=0
 first_failure=0
 failures=()
+retried=()
 while (($#)); do
     dir=$1 exe=$2
     shift 2
     count=$((count + 1))
-    printf '     Running %s (vcan: %s)\n' "$exe" "$where" >&2
-    (cd -- "$dir" && CARGO_MANIFEST_DIR=$dir exec "${launcher[@]}" "$exe" "${test_args[@]}")
-    rc=$?
+    attempt=0
+    while :; do
+        attempt=$((attempt + 1))
+        if ((attempt == 1)); then
+            printf '     Running %s (vcan: %s)\n' "$exe" "$where" >&2
+        else
+            printf '     Running %s again, attempt %d of %d, after exit status %d (vcan: %s)\n' \
+                "$exe" "$attempt" "$((retries + 1))" "$rc" "$where" >&2
+        fi
+        (cd -- "$dir" && CARGO_MANIFEST_DIR=$dir exec "${launcher[@]}" "$exe" "${test_args[@]}")
+        rc=$?
+        ((rc != 0 && attempt <= retries)) || break
+    done
     if ((rc != 0)); then
-        failures+=("$(basename "$exe") (exit status $rc)")
+        failures+=("$(basename "$exe") (exit status $rc in each of $attempt attempts)")
         ((first_failure != 0)) || first_failure=$rc
+    elif ((attempt > 1)); then
+        retried+=("$(basename "$exe") (passed on attempt $attempt)")
     fi
 done
 
+if ((${#retried[@]})); then
+    printf 'vcan: %d of %d test binaries failed at first and passed when run again: %s\n' \
+        "${#retried[@]}" "$count" "${retried[*]}" >&2
+fi
 if ((${#failures[@]})); then
     printf 'vcan: %d of %d test binaries failed: %s\n' "${#failures[@]}" "$count" "${failures[*]}" >&2
     exit "$first_failure"
