@@ -1,7 +1,7 @@
 //! The pendant's state and its key handling: what each key does to the arm, the recorder and
 //! the planning worker, and the event log. Rendering lives in `ui`.
 
-use std::collections::VecDeque;
+use std::collections::{HashSet, VecDeque};
 use std::path::{Path as FsPath, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
@@ -45,7 +45,8 @@ pub enum Action {
     ToggleRecord,
     /// Write the session's task file listing the demonstrations.
     Save,
-    /// Reload the demonstrations from the session folder.
+    /// Reload the demonstrations: the task's, then every `demo-*.csv` in the session folder
+    /// the task does not already list (compared by canonical path).
     Load,
     /// FM Learning on the demonstrations.
     Learn,
@@ -810,6 +811,11 @@ impl App {
         };
         files.sort();
         let mut demos = self.config.task.demonstrations.clone();
+        // A session started from its own saved task.toml lists the very files the folder
+        // holds: each file counts once, however it is named (relative, via a symlink).
+        let canonical = |p: &FsPath| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        let known: HashSet<PathBuf> = demos.iter().map(|d| canonical(&d.file)).collect();
+        files.retain(|f| !known.contains(&canonical(f)));
         for f in &files {
             match Demonstration::read(f, &self.config.task.space) {
                 Ok(d) => demos.push(d),

@@ -476,6 +476,31 @@ fn save_writes_a_task_the_planner_loads_and_load_reads_the_session() {
 }
 
 #[test]
+fn load_in_a_session_started_from_its_own_saved_task_counts_each_demonstration_once() {
+    let mut first = rig();
+    record_demo(&mut first);
+    first.ch('s');
+    let saved = first.session.join("task.toml");
+    // The next session: the saved task, in the same folder (which holds demo-001.csv too).
+    let arm = PathBuf::from(ROOT).join("config/arm/manfred.toml");
+    let folder = first.session.clone();
+    let mut again = rig_on(|_| {}, |_| Config::load(&saved, &arm, &folder).unwrap());
+    again.ch('o');
+    assert_eq!(again.app.demonstrations().len(), 1, "{}", again.log());
+    assert_eq!(
+        again.app.demonstrations()[0].file,
+        first.session.join("demo-001.csv")
+    );
+    assert!(
+        again
+            .log()
+            .contains("loaded 1 demonstrations (1 from the task, 0 from session)"),
+        "{}",
+        again.log()
+    );
+}
+
+#[test]
 fn quit_finalises_the_recording_and_leaves_the_arm_holding() {
     let mut r = rig();
     r.ch('e');
