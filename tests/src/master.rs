@@ -154,6 +154,28 @@ impl Master {
         })
     }
 
+    /// Streams `trajectory` and returns the first state that has tracked at least `fraction`
+    /// of it, or the first stopped one (the tests that stop the arm mid-move check which).
+    pub fn track_until(
+        &self,
+        trajectory: Trajectory,
+        fraction: f64,
+        timeout: Duration,
+    ) -> Result<ArmState, E2eError> {
+        let len = trajectory.len();
+        self.arm.track(trajectory).map_err(arm_err)?;
+        self.wait(
+            &format!("{:.0} % of the trajectory", fraction * 100.0),
+            timeout,
+            |s| {
+                matches!(s.phase, Phase::QuickStopped { .. })
+                    || (s.phase == Phase::Tracking
+                        && s.track
+                            .is_some_and(|t| t.len == len && t.fraction() >= fraction))
+            },
+        )
+    }
+
     /// Streams `trajectory` and waits for its end (back to holding), failing on a stop.
     pub fn track(&self, trajectory: Trajectory, timeout: Duration) -> Result<ArmState, E2eError> {
         let len = trajectory.len();

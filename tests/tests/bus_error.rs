@@ -221,16 +221,8 @@ fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_activ
         Duration::from_secs(4),
         master.period(),
     ));
-    let len = trajectory.len();
     let log = StateLog::start(master.arm.clone());
-    master.arm.track(trajectory).unwrap();
-    let mid = ok(
-        master.wait("a tenth of the trajectory", Duration::from_secs(20), |s| {
-            matches!(s.phase, Phase::QuickStopped { .. })
-                || (s.phase == Phase::Tracking
-                    && s.track.is_some_and(|t| t.len == len && t.fraction() >= 0.1))
-        }),
-    );
+    let mid = ok(master.track_until(trajectory, 0.1, Duration::from_secs(20)));
     assert_eq!(mid.phase, Phase::Tracking, "tracking before the injection");
 
     let overruns_before = master.arm.state().overruns;

@@ -38,19 +38,8 @@ fn killing_the_sim_mid_replay_stops_the_arm_within_100_ms() {
         Duration::from_secs(4),
         master.period(),
     ));
-    let len = trajectory.len();
     let log = StateLog::start(master.arm.clone());
-    master.arm.track(trajectory).unwrap();
-    let mid = ok(master.wait(
-        "a quarter of the trajectory",
-        Duration::from_secs(20),
-        |s| {
-            matches!(s.phase, Phase::QuickStopped { .. })
-                || (s.phase == Phase::Tracking
-                    && s.track
-                        .is_some_and(|t| t.len == len && t.fraction() >= 0.25))
-        },
-    ));
+    let mid = ok(master.track_until(trajectory, 0.25, Duration::from_secs(20)));
     assert_eq!(
         mid.phase,
         Phase::Tracking,

@@ -20,11 +20,11 @@ use canopen::id::ObjectAddr;
 use canopen::nmt::NmtState;
 use canopen::sdo::AbortCode;
 use driver::{
-    ArmCommand, ArmError, BusState, Controller, ControllerOptions, DriveState, Phase, SdoFailure,
-    StopReason, TeachParams, Trajectory, TrajectoryPoint,
+    ArmCommand, BusState, Controller, ControllerOptions, DriveState, Phase, SdoFailure, StopReason,
+    TeachParams, Trajectory, TrajectoryPoint,
 };
-use support::config;
 use support::scripted::{INCREMENTS_PER_RAD, ScriptedArm};
+use support::{assert_enable_refused_on, config};
 
 // ---- allocation counting (only on the thread that asks, only while it asks) ---------------
 
@@ -636,13 +636,7 @@ fn bus_off_stops_the_arm_at_once_and_the_stop_goes_out_when_the_bus_returns() {
     r.step();
     assert_eq!(r.stop_reason(), Some(StopReason::BusOff));
     assert_eq!(r.ctrl.state().bus, BusState::BusOff);
-    assert!(matches!(
-        r.ctrl.request(ArmCommand::Enable),
-        Err(ArmError::BusDegraded {
-            state: BusState::BusOff,
-            ..
-        })
-    ));
+    assert_enable_refused_on(r.ctrl.request(ArmCommand::Enable), BusState::BusOff);
     r.bus.set_bus_off(false);
     r.assert_quick_stop_within_two_cycles();
 }
@@ -725,18 +719,7 @@ fn error_passive_while_enabling_stops_and_while_disabled_refuses_enable_with_the
     r.steps(5);
     assert_eq!(r.phase(), Phase::Disabled, "a disabled arm is not stopped");
     // Enable is refused at once, with the state...
-    let err = r.ctrl.request(ArmCommand::Enable).unwrap_err();
-    assert!(
-        matches!(
-            err,
-            ArmError::BusDegraded {
-                request: "enable",
-                state: BusState::ErrorPassive
-            }
-        ),
-        "{err:?}"
-    );
-    assert!(err.to_string().contains("error-passive"), "{err}");
+    assert_enable_refused_on(r.ctrl.request(ArmCommand::Enable), BusState::ErrorPassive);
     // ... and in the cycle, when the bus degraded after the request was queued.
     r.bus.set_state(BusState::ErrorActive);
     r.step();

@@ -17,8 +17,8 @@ use driver::{
     StopReason, TeachParams, wait_until,
 };
 use sim::{PowerState, SimArm, SimConfig};
-use support::config;
 use support::scripted::ScriptedArm;
+use support::{assert_enable_refused_on, config};
 
 const POLL: Duration = Duration::from_millis(2);
 
@@ -300,17 +300,7 @@ fn enable_on_an_error_passive_bus_is_refused_at_the_call_with_the_state() {
     l.bus.set_state(BusState::ErrorPassive);
     l.step();
     assert_eq!(l.arm.state().bus, BusState::ErrorPassive);
-    let err = l.arm.enable().unwrap_err();
-    assert!(
-        matches!(
-            err,
-            ArmError::BusDegraded {
-                request: "enable",
-                state: BusState::ErrorPassive
-            }
-        ),
-        "{err:?}"
-    );
+    assert_enable_refused_on(l.arm.enable(), BusState::ErrorPassive);
     l.bus.set_state(BusState::ErrorActive);
     l.step();
     l.arm.enable().unwrap();

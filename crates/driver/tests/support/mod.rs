@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use arm::{ArmConfig, ArmModel};
 use canopen::{CanBus, Clock, InProcessBus, InProcessEndpoint, SimClock};
-use driver::{ArmCommand, Controller, ControllerOptions, Phase, StopReason};
+use driver::{ArmCommand, ArmError, BusState, Controller, ControllerOptions, Phase, StopReason};
 use sim::{PowerState, SimArm};
 
 /// config/arm/manfred.toml, the arm every test drives.
@@ -159,4 +159,15 @@ impl<D: Drives> Rig<D> {
         let n = self.run_until(2, "drives quick-stopped", |r| r.arm.all_quick_stopped());
         assert!(n <= 2);
     }
+}
+
+/// Asserts that `result` is `Enable` refused at the call because the bus is in `state`, with a
+/// message that names the state (the controller, `CanopenArm` and `FakeArm` all refuse so).
+pub fn assert_enable_refused_on(result: Result<(), ArmError>, state: BusState) {
+    let err = result.unwrap_err();
+    assert!(
+        matches!(err, ArmError::BusDegraded { request: "enable", state: got } if got == state),
+        "expected Enable refused on a {state} bus, got {err:?}"
+    );
+    assert!(err.to_string().contains(&state.to_string()), "{err}");
 }
