@@ -172,39 +172,32 @@ fn bring_up_failures_name_the_joint_and_the_object() {
     r.arm.drives[2].abort_on = Some((ObjectAddr::new(0x6072, 0), AbortCode::ValueTooHigh));
     r.request(ArmCommand::BringUp);
     r.run_until(200, "failure", |r| r.stop_reason().is_some());
-    assert_eq!(
-        r.stop_reason(),
-        Some(StopReason::Configuration {
+    r.assert_stopped(
+        StopReason::Configuration {
             joint: 2,
             node: 3,
             index: 0x6072,
             sub: 0,
-            failure: SdoFailure::Abort(0x0609_0031)
-        })
-    );
-    assert_eq!(
-        r.stop_reason().unwrap().to_string(),
-        "q3 (node 3): configuration of object 0x6072:00 refused: abort 0x06090031 (value of parameter written too high (download only))"
+            failure: SdoFailure::Abort(0x0609_0031),
+        },
+        "q3 (node 3): configuration of object 0x6072:00 refused: abort 0x06090031 (value of \
+         parameter written too high (download only))",
     );
     // A drive answering with a frame that is no SDO response: the master's abort is named.
     let mut r = Rig::new();
     r.arm.drives[1].garble_on = Some(ObjectAddr::new(0x6065, 0));
     r.request(ArmCommand::BringUp);
     r.run_until(200, "garbled", |r| r.stop_reason().is_some());
-    assert_eq!(
-        r.stop_reason(),
-        Some(StopReason::Configuration {
+    r.assert_stopped(
+        StopReason::Configuration {
             joint: 1,
             node: 2,
             index: 0x6065,
             sub: 0,
             failure: SdoFailure::Garbled(0x0504_0001)
-        })
-    );
-    assert_eq!(
-        r.stop_reason().unwrap().to_string(),
+        },
         "q2 (node 2): configuration of object 0x6065:00: the drive's answer broke the SDO \
-         protocol; the master aborted with 0x05040001 (client/server command specifier not valid or unknown)"
+         protocol; the master aborted with 0x05040001 (client/server command specifier not valid or unknown)",
     );
     // An optional object the drive lacks is skipped.
     let mut r = Rig::new();
@@ -227,17 +220,13 @@ fn bring_up_failures_name_the_joint_and_the_object() {
     r.arm.drives[0].device_type = 0x0000_0191;
     r.request(ArmCommand::BringUp);
     r.run_until(50, "device type", |r| r.stop_reason().is_some());
-    assert_eq!(
-        r.stop_reason(),
-        Some(StopReason::NotADrive {
+    r.assert_stopped(
+        StopReason::NotADrive {
             joint: 0,
             node: 1,
-            device_type: 0x191
-        })
-    );
-    assert_eq!(
-        r.stop_reason().unwrap().to_string(),
-        "q1 (node 1): device type 0x00000191 is not a CiA 402 drive"
+            device_type: 0x191,
+        },
+        "q1 (node 1): device type 0x00000191 is not a CiA 402 drive",
     );
     // A drive that never answers one SDO: named with the object after the SDO timeout.
     let mut r = Rig::new();
@@ -1090,16 +1079,12 @@ fn an_emergency_during_bring_up_fails_it_with_the_code() {
     r.arm.emergency(5, 0x3210);
     r.arm.step(&mut r.drives_end, r.clock.now());
     r.step();
-    assert_eq!(
-        r.stop_reason(),
-        Some(StopReason::Emergency {
+    r.assert_stopped(
+        StopReason::Emergency {
             joint: 5,
-            code: 0x3210
-        })
-    );
-    assert_eq!(
-        r.stop_reason().unwrap().to_string(),
-        "q6: emergency message, error code 0x3210 (DC link over-voltage)"
+            code: 0x3210,
+        },
+        "q6: emergency message, error code 0x3210 (DC link over-voltage)",
     );
     // An error reset (code 0) is not an emergency.
     let mut r = Rig::new();

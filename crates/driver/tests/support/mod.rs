@@ -140,6 +140,13 @@ impl<D: Drives> Rig<D> {
         }
     }
 
+    /// Asserts the arm is quick-stopped for `reason`, and that the reason reads `text` (what
+    /// the pendant and the log show).
+    pub fn assert_stopped(&self, reason: StopReason, text: &str) {
+        assert_eq!(self.stop_reason(), Some(reason));
+        assert_eq!(reason.to_string(), text);
+    }
+
     /// Bring-up to Disabled; returns the cycles taken.
     pub fn up(&mut self) -> usize {
         self.request(ArmCommand::BringUp);
