@@ -19,7 +19,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use criterion::measurement::{Measurement, ValueFormatter};
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BenchmarkGroup, Criterion, Throughput, criterion_group, criterion_main};
 use planner::task::Obstacle;
 use planner::{Environment, PathParams, Plan, Space, Task};
 
@@ -30,18 +30,29 @@ fn task(name: &str) -> Task {
     Task::load(&path).unwrap()
 }
 
+/// One paper case's learn + D + path, under whichever measurement the group times with.
+fn learn_d_path<M: Measurement>(
+    g: &mut BenchmarkGroup<'_, M>,
+    name: &str,
+    task: &Task,
+    env: &Environment,
+    start: &[f64],
+) {
+    g.bench_function(format!("{name}/learn+D+path"), |b| {
+        b.iter(|| {
+            let (_, plan) = planner::learn_task(task, env, &mut |_| {}).unwrap();
+            black_box(plan.path_from(start, &task.path).unwrap().len())
+        })
+    });
+}
+
 fn paper(c: &mut Criterion) {
     let mut g = c.benchmark_group("paper_500x500");
     for name in ["fig10.toml", "fig7-aoi30.toml"] {
         let task = task(name);
         let env = Environment::from_task(&task).unwrap();
         let start = task.demonstrations[0].first().to_vec();
-        g.bench_function(format!("{name}/learn+D+path"), |b| {
-            b.iter(|| {
-                let (_, plan) = planner::learn_task(&task, &env, &mut |_| {}).unwrap();
-                black_box(plan.path_from(&start, &task.path).unwrap().len())
-            })
-        });
+        learn_d_path(&mut g, name, &task, &env, &start);
         g.bench_function(format!("{name}/first_wave"), |b| {
             b.iter(|| black_box(Environment::from_task(&task).unwrap().w().len()))
         });
@@ -107,12 +118,7 @@ fn paper_cpu(c: &mut Criterion<ThreadCpu>) {
         let task = task(name);
         let env = Environment::from_task(&task).unwrap();
         let start = task.demonstrations[0].first().to_vec();
-        g.bench_function(format!("{name}/learn+D+path"), |b| {
-            b.iter(|| {
-                let (_, plan) = planner::learn_task(&task, &env, &mut |_| {}).unwrap();
-                black_box(plan.path_from(&start, &task.path).unwrap().len())
-            })
-        });
+        learn_d_path(&mut g, name, &task, &env, &start);
     }
     g.finish();
 }
