@@ -198,6 +198,43 @@ fn state_trace(states: &[ArmState], injected_at: Duration) -> String {
     out
 }
 
+/// When an injected error frame was sent, written and delivered (master clock), and the first
+/// stopped state the test's wait saw.
+struct Injection {
+    injected_at: Duration,
+    written_at: Duration,
+    delivered_at: Duration,
+    stopped: ArmState,
+}
+
+/// Sends `event`'s error frame tagged `tag`, waits until the witness socket has it, marks the
+/// capture with `tag | 0x80` (where the wire check starts counting), then waits for the stop.
+fn inject_and_await_stop(
+    master: &Master,
+    injector: &ErrorInjector,
+    event: ControllerEvent,
+    tag: u8,
+    what: &str,
+) -> Injection {
+    let injected_at = master.clock.now();
+    ok(injector.send(event, tag));
+    let written_at = master.clock.now();
+    ok(injector.await_delivery(event, Duration::from_secs(5)));
+    let delivered_at = master.clock.now();
+    ok(injector.mark(tag | 0x80));
+    let stopped = ok(master.wait(
+        &format!("the stop after the {what} frame"),
+        Duration::from_secs(5),
+        |s| matches!(s.phase, Phase::QuickStopped { .. }),
+    ));
+    Injection {
+        injected_at,
+        written_at,
+        delivered_at,
+        stopped,
+    }
+}
+
 #[test]
 fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_active() {
     let _bus = vcan::serial();
@@ -226,17 +263,18 @@ fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_activ
     assert_eq!(mid.phase, Phase::Tracking, "tracking before the injection");
 
     let overruns_before = master.arm.state().overruns;
-    let injected_at = master.clock.now();
-    ok(injector.send(ControllerEvent::ErrorPassive, 1));
-    let written_at = master.clock.now();
-    ok(injector.await_delivery(ControllerEvent::ErrorPassive, Duration::from_secs(5)));
-    let delivered_at = master.clock.now();
-    ok(injector.mark(1 | 0x80));
-    let stopped = ok(master.wait(
-        "the stop after the error-passive frame",
-        Duration::from_secs(5),
-        |s| matches!(s.phase, Phase::QuickStopped { .. }),
-    ));
+    let Injection {
+        injected_at,
+        written_at,
+        delivered_at,
+        stopped,
+    } = inject_and_await_stop(
+        &master,
+        &injector,
+        ControllerEvent::ErrorPassive,
+        1,
+        "error-passive",
+    );
     let seen = master.clock.now().saturating_sub(injected_at);
     // The drives answer the quick stop: Quick Stop Active in their TPDO1 statuswords.
     let quick_stop_active = ok(master.wait(
@@ -398,17 +436,12 @@ fn bus_off_on_vcan_stops_the_holding_arm_with_bus_off() {
     let before = master.arm.state();
     assert_eq!(before.phase, Phase::Holding, "holding before the injection");
     let overruns_before = before.overruns;
-    let injected_at = master.clock.now();
-    ok(injector.send(ControllerEvent::BusOff, 3));
-    let written_at = master.clock.now();
-    ok(injector.await_delivery(ControllerEvent::BusOff, Duration::from_secs(5)));
-    let delivered_at = master.clock.now();
-    ok(injector.mark(3 | 0x80));
-    let stopped = ok(master.wait(
-        "the stop after the bus-off frame",
-        Duration::from_secs(5),
-        |s| matches!(s.phase, Phase::QuickStopped { .. }),
-    ));
+    let Injection {
+        injected_at,
+        written_at,
+        delivered_at,
+        stopped,
+    } = inject_and_await_stop(&master, &injector, ControllerEvent::BusOff, 3, "bus-off");
     std::thread::sleep(master.period() * 5);
     let states = log.finish();
     let (first, running_cycles) = first_stop(&states, stopped, delivered_at);
