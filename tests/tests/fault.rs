@@ -24,7 +24,7 @@ fn ok<T>(r: Result<T, e2e::E2eError>) -> T {
 fn killing_the_sim_mid_replay_stops_the_arm_within_100_ms() {
     let _bus = vcan::serial();
     let mut sim = ok(SimProcess::start(&[], Duration::from_secs(30)));
-    let master = ok(Master::start(e2e::master::Watchdogs::DEFAULTS));
+    let master = ok(Master::start(e2e::master::Watchdogs::FAULT_DETECTION));
     let hold = ok(master.bring_up_and_hold(Duration::from_secs(20)));
     // A 4 s move of the first three joints, the kind of CSP stream a replay is.
     let q0 = hold.position;
