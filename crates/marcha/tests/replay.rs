@@ -53,8 +53,13 @@ fn replay_reaches_the_goal(task: &Path) -> String {
 
     let replayed = line(&stdout, "replayed");
     let took = number_before(replayed, "s;");
+    // The control loop keeps a fixed schedule: a cycle that wakes late still ends the next one
+    // on time, and a wake-up later than a whole cycle is an overrun that starts the schedule
+    // afresh. So the cycle that takes the request may belong to a slot up to one cycle before
+    // the request, and the replay may end up to one cycle (4 ms) sooner than "request +
+    // planned" (seen once on a slowed host: 1.401 s for 1.404 s planned).
     assert!(
-        took >= planned && took < planned + 0.5,
+        took > planned - 0.004 && took < planned + 0.5,
         "{replayed} vs {planned} s"
     );
     let following = number_before(replayed, "mrad");
