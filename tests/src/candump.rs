@@ -1,6 +1,10 @@
 //! `candump -L` on the test interface, line-buffered (through `stdbuf -oL`: candump buffers
 //! fully into a pipe), so the log streams in as the frames come and is read back with the
-//! kernel's receive time stamps.
+//! kernel's time stamps. Every capture has a 4 MiB socket receive buffer (candump `-r`,
+//! forced as root: the guest runs the tests as root) and reports lost frames (`-d`): at the
+//! bus's 6,000 frames/s the default buffer holds some 30 ms, and a capture descheduled longer
+//! than that on a loaded machine would otherwise lose frames without a word. A capture that
+//! lost some fails to parse (see [`crate::buslog::parse_candump`]).
 
 use std::path::Path;
 use std::process::Command;
@@ -16,6 +20,9 @@ use crate::{E2eError, vcan};
 /// master's heartbeat is 0x77F, LSS 0x7E4/0x7E5); filtered out of the log.
 pub const MARKER_ID: u32 = 0x7FF;
 
+/// candump's options before the interface: drop monitoring and the receive buffer, bytes.
+const OPTIONS: [&str; 3] = ["-d", "-r", "4194304"];
+
 /// A running capture.
 #[derive(Debug)]
 pub struct Candump {
@@ -27,18 +34,11 @@ impl Candump {
     /// Starts the capture and returns once it logged a marker frame, so nothing sent after
     /// this returns is missed.
     pub fn start(timeout: Duration) -> Result<Candump, E2eError> {
-        Candump::start_with(timeout, &[])
-    }
-
-    /// [`Candump::start`] with `options` for candump before the interface, such as
-    /// `["-r", "1048576"]` for a larger socket receive buffer (candump forces it as root):
-    /// a capture descheduled on a loaded machine then loses no frames to a full queue.
-    pub fn start_with(timeout: Duration, options: &[&str]) -> Result<Candump, E2eError> {
         let iface = vcan::iface();
         let mut command = Command::new("stdbuf");
         command
             .args(["-oL", "candump", "-L"])
-            .args(options)
+            .args(OPTIONS)
             .arg(&iface);
         let mut process = Process::spawn(command)?;
         let mut bus = vcan::open()?;

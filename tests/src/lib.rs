@@ -1,7 +1,8 @@
 //! Helpers shared by the end-to-end tests in `tests/tests/` (they run over a real kernel vcan
 //! interface, through `sim/vcan/run-tests.sh`): the simulated arm as its own `marcha sim`
 //! process, a `candump` capture and its parsing, the driver on SocketCAN, controller error
-//! frames written onto the bus, state logging and the statistics the tests print.
+//! frames written onto the bus, state logging, the statistics the tests print and the
+//! scheduler times that say whether a slow run was starved.
 //!
 //! Everything here waits with a deadline and fails with a message that says what did not
 //! happen and what the processes printed; nothing skips when vcan is missing.
@@ -14,6 +15,7 @@ pub mod errframe;
 pub mod error;
 pub mod master;
 pub mod process;
+pub mod sched;
 pub mod stats;
 pub mod vcan;
 

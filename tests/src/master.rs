@@ -43,13 +43,15 @@ impl Watchdogs {
         drive_heartbeat_timeout: Duration::from_millis(80),
     };
 
-    /// For the tests of the frames and of the teach-learn-replay loop, whose subject is not
-    /// the watchdog: the embedded pendant's bounds (50 cycles, 0.2 s; 250 ms heartbeat), so a
-    /// busy host's stall is not taken for a lost drive. The watchdogs' reactions themselves
-    /// are tested deterministically in crates/driver/tests and over vcan by the fault test.
+    /// For the tests whose subject is not the watchdogs (the frames, the bus state, the
+    /// teach-learn-replay loop): 250 cycles (1 s) and a 1 s heartbeat timeout, so a busy
+    /// host's stall is not taken for a lost drive (the simulator was seen silent for 250 ms
+    /// with a build running beside the guest, and for 300 ms under a load of 4.8). The
+    /// watchdogs' reactions themselves are tested deterministically in crates/driver/tests
+    /// and over vcan by the fault test.
     pub const TOLERANT: Watchdogs = Watchdogs {
-        stale_cycles: 50,
-        drive_heartbeat_timeout: Duration::from_millis(250),
+        stale_cycles: 250,
+        drive_heartbeat_timeout: Duration::from_secs(1),
     };
 
     /// The controller tuning: the defaults with these stale cycles.

@@ -10,13 +10,15 @@
 #![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
+use canopen::cia402::{Command, State};
 use driver::{Arm, Phase};
-use e2e::buslog::{LoggedFrame, SYNC, intervals, sync_windows, times_of};
+use e2e::buslog::{LoggedFrame, SYNC, answers, intervals, sync_windows, times_of};
 use e2e::candump::Candump;
 use e2e::master::Master;
 use e2e::process::SimProcess;
+use e2e::sched::SchedTimes;
 use e2e::stats::Summary;
 use e2e::vcan;
 
@@ -99,6 +101,13 @@ fn sim_alone_boots_once_per_drive_and_beats_every_20_ms() {
     );
 }
 
+/// The capture covers 3 s of holding, then the quick stop the drop of the arm sends, then
+/// the master's silence: it ends 300 ms after the last SYNC, so every SYNC in it has been
+/// answered and a missing answer is a lost one, not a late one. What the driver sends is
+/// checked exactly (one SYNC, then every drive's RPDO1 and RPDO2, each cycle), and so are the
+/// drives' answers (one TPDO1 and TPDO2 per drive per SYNC, in order, none lost); the timing
+/// (period, how soon answers come) is checked with bounds a starved emulated guest meets and
+/// printed beside the scheduler's figures for the two processes.
 #[test]
 fn driver_as_master_syncs_every_4_ms_and_each_sync_carries_the_contracted_pdos() {
     let _bus = vcan::serial();
@@ -107,114 +116,199 @@ fn driver_as_master_syncs_every_4_ms_and_each_sync_carries_the_contracted_pdos()
     let period = master.period();
     assert_eq!(period, Duration::from_millis(4), "manfred.toml: 250 Hz");
     ok(master.bring_up_and_hold(Duration::from_secs(20)));
+    let sim_pid = sim.process.pid();
+    let sched0 = (ok(SchedTimes::of(sim_pid)), ok(SchedTimes::of_self()));
     let dump = ok(Candump::start(Duration::from_secs(20)));
+    let began = Instant::now();
     std::thread::sleep(Duration::from_secs(3));
-    let frames = ok(dump.stop());
     let state = master.arm.state();
-    assert_eq!(state.phase, Phase::Holding, "still holding after 3 s");
+    // The drop quick-stops the drives (their TPDOs say so) and then the SYNCs end.
     drop(master);
-    ok(sim.stop(Duration::from_secs(20)));
+    std::thread::sleep(Duration::from_millis(300));
+    let sched1 = (ok(SchedTimes::of(sim_pid)), ok(SchedTimes::of_self()));
+    let frames = ok(dump.stop());
+    let span = began.elapsed();
+    let out = ok(sim.stop(Duration::from_secs(20)));
+    println!(
+        "scheduling on {} over the capture ({:.2} s, {} CPUs): the sim {}; the driver (this \
+         process) {}",
+        vcan::place(),
+        span.as_secs_f64(),
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        sched1.0.since(&sched0.0).percent_of(span),
+        sched1.1.since(&sched0.1).percent_of(span),
+    );
+    if let Some(line) = out.iter().find(|l| l.contains("marcha sim: stopped")) {
+        println!("{line}");
+    }
+    if state.phase != Phase::Holding {
+        let gaps: Vec<String> = NODES
+            .iter()
+            .map(|n| {
+                let t = times_of(&frames, 0x700 + n);
+                let longest = intervals(&t).into_iter().fold(0.0, f64::max);
+                format!("node {n} {:.1} ms", longest * 1e3)
+            })
+            .collect();
+        panic!(
+            "not holding 3 s after bring-up: {:?}; longest heartbeat gaps in the capture: {}; \
+             the sim printed:\n{}",
+            state.phase,
+            gaps.join(", "),
+            out.join("\n")
+        );
+    }
 
-    let counts = by_id(&frames);
     let sync_t = times_of(&frames, SYNC);
-    let periods: Vec<f64> = intervals(&sync_t);
-    let p = Summary::of(&periods).expect("SYNC in the log").scaled(1e3);
+    // The first cycle of the stop: the SYNC before the first RPDO1 that is not "enable
+    // operation". The SYNCs before it are holding cycles.
+    let stop_at = frames
+        .iter()
+        .find(|f| {
+            f.id & !0x7F == 0x200
+                && Command::decode(controlword(f), 0) != Some(Command::EnableOperation)
+        })
+        .map(|f| f.time)
+        .expect("the quick stop of the drop in the capture");
+    let stop = sync_t.iter().filter(|t| **t < stop_at).count() - 1;
+    let hold = &sync_t[..=stop];
+    let periods: Vec<f64> = intervals(hold);
+    let p = Summary::of(&periods)
+        .expect("SYNCs while holding")
+        .scaled(1e3);
     let jitter: Vec<f64> = periods.iter().map(|d| (d - 0.004).abs()).collect();
     let j = Summary::of(&jitter).unwrap().scaled(1e3);
     println!(
-        "SYNC on {} over {:.2} s: {} frames; period ms: {p}",
-        vcan::place(),
-        sync_t.last().unwrap() - sync_t[0],
-        sync_t.len()
+        "SYNC while holding, over {:.2} s: {} frames; period ms: {p}",
+        hold[stop] - hold[0],
+        hold.len()
     );
     println!(
         "SYNC jitter |period - 4 ms| ms: median {:.3}, p99 {:.3}, max {:.3}; control-loop overruns {}",
         j.median, j.p99, j.max, state.overruns
     );
+
+    // The master, exactly: after each SYNC, every drive's RPDO1 and RPDO2 once, before the
+    // next SYNC (one thread writes them in one go); enable operation in CSP while holding,
+    // then the quick stop.
+    let windows = sync_windows(&frames);
+    assert_eq!(windows.len(), sync_t.len());
+    for (k, w) in windows.iter().enumerate() {
+        for n in NODES {
+            for base in [0x200, 0x300] {
+                let mine: Vec<&LoggedFrame> = w.iter().filter(|f| f.id == base + n).collect();
+                assert_eq!(
+                    mine.len(),
+                    1,
+                    "after SYNC #{k} (at {:.6} s) 0x{:03X} {} times; the capture there:\n{}",
+                    sync_t[k],
+                    base + n,
+                    mine.len(),
+                    around(&frames, sync_t[k])
+                );
+                let f = mine[0];
+                assert_eq!(
+                    f.data.len(),
+                    if base == 0x200 { 7 } else { 8 },
+                    "size: {f:X?}"
+                );
+                if base == 0x200 {
+                    let expected = if k < stop {
+                        Command::EnableOperation
+                    } else {
+                        Command::QuickStop
+                    };
+                    assert_eq!(
+                        Command::decode(controlword(f), 0),
+                        Some(expected),
+                        "RPDO1 after SYNC #{k} of {} (the stop from #{stop}): {f:X?}",
+                        sync_t.len()
+                    );
+                    assert_eq!(f.data[2], 8, "RPDO1 mode CSP: {f:X?}");
+                }
+            }
+        }
+    }
+
+    // The drives, exactly: each SYNC answered by one TPDO1 and one TPDO2 per drive, in
+    // order, none lost; operation enabled in CSP up to the stop's SYNC, stopped at the end.
+    let mut latency = Vec::new();
+    let mut within = 0usize;
+    for n in NODES {
+        for base in [0x180, 0x280] {
+            let id = base + n;
+            let a = answers(&frames, id).unwrap_or_else(|e| panic!("{e}"));
+            assert!(
+                a.early <= 12,
+                "0x{id:03X}: {} answers before the capture's first SYNC: the drive was \
+                 {} SYNCs behind, or answers come twice",
+                a.early,
+                a.early
+            );
+            let mine: Vec<&LoggedFrame> = frames.iter().filter(|f| f.id == id).collect();
+            for (k, f) in mine[a.early..].iter().enumerate() {
+                assert_eq!(
+                    f.data.len(),
+                    if base == 0x180 { 7 } else { 8 },
+                    "size: {f:X?}"
+                );
+                if base == 0x180 && k <= stop {
+                    assert_eq!(
+                        State::from_statusword(statusword(f)),
+                        Some(State::OperationEnabled),
+                        "TPDO1 answering SYNC #{k} (the stop from #{stop}): {f:X?}"
+                    );
+                    assert_eq!(f.data[2], 8, "TPDO1 modes display CSP: {f:X?}");
+                }
+            }
+            if base == 0x180 {
+                let last = mine.last().expect("answers");
+                assert_ne!(
+                    State::from_statusword(statusword(last)),
+                    Some(State::OperationEnabled),
+                    "node {n}'s last TPDO1, after the quick stop: {last:X?}"
+                );
+            }
+            within += a
+                .latency
+                .iter()
+                .zip(sync_t.iter().skip(1).chain([&f64::INFINITY]))
+                .zip(&sync_t)
+                .filter(|((l, next), s)| *s + *l < **next)
+                .count();
+            latency.extend(a.latency);
+        }
+    }
+    let l = Summary::of(&latency).expect("answers").scaled(1e3);
+    println!(
+        "TPDO answers, SYNC to answer ms: {l}; answered before the next SYNC: {:.1} %",
+        100.0 * within as f64 / latency.len() as f64
+    );
+
+    // Timing: bounds a starved guest meets (the figures above say how starved).
     assert!(
-        sync_t.len() >= 600,
+        hold.len() >= 600,
         "{} SYNCs in 3 s at 250 Hz (750 expected)",
-        sync_t.len()
+        hold.len()
     );
     assert!(
         (p.median - 4.0).abs() < 0.25,
         "SYNC period median {} ms, configured 4 ms",
         p.median
     );
-    assert!(p.mean < 4.0 * 1.1, "SYNC period mean {} ms", p.mean);
-
-    // The contract's PDOs: sizes and contents (holding: CSP, operation enabled).
-    for f in &frames {
-        let n = f.id & 0x7F;
-        let expect = match f.id & !0x7F {
-            0x180 | 0x200 => 7,
-            0x280 | 0x300 => 8,
-            _ => continue,
-        };
-        assert!(NODES.contains(&n), "PDO from an unknown node: {f:X?}");
-        assert_eq!(f.data.len(), expect, "PDO 0x{:03X} size: {f:X?}", f.id);
-        match f.id & !0x7F {
-            0x180 => {
-                let sw = u16::from_le_bytes([f.data[0], f.data[1]]);
-                assert_eq!(
-                    sw & 0x6F,
-                    0x27,
-                    "TPDO1 statusword operation enabled: {f:X?}"
-                );
-                assert_eq!(f.data[2], 8, "TPDO1 modes display CSP: {f:X?}");
-            }
-            0x200 => {
-                let cw = u16::from_le_bytes([f.data[0], f.data[1]]);
-                assert_eq!(
-                    cw & 0x8F,
-                    0x0F,
-                    "RPDO1 controlword enable operation: {f:X?}"
-                );
-                assert_eq!(f.data[2], 8, "RPDO1 mode CSP: {f:X?}");
-            }
-            _ => {}
-        }
-    }
-    // Per SYNC: every drive's RPDO1 and RPDO2 from the master, TPDO1 and TPDO2 back.
-    let windows = sync_windows(&frames);
-    let full = &windows[..windows.len() - 1];
-    let complete = full
-        .iter()
-        .filter(|w| {
-            NODES.iter().all(|n| {
-                [0x180, 0x200, 0x280, 0x300]
-                    .iter()
-                    .all(|base| w.iter().filter(|f| f.id == base + n).count() == 1)
-            })
-        })
-        .count();
-    let fraction = complete as f64 / full.len() as f64;
-    println!(
-        "SYNC windows with exactly one RPDO1, RPDO2, TPDO1, TPDO2 per drive: {complete} of {} ({:.1} %)",
-        full.len(),
-        fraction * 100.0
+    assert!(p.mean < 4.0 * 1.25, "SYNC period mean {} ms", p.mean);
+    assert!(
+        l.median < 4.0,
+        "answers take {} ms (median): most should come within the cycle",
+        l.median
     );
     for n in NODES {
-        for base in [0x180, 0x200, 0x280, 0x300] {
-            let c = counts.get(&(base + n)).copied().unwrap_or(0);
-            assert!(
-                c.abs_diff(sync_t.len()) <= 2,
-                "0x{:03X}: {c} frames for {} SYNCs",
-                base + n,
-                sync_t.len()
-            );
-        }
         let hb = period_ms(&frames, 0x700 + n);
         assert!(
             (hb.median - 20.0).abs() < 2.0,
             "node {n} heartbeat period {hb}"
         );
     }
-    assert!(
-        fraction >= 0.9,
-        "only {:.1} % complete cycles",
-        fraction * 100.0
-    );
     let mhb = period_ms(&frames, MASTER_HEARTBEAT);
     println!("master heartbeat period ms: {mhb}");
     assert!((mhb.median - 50.0).abs() < 2.0, "master heartbeat {mhb}");
@@ -225,4 +319,22 @@ fn driver_as_master_syncs_every_4_ms_and_each_sync_carries_the_contracted_pdos()
             .all(|f| f.data == [0x05]),
         "master heartbeat says operational"
     );
+}
+
+/// The frames from 8 ms before `t` to 12 ms after it, one `time id#data` per line.
+fn around(frames: &[LoggedFrame], t: f64) -> String {
+    frames
+        .iter()
+        .filter(|f| (t - 0.008..t + 0.012).contains(&f.time))
+        .map(|f| format!("  {:.6} {:03X}#{:02X?}", f.time, f.id, f.data))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn controlword(f: &LoggedFrame) -> u16 {
+    u16::from_le_bytes([f.data[0], f.data[1]])
+}
+
+fn statusword(f: &LoggedFrame) -> u16 {
+    u16::from_le_bytes([f.data[0], f.data[1]])
 }

@@ -33,18 +33,6 @@ const CW_QUICK_STOP: u16 = 0x0002;
 /// Statusword Quick Stop Active: bits 0..3, 5, 6 = 0b0000_0111.
 const SW_QUICK_STOP_ACTIVE: u16 = 0x0007;
 
-/// The subject is the bus state, not the watchdogs: a busy host descheduling the guest (the
-/// simulator was seen silent for 300 ms under a load of 4.8 on the 2 host cores) must not stop
-/// the arm first. The watchdogs' own reactions are tested by tests/fault.rs.
-const BUS_STATE_TEST: Watchdogs = Watchdogs {
-    stale_cycles: 250,
-    drive_heartbeat_timeout: Duration::from_secs(1),
-};
-
-/// candump with a 4 MiB socket receive buffer: on a loaded guest the capture is descheduled
-/// for tens of milliseconds and its default queue lost frames (the injection marker once).
-const CAPTURE_OPTIONS: &[&str] = &["-r", "4194304"];
-
 /// The wall-clock bound on the decision, from the frame's delivery: a stalled guest delays the
 /// cycle that reads the frame (36.9 ms once, with one overrun), so the few-cycles claim is
 /// checked in cycles and this only catches a stop that did not come from the frame. The same
@@ -239,14 +227,11 @@ fn inject_and_await_stop(
 fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_active() {
     let _bus = vcan::serial();
     let sim = ok(SimProcess::start(&[], Duration::from_secs(30)));
-    let master = ok(Master::start(BUS_STATE_TEST));
+    let master = ok(Master::start(Watchdogs::TOLERANT));
     let hold = ok(master.bring_up_and_hold(Duration::from_secs(20)));
     assert_eq!(hold.bus, BusState::ErrorActive, "bus before the injection");
     let injector = ok(ErrorInjector::open());
-    let dump = ok(Candump::start_with(
-        Duration::from_secs(20),
-        CAPTURE_OPTIONS,
-    ));
+    let dump = ok(Candump::start(Duration::from_secs(20)));
 
     let q0 = hold.position;
     let mut q1 = q0;
@@ -423,13 +408,10 @@ fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_activ
 fn bus_off_on_vcan_stops_the_holding_arm_with_bus_off() {
     let _bus = vcan::serial();
     let sim = ok(SimProcess::start(&[], Duration::from_secs(30)));
-    let master = ok(Master::start(BUS_STATE_TEST));
+    let master = ok(Master::start(Watchdogs::TOLERANT));
     ok(master.bring_up_and_hold(Duration::from_secs(20)));
     let injector = ok(ErrorInjector::open());
-    let dump = ok(Candump::start_with(
-        Duration::from_secs(20),
-        CAPTURE_OPTIONS,
-    ));
+    let dump = ok(Candump::start(Duration::from_secs(20)));
     let log = StateLog::start(master.arm.clone());
     std::thread::sleep(master.period() * 10);
 
