@@ -1,11 +1,20 @@
 //! How fast the simulator runs: simulated seconds per wall second with a master cycling at
 //! 250 Hz in CST teach mode (g(q) each cycle) on the in-process bus, physics at 1 kHz.
-//! `cargo run -p sim --example throughput [--release]`.
+//! `cargo run -p sim --example throughput [--release] [-- --per-frame]`.
+//!
+//! By default every frame is fed through [`SimArm::step`]. With `--per-frame` the sim is
+//! driven as the wall-clock runner drives it: [`SimArm::handle`] for each frame as it
+//! arrives, [`SimArm::step`] once per physics period, a snapshot every 5 ms. `--noise` adds
+//! encoder noise and frame loss on every node (the paths that draw random numbers).
+//!
+//! The digest printed hashes every frame the master receives (with its time) and the final
+//! snapshot: two builds that print the same digest behaved identically on this run.
 
+use std::hash::{DefaultHasher, Hash, Hasher};
 use std::time::{Duration, Instant};
 
 use canopen::{CanBus, CanFrame, Clock, CobId, InProcessBus, SimClock};
-use sim::{SimArm, SimConfig};
+use sim::{Fault, SimArm, SimConfig};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/arm/manfred.toml");
@@ -22,6 +31,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut master = bus.endpoint();
     let mut sim = SimArm::new(config, &model)?;
     master.send(&CanFrame::with_data(CobId::NMT, [0x01, 0x00]))?;
+    let per_frame = std::env::args().any(|a| a == "--per-frame");
+    if std::env::args().any(|a| a == "--noise") {
+        sim.inject(Fault::EncoderNoise {
+            node: None,
+            sigma: 2e-4,
+        })?;
+        sim.inject(Fault::LoseFrames {
+            node: None,
+            probability: 0.01,
+        })?;
+    }
+    let mut digest = DefaultHasher::new();
+    let mut snapshots = 0u64;
     let mut q = *sim.plant().q();
     let simulated = Duration::from_secs(10);
     let wall = Instant::now();
@@ -52,8 +74,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 ))?;
             }
         }
-        sim.step(&mut sim_ep, clock.now())?;
+        if per_frame {
+            while let Some(f) = sim_ep.recv(Duration::ZERO)? {
+                sim.handle(&mut sim_ep, &f, clock.now())?;
+            }
+            sim.step(&mut sim_ep, clock.now())?;
+            if ms.is_multiple_of(5) {
+                snapshots += std::hint::black_box(sim.snapshot()).drives.len() as u64;
+            }
+        } else {
+            sim.step(&mut sim_ep, clock.now())?;
+        }
         while let Some(f) = master.recv(Duration::ZERO)? {
+            (ms, f.id().raw(), f.data()).hash(&mut digest);
             let id = f.id().raw();
             if (0x181..=0x186).contains(&id) {
                 let i = usize::from(id - 0x181);
@@ -66,13 +99,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let secs = wall.elapsed().as_secs_f64();
     let s = sim.stats();
+    format!("{:?}", sim.snapshot()).hash(&mut digest);
     println!(
-        "{:.0} s simulated in {secs:.3} s wall: {:.0} physics steps/s, {:.1}x real time; {} frames in, {} out",
+        "{}: {:.0} s simulated in {secs:.3} s wall: {:.0} physics steps/s, {:.1}x real time; {} frames in, {} out; {snapshots} drive snapshots; digest {:016x}",
+        if per_frame { "per-frame" } else { "step" },
         simulated.as_secs_f64(),
         s.substeps as f64 / secs,
         simulated.as_secs_f64() / secs,
         s.frames_in,
-        s.frames_out
+        s.frames_out,
+        digest.finish()
     );
     Ok(())
 }
