@@ -264,9 +264,29 @@ pub trait ObjectAccess {
 }
 
 /// The dictionary of one node: objects by index.
-#[derive(Debug, Clone, Default, PartialEq)]
+///
+/// Stored as a vector sorted by index and searched by bisection: a device reads and writes
+/// its process data every cycle, so lookups dominate (a simulated arm does thousands per
+/// cycle), while objects are only added when the dictionary is built.
+#[derive(Clone, Default, PartialEq)]
 pub struct ObjectDictionary {
-    objects: BTreeMap<u16, Object>,
+    /// Strictly ascending by index.
+    objects: Vec<(u16, Object)>,
+}
+
+/// Shows the objects as a map by index (as the dictionary printed when it was one).
+impl fmt::Debug for ObjectDictionary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        struct ByIndex<'a>(&'a ObjectDictionary);
+        impl fmt::Debug for ByIndex<'_> {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.debug_map().entries(self.0.objects()).finish()
+            }
+        }
+        f.debug_struct("ObjectDictionary")
+            .field("objects", &ByIndex(self))
+            .finish()
+    }
 }
 
 impl ObjectDictionary {
@@ -275,14 +295,25 @@ impl ObjectDictionary {
         ObjectDictionary::default()
     }
 
+    /// Where the object at `index` is (`Ok`) or would go (`Err`) in `objects`.
+    fn position(&self, index: u16) -> Result<usize, usize> {
+        self.objects.binary_search_by_key(&index, |(i, _)| *i)
+    }
+
     /// Adds (or replaces) the object at `index`, returning the previous one.
     pub fn insert(&mut self, index: u16, object: Object) -> Option<Object> {
-        self.objects.insert(index, object)
+        match self.position(index) {
+            Ok(at) => Some(std::mem::replace(&mut self.objects[at].1, object)),
+            Err(at) => {
+                self.objects.insert(at, (index, object));
+                None
+            }
+        }
     }
 
     /// The object at `index`.
     pub fn object(&self, index: u16) -> Option<&Object> {
-        self.objects.get(&index)
+        self.position(index).ok().map(|at| &self.objects[at].1)
     }
 
     /// Every object, by ascending index.
@@ -292,18 +323,21 @@ impl ObjectDictionary {
 
     /// The entry at `addr`.
     pub fn entry(&self, addr: ObjectAddr) -> Result<&Entry, OdError> {
-        self.objects
-            .get(&addr.index.0)
+        self.object(addr.index.0)
             .ok_or(OdError::NoObject { addr })?
             .entries
             .get(&addr.sub.0)
             .ok_or(OdError::NoSubIndex { addr })
     }
 
-    fn entry_mut(&mut self, addr: ObjectAddr) -> Result<&mut Entry, OdError> {
-        self.objects
-            .get_mut(&addr.index.0)
-            .ok_or(OdError::NoObject { addr })?
+    /// The entry at `addr`, to change (the crate's PDO engine writes mapped values with one
+    /// lookup; a value stored here must keep the entry's type).
+    pub(crate) fn entry_mut(&mut self, addr: ObjectAddr) -> Result<&mut Entry, OdError> {
+        let at = self
+            .position(addr.index.0)
+            .map_err(|_| OdError::NoObject { addr })?;
+        self.objects[at]
+            .1
             .entries
             .get_mut(&addr.sub.0)
             .ok_or(OdError::NoSubIndex { addr })
@@ -348,7 +382,10 @@ impl ObjectDictionary {
     /// Every entry back to its default value, for the objects whose index is in `range`
     /// (NMT reset communication: 0x1000..=0x1FFF; reset node: everything).
     pub fn reset(&mut self, range: std::ops::RangeInclusive<u16>) {
-        for (_, o) in self.objects.range_mut(range) {
+        let (first, last) = (*range.start(), *range.end());
+        let from = self.objects.partition_point(|(i, _)| *i < first);
+        let to = self.objects.partition_point(|(i, _)| *i <= last);
+        for (_, o) in self.objects.get_mut(from..to).unwrap_or_default() {
             for e in o.entries.values_mut() {
                 e.value = e.default.clone();
             }
@@ -398,12 +435,12 @@ impl ObjectAccess for ObjectDictionary {
 
 impl fmt::Display for ObjectDictionary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        for (i, o) in &self.objects {
+        for (i, o) in self.objects() {
             for (s, e) in &o.entries {
                 writeln!(
                     f,
                     "{} {:<40} {:?} {} = {}",
-                    ObjectAddr::new(*i, *s),
+                    ObjectAddr::new(i, *s),
                     e.name,
                     e.data_type(),
                     e.access.eds_keyword(),
@@ -488,5 +525,44 @@ mod tests {
         );
         assert_eq!(o.entries[&0].value, Value::U8(2));
         assert_eq!(o.entries[&2].name, "Product code");
+    }
+
+    #[test]
+    fn objects_stay_sorted_insert_replaces_and_reset_covers_its_range() {
+        let mut od = ObjectDictionary::new();
+        for i in [0x6041u16, 0x1000, 0x2000, 0x1018] {
+            let o = Object::var(Entry::new(format!("o{i:04X}"), Value::U16(i)));
+            assert!(od.insert(i, o).is_none());
+        }
+        let before = od.insert(0x2000, Object::var(Entry::new("new", Value::U16(1))));
+        assert_eq!(before.map(|o| o.name), Some("o2000".to_string()));
+        let order: Vec<u16> = od.objects().map(|(i, _)| i).collect();
+        assert_eq!(order, [0x1000, 0x1018, 0x2000, 0x6041]);
+        assert_eq!(od.object(0x2000).map(|o| o.name.as_str()), Some("new"));
+        assert_eq!(od.get::<u16>(ObjectAddr::new(0x1018, 0)), Ok(0x1018));
+        for (i, addr) in [0x0FFF, 0x1001, 0x6042, 0xFFFF]
+            .into_iter()
+            .map(|i| (i, ObjectAddr::new(i, 0)))
+        {
+            assert_eq!(od.entry(addr), Err(OdError::NoObject { addr }), "{i:#x}");
+        }
+        let sub = ObjectAddr::new(0x1018, 1);
+        assert_eq!(od.put(sub, 0u16), Err(OdError::NoSubIndex { addr: sub }));
+        for i in &order {
+            od.put(ObjectAddr::new(*i, 0), 0xFFFFu16).unwrap();
+        }
+        // Both ends of the range are reset, nothing outside it.
+        od.reset(0x1018..=0x2000);
+        let values: Vec<u16> = order
+            .iter()
+            .map(|i| od.get::<u16>(ObjectAddr::new(*i, 0)).unwrap())
+            .collect();
+        assert_eq!(values, [0xFFFF, 0x1018, 1, 0xFFFF]);
+        // Debug shows the objects as a map by index.
+        let text = format!("{od:?}");
+        assert!(
+            text.starts_with("ObjectDictionary { objects: {4096: Object { name: \"o1000\""),
+            "{text}"
+        );
     }
 }

@@ -287,9 +287,10 @@ fn apply(mapping: &PdoMapping, frame: &CanFrame, od: &mut ObjectDictionary) -> V
         if e.is_dummy() {
             continue;
         }
-        let Ok(dt) = od.entry(e.addr).map(|x| x.data_type()) else {
+        let Ok(entry) = od.entry_mut(e.addr) else {
             continue;
         };
+        let dt = entry.data_type();
         let v = if dt.is_signed() {
             i128::from(sign_extend(r, e.bits))
         } else if dt == DataType::Boolean {
@@ -297,9 +298,10 @@ fn apply(mapping: &PdoMapping, frame: &CanFrame, od: &mut ObjectDictionary) -> V
         } else {
             i128::from(r)
         };
-        if let Some(value) = Value::from_i128(dt, v)
-            && od.set(e.addr, value).is_ok()
-        {
+        // A value built for the entry's type: what `ObjectDictionary::set` would store,
+        // with one lookup instead of two.
+        if let Some(value) = Value::from_i128(dt, v) {
+            entry.value = value;
             written.push(e.addr);
         }
     }
