@@ -104,6 +104,10 @@ pub struct SimArm {
     stats: SimStats,
     send_failures: u32,
     bus_off: bool,
+    /// `meas` is what the encoders read now and every drive's dictionary holds its actual
+    /// values for it: cleared by whatever moves the plant or changes a drive without the
+    /// drive refreshing them itself, so `advance` re-measures only then.
+    actuals_current: bool,
 }
 
 impl SimArm {
@@ -134,6 +138,7 @@ impl SimArm {
             stats: SimStats::default(),
             send_failures: 0,
             bus_off: false,
+            actuals_current: false,
             config,
         };
         sim.measure();
@@ -244,10 +249,16 @@ impl SimArm {
             t += dt;
         }
         self.t = Some(t);
+        // A noisy encoder reads anew each time (and draws from the shared generator).
+        let noisy = self.faults.iter().any(|f| f.encoder_sigma > 0.0);
+        if self.actuals_current && !noisy {
+            return Ok(());
+        }
         self.measure();
         for (d, m) in self.drives.iter_mut().zip(&self.meas) {
             d.write_actuals(m);
         }
+        self.actuals_current = true;
         Ok(())
     }
 
@@ -274,6 +285,7 @@ impl SimArm {
     }
 
     fn substep(&mut self, t: Duration, dt: Duration) -> Result<(), SimError> {
+        self.actuals_current = false;
         self.measure();
         let mut locked = [false; 6];
         for (i, lock) in locked.iter_mut().enumerate() {
@@ -332,6 +344,7 @@ impl SimArm {
             return;
         }
         self.bus_off = true;
+        self.actuals_current = false;
         for i in 0..self.drives.len() {
             if !self.faults[i].dead {
                 self.drives[i].bus_off(now, &self.meas[i]);
@@ -422,6 +435,7 @@ impl SimArm {
 
     /// Switches a fault on.
     pub fn inject(&mut self, fault: Fault) -> Result<(), SimError> {
+        self.actuals_current = false;
         match fault {
             Fault::NodeDead(node) => {
                 let i = self.joint_of(node)?;
@@ -470,6 +484,7 @@ impl SimArm {
 
     /// Clears every fault: dead nodes power up again (and boot), the payload goes.
     pub fn clear_faults(&mut self) -> Result<(), SimError> {
+        self.actuals_current = false;
         let now = self.time();
         for i in 0..self.drives.len() {
             if self.faults[i].dead {

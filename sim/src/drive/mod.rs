@@ -9,6 +9,8 @@
 //! dictionary and hands the plant newton metres.
 
 pub mod dictionary;
+#[cfg(test)]
+mod tests;
 
 use std::time::Duration;
 
@@ -77,6 +79,31 @@ pub struct Measured {
     /// The same in rad/s.
     pub qd: f64,
 }
+
+/// The actual values [`Drive::write_actuals`] puts into the dictionary, in bus units.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Actuals {
+    position: i32,
+    velocity: i32,
+    torque: i16,
+    demand: i32,
+    following_error: i32,
+    error_code: u16,
+    mode: i8,
+    statusword: u16,
+}
+
+/// The dictionary entries [`Actuals`] are written to.
+const ACTUAL_ENTRIES: [ObjectAddr; 8] = [
+    obj::POSITION_ACTUAL,
+    obj::VELOCITY_ACTUAL,
+    obj::TORQUE_ACTUAL,
+    obj::POSITION_DEMAND,
+    obj::FOLLOWING_ERROR_ACTUAL,
+    obj::ERROR_CODE,
+    obj::MODES_DISPLAY,
+    obj::STATUSWORD,
+];
 
 /// A linear position demand segment (CSP interpolation between two targets).
 #[derive(Debug, Clone, Copy)]
@@ -158,6 +185,16 @@ pub struct Drive {
     torque: f64,
     demand: f64,
     last_control: Option<Duration>,
+    /// What the dictionary holds in [`ACTUAL_ENTRIES`], as last written; `None` when it may
+    /// hold anything else (new drive, NMT reset, a write from the bus). The sim refreshes
+    /// the actuals before every frame and poll, mostly with nothing changed: this lets a
+    /// refresh put only the entries that did change.
+    written: Option<Actuals>,
+    /// The encoder reading the dictionary's actual values are current for, while nothing
+    /// else changed the drive since: `Some` after [`Drive::write_actuals`], `None` once any
+    /// other public `&mut` method runs. A frame that leaves the drive as it was (most are
+    /// for another node) then needs no refresh.
+    fresh: Option<Measured>,
 }
 
 impl std::fmt::Debug for Drive {
@@ -195,6 +232,8 @@ impl Drive {
             torque: 0.0,
             demand: config.start[joint],
             last_control: None,
+            written: None,
+            fresh: None,
         })
     }
 
@@ -246,6 +285,7 @@ impl Drive {
 
     /// Power-on: boot-up message, pre-operational, then switch on disabled (transition 1).
     pub fn boot(&mut self, now: Duration, m: &Measured) {
+        self.fresh = None;
         self.node.start(now, &mut self.out);
         self.psm.init_complete();
         self.process_events(now, m);
@@ -255,12 +295,19 @@ impl Drive {
     /// Feeds one received frame.
     pub fn handle_frame(&mut self, frame: &CanFrame, now: Duration, m: &Measured) {
         self.node.handle_frame(frame, now, &mut self.out);
+        // No event: the node changed nothing the drive or its actual values depend on (an
+        // RPDO it latched, another node's frame).
+        if self.out.events.is_empty() && self.fresh == Some(*m) {
+            return;
+        }
+        self.fresh = None;
         self.process_events(now, m);
         self.write_actuals(m);
     }
 
     /// Time-driven work: heartbeat, SDO timeout, the master's heartbeat.
     pub fn poll(&mut self, now: Duration, m: &Measured) {
+        self.fresh = None;
         self.node.poll(now, &mut self.out);
         self.process_events(now, m);
     }
@@ -272,6 +319,16 @@ impl Drive {
         let mut events = std::mem::take(&mut self.out.events);
         let mut lost: Option<u16> = None;
         for ev in &events {
+            // A reset put the dictionary back to defaults, or the bus wrote an actual
+            // value: the next refresh writes every entry again.
+            let stale = match ev {
+                NodeEvent::ResetApplication | NodeEvent::ResetCommunication => true,
+                NodeEvent::Written { addr, .. } => ACTUAL_ENTRIES.contains(addr),
+                _ => false,
+            };
+            if stale {
+                self.written = None;
+            }
             match ev {
                 NodeEvent::Written { addr, .. } if *addr == obj::CONTROLWORD => {
                     self.on_controlword(now, m);
@@ -504,11 +561,13 @@ impl Drive {
 
     /// The bus went off (or came back): a drive that was driving reacts as to a lost master.
     pub fn bus_off(&mut self, now: Duration, m: &Measured) {
+        self.fresh = None;
         self.connection_lost(EMCY_COMMUNICATION, now, m);
     }
 
     /// The node loses power: everything off (a dead node).
     pub fn power_loss(&mut self) {
+        self.fresh = None;
         self.psm = PowerStateMachine::new();
         self.torque = 0.0;
         self.ramp = None;
@@ -518,6 +577,7 @@ impl Drive {
     /// The drive's control law for the substep starting at `now`: the motor torque, N m
     /// (0 when the power stage is off). Runs the monitoring and the automatic transitions.
     pub fn control(&mut self, now: Duration, m: &Measured) -> f64 {
+        self.fresh = None;
         let dt = self
             .last_control
             .map_or(0.0, |t| now.saturating_sub(t).as_secs_f64());
@@ -653,8 +713,9 @@ impl Drive {
         }
     }
 
-    /// The application's statusword bits (8..=13) for the state and loop now.
-    fn application_bits(&self) -> u16 {
+    /// The application's statusword bits (8..=13) for the state and loop now, with the
+    /// joint at `q` rad (0x6064, the position the drive reports).
+    fn application_bits(&self, q: f64) -> u16 {
         let state = self.psm.state();
         if state == PowerState::NotReadyToSwitchOn {
             return 0;
@@ -666,8 +727,7 @@ impl Drive {
                 mode::CST => true,
                 _ => {
                     let tol = (self.params.following_error_window * 0.1).max(1e-4);
-                    (self.segment.end - self.demand).abs() < 1e-12
-                        && (self.demand - self.last_q()).abs() <= tol
+                    (self.segment.end - self.demand).abs() < 1e-12 && (self.demand - q).abs() <= tol
                 }
             },
             PowerState::QuickStopActive | PowerState::FaultReactionActive => false,
@@ -689,9 +749,14 @@ impl Drive {
     }
 
     fn compose_statusword(&self) -> u16 {
+        self.statusword_at(self.last_q())
+    }
+
+    /// The statusword with the joint at `q` rad (0x6064).
+    fn statusword_at(&self, q: f64) -> u16 {
         // The machine owns bits 0..=6 (bit 4 while the power stage is on, as an EPOS
         // shows: 0x0740, 0x0721, 0x0723, 0x0737); the application the rest.
-        (self.psm.statusword() & 0x007F) | self.application_bits()
+        (self.psm.statusword() & 0x007F) | self.application_bits(q)
     }
 
     fn last_q(&self) -> f64 {
@@ -702,25 +767,56 @@ impl Drive {
 
     /// Writes the actual values into the dictionary (TPDOs sample them at SYNC, SDO reads
     /// see them).
+    ///
+    /// Only the entries whose value changed since the last call are written (all of them
+    /// after a reset or a bus write to one of them), so the dictionary ends up as if all
+    /// were.
     pub fn write_actuals(&mut self, m: &Measured) {
         let s = self.params.scale;
-        let torque = s.to_per_mille(self.torque);
         let demand = s.to_increments(self.demand);
+        let new = Actuals {
+            position: m.increments,
+            velocity: m.velocity_increments,
+            torque: s.to_per_mille(self.torque),
+            demand,
+            following_error: demand.saturating_sub(m.increments),
+            error_code: self.psm.error_code(),
+            mode: self.mode,
+            // The statusword reports against the position written with it.
+            statusword: self.statusword_at(s.to_rad(f64::from(m.increments))),
+        };
+        self.fresh = Some(*m);
+        let old = self.written.replace(new);
+        if old == Some(new) {
+            return;
+        }
+        let changed = |f: fn(&Actuals) -> i64| old.is_none_or(|o| f(&o) != f(&new));
         let od = self.node.od_mut();
         // The entries exist with these types (dictionary::build), so the puts cannot fail.
-        let _ = od.put(obj::POSITION_ACTUAL, m.increments);
-        let _ = od.put(obj::VELOCITY_ACTUAL, m.velocity_increments);
-        let _ = od.put(obj::TORQUE_ACTUAL, torque);
-        let _ = od.put(obj::POSITION_DEMAND, demand);
-        let _ = od.put(
-            obj::FOLLOWING_ERROR_ACTUAL,
-            demand.saturating_sub(m.increments),
-        );
-        let _ = od.put(obj::ERROR_CODE, self.psm.error_code());
-        let mode = self.mode;
-        let _ = self.node.od_mut().put(obj::MODES_DISPLAY, mode);
-        let word = self.compose_statusword();
-        let _ = self.node.od_mut().put(obj::STATUSWORD, word);
+        if changed(|a| a.position.into()) {
+            let _ = od.put(obj::POSITION_ACTUAL, new.position);
+        }
+        if changed(|a| a.velocity.into()) {
+            let _ = od.put(obj::VELOCITY_ACTUAL, new.velocity);
+        }
+        if changed(|a| a.torque.into()) {
+            let _ = od.put(obj::TORQUE_ACTUAL, new.torque);
+        }
+        if changed(|a| a.demand.into()) {
+            let _ = od.put(obj::POSITION_DEMAND, new.demand);
+        }
+        if changed(|a| a.following_error.into()) {
+            let _ = od.put(obj::FOLLOWING_ERROR_ACTUAL, new.following_error);
+        }
+        if changed(|a| a.error_code.into()) {
+            let _ = od.put(obj::ERROR_CODE, new.error_code);
+        }
+        if changed(|a| a.mode.into()) {
+            let _ = od.put(obj::MODES_DISPLAY, new.mode);
+        }
+        if changed(|a| a.statusword.into()) {
+            let _ = od.put(obj::STATUSWORD, new.statusword);
+        }
     }
 }
 
