@@ -6,7 +6,8 @@
 use std::time::Duration;
 
 use super::{
-    MappingEntry, Pdo, PdoCobId, PdoDirection, PdoError, PdoMapping, TransmissionType, sign_extend,
+    MAX_ENTRIES, MappingEntry, Pdo, PdoCobId, PdoDirection, PdoError, PdoMapping, TransmissionType,
+    sign_extend,
 };
 use crate::frame::CanFrame;
 use crate::id::{CobId, ObjectAddr};
@@ -272,18 +273,25 @@ fn field(od: &ObjectDictionary, e: MappingEntry) -> u64 {
 }
 
 fn build(cob: CobId, mapping: &PdoMapping, od: &ObjectDictionary) -> CanFrame {
-    let values: Vec<u64> = mapping.entries().iter().map(|&e| field(od, e)).collect();
+    // A mapping has at most MAX_ENTRIES entries (PdoMapping::new): no allocation per TPDO.
+    let mut values = [0u64; MAX_ENTRIES];
+    let n = mapping.entries().len().min(MAX_ENTRIES);
+    for (v, &e) in values.iter_mut().zip(mapping.entries()) {
+        *v = field(od, e);
+    }
     // Fields are masked to their widths, so packing cannot fail.
-    let (bytes, len) = mapping.pack(&values).unwrap_or(([0; 8], 0));
+    let (bytes, len) = mapping.pack(&values[..n]).unwrap_or(([0; 8], 0));
     CanFrame::new(cob, &bytes[..len.min(8)]).unwrap_or(CanFrame::new8(cob, bytes))
 }
 
 fn apply(mapping: &PdoMapping, frame: &CanFrame, od: &mut ObjectDictionary) -> Vec<ObjectAddr> {
-    let Some(raw) = mapping.unpack(frame.data()) else {
+    let mut raw = [0u64; MAX_ENTRIES];
+    let Some(n) = mapping.unpack_into(frame.data(), &mut raw) else {
         return Vec::new();
     };
-    let mut written = Vec::new();
-    for (e, r) in mapping.entries().iter().zip(raw) {
+    let raw = &raw[..n];
+    let mut written = Vec::with_capacity(n);
+    for (e, &r) in mapping.entries().iter().zip(raw) {
         if e.is_dummy() {
             continue;
         }
