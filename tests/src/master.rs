@@ -18,6 +18,14 @@ use crate::{E2eError, arm_config_path, vcan};
 /// How often waits poll the arm's state.
 const POLL: Duration = Duration::from_millis(1);
 
+/// The drives' consumer time for the master's heartbeat (0x1016, written at bring-up), in
+/// every test instead of config/arm/manfred.toml's 150 ms: a busy host stalls the whole guest
+/// for 200 ms and more at times (every heartbeat on the bus 223 ms apart, once), and the
+/// drives then fault with EMCY 0x8130 before any test checks what it is about. No test over
+/// vcan is about that reaction; sim/tests/safety.rs and crates/driver/tests check it on
+/// simulated time.
+pub const DRIVES_MASTER_TIMEOUT: Duration = Duration::from_secs(1);
+
 /// How soon the tests' master gives up on a silent drive.
 ///
 /// Both ends run as ordinary processes on a general-purpose kernel (in the QEMU guest, under
@@ -97,6 +105,7 @@ impl Master {
         let path = arm_config_path();
         let mut config = ArmConfig::load(&path).map_err(arm_err)?;
         config.heartbeat.drive_timeout = watchdogs.drive_heartbeat_timeout;
+        config.heartbeat.master_timeout = DRIVES_MASTER_TIMEOUT;
         let model = ArmModel::from_config(&config).map_err(arm_err)?;
         let driver_model = ArmModel::from_config(&config).map_err(arm_err)?;
         let bus = vcan::open()?;
