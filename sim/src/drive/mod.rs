@@ -192,8 +192,9 @@ pub struct Drive {
     written: Option<Actuals>,
     /// The encoder reading the dictionary's actual values are current for, while nothing
     /// else changed the drive since: `Some` after [`Drive::write_actuals`], `None` once any
-    /// other public `&mut` method runs. A frame that leaves the drive as it was (most are
-    /// for another node) then needs no refresh.
+    /// other public `&mut` method runs (`handle_frame` and `poll`: once the node reports an
+    /// event). A frame or poll that leaves the drive as it was (most frames are for another
+    /// node) then needs no refresh.
     fresh: Option<Measured>,
 }
 
@@ -307,8 +308,11 @@ impl Drive {
 
     /// Time-driven work: heartbeat, SDO timeout, the master's heartbeat.
     pub fn poll(&mut self, now: Duration, m: &Measured) {
-        self.fresh = None;
         self.node.poll(now, &mut self.out);
+        // Heartbeats and timers alone change nothing the actual values depend on.
+        if !self.out.events.is_empty() {
+            self.fresh = None;
+        }
         self.process_events(now, m);
     }
 
@@ -772,6 +776,9 @@ impl Drive {
     /// after a reset or a bus write to one of them), so the dictionary ends up as if all
     /// were.
     pub fn write_actuals(&mut self, m: &Measured) {
+        if self.fresh == Some(*m) {
+            return;
+        }
         let s = self.params.scale;
         let demand = s.to_increments(self.demand);
         let new = Actuals {

@@ -99,6 +99,8 @@ fn shortcuts_match_refreshing_everything() {
             320 => frames.push(frame(0x600 + node, &[0x40, 0x64, 0x60, 0, 0, 0, 0, 0])),
             // Reset node: the dictionary back to defaults.
             400 => frames.push(frame(0x000, &[0x81, node as u8])),
+            // Two heartbeats of the master (0x7F), then none: lost in a poll at 650 ms.
+            450 | 500 => frames.push(frame(0x77F, &[0x05])),
             _ => {}
         }
         if ms.is_multiple_of(4) {
@@ -127,15 +129,17 @@ fn shortcuts_match_refreshing_everything() {
         }
         p.run("poll", |d| d.poll(now, &m));
         p.run("refresh after poll", |d| d.write_actuals(&m));
-        if ms == 600 {
+        if ms == 680 {
             p.run("bus off", |d| d.bus_off(now, &m));
         }
     }
+    assert_eq!(p.fast.error_code(), emcy::code::HEARTBEAT);
     p.run("power loss", |d| d.power_loss());
     let m = reading(0);
     p.run("refresh", |d| d.write_actuals(&m));
     assert!(p.skipped_puts);
-    // Enabled, reset by NMT, enabled again, faulted by the bus-off (0x6007 = 1), powered off.
+    // Enabled, reset by NMT, enabled again, faulted by the master's lost heartbeat (0x6007 =
+    // 1; the bus-off after it finds the drive in fault), powered off.
     use PowerState::*;
     let enable = [
         SwitchOnDisabled,
