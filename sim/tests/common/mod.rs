@@ -126,6 +126,13 @@ impl Rig {
         self.clock.advance(TICK);
     }
 
+    /// Steps the simulator again at the time it reached (no physics substep runs), with
+    /// whatever the bus holds; the master's side is not read.
+    pub fn step_in_place(&mut self) {
+        let t = self.sim.time();
+        self.sim.step(&mut self.sim_ep, t).unwrap();
+    }
+
     fn observe(&mut self, f: &CanFrame, now: Duration) {
         self.trace.push((now, *f));
         let id = f.id().raw();
