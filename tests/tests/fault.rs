@@ -1,7 +1,8 @@
 //! A fault through real frames: the simulated arm's process (`marcha sim --iface vcan0`) is
 //! killed with SIGKILL in the middle of a replay streamed in CSP; the driver must report the
 //! lost drives (heartbeat or process data) and stop within 100 ms. Prints the time from the
-//! kill to the stop and where it was measured.
+//! kill to the stop and where it was measured, and any attempt a stalled guest spoiled before
+//! the kill (see [`ATTEMPTS`]).
 //!
 //! Needs a kernel vcan interface: run through sim/vcan/run-tests.sh (tests/run.sh does).
 
@@ -20,12 +21,43 @@ fn ok<T>(r: Result<T, e2e::E2eError>) -> T {
     r.unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// Attempts at most. The watchdogs are tight (15 cycles, 80 ms), so a guest the host stalls
+/// for longer than 60 ms stops the arm before the kill (or fails its bring-up), and that stop,
+/// the watchdog doing its job, says nothing about the kill: such an attempt is reported and
+/// made again with a fresh simulator and driver. Any failure after the kill fails at once, and
+/// the last attempt fails on anything.
+const ATTEMPTS: u32 = 3;
+
 #[test]
 fn killing_the_sim_mid_replay_stops_the_arm_within_100_ms() {
     let _bus = vcan::serial();
+    for attempt in 1..=ATTEMPTS {
+        if kill_mid_replay(attempt) {
+            return;
+        }
+    }
+}
+
+/// One attempt: `false` when bring-up failed or the arm stopped on a watchdog before the kill
+/// and attempts are left.
+fn kill_mid_replay(attempt: u32) -> bool {
     let mut sim = ok(SimProcess::start(&[], Duration::from_secs(30)));
     let master = ok(Master::start(e2e::master::Watchdogs::FAULT_DETECTION));
-    let hold = ok(master.bring_up_and_hold(Duration::from_secs(20)));
+    let hold = match master.bring_up_and_hold(Duration::from_secs(20)) {
+        Ok(hold) => hold,
+        Err(e) if attempt < ATTEMPTS => {
+            println!(
+                "attempt {attempt} of {ATTEMPTS} on {}: bring-up failed ({e}; control-loop \
+                 overruns {}): again",
+                vcan::place(),
+                master.arm.state().overruns
+            );
+            drop(master);
+            ok(sim.stop(Duration::from_secs(20)));
+            return false;
+        }
+        Err(e) => panic!("{e}"),
+    };
     // A 4 s move of the first three joints, the kind of CSP stream a replay is.
     let q0 = hold.position;
     let mut q1 = q0;
@@ -40,6 +72,22 @@ fn killing_the_sim_mid_replay_stops_the_arm_within_100_ms() {
     ));
     let log = StateLog::start(master.arm.clone());
     let mid = ok(master.track_until(trajectory, 0.25, Duration::from_secs(20)));
+    if let Phase::QuickStopped {
+        reason: reason @ (StopReason::HeartbeatLost { .. } | StopReason::StaleProcessData { .. }),
+    } = mid.phase
+        && attempt < ATTEMPTS
+    {
+        println!(
+            "attempt {attempt} of {ATTEMPTS} on {}: the arm stopped before the kill ({reason}; \
+             control-loop overruns {}): the guest stalled; again",
+            vcan::place(),
+            mid.overruns
+        );
+        drop(log);
+        drop(master);
+        ok(sim.stop(Duration::from_secs(20)));
+        return false;
+    }
     assert_eq!(
         mid.phase,
         Phase::Tracking,
@@ -101,4 +149,5 @@ fn killing_the_sim_mid_replay_stops_the_arm_within_100_ms() {
         master.arm.state().phase,
         Phase::QuickStopped { .. }
     ));
+    true
 }

@@ -450,6 +450,11 @@ pub struct ArmState {
     pub bus: BusState,
     /// Control cycles that started later than their period allowed, since start.
     pub overruns: u64,
+    /// Sends and receives the bus refused, other than for bus-off, since start. A refused send
+    /// is a lost frame: the kernel answers ENOBUFS when its queue for the interface is full
+    /// (a real controller's transmit queue, or a descheduled CPU's backlog on vcan), and the
+    /// drive then misses that cycle's RPDO (a drive in CSP holds the last setpoint).
+    pub bus_errors: u64,
     /// The last request the control loop refused, if any, for the operator's log.
     pub last_refusal: Option<Refusal>,
 }
@@ -488,6 +493,7 @@ impl Default for ArmState {
             track: None,
             bus: BusState::ErrorActive,
             overruns: 0,
+            bus_errors: 0,
             last_refusal: None,
         }
     }

@@ -24,7 +24,7 @@ use driver::{
     TeachParams, Trajectory, TrajectoryPoint,
 };
 use support::scripted::{INCREMENTS_PER_RAD, ScriptedArm};
-use support::{assert_enable_refused_on, config};
+use support::{Drives, assert_enable_refused_on, config};
 
 // ---- allocation counting (only on the thread that asks, only while it asks) ---------------
 
@@ -628,6 +628,64 @@ fn bus_off_stops_the_arm_at_once_and_the_stop_goes_out_when_the_bus_returns() {
     assert_enable_refused_on(r.ctrl.request(ArmCommand::Enable), BusState::BusOff);
     r.bus.set_bus_off(false);
     r.assert_quick_stop_within_two_cycles();
+}
+
+/// The master's end of the bus, refusing every send of one COB-ID as the kernel does with
+/// ENOBUFS when the interface's queue is full.
+struct Refusing<'a> {
+    inner: &'a mut canopen::InProcessEndpoint,
+    id: u16,
+}
+
+impl canopen::CanBus for Refusing<'_> {
+    fn send(&mut self, frame: &canopen::CanFrame) -> Result<(), canopen::BusError> {
+        if frame.id().raw() == self.id {
+            return Err(canopen::BusError::Io {
+                iface: "test".into(),
+                op: "send",
+                source: std::io::Error::from_raw_os_error(105), // ENOBUFS
+            });
+        }
+        self.inner.send(frame)
+    }
+    fn recv(&mut self, timeout: Duration) -> Result<Option<canopen::CanFrame>, canopen::BusError> {
+        self.inner.recv(timeout)
+    }
+    fn set_filters(&mut self, filters: &[canopen::Filter]) -> Result<(), canopen::BusError> {
+        self.inner.set_filters(filters)
+    }
+    fn state(&self) -> BusState {
+        self.inner.state()
+    }
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+}
+
+#[test]
+fn refused_sends_are_counted_in_the_state_and_the_other_frames_still_go_out() {
+    let mut r = Rig::new();
+    r.holding();
+    assert_eq!(r.ctrl.state().bus_errors, 0);
+    let sent = r.bus.frames_sent();
+    for _ in 0..3 {
+        let now = r.clock.now();
+        let mut bus = Refusing {
+            inner: &mut r.master,
+            id: 0x304,
+        };
+        r.ctrl.cycle(&mut bus, now);
+        r.arm.cycle(&mut r.drives_end, now);
+        r.clock.advance(r.period);
+    }
+    // Three cycles of SYNC and twelve RPDOs, one of them refused each time (the drives'
+    // answers on top).
+    assert_eq!(r.ctrl.state().bus_errors, 3);
+    assert!(r.bus.frames_sent() - sent >= 3 * 12, "{}", r.bus.frames_sent() - sent);
+    // One drive missing its RPDO2 for three cycles keeps its setpoint; the arm holds.
+    r.steps(5);
+    assert_eq!(r.phase(), Phase::Holding);
+    assert_eq!(r.ctrl.state().bus_errors, 3);
 }
 
 // ---- the bus state ------------------------------------------------------------------------

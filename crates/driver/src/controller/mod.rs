@@ -1225,6 +1225,7 @@ impl Controller {
         let m = &self.measured;
         let s = &mut self.state;
         s.time = now;
+        s.bus_errors = self.bus_errors;
         s.phase = match &self.life {
             Life::Offline => Phase::Offline,
             Life::BringingUp(b) => b.phase(),
