@@ -2,7 +2,8 @@
 //! `candump -L`: alone it boots and beats; with the driver as master (`driver::CanopenArm` on
 //! `canopen::SocketCanBus`) the bus carries SYNC at the configured rate (250 Hz in
 //! config/arm/manfred.toml) and, per SYNC, the RPDOs and TPDOs of the bus contract
-//! (ARCHITECTURE.md). Prints the SYNC period's jitter and where it was measured.
+//! (ARCHITECTURE.md), every frame accounted for. Prints the SYNC period's jitter, how soon the
+//! drives answer, how much CPU the two processes got, and where it was measured.
 //!
 //! Needs a kernel vcan interface: run through sim/vcan/run-tests.sh (tests/run.sh does).
 
