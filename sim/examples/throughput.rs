@@ -6,6 +6,9 @@
 //! driven as the wall-clock runner drives it: [`SimArm::handle`] for each frame as it
 //! arrives, [`SimArm::step`] once per physics period, a snapshot every 5 ms. `--noise` adds
 //! encoder noise and frame loss on every node (the paths that draw random numbers).
+//! `--idle` sends nothing: the drives stay pre-operational with their brakes on, as the sim
+//! process runs before a master connects. `--500hz` runs the physics at 500 Hz (as the
+//! end-to-end tests' sim does) instead of 1 kHz.
 //!
 //! The digest printed hashes every frame the master receives (with its time) and the final
 //! snapshot: two builds that print the same digest behaved identically on this run.
@@ -18,7 +21,10 @@ use sim::{Fault, SimArm, SimConfig};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/arm/manfred.toml");
-    let (config, model) = SimConfig::load(path)?;
+    let (mut config, model) = SimConfig::load(path)?;
+    if std::env::args().any(|a| a == "--500hz") {
+        config.physics_period = Duration::from_millis(2);
+    }
     let scales: Vec<_> = config.joints.iter().map(|j| j.scale).collect();
     let nodes: Vec<u16> = config
         .joints
@@ -30,8 +36,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut sim_ep = bus.endpoint();
     let mut master = bus.endpoint();
     let mut sim = SimArm::new(config, &model)?;
-    master.send(&CanFrame::with_data(CobId::NMT, [0x01, 0x00]))?;
     let per_frame = std::env::args().any(|a| a == "--per-frame");
+    let idle = std::env::args().any(|a| a == "--idle");
+    if !idle {
+        master.send(&CanFrame::with_data(CobId::NMT, [0x01, 0x00]))?;
+    }
     if std::env::args().any(|a| a == "--noise") {
         sim.inject(Fault::EncoderNoise {
             node: None,
@@ -49,7 +58,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let wall = Instant::now();
     let mut ms = 0u64;
     while clock.now() < simulated {
-        if ms.is_multiple_of(4) {
+        if ms.is_multiple_of(4) && !idle {
             master.send(&CanFrame::with_data(CobId::SYNC, []))?;
             let g = model.dynamics().gravity_torques(&q);
             let cw: u16 = match ms {
