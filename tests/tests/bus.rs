@@ -309,9 +309,13 @@ fn driver_as_master_syncs_every_4_ms_and_each_sync_carries_the_contracted_pdos()
         100.0 * within
     );
 
-    // Timing: bounds a starved guest meets (the figures above say how starved).
+    // Timing: bounds a starved guest meets (the figures above say how starved). A late cycle
+    // restarts the loop's schedule, so a starved guest loses cycles: mean periods of 4.02 to
+    // 4.29 ms in CI-like runs, 5.85 ms with two builds running beside the guest. The median
+    // says the configured rate (one cycle per period of a simulated clock is checked in
+    // crates/driver/tests/threaded.rs).
     assert!(
-        hold.len() >= 600,
+        hold.len() >= 500,
         "{} SYNCs in 3 s at 250 Hz (750 expected)",
         hold.len()
     );
@@ -320,7 +324,7 @@ fn driver_as_master_syncs_every_4_ms_and_each_sync_carries_the_contracted_pdos()
         "SYNC period median {} ms, configured 4 ms",
         p.median
     );
-    assert!(p.mean < 4.0 * 1.25, "SYNC period mean {} ms", p.mean);
+    assert!(p.mean < 4.0 * 1.5, "SYNC period mean {} ms", p.mean);
     // The sim answers a SYNC as soon as it reads it: whenever it is not behind, within the
     // cycle (96 % of the answers in a guest run where the sim used 63 % of a CPU; 31 % in one
     // where it used 77 % and ran behind, 489 physics overruns in 5.7 s). A sim that answered
