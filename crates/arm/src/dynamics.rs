@@ -8,8 +8,8 @@
 //! allocates nothing: the driver calls `gravity_torques` in its control loop, the simulator
 //! calls `forward_dynamics` at 1 kHz and more.
 
-use nalgebra::{Cholesky, Isometry3, Matrix3, Matrix6, SMatrix, Translation3, UnitQuaternion};
-use nalgebra::{Rotation3, Vector3, Vector6};
+use nalgebra::{Cholesky, Isometry3, Matrix3, SMatrix, Translation3, Unit, UnitQuaternion};
+use nalgebra::{Rotation3, Vector3};
 
 use crate::JointVector;
 use crate::description::{ChainDescription, Inertial, UrdfError};
@@ -64,28 +64,68 @@ impl Payload {
 
 #[derive(Debug, Clone)]
 struct Body {
-    /// Joint frame in the parent body's frame at q = 0.
+    /// Joint frame at q = 0 in the parent body's frame, both frames re-expressed so that their
+    /// joint axis is +z (see `axis_frame`).
     tree_rot: Matrix3<f64>,
     tree_pos: Vector3<f64>,
-    /// Unit rotation axis in this body's frame.
-    axis: Vector3<f64>,
-    /// This body's inertia in its frame (the last body includes the payload).
+    /// This body's frame as described (axis along `axis`) rotated to the frame the algorithms
+    /// use, whose +z is the joint axis: a revolute joint is then a rotation about z, two
+    /// multiplications per column instead of a Rodrigues matrix, and S = e_z picks a component.
+    /// The identity for a joint about +z, as all of Manfred's are.
+    axis_frame: Matrix3<f64>,
+    /// This body's inertia in the re-expressed frame (the last body includes the payload).
     inertial: Inertial,
-    /// The same as a 6x6 spatial inertia about the body frame's origin.
-    spatial: Matrix6<f64>,
+    /// Its first moment m c and rotational inertia about the frame's origin: the spatial
+    /// inertia in the structured form the recursions use.
+    moment: Vector3<f64>,
+    inertia_origin: Matrix3<f64>,
+}
+
+impl Body {
+    /// Rotation of this body's frame in its parent's at joint angle `angle`: T Rz(angle).
+    fn joint_rotation(&self, angle: f64) -> Matrix3<f64> {
+        let (s, c) = angle.sin_cos();
+        let t = &self.tree_rot;
+        let (x, y) = (t.column(0), t.column(1));
+        Matrix3::from_columns(&[x * c + y * s, y * c - x * s, t.column(2).into_owned()])
+    }
+
+    /// Sets the inertia (given in the described frame) and what is derived from it.
+    fn set_inertial(&mut self, described: &Inertial) {
+        let p = &self.axis_frame;
+        let inertial = Inertial {
+            mass: described.mass,
+            com: p.tr_mul(&described.com),
+            inertia: p.tr_mul(&(described.inertia * p)),
+        };
+        let (m, c) = (inertial.mass, inertial.com);
+        let io =
+            inertial.inertia + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
+        self.moment = c * m;
+        self.inertia_origin = io;
+        self.inertial = inertial;
+    }
 }
 
 /// The arm's rigid-body model with `N` revolute joints.
 ///
 /// Gravity is a vector in the root link's frame (default `[0, 0, -9.81]` m/s²: the root's z
 /// points up). Torques are what the joints must apply, N m.
+///
+/// The recursions keep every transform as a rotation and a translation and every inertia as
+/// mass, first moment and rotational inertia about the body origin (Featherstone's structured
+/// spatial algebra), never as 6x6 matrices: the simulator calls `mass_matrix` and
+/// `bias_torques` every physics substep, in CI inside a guest that emulates floating point.
 #[derive(Debug, Clone)]
 pub struct Dynamics<const N: usize> {
     bodies: [Body; N],
-    /// The last body without the payload, so the payload can change.
+    /// The last body without the payload, in its described frame, so the payload can change.
     last_bare: Inertial,
-    /// Tool frame in the last body's frame.
+    /// Tool frame in the last body's described frame (where a payload is given).
     tool: Isometry3<f64>,
+    /// The same in the last body's re-expressed frame.
+    tool_rot: Matrix3<f64>,
+    tool_pos: Vector3<f64>,
     payload: Option<Payload>,
     gravity: Vector3<f64>,
 }
@@ -93,15 +133,24 @@ pub struct Dynamics<const N: usize> {
 impl<const N: usize> Dynamics<N> {
     /// The dynamics of a chain read from a URDF; fails if the chain has not `N` moving joints.
     pub fn new(desc: &ChainDescription) -> Result<Self, UrdfError> {
+        let mut parent_frame = Matrix3::identity();
         let bodies: Vec<Body> = desc
             .joints
             .iter()
-            .map(|j| Body {
-                tree_rot: j.origin.rotation.to_rotation_matrix().into_inner(),
-                tree_pos: j.origin.translation.vector,
-                axis: j.axis.into_inner(),
-                inertial: j.body,
-                spatial: spatial_inertia(&j.body),
+            .map(|j| {
+                let axis_frame = frame_with_z_along(&j.axis);
+                let tree_rot = j.origin.rotation.to_rotation_matrix().into_inner();
+                let mut b = Body {
+                    tree_rot: parent_frame.tr_mul(&(tree_rot * axis_frame)),
+                    tree_pos: parent_frame.tr_mul(&j.origin.translation.vector),
+                    axis_frame,
+                    inertial: Inertial::ZERO,
+                    moment: Vector3::zeros(),
+                    inertia_origin: Matrix3::zeros(),
+                };
+                b.set_inertial(&j.body);
+                parent_frame = axis_frame;
+                b
             })
             .collect();
         let found = bodies.len();
@@ -111,11 +160,14 @@ impl<const N: usize> Dynamics<N> {
             expected: N,
             found,
         })?;
-        let last_bare = bodies.last().map_or(Inertial::ZERO, |b| b.inertial);
+        let last_bare = desc.joints.last().map_or(Inertial::ZERO, |j| j.body);
+        let tool_rot = desc.tool.rotation.to_rotation_matrix().into_inner();
         Ok(Self {
             bodies,
             last_bare,
             tool: desc.tool,
+            tool_rot: parent_frame.tr_mul(&tool_rot),
+            tool_pos: parent_frame.tr_mul(&desc.tool.translation.vector),
             payload: None,
             gravity: Vector3::new(0.0, 0.0, -GRAVITY),
         })
@@ -161,7 +213,7 @@ impl<const N: usize> Dynamics<N> {
         let Some(last) = self.bodies.last_mut() else {
             return Ok(());
         };
-        last.inertial = match &payload {
+        let described = match &payload {
             None => self.last_bare,
             Some(p) => {
                 let load = Inertial {
@@ -172,7 +224,7 @@ impl<const N: usize> Dynamics<N> {
                 self.last_bare.merged(&load.transformed(&self.tool))
             }
         };
-        last.spatial = spatial_inertia(&last.inertial);
+        last.set_inertial(&described);
         self.payload = payload;
         Ok(())
     }
@@ -198,16 +250,14 @@ impl<const N: usize> Dynamics<N> {
     pub fn gravity_torques(&self, q: &JointVector<N>) -> JointVector<N> {
         // RNEA with qd = qdd = 0: no angular terms, only the base's upward acceleration -g
         // carried out to each body.
-        let mut rot = [Matrix3::zeros(); N];
+        let rot = self.joint_rotations(q);
         let mut f = [Vector3::zeros(); N];
         let mut n = [Vector3::zeros(); N];
         let mut a = -self.gravity;
         for (i, b) in self.bodies.iter().enumerate() {
-            let r = b.tree_rot * axis_rotation(&b.axis, q[i]);
-            a = r.tr_mul(&a);
+            a = rot[i].tr_mul(&a);
             f[i] = a * b.inertial.mass;
-            n[i] = b.inertial.com.cross(&f[i]);
-            rot[i] = r;
+            n[i] = b.moment.cross(&a);
         }
         self.backward(&rot, &mut f, &mut n)
     }
@@ -226,29 +276,41 @@ impl<const N: usize> Dynamics<N> {
     /// Joint-space mass matrix M(q), symmetric positive definite, by the composite rigid body
     /// algorithm.
     pub fn mass_matrix(&self, q: &JointVector<N>) -> SMatrix<f64, N, N> {
-        let mut x = [Matrix6::zeros(); N];
-        let mut composite = [Matrix6::zeros(); N];
+        let rot = self.joint_rotations(q);
+        // Composite inertia of each body and everything beyond it, about its frame's origin.
+        let mut mass = [0.0; N];
+        let mut moment = [Vector3::zeros(); N];
+        let mut inertia = [Matrix3::zeros(); N];
         for (i, b) in self.bodies.iter().enumerate() {
-            let r = b.tree_rot * axis_rotation(&b.axis, q[i]);
-            x[i] = motion_transform(&r, &b.tree_pos);
-            composite[i] = b.spatial;
+            mass[i] = b.inertial.mass;
+            moment[i] = b.moment;
+            inertia[i] = b.inertia_origin;
         }
         for i in (1..N).rev() {
-            let child = x[i].transpose() * composite[i] * x[i];
-            composite[i - 1] += child;
+            let (h, io) = inertia_to_parent(
+                &rot[i],
+                &self.bodies[i].tree_pos,
+                mass[i],
+                &moment[i],
+                &inertia[i],
+            );
+            mass[i - 1] += mass[i];
+            moment[i - 1] += h;
+            inertia[i - 1] += io;
         }
         let mut m = SMatrix::<f64, N, N>::zeros();
         for i in 0..N {
-            let s_i = motion_axis(&self.bodies[i].axis);
-            let mut force = composite[i] * s_i;
-            m[(i, i)] = s_i.dot(&force);
-            let mut j = i;
-            while j > 0 {
-                force = x[j].transpose() * force;
-                j -= 1;
-                let v = motion_axis(&self.bodies[j].axis).dot(&force);
-                m[(i, j)] = v;
-                m[(j, i)] = v;
+            // The spatial force I_i S_i with S_i = [e_z; 0], carried down the chain; joint j
+            // feels its z moment.
+            let mut n = inertia[i].column(2).into_owned();
+            let mut f = Vector3::new(-moment[i].y, moment[i].x, 0.0);
+            m[(i, i)] = n.z;
+            for j in (0..i).rev() {
+                let r = &rot[j + 1];
+                f = r * f;
+                n = r * n + self.bodies[j + 1].tree_pos.cross(&f);
+                m[(i, j)] = n.z;
+                m[(j, i)] = n.z;
             }
         }
         m
@@ -280,9 +342,10 @@ impl<const N: usize> Dynamics<N> {
         let mut v = Vector3::zeros(); // velocity of the body frame's origin
         let mut energy = 0.0;
         for (i, b) in self.bodies.iter().enumerate() {
-            let r = b.tree_rot * axis_rotation(&b.axis, q[i]);
+            let r = b.joint_rotation(q[i]);
             v = r.tr_mul(&(v + w.cross(&b.tree_pos)));
-            w = r.tr_mul(&w) + b.axis * qd[i];
+            w = r.tr_mul(&w);
+            w.z += qd[i];
             let vc = v + w.cross(&b.inertial.com);
             energy +=
                 0.5 * b.inertial.mass * vc.norm_squared() + 0.5 * w.dot(&(b.inertial.inertia * w));
@@ -305,16 +368,11 @@ impl<const N: usize> Dynamics<N> {
     /// locks and without allocating, for control loops (the same pose as
     /// `Kinematics::tool_pose`; a test holds the two together).
     pub fn tool_pose(&self, q: &JointVector<N>) -> Isometry3<f64> {
-        let frames = self.world_frames(q);
-        let (r, p) = frames
-            .last()
-            .copied()
-            .unwrap_or((Matrix3::identity(), Vector3::zeros()));
-        let last = Isometry3::from_parts(
+        let (r, p) = self.tool_frame(q);
+        Isometry3::from_parts(
             Translation3::from(p),
             UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
-        );
-        last * self.tool
+        )
     }
 
     /// Geometric Jacobian of the tool frame in the root frame, rows [linear; angular], without
@@ -322,10 +380,11 @@ impl<const N: usize> Dynamics<N> {
     /// transpose every step.
     pub fn tool_jacobian(&self, q: &JointVector<N>) -> SMatrix<f64, 6, N> {
         let frames = self.world_frames(q);
-        let tool = self.tool_pose(q).translation.vector;
+        let tool = self.tool_position(&frames);
         let mut jac = SMatrix::<f64, 6, N>::zeros();
-        for (i, (b, (r, p))) in self.bodies.iter().zip(frames.iter()).enumerate() {
-            let z = r * b.axis;
+        for (i, (r, p)) in frames.iter().enumerate() {
+            // Each frame's z is its joint axis.
+            let z = r.column(2).into_owned();
             let lin = z.cross(&(tool - p));
             jac.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
             jac.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
@@ -333,17 +392,42 @@ impl<const N: usize> Dynamics<N> {
         jac
     }
 
-    /// Each body's frame in the root frame: rotation and origin.
+    /// Rotation of each body's frame in its parent's, one `sin_cos` per joint.
+    fn joint_rotations(&self, q: &JointVector<N>) -> [Matrix3<f64>; N] {
+        let mut rot = [Matrix3::zeros(); N];
+        for (i, b) in self.bodies.iter().enumerate() {
+            rot[i] = b.joint_rotation(q[i]);
+        }
+        rot
+    }
+
+    /// Each body's (re-expressed) frame in the root frame: rotation and origin.
     fn world_frames(&self, q: &JointVector<N>) -> [(Matrix3<f64>, Vector3<f64>); N] {
         let mut out = [(Matrix3::identity(), Vector3::zeros()); N];
         let mut rot = Matrix3::identity();
         let mut pos = Vector3::zeros();
         for (i, b) in self.bodies.iter().enumerate() {
             pos += rot * b.tree_pos;
-            rot *= b.tree_rot * axis_rotation(&b.axis, q[i]);
+            rot *= b.joint_rotation(q[i]);
             out[i] = (rot, pos);
         }
         out
+    }
+
+    /// The tool's origin in the root frame from the bodies' world frames.
+    fn tool_position(&self, frames: &[(Matrix3<f64>, Vector3<f64>); N]) -> Vector3<f64> {
+        frames
+            .last()
+            .map_or(self.tool_pos, |(r, p)| r * self.tool_pos + p)
+    }
+
+    /// The tool frame in the root frame: rotation and origin.
+    fn tool_frame(&self, q: &JointVector<N>) -> (Matrix3<f64>, Vector3<f64>) {
+        let frames = self.world_frames(q);
+        let r = frames
+            .last()
+            .map_or(self.tool_rot, |(r, _)| r * self.tool_rot);
+        (r, self.tool_position(&frames))
     }
 
     /// Recursive Newton–Euler, every quantity in the moving body's own frame. Gravity enters
@@ -355,32 +439,36 @@ impl<const N: usize> Dynamics<N> {
         qdd: &JointVector<N>,
         gravity: &Vector3<f64>,
     ) -> JointVector<N> {
-        let mut rot = [Matrix3::zeros(); N];
+        let rot = self.joint_rotations(q);
         let mut f = [Vector3::zeros(); N];
         let mut n = [Vector3::zeros(); N];
         let mut w = Vector3::zeros();
         let mut wd = Vector3::zeros();
         let mut a = -gravity;
         for (i, b) in self.bodies.iter().enumerate() {
-            let r = b.tree_rot * axis_rotation(&b.axis, q[i]);
+            let r = &rot[i];
             let p = &b.tree_pos;
             a = r.tr_mul(&(a + wd.cross(p) + w.cross(&w.cross(p))));
+            // The joint turns about z: its rate adds to w.z, its acceleration to wd.z, and the
+            // parent's rate crossed with the joint's, w_parent × (0, 0, qd), to wd.x, wd.y.
             let w_parent = r.tr_mul(&w);
-            let spin = b.axis * qd[i];
-            w = w_parent + spin;
-            wd = r.tr_mul(&wd) + b.axis * qdd[i] + w_parent.cross(&spin);
+            w = w_parent;
+            w.z += qd[i];
+            wd = r.tr_mul(&wd);
+            wd.x += w_parent.y * qd[i];
+            wd.y -= w_parent.x * qd[i];
+            wd.z += qdd[i];
             let c = &b.inertial.com;
             let a_com = a + wd.cross(c) + w.cross(&w.cross(c));
             let inertia = &b.inertial.inertia;
             f[i] = a_com * b.inertial.mass;
             n[i] = inertia * wd + w.cross(&(inertia * w)) + c.cross(&f[i]);
-            rot[i] = r;
         }
         self.backward(&rot, &mut f, &mut n)
     }
 
     /// The tip-to-base pass shared by `rnea` and `gravity_torques`: adds each body's children's
-    /// force and moment (about its origin) and projects the moment on the joint axis.
+    /// force and moment (about its origin) and takes the moment's z, the joint axis.
     fn backward(
         &self,
         rot: &[Matrix3<f64>; N],
@@ -396,46 +484,62 @@ impl<const N: usize> Dynamics<N> {
                 f[i] += fc;
                 n[i] += nc;
             }
-            tau[i] = n[i].dot(&self.bodies[i].axis);
+            tau[i] = n[i].z;
         }
         tau
     }
 }
 
-/// Rotation by `angle` about the unit vector `axis` (Rodrigues).
-fn axis_rotation(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
-    let (s, c) = angle.sin_cos();
-    Matrix3::identity() * c + axis.cross_matrix() * s + axis * axis.transpose() * (1.0 - c)
+/// A rotation whose third column is the unit vector `axis`: the identity for +z exactly,
+/// else completed by the normalised cross product with the basis vector least aligned with it.
+fn frame_with_z_along(axis: &Unit<Vector3<f64>>) -> Matrix3<f64> {
+    let z = axis.into_inner();
+    if z == Vector3::z() {
+        return Matrix3::identity();
+    }
+    let helper = if z.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let x = helper.cross(&z).normalize();
+    let y = z.cross(&x);
+    Matrix3::from_columns(&[x, y, z])
 }
 
-/// Plücker motion transform from a parent frame to a child frame whose pose in the parent is
-/// (rotation `r`, origin `p`): [[E, 0], [-E p×, E]] with E = rᵀ.
-fn motion_transform(r: &Matrix3<f64>, p: &Vector3<f64>) -> Matrix6<f64> {
-    let e = r.transpose();
-    let mut x = Matrix6::zeros();
-    x.fixed_view_mut::<3, 3>(0, 0).copy_from(&e);
-    x.fixed_view_mut::<3, 3>(3, 3).copy_from(&e);
-    x.fixed_view_mut::<3, 3>(3, 0)
-        .copy_from(&(-e * p.cross_matrix()));
-    x
-}
-
-/// Spatial inertia about the body frame's origin, [angular; linear] ordering.
-fn spatial_inertia(b: &Inertial) -> Matrix6<f64> {
-    let cx = b.com.cross_matrix();
-    let m = b.mass;
-    let mut s = Matrix6::zeros();
-    s.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(&(b.inertia - cx * cx * m));
-    s.fixed_view_mut::<3, 3>(0, 3).copy_from(&(cx * m));
-    s.fixed_view_mut::<3, 3>(3, 0)
-        .copy_from(&(cx.transpose() * m));
-    s.fixed_view_mut::<3, 3>(3, 3)
-        .copy_from(&(Matrix3::identity() * m));
-    s
-}
-
-/// Motion subspace of a revolute joint about `axis`.
-fn motion_axis(axis: &Vector3<f64>) -> Vector6<f64> {
-    Vector6::new(axis.x, axis.y, axis.z, 0.0, 0.0, 0.0)
+/// A body's inertia about its frame's origin (mass `m`, first moment `h`, rotational inertia
+/// `io`) expressed about the origin and in the axes of the parent frame, in which the body
+/// frame sits at rotation `r`, origin `p`. Returns the first moment and rotational inertia (the
+/// mass does not change). About 130 flops against 860 for the dense Xᵀ I X.
+fn inertia_to_parent(
+    r: &Matrix3<f64>,
+    p: &Vector3<f64>,
+    m: f64,
+    h: &Vector3<f64>,
+    io: &Matrix3<f64>,
+) -> (Vector3<f64>, Matrix3<f64>) {
+    let h_rot = r * h;
+    let h_par = h_rot + p * m;
+    // r io rᵀ, symmetric: the upper triangle from (r io) and r's rows.
+    let ri = r * io;
+    // Shift from the body origin to the parent's: io' = r io rᵀ - [p]×[h_par]× - [h_rot]×[p]×,
+    // i.e. minus (h_par pᵀ + p h_rotᵀ) plus p·(h_par + h_rot) on the diagonal.
+    let s = p.dot(&(h_par + h_rot));
+    let entry = |a: usize, b: usize| {
+        let rot = ri[(a, 0)] * r[(b, 0)] + ri[(a, 1)] * r[(b, 1)] + ri[(a, 2)] * r[(b, 2)];
+        rot - (h_par[a] * p[b] + p[a] * h_rot[b])
+    };
+    let (xy, xz, yz) = (entry(0, 1), entry(0, 2), entry(1, 2));
+    let out = Matrix3::new(
+        entry(0, 0) + s,
+        xy,
+        xz,
+        xy,
+        entry(1, 1) + s,
+        yz,
+        xz,
+        yz,
+        entry(2, 2) + s,
+    );
+    (h_par, out)
 }
