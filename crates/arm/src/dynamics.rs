@@ -66,7 +66,7 @@ impl Payload {
 struct Body {
     /// Joint frame at q = 0 in the parent body's frame, both frames re-expressed so that their
     /// joint axis is +z (see `axis_frame`).
-    tree_rot: Matrix3<f64>,
+    tree_rot: TreeRotation,
     tree_pos: Vector3<f64>,
     /// This body's frame as described (axis along `axis`) rotated to the frame the algorithms
     /// use, whose +z is the joint axis: a revolute joint is then a rotation about z, two
@@ -83,11 +83,19 @@ struct Body {
 
 impl Body {
     /// Rotation of this body's frame in its parent's at joint angle `angle`: T Rz(angle).
-    fn joint_rotation(&self, angle: f64) -> Matrix3<f64> {
+    fn joint_rotation(&self, angle: f64) -> JointRotation {
         let (s, c) = angle.sin_cos();
-        let t = &self.tree_rot;
-        let (x, y) = (t.column(0), t.column(1));
-        Matrix3::from_columns(&[x * c + y * s, y * c - x * s, t.column(2).into_owned()])
+        match &self.tree_rot {
+            TreeRotation::Axes(t) => JointRotation::Axes(*t, c, s),
+            TreeRotation::General(t) => {
+                let (x, y) = (t.column(0), t.column(1));
+                JointRotation::General(Matrix3::from_columns(&[
+                    x * c + y * s,
+                    y * c - x * s,
+                    t.column(2).into_owned(),
+                ]))
+            }
+        }
     }
 
     /// Sets the inertia (given in the described frame) and what is derived from it.
@@ -141,7 +149,7 @@ impl<const N: usize> Dynamics<N> {
                 let axis_frame = frame_with_z_along(&j.axis);
                 let tree_rot = j.origin.rotation.to_rotation_matrix().into_inner();
                 let mut b = Body {
-                    tree_rot: parent_frame.tr_mul(&(tree_rot * axis_frame)),
+                    tree_rot: TreeRotation::new(parent_frame.tr_mul(&(tree_rot * axis_frame))),
                     tree_pos: parent_frame.tr_mul(&j.origin.translation.vector),
                     axis_frame,
                     inertial: Inertial::ZERO,
@@ -255,7 +263,7 @@ impl<const N: usize> Dynamics<N> {
         let mut n = [Vector3::zeros(); N];
         let mut a = -self.gravity;
         for (i, b) in self.bodies.iter().enumerate() {
-            a = rot[i].tr_mul(&a);
+            a = rot[i].apply_tr(&a);
             f[i] = a * b.inertial.mass;
             n[i] = b.moment.cross(&a);
         }
@@ -307,8 +315,8 @@ impl<const N: usize> Dynamics<N> {
             m[(i, i)] = n.z;
             for j in (0..i).rev() {
                 let r = &rot[j + 1];
-                f = r * f;
-                n = r * n + self.bodies[j + 1].tree_pos.cross(&f);
+                f = r.apply(&f);
+                n = r.apply(&n) + self.bodies[j + 1].tree_pos.cross(&f);
                 m[(i, j)] = n.z;
                 m[(j, i)] = n.z;
             }
@@ -343,8 +351,8 @@ impl<const N: usize> Dynamics<N> {
         let mut energy = 0.0;
         for (i, b) in self.bodies.iter().enumerate() {
             let r = b.joint_rotation(q[i]);
-            v = r.tr_mul(&(v + w.cross(&b.tree_pos)));
-            w = r.tr_mul(&w);
+            v = r.apply_tr(&(v + w.cross(&b.tree_pos)));
+            w = r.apply_tr(&w);
             w.z += qd[i];
             let vc = v + w.cross(&b.inertial.com);
             energy +=
@@ -393,8 +401,8 @@ impl<const N: usize> Dynamics<N> {
     }
 
     /// Rotation of each body's frame in its parent's, one `sin_cos` per joint.
-    fn joint_rotations(&self, q: &JointVector<N>) -> [Matrix3<f64>; N] {
-        let mut rot = [Matrix3::zeros(); N];
+    fn joint_rotations(&self, q: &JointVector<N>) -> [JointRotation; N] {
+        let mut rot = [JointRotation::General(Matrix3::zeros()); N];
         for (i, b) in self.bodies.iter().enumerate() {
             rot[i] = b.joint_rotation(q[i]);
         }
@@ -408,7 +416,7 @@ impl<const N: usize> Dynamics<N> {
         let mut pos = Vector3::zeros();
         for (i, b) in self.bodies.iter().enumerate() {
             pos += rot * b.tree_pos;
-            rot *= b.joint_rotation(q[i]);
+            rot = b.joint_rotation(q[i]).after(&rot);
             out[i] = (rot, pos);
         }
         out
@@ -448,13 +456,13 @@ impl<const N: usize> Dynamics<N> {
         for (i, b) in self.bodies.iter().enumerate() {
             let r = &rot[i];
             let p = &b.tree_pos;
-            a = r.tr_mul(&(a + wd.cross(p) + w.cross(&w.cross(p))));
+            a = r.apply_tr(&(a + wd.cross(p) + w.cross(&w.cross(p))));
             // The joint turns about z: its rate adds to w.z, its acceleration to wd.z, and the
             // parent's rate crossed with the joint's, w_parent × (0, 0, qd), to wd.x, wd.y.
-            let w_parent = r.tr_mul(&w);
+            let w_parent = r.apply_tr(&w);
             w = w_parent;
             w.z += qd[i];
-            wd = r.tr_mul(&wd);
+            wd = r.apply_tr(&wd);
             wd.x += w_parent.y * qd[i];
             wd.y -= w_parent.x * qd[i];
             wd.z += qdd[i];
@@ -471,7 +479,7 @@ impl<const N: usize> Dynamics<N> {
     /// force and moment (about its origin) and takes the moment's z, the joint axis.
     fn backward(
         &self,
-        rot: &[Matrix3<f64>; N],
+        rot: &[JointRotation; N],
         f: &mut [Vector3<f64>; N],
         n: &mut [Vector3<f64>; N],
     ) -> JointVector<N> {
@@ -479,8 +487,8 @@ impl<const N: usize> Dynamics<N> {
         for i in (0..N).rev() {
             if i + 1 < N {
                 let r = &rot[i + 1];
-                let fc = r * f[i + 1];
-                let nc = r * n[i + 1] + self.bodies[i + 1].tree_pos.cross(&fc);
+                let fc = r.apply(&f[i + 1]);
+                let nc = r.apply(&n[i + 1]) + self.bodies[i + 1].tree_pos.cross(&fc);
                 f[i] += fc;
                 n[i] += nc;
             }
@@ -510,25 +518,22 @@ fn frame_with_z_along(axis: &Unit<Vector3<f64>>) -> Matrix3<f64> {
 /// A body's inertia about its frame's origin (mass `m`, first moment `h`, rotational inertia
 /// `io`) expressed about the origin and in the axes of the parent frame, in which the body
 /// frame sits at rotation `r`, origin `p`. Returns the first moment and rotational inertia (the
-/// mass does not change). About 130 flops against 860 for the dense Xᵀ I X.
+/// mass does not change): about 80 flops (130 for a general joint frame) against 860 for the
+/// dense Xᵀ I X.
 fn inertia_to_parent(
-    r: &Matrix3<f64>,
+    r: &JointRotation,
     p: &Vector3<f64>,
     m: f64,
     h: &Vector3<f64>,
     io: &Matrix3<f64>,
 ) -> (Vector3<f64>, Matrix3<f64>) {
-    let h_rot = r * h;
+    let h_rot = r.apply(h);
     let h_par = h_rot + p * m;
-    // r io rᵀ, symmetric: the upper triangle from (r io) and r's rows.
-    let ri = r * io;
     // Shift from the body origin to the parent's: io' = r io rᵀ - [p]×[h_par]× - [h_rot]×[p]×,
     // i.e. minus (h_par pᵀ + p h_rotᵀ) plus p·(h_par + h_rot) on the diagonal.
+    let rot = r.congruence(io);
     let s = p.dot(&(h_par + h_rot));
-    let entry = |a: usize, b: usize| {
-        let rot = ri[(a, 0)] * r[(b, 0)] + ri[(a, 1)] * r[(b, 1)] + ri[(a, 2)] * r[(b, 2)];
-        rot - (h_par[a] * p[b] + p[a] * h_rot[b])
-    };
+    let entry = |a: usize, b: usize| rot[(a, b)] - (h_par[a] * p[b] + p[a] * h_rot[b]);
     let (xy, xz, yz) = (entry(0, 1), entry(0, 2), entry(1, 2));
     let out = Matrix3::new(
         entry(0, 0) + s,
@@ -542,4 +547,206 @@ fn inertia_to_parent(
         entry(2, 2) + s,
     );
     (h_par, out)
+}
+
+/// A rotation that only permutes and negates axes: (T v)_k = ±v_{axis_k}. URDF joint frames
+/// are mostly quarter turns about frame axes, and applying one this way costs no flops.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct AxisPermutation {
+    axis: [usize; 3],
+    negate: [bool; 3],
+}
+
+impl AxisPermutation {
+    /// Entries further than this from 0 or ±1 make a rotation general: the residue of
+    /// cos(π/2) in f64 is 6e-17, and snapping it changes results far below the 1e-12 the
+    /// reference test allows.
+    const SNAP: f64 = 1e-14;
+
+    /// `t` as an axis permutation if it is one to within `SNAP` in every entry.
+    fn from_matrix(t: &Matrix3<f64>) -> Option<Self> {
+        let mut axis = [0; 3];
+        let mut negate = [false; 3];
+        for k in 0..3 {
+            let row = t.row(k);
+            let l = row.iamax_full().1;
+            let big = row[l];
+            if (big.abs() - 1.0).abs() > Self::SNAP
+                || (0..3).any(|j| j != l && row[j].abs() > Self::SNAP)
+            {
+                return None;
+            }
+            axis[k] = l;
+            negate[k] = big < 0.0;
+        }
+        let mut used = [false; 3];
+        for &l in &axis {
+            used[l] = true;
+        }
+        used.iter().all(|&u| u).then_some(Self { axis, negate })
+    }
+
+    /// T v.
+    fn apply(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        Vector3::from_fn(|k, _| signed(v[self.axis[k]], self.negate[k]))
+    }
+
+    /// Tᵀ v.
+    fn apply_tr(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        let mut out = Vector3::zeros();
+        for k in 0..3 {
+            out[self.axis[k]] = signed(v[k], self.negate[k]);
+        }
+        out
+    }
+
+    /// T a Tᵀ.
+    fn congruence(&self, a: &Matrix3<f64>) -> Matrix3<f64> {
+        Matrix3::from_fn(|k, l| {
+            signed(
+                a[(self.axis[k], self.axis[l])],
+                self.negate[k] != self.negate[l],
+            )
+        })
+    }
+
+    /// a T: column `axis[k]` of the result is ±column k of `a`.
+    fn after(&self, a: &Matrix3<f64>) -> Matrix3<f64> {
+        let mut out = Matrix3::zeros();
+        for k in 0..3 {
+            let col = a.column(k).into_owned();
+            let col = if self.negate[k] { -col } else { col };
+            out.set_column(self.axis[k], &col);
+        }
+        out
+    }
+}
+
+fn signed(x: f64, negate: bool) -> f64 {
+    if negate { -x } else { x }
+}
+
+/// A body's joint frame at q = 0 in its parent's.
+#[derive(Debug, Clone)]
+enum TreeRotation {
+    Axes(AxisPermutation),
+    General(Matrix3<f64>),
+}
+
+impl TreeRotation {
+    fn new(t: Matrix3<f64>) -> Self {
+        AxisPermutation::from_matrix(&t).map_or(Self::General(t), Self::Axes)
+    }
+}
+
+/// A body's frame in its parent's at some joint angle, T Rz(q), in the form that is cheapest
+/// to apply: for an axis-permuting T, Rz by its cosine and sine (6 flops a vector) and then
+/// the permutation; else the product as one matrix (15 flops a vector).
+#[derive(Debug, Clone, Copy)]
+enum JointRotation {
+    Axes(AxisPermutation, f64, f64),
+    General(Matrix3<f64>),
+}
+
+impl JointRotation {
+    /// r v.
+    fn apply(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        match self {
+            Self::Axes(t, c, s) => {
+                t.apply(&Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z))
+            }
+            Self::General(r) => r * v,
+        }
+    }
+
+    /// rᵀ v.
+    fn apply_tr(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        match self {
+            Self::Axes(t, c, s) => {
+                let u = t.apply_tr(v);
+                Vector3::new(c * u.x + s * u.y, c * u.y - s * u.x, u.z)
+            }
+            Self::General(r) => r.tr_mul(v),
+        }
+    }
+
+    /// r a rᵀ for a symmetric `a`, symmetric to the last bit.
+    fn congruence(&self, a: &Matrix3<f64>) -> Matrix3<f64> {
+        match self {
+            Self::Axes(t, c, s) => {
+                // Rz a Rzᵀ through the double angle: the z row and column turn like vectors,
+                // the xy block like a 2x2 tensor.
+                let (c2, s2) = (c * c - s * s, 2.0 * c * s);
+                let mean = 0.5 * (a[(0, 0)] + a[(1, 1)]);
+                let half = 0.5 * (a[(0, 0)] - a[(1, 1)]);
+                let d = a[(0, 1)];
+                let t_diag = half * c2 - d * s2;
+                let xy = half * s2 + d * c2;
+                let xz = c * a[(0, 2)] - s * a[(1, 2)];
+                let yz = s * a[(0, 2)] + c * a[(1, 2)];
+                let zz = a[(2, 2)];
+                let turned = Matrix3::new(mean + t_diag, xy, xz, xy, mean - t_diag, yz, xz, yz, zz);
+                t.congruence(&turned)
+            }
+            Self::General(r) => {
+                let ra = r * a;
+                let e = |k: usize, l: usize| {
+                    ra[(k, 0)] * r[(l, 0)] + ra[(k, 1)] * r[(l, 1)] + ra[(k, 2)] * r[(l, 2)]
+                };
+                let (xy, xz, yz) = (e(0, 1), e(0, 2), e(1, 2));
+                Matrix3::new(e(0, 0), xy, xz, xy, e(1, 1), yz, xz, yz, e(2, 2))
+            }
+        }
+    }
+
+    /// a r: a frame's rotation composed with this one (the child's frame in the root frame
+    /// from the parent's).
+    fn after(&self, a: &Matrix3<f64>) -> Matrix3<f64> {
+        match self {
+            Self::Axes(t, c, s) => {
+                let at = t.after(a);
+                let (x, y) = (at.column(0), at.column(1));
+                Matrix3::from_columns(&[
+                    x * *c + y * *s,
+                    y * *c - x * *s,
+                    at.column(2).into_owned(),
+                ])
+            }
+            Self::General(r) => a * r,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Manfred's joint frames are quarter turns: every one takes the permutation path, which
+    /// the reference test (tests/dynamics_reference.rs) then checks on Manfred.
+    #[test]
+    fn manfred_joint_frames_are_axis_permutations() {
+        let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arm/manfred.urdf");
+        let desc = ChainDescription::from_file(urdf.as_ref(), "tool0").unwrap();
+        let d = Dynamics::<6>::new(&desc).unwrap();
+        for b in &d.bodies {
+            assert_eq!(b.axis_frame, Matrix3::identity());
+            assert!(
+                matches!(b.tree_rot, TreeRotation::Axes(_)),
+                "{:?}",
+                b.tree_rot
+            );
+        }
+    }
+
+    #[test]
+    fn axis_permutations_are_recognised_only_within_rounding() {
+        let quarter = Rotation3::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0);
+        let t = AxisPermutation::from_matrix(quarter.matrix()).unwrap();
+        let v = Vector3::new(1.0, 2.0, 3.0);
+        assert_eq!(t.apply(&v), Vector3::new(1.0, -3.0, 2.0));
+        assert_eq!(t.apply_tr(&t.apply(&v)), v);
+        let tilted = Rotation3::from_euler_angles(std::f64::consts::FRAC_PI_2 + 1e-9, 0.0, 0.0);
+        assert_eq!(AxisPermutation::from_matrix(tilted.matrix()), None);
+        assert_eq!(AxisPermutation::from_matrix(&Matrix3::zeros()), None);
+    }
 }

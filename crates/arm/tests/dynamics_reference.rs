@@ -437,16 +437,22 @@ fn manfred_with_payload_and_tilted_gravity_matches_the_reference() {
 
 /// A URDF chain of `n` revolute joints with random joint frames, axes (some exactly along a
 /// frame axis, one reversed), inertials with tilted principal axes, a fixed link merged into
-/// one body and a tool offset.
-fn random_chain(rng: &mut Rng, n: usize) -> String {
+/// one body and a tool offset. With `quarter_turns` the joint frames are turned by multiples
+/// of π/2 and every axis is along a frame axis, like most real arms' URDFs (and Manfred's).
+fn random_chain(rng: &mut Rng, n: usize, quarter_turns: bool) -> String {
     let mut xml = String::from("<robot name=\"random\">\n<link name=\"l0\"/>\n");
     for i in 1..=n {
         let xyz = rng.vector(-0.4, 0.4);
-        let rpy = rng.vector(-PI, PI);
+        let rpy = if quarter_turns {
+            rng.vector(-2.0, 3.0).map(|x| x.floor() * PI / 2.0)
+        } else {
+            rng.vector(-PI, PI)
+        };
         let axis = match i % 4 {
             0 => Vector3::new(0.0, 0.0, -1.0),
             1 => Vector3::new(1.0, 0.0, 0.0),
             2 => Vector3::new(0.0, 0.0, 1.0),
+            _ if quarter_turns => Vector3::new(0.0, -1.0, 0.0),
             _ => rng.vector(-1.0, 1.0).normalize(),
         };
         let a = rng.vector(0.005, 0.05);
@@ -495,8 +501,8 @@ fn random_chain(rng: &mut Rng, n: usize) -> String {
 #[test]
 fn random_chains_match_the_reference() {
     let mut rng = Rng(3);
-    for k in 0..6 {
-        let text = random_chain(&mut rng, 7);
+    for k in 0..8 {
+        let text = random_chain(&mut rng, 7, k % 2 == 1);
         let desc = ChainDescription::from_str(&text, &format!("random{k}"), "tool").unwrap();
         let mut d = Dynamics::<7>::new(&desc).unwrap();
         let mut r = Reference::<7>::new(&desc);
