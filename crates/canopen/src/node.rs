@@ -15,7 +15,7 @@ use crate::od::comm::{
     COB_ID_EMCY, COB_ID_SYNC, CONSUMER_HEARTBEAT, ERROR_BEHAVIOUR, ERROR_REGISTER,
     PRODUCER_HEARTBEAT,
 };
-use crate::od::{ObjectAccess, ObjectDictionary};
+use crate::od::{ObjectAccess, ObjectDictionary, OdError, Primitive};
 use crate::pdo::{self, PdoEngine, PdoError, RpdoOutcome};
 use crate::sdo::{AbortCode, SdoServer};
 use crate::sync::Sync;
@@ -96,6 +96,16 @@ impl Outbox {
 pub type WriteGuard =
     Box<dyn Fn(&ObjectDictionary, ObjectAddr, &[u8]) -> Result<(), AbortCode> + Send>;
 
+/// The SYNC COB-ID 0x1005 holds (bits 0..=10; the default 0x080 if it is missing or
+/// malformed).
+fn sync_cob(od: &ObjectDictionary) -> CobId {
+    od.get::<u32>(COB_ID_SYNC)
+        .ok()
+        .and_then(|v| u16::try_from(v & 0x7FF).ok())
+        .and_then(CobId::new)
+        .unwrap_or(CobId::SYNC)
+}
+
 /// One device on the bus.
 pub struct DeviceNode {
     id: NodeId,
@@ -106,6 +116,13 @@ pub struct DeviceNode {
     heartbeat: HeartbeatProducer,
     consumer: HeartbeatConsumer,
     guard: Option<WriteGuard>,
+    /// 0x1005 as [`DeviceNode::handle_frame`] matches it, read from the dictionary whenever
+    /// it can have changed (boot and both NMT resets, an SDO or RPDO write to it, a local
+    /// [`DeviceNode::put`] to it) instead of on every frame: every node sees every frame.
+    sync_cob: CobId,
+    /// Set by [`DeviceNode::od_mut`], whose writes the node does not see: the next frame
+    /// reads the cached parameters again first.
+    comm_stale: bool,
 }
 
 impl std::fmt::Debug for DeviceNode {
@@ -162,6 +179,8 @@ impl DeviceNode {
             heartbeat: HeartbeatProducer::new(id, 0, Duration::ZERO),
             consumer: HeartbeatConsumer::new(),
             guard: None,
+            sync_cob: sync_cob(&od),
+            comm_stale: false,
             od,
         }
     }
@@ -181,9 +200,34 @@ impl DeviceNode {
         &self.od
     }
 
-    /// The dictionary, to update actual values (TPDOs sample it at SYNC).
+    /// The dictionary, to change anything in it. The node cannot see which entries change
+    /// here, so the next frame reads the communication parameters it caches (0x1005) again;
+    /// [`DeviceNode::put`] writes one entry without that.
     pub fn od_mut(&mut self) -> &mut ObjectDictionary {
+        self.comm_stale = true;
         &mut self.od
+    }
+
+    /// Application-side write of one entry (as [`ObjectDictionary::put`]: actual values,
+    /// the statusword; TPDOs sample them at SYNC). The node follows a write to a
+    /// communication parameter it caches at once.
+    pub fn put<T: Primitive>(&mut self, addr: ObjectAddr, v: T) -> Result<(), OdError> {
+        self.od.put(addr, v)?;
+        self.follow_write(addr);
+        Ok(())
+    }
+
+    /// Keeps the cached communication parameters current after a write to `addr`.
+    fn follow_write(&mut self, addr: ObjectAddr) {
+        if addr == COB_ID_SYNC {
+            self.sync_cob = sync_cob(&self.od);
+        }
+    }
+
+    /// Reads every cached communication parameter again.
+    fn reload_comm(&mut self) {
+        self.sync_cob = sync_cob(&self.od);
+        self.comm_stale = false;
     }
 
     /// The NMT state.
@@ -199,6 +243,7 @@ impl DeviceNode {
     /// Boots: sends the boot-up message and enters pre-operational.
     pub fn start(&mut self, now: Duration, out: &mut Outbox) {
         self.sdo = SdoServer::new(self.id);
+        self.reload_comm();
         self.reload_heartbeat(now);
         self.reload_consumer();
         self.pdo = PdoEngine::default();
@@ -226,15 +271,6 @@ impl DeviceNode {
             })
             .unwrap_or_default();
         self.consumer.configure(entries);
-    }
-
-    fn sync_cob(&self) -> CobId {
-        self.od
-            .get::<u32>(COB_ID_SYNC)
-            .ok()
-            .and_then(|v| u16::try_from(v & 0x7FF).ok())
-            .and_then(CobId::new)
-            .unwrap_or(CobId::SYNC)
     }
 
     fn emcy_cob(&self) -> Option<CobId> {
@@ -309,7 +345,10 @@ impl DeviceNode {
             self.sdo_request(frame, now, out);
             return;
         }
-        if id == self.sync_cob() {
+        if self.comm_stale {
+            self.reload_comm();
+        }
+        if id == self.sync_cob {
             if let Ok(sync) = Sync::decode(frame) {
                 self.sync(sync, now, out);
             }
@@ -319,11 +358,13 @@ impl DeviceNode {
             match self.pdo.on_rpdo(frame, &mut self.od) {
                 RpdoOutcome::NotMine | RpdoOutcome::Latched => {}
                 RpdoOutcome::Applied(addrs) => {
-                    out.events
-                        .extend(addrs.into_iter().map(|addr| NodeEvent::Written {
+                    for addr in addrs {
+                        self.follow_write(addr);
+                        out.events.push(NodeEvent::Written {
                             addr,
                             source: WriteSource::Rpdo,
-                        }));
+                        });
+                    }
                 }
                 RpdoOutcome::LengthError(e) => {
                     self.emergency(
@@ -370,6 +411,7 @@ impl DeviceNode {
         }
         let written = access.written;
         for addr in written {
+            self.follow_write(addr);
             let index = addr.index.0;
             if index == PRODUCER_HEARTBEAT.index.0 {
                 self.reload_heartbeat(now);
@@ -390,11 +432,13 @@ impl DeviceNode {
     fn sync(&mut self, sync: Sync, now: Duration, out: &mut Outbox) {
         if self.nmt.state() == NmtState::Operational {
             let r = self.pdo.on_sync(&mut self.od, now);
-            out.events
-                .extend(r.applied.into_iter().map(|addr| NodeEvent::Written {
+            for addr in r.applied {
+                self.follow_write(addr);
+                out.events.push(NodeEvent::Written {
                     addr,
                     source: WriteSource::Rpdo,
-                }));
+                });
+            }
             out.frames.extend(r.frames);
         }
         out.events.push(NodeEvent::Sync {
@@ -692,6 +736,53 @@ mod tests {
             Ok(0)
         );
         assert!(r.events.contains(&NodeEvent::ResetApplication));
+    }
+
+    impl Rig {
+        /// Whether the node takes a frame with no data on COB-ID `raw` for a SYNC.
+        fn syncs_on(&mut self, raw: u32) -> bool {
+            self.events.clear();
+            self.master
+                .send(&CanFrame::from_raw(raw, &[]).unwrap())
+                .unwrap();
+            self.pump();
+            self.events
+                .iter()
+                .any(|e| matches!(e, NodeEvent::Sync { .. }))
+        }
+    }
+
+    #[test]
+    fn the_node_follows_every_write_to_the_sync_cob_id() {
+        let mut r = Rig::new();
+        assert!(r.syncs_on(0x080));
+        assert!(!r.syncs_on(0x081));
+        // An SDO download (bit 30 set, as a SYNC producer would have it: bits 0..=10 count).
+        r.write(COB_ID_SYNC, &0x4000_0081u32.to_le_bytes()).unwrap();
+        assert!(!r.syncs_on(0x080), "old COB-ID still taken for SYNC");
+        assert!(r.syncs_on(0x081));
+        // Reset communication puts 0x1005 back to its default.
+        r.nmt(NmtCommand::ResetCommunication);
+        assert_eq!(r.node.od().get::<u32>(COB_ID_SYNC), Ok(0x80));
+        assert!(r.syncs_on(0x080));
+        assert!(!r.syncs_on(0x081));
+        // Local writes: through the node, and straight into the dictionary.
+        r.node.put(COB_ID_SYNC, 0x082u32).unwrap();
+        assert!(r.syncs_on(0x082));
+        assert!(!r.syncs_on(0x080));
+        r.node.od_mut().put(COB_ID_SYNC, 0x083u32).unwrap();
+        assert!(r.syncs_on(0x083));
+        assert!(!r.syncs_on(0x082));
+        // Reset node too, from operational (where the SYNC also samples the TPDOs).
+        r.write(COB_ID_SYNC, &0x084u32.to_le_bytes()).unwrap();
+        r.nmt(NmtCommand::Start);
+        assert!(r.syncs_on(0x084));
+        r.nmt(NmtCommand::ResetNode);
+        assert!(r.syncs_on(0x080));
+        assert!(!r.syncs_on(0x084));
+        // A put of the wrong type is refused and changes nothing.
+        assert!(r.node.put(COB_ID_SYNC, 0x85u16).is_err());
+        assert!(r.syncs_on(0x080));
     }
 
     #[test]
