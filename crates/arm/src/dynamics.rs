@@ -456,7 +456,12 @@ impl<const N: usize> Dynamics<N> {
         for (i, b) in self.bodies.iter().enumerate() {
             let r = &rot[i];
             let p = &b.tree_pos;
-            a = r.apply_tr(&(a + wd.cross(p) + w.cross(&w.cross(p))));
+            // The base does not move: the first joint's frame only turns -g.
+            a = if i == 0 {
+                r.apply_tr(&a)
+            } else {
+                r.apply_tr(&(a + wd.cross(p) + w.cross(&w.cross(p))))
+            };
             // The joint turns about z: its rate adds to w.z, its acceleration to wd.z, and the
             // parent's rate crossed with the joint's, w_parent × (0, 0, qd), to wd.x, wd.y.
             let w_parent = r.apply_tr(&w);
@@ -587,11 +592,13 @@ impl AxisPermutation {
     }
 
     /// T v.
+    #[inline]
     fn apply(&self, v: &Vector3<f64>) -> Vector3<f64> {
         Vector3::from_fn(|k, _| signed(v[self.axis[k]], self.negate[k]))
     }
 
     /// Tᵀ v.
+    #[inline]
     fn apply_tr(&self, v: &Vector3<f64>) -> Vector3<f64> {
         let mut out = Vector3::zeros();
         for k in 0..3 {
@@ -601,6 +608,7 @@ impl AxisPermutation {
     }
 
     /// T a Tᵀ.
+    #[inline]
     fn congruence(&self, a: &Matrix3<f64>) -> Matrix3<f64> {
         Matrix3::from_fn(|k, l| {
             signed(
@@ -611,6 +619,7 @@ impl AxisPermutation {
     }
 
     /// a T: column `axis[k]` of the result is ±column k of `a`.
+    #[inline]
     fn after(&self, a: &Matrix3<f64>) -> Matrix3<f64> {
         let mut out = Matrix3::zeros();
         for k in 0..3 {
@@ -622,6 +631,7 @@ impl AxisPermutation {
     }
 }
 
+#[inline]
 fn signed(x: f64, negate: bool) -> f64 {
     if negate { -x } else { x }
 }
@@ -650,6 +660,7 @@ enum JointRotation {
 
 impl JointRotation {
     /// r v.
+    #[inline]
     fn apply(&self, v: &Vector3<f64>) -> Vector3<f64> {
         match self {
             Self::Axes(t, c, s) => {
@@ -660,6 +671,7 @@ impl JointRotation {
     }
 
     /// rᵀ v.
+    #[inline]
     fn apply_tr(&self, v: &Vector3<f64>) -> Vector3<f64> {
         match self {
             Self::Axes(t, c, s) => {
@@ -671,6 +683,7 @@ impl JointRotation {
     }
 
     /// r a rᵀ for a symmetric `a`, symmetric to the last bit.
+    #[inline]
     fn congruence(&self, a: &Matrix3<f64>) -> Matrix3<f64> {
         match self {
             Self::Axes(t, c, s) => {
@@ -701,6 +714,7 @@ impl JointRotation {
 
     /// a r: a frame's rotation composed with this one (the child's frame in the root frame
     /// from the parent's).
+    #[inline]
     fn after(&self, a: &Matrix3<f64>) -> Matrix3<f64> {
         match self {
             Self::Axes(t, c, s) => {
