@@ -34,6 +34,9 @@ fn call(model: &ArmModel, name: &str, q: &Joints, qd: &Joints) {
         "bias_torques" => {
             black_box(d.bias_torques(black_box(q), black_box(qd)));
         }
+        "mass_matrix_and_bias_torques" => {
+            black_box(d.mass_matrix_and_bias_torques(black_box(q), black_box(qd)));
+        }
         "gravity_torques" => {
             black_box(d.gravity_torques(black_box(q)));
         }
@@ -47,9 +50,10 @@ fn call(model: &ArmModel, name: &str, q: &Joints, qd: &Joints) {
     }
 }
 
-const FUNCTIONS: [&str; 5] = [
+const FUNCTIONS: [&str; 6] = [
     "mass_matrix",
     "bias_torques",
+    "mass_matrix_and_bias_torques",
     "gravity_torques",
     "tool_jacobian",
     "kinetic_energy",

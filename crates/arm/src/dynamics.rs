@@ -250,7 +250,7 @@ impl<const N: usize> Dynamics<N> {
         qd: &JointVector<N>,
         qdd: &JointVector<N>,
     ) -> JointVector<N> {
-        self.rnea(q, qd, qdd, &self.gravity)
+        self.rnea(&self.joint_rotations(q), qd, qdd, &self.gravity)
     }
 
     /// Gravity torques g(q): what the joints must apply to hold the arm still. The driver's
@@ -273,18 +273,45 @@ impl<const N: usize> Dynamics<N> {
     /// The velocity-dependent and gravity terms together, C(q, qd) qd + g(q): the torques that
     /// give zero acceleration.
     pub fn bias_torques(&self, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
-        self.rnea(q, qd, &JointVector::zeros(), &self.gravity)
+        self.rnea(
+            &self.joint_rotations(q),
+            qd,
+            &JointVector::zeros(),
+            &self.gravity,
+        )
     }
 
     /// Coriolis and centrifugal torques C(q, qd) qd alone.
     pub fn coriolis_torques(&self, q: &JointVector<N>, qd: &JointVector<N>) -> JointVector<N> {
-        self.rnea(q, qd, &JointVector::zeros(), &Vector3::zeros())
+        self.rnea(
+            &self.joint_rotations(q),
+            qd,
+            &JointVector::zeros(),
+            &Vector3::zeros(),
+        )
     }
 
     /// Joint-space mass matrix M(q), symmetric positive definite, by the composite rigid body
     /// algorithm.
     pub fn mass_matrix(&self, q: &JointVector<N>) -> SMatrix<f64, N, N> {
+        self.crba(&self.joint_rotations(q))
+    }
+
+    /// `mass_matrix(q)` and `bias_torques(q, qd)` together, equal to the two calls, with the
+    /// joint rotations (one `sin_cos` per joint) computed once for both: what an integrator
+    /// needs every step.
+    pub fn mass_matrix_and_bias_torques(
+        &self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+    ) -> (SMatrix<f64, N, N>, JointVector<N>) {
         let rot = self.joint_rotations(q);
+        let bias = self.rnea(&rot, qd, &JointVector::zeros(), &self.gravity);
+        (self.crba(&rot), bias)
+    }
+
+    /// The composite rigid body algorithm at the joint rotations `rot`.
+    fn crba(&self, rot: &[JointRotation; N]) -> SMatrix<f64, N, N> {
         // Composite inertia of each body and everything beyond it, about its frame's origin.
         let mut mass = [0.0; N];
         let mut moment = [Vector3::zeros(); N];
@@ -332,8 +359,8 @@ impl<const N: usize> Dynamics<N> {
         qd: &JointVector<N>,
         tau: &JointVector<N>,
     ) -> Result<JointVector<N>, DynamicsError> {
-        let m = self.mass_matrix(q);
-        let rhs = tau - self.bias_torques(q, qd);
+        let (m, bias) = self.mass_matrix_and_bias_torques(q, qd);
+        let rhs = tau - bias;
         let chol = Cholesky::new(m).ok_or(DynamicsError::NotPositiveDefinite)?;
         let qdd = chol.solve(&rhs);
         if qdd.iter().all(|x| x.is_finite()) {
@@ -442,12 +469,11 @@ impl<const N: usize> Dynamics<N> {
     /// as an upward acceleration of the base, so the result includes g(q).
     fn rnea(
         &self,
-        q: &JointVector<N>,
+        rot: &[JointRotation; N],
         qd: &JointVector<N>,
         qdd: &JointVector<N>,
         gravity: &Vector3<f64>,
     ) -> JointVector<N> {
-        let rot = self.joint_rotations(q);
         let mut f = [Vector3::zeros(); N];
         let mut n = [Vector3::zeros(); N];
         let mut w = Vector3::zeros();
@@ -477,7 +503,7 @@ impl<const N: usize> Dynamics<N> {
             f[i] = a_com * b.inertial.mass;
             n[i] = inertia * wd + w.cross(&(inertia * w)) + c.cross(&f[i]);
         }
-        self.backward(&rot, &mut f, &mut n)
+        self.backward(rot, &mut f, &mut n)
     }
 
     /// The tip-to-base pass shared by `rnea` and `gravity_torques`: adds each body's children's

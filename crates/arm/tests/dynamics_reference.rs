@@ -328,6 +328,10 @@ fn compare<const N: usize>(d: &Dynamics<N>, r: &Reference<N>, rng: &mut Rng, cas
         );
         let zero = JointVector::<N>::zeros();
         let g = r.gravity;
+        // The combined call is the two separate ones, to the bit.
+        let (m_both, bias_both) = d.mass_matrix_and_bias_torques(&q, &qd);
+        assert_eq!(m_both, d.mass_matrix(&q));
+        assert_eq!(bias_both, d.bias_torques(&q, &qd));
         let cases = [
             (
                 "inverse_dynamics",
