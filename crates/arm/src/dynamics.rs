@@ -6,7 +6,14 @@
 //! (see `description`). Joint i turns body i about `axis` (in body i's frame) at the origin of
 //! its joint frame. Spatial vectors are [angular; linear]. Every method works on the stack and
 //! allocates nothing: the driver calls `gravity_torques` in its control loop, the simulator
-//! calls `forward_dynamics` at 1 kHz and more.
+//! calls `mass_matrix` and `bias_torques` every physics substep (0.5 to 1 kHz).
+//!
+//! Cost: CI runs the simulator in a guest that emulates floating point, so the recursions
+//! count flops. Internally each body's frame is turned so that its joint axis is +z (a joint
+//! is then Rz(q) after a fixed rotation, and S = e_z picks a component); fixed rotations that
+//! are quarter turns are applied as axis permutations; inertias stay mass, first moment and
+//! rotational inertia. Results equal the plain dense 6x6 algorithms to rounding
+//! (`tests/dynamics_reference.rs` keeps those as the reference).
 
 use nalgebra::{Cholesky, Isometry3, Matrix3, SMatrix, Translation3, Unit, UnitQuaternion};
 use nalgebra::{Rotation3, Vector3};
