@@ -1,6 +1,6 @@
 #!/bin/bash
 # Guest side of run.sh, inside the QEMU guest, chrooted into the host's / (over 9p): brings up
-# lo and the vcan interface, checks /tmp, then runs the caller's command with the caller's
+# lo and the vcan interface, enlarges the socket queues, checks /tmp, then runs the caller's command with the caller's
 # environment and cwd and leaves its exit status in the run directory.
 #
 #   guest-run.sh RUNDIR
@@ -43,6 +43,17 @@ out=$(ip link set dev "$iface" up 2>&1) || fail "cannot bring up $iface: $out"
 is_up "$iface" || fail "$iface is not up"
 
 stage "lo and $iface up"
+
+# Socket queues of 4 MiB (and a longer per-CPU backlog): the guest's CPUs are host threads,
+# and a busy host stalls them for tens of milliseconds at a time (200 ms seen). At the bus's
+# 6,000 frames/s the kernel's default 208 KiB holds about 35 ms of frames, so a stalled
+# reader lost frames to its full receive queue and a writer got ENOBUFS for frames not yet
+# looped back. The tests check the protocol frame by frame; the frames must survive the
+# emulator's stalls, which no real bus has.
+for knob in rmem_default rmem_max wmem_default wmem_max; do
+    echo 4194304 >"/proc/sys/net/core/$knob" || fail "cannot set net.core.$knob in the guest"
+done
+echo 10000 >/proc/sys/net/core/netdev_max_backlog || fail "cannot set net.core.netdev_max_backlog"
 
 # /tmp is the host's /tmp over 9p: make sure it takes a write, a read back and a delete.
 probe=$(mktemp /tmp/marcha-vcan-probe.XXXXXX 2>/dev/null) &&

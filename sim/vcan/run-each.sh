@@ -40,8 +40,8 @@ where="${MARCHA_VCAN_WHERE:-?} kernel ${MARCHA_VCAN_KERNEL:-?}, ${MARCHA_VCAN_IF
 # CAP_SYS_NICE) and said either way. MARCHA_VCAN_RT=0 turns it off, MARCHA_VCAN_RT_PRIO sets
 # the priority (default 20, below the kernel's threaded IRQs at 50).
 rt_prio=${MARCHA_VCAN_RT_PRIO:-20}
-[[ $rt_prio =~ ^[1-9][0-9]?$ ]] || {
-    echo "run-each.sh: MARCHA_VCAN_RT_PRIO must be 1..99, not '$rt_prio'" >&2
+[[ $rt_prio =~ ^[1-9][0-9]?$ ]] && ((rt_prio <= 94)) || {
+    echo "run-each.sh: MARCHA_VCAN_RT_PRIO must be 1..94, not '$rt_prio'" >&2
     exit 2
 }
 launcher=()
@@ -54,6 +54,24 @@ else
         echo "run-each.sh: cannot run under SCHED_FIFO in the guest (chrt missing or refused)" >&2
         exit 2
     fi
+fi
+# One CPU per sender: the kernel queues a sent frame on the sending CPU's backlog, so a thread
+# that migrates between CPUs can have its frames delivered out of order when one CPU's backlog
+# is drained late (a descheduled virtual CPU). Seen in the guest: the simulator read the
+# driver's quick-stop RPDO before a SYNC sent 40 ms earlier. A real CAN controller has one
+# transmit queue. So the driver's control thread runs on CPU 0 and `marcha sim` on CPU 1
+# (tests/src/master.rs and process.rs read these); candump and the tests' other threads go
+# where the scheduler puts them (pinning the whole test binary to CPU 0 slowed the driver's
+# loop to a 7 ms median behind candump).
+if (($(nproc) >= 2)) && command -v taskset >/dev/null; then
+    export MARCHA_E2E_MASTER_CPUS=0 MARCHA_E2E_SIM_CPUS=1
+    where+=", driver loop on CPU 0, marcha sim on CPU 1"
+fi
+# The two real-time parts (the driver's loop, the simulated drives) above the rest (candump,
+# the tests' own threads), as a real controller's loop would be: 5 above the binaries'.
+if ((${#launcher[@]})); then
+    export MARCHA_E2E_LOOP_PRIO=$((rt_prio + 5))
+    where+=" (both SCHED_FIFO $MARCHA_E2E_LOOP_PRIO)"
 fi
 # A binary that fails is run again, up to MARCHA_VCAN_RETRIES more times (default 1), and
 # counts as passed only if a later run passes; every failed attempt stays in the log and the

@@ -1,6 +1,8 @@
-//! `candump -L` on the test interface, line-buffered (through `stdbuf -oL`: candump buffers
-//! fully into a pipe), so the log streams in as the frames come and is read back with the
-//! kernel's time stamps. Every capture has a 4 MiB socket receive buffer (candump `-r`,
+//! `candump -L` on the test interface into a pipe, read back with the kernel's time stamps.
+//! candump's output stays block-buffered (4 KiB, about 110 lines, per write): line-buffered
+//! (`stdbuf -oL`, as this was) it made one write per frame and took 35 % of a TCG guest's CPU
+//! at the bus's 6,000 frames/s, starving the simulator. Nothing reads the log before the
+//! capture stops (SIGINT: candump flushes and exits). Every capture has a 4 MiB socket receive buffer (candump `-r`,
 //! forced as root: the guest runs the tests as root) and reports lost frames (`-d`): at the
 //! bus's 6,000 frames/s the default buffer holds some 30 ms, and a capture descheduled longer
 //! than that on a loaded machine would otherwise lose frames without a word. A capture that
@@ -32,14 +34,12 @@ pub struct Candump {
 
 impl Candump {
     /// Starts the capture and returns once it logged a marker frame, so nothing sent after
-    /// this returns is missed.
+    /// this returns is missed. It sends markers every millisecond until candump's first block
+    /// of output (a hundred markers or so) shows one.
     pub fn start(timeout: Duration) -> Result<Candump, E2eError> {
         let iface = vcan::iface();
-        let mut command = Command::new("stdbuf");
-        command
-            .args(["-oL", "candump", "-L"])
-            .args(OPTIONS)
-            .arg(&iface);
+        let mut command = Command::new("candump");
+        command.arg("-L").args(OPTIONS).arg(&iface);
         let mut process = Process::spawn(command)?;
         let mut bus = vcan::open()?;
         let marker = CanFrame::from_raw(MARKER_ID, &[0xE2, 0xE0]).map_err(|e| E2eError::Bus {
@@ -53,7 +53,7 @@ impl Candump {
                 iface: iface.clone(),
                 message: format!("sending the capture's marker frame: {e}"),
             })?;
-            match process.wait_for_line(&needle, Duration::from_millis(200)) {
+            match process.wait_for_line(&needle, Duration::from_millis(1)) {
                 Ok(_) => break,
                 Err(E2eError::Timeout { .. }) if Instant::now() < deadline => {}
                 Err(E2eError::Timeout {
@@ -70,6 +70,11 @@ impl Candump {
             }
         }
         Ok(Candump { process, iface })
+    }
+
+    /// The candump process's id (for its scheduler times).
+    pub fn pid(&self) -> u32 {
+        self.process.pid()
     }
 
     /// Stops the capture (SIGINT: candump flushes and exits) and returns the frames logged,

@@ -16,7 +16,7 @@ pub enum E2eError {
         /// Where it looked and why there (`MARCHA_BIN`, or next to the test binary).
         tried: String,
     },
-    /// A child process (`marcha sim`, `candump` through `stdbuf`, `kill`) could not be started.
+    /// A child process (`marcha sim`, `candump`, `kill`) could not be started.
     #[error("cannot start `{program}`: {source}")]
     Spawn {
         /// The command line.

@@ -5,7 +5,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use arm::{ArmConfig, ArmModel, Joints};
 use canopen::SystemClock;
@@ -91,6 +91,72 @@ impl std::fmt::Debug for Master {
     }
 }
 
+/// The driver's control thread's name (crates/driver/src/canopen_arm.rs).
+const CONTROL_THREAD: &str = "marcha-control";
+
+/// Puts the driver's control thread on the CPUs in `$MARCHA_E2E_MASTER_CPUS` (and at SCHED_FIFO
+/// `$MARCHA_E2E_LOOP_PRIO`) when that is set: sim/vcan/run-each.sh does (one CPU per sender
+/// keeps each sender's frames in order; the loop above candump and the tests' threads).
+fn pin_control_thread() -> Result<(), E2eError> {
+    let Ok(cpus) = std::env::var("MARCHA_E2E_MASTER_CPUS") else {
+        return Ok(());
+    };
+    // The thread names itself once it runs, a moment after the spawn returned.
+    let deadline = Instant::now() + Duration::from_secs(2);
+    let tid = loop {
+        if let Some(tid) = thread_named(CONTROL_THREAD)? {
+            break tid;
+        }
+        if Instant::now() >= deadline {
+            return Err(E2eError::Arm {
+                message: format!("no thread named {CONTROL_THREAD} in this process to pin"),
+            });
+        }
+        std::thread::sleep(POLL);
+    };
+    run_tool("taskset", &["-p", "-c", &cpus, &tid])?;
+    if let Ok(prio) = std::env::var("MARCHA_E2E_LOOP_PRIO") {
+        run_tool("chrt", &["-f", "-p", &prio, &tid])?;
+    }
+    Ok(())
+}
+
+/// The id of this process's thread called `name`, if it has one.
+fn thread_named(name: &str) -> Result<Option<String>, E2eError> {
+    let dir = std::path::Path::new("/proc/self/task");
+    let io = |source| E2eError::Io {
+        path: dir.to_owned(),
+        op: "list threads",
+        source,
+    };
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let entry = entry.map_err(io)?;
+        let comm = std::fs::read_to_string(entry.path().join("comm")).unwrap_or_default();
+        if comm.trim_end() == name {
+            return Ok(Some(entry.file_name().to_string_lossy().into_owned()));
+        }
+    }
+    Ok(None)
+}
+
+/// Runs `program args` (a short system tool) and fails unless it exits 0.
+fn run_tool(program: &str, args: &[&str]) -> Result<(), E2eError> {
+    let mut command = std::process::Command::new(program);
+    command.args(args);
+    let mut p = crate::process::Process::spawn(command)?;
+    let status = p.wait(Duration::from_secs(10))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(E2eError::Exited {
+            program: p.program().to_owned(),
+            status: status.to_string(),
+            what: "a zero exit status".into(),
+            output: p.output().join("\n"),
+        })
+    }
+}
+
 fn arm_err(e: impl std::fmt::Display) -> E2eError {
     E2eError::Arm {
         message: e.to_string(),
@@ -113,6 +179,7 @@ impl Master {
         let arm =
             CanopenArm::spawn_with(Box::new(bus), clock.clone(), &config, driver_model, options)
                 .map_err(arm_err)?;
+        pin_control_thread()?;
         Ok(Master {
             arm: Arc::new(arm),
             clock,

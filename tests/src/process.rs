@@ -265,10 +265,29 @@ pub const READY: &str = "marcha sim: ready on";
 
 impl SimProcess {
     /// Starts the simulator with `extra` arguments after the fixed ones (and
-    /// `--physics-rate $MARCHA_E2E_PHYSICS_RATE` when that is set), and waits at most
+    /// `--physics-rate $MARCHA_E2E_PHYSICS_RATE` when that is set; on the CPUs in
+    /// `$MARCHA_E2E_SIM_CPUS` and at SCHED_FIFO `$MARCHA_E2E_LOOP_PRIO` when those are set), and
+    /// waits at most
     /// `timeout` for its [`READY`] line.
     pub fn start(extra: &[String], timeout: Duration) -> Result<SimProcess, E2eError> {
-        let mut command = Command::new(marcha_binary()?);
+        // On the CPUs and at the priority sim/vcan/run-each.sh gives it (see there), through
+        // `chrt` and `taskset`, which exec it: the same process id.
+        let mut prefix: Vec<String> = Vec::new();
+        if let Ok(prio) = std::env::var("MARCHA_E2E_LOOP_PRIO") {
+            prefix.extend(["chrt".into(), "-f".into(), prio]);
+        }
+        if let Ok(cpus) = std::env::var("MARCHA_E2E_SIM_CPUS") {
+            prefix.extend(["taskset".into(), "-c".into(), cpus]);
+        }
+        let binary = marcha_binary()?;
+        let mut command = match prefix.split_first() {
+            Some((program, args)) => {
+                let mut c = Command::new(program);
+                c.args(args).arg(binary);
+                c
+            }
+            None => Command::new(binary),
+        };
         command
             .current_dir(workspace_root())
             .arg("sim")
