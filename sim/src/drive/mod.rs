@@ -16,6 +16,7 @@ use std::time::Duration;
 
 use canopen::cia402::device::{PowerStateMachine, Transition};
 use canopen::emcy::{self, Emergency};
+use canopen::od::Primitive;
 use canopen::{
     AbortCode, CanFrame, DeviceNode, NmtState, NodeEvent, NodeId, ObjectAddr, ObjectDictionary,
     Outbox,
@@ -104,6 +105,64 @@ const ACTUAL_ENTRIES: [ObjectAddr; 8] = [
     obj::MODES_DISPLAY,
     obj::STATUSWORD,
 ];
+
+/// The dictionary entries the control loop reads every substep, in bus units. A drive keeps
+/// a copy that follows the dictionary (read again where the bus wrote, all of it after a
+/// reset), so a substep looks nothing up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct LoopEntries {
+    /// 0x60B2, per mille.
+    torque_offset: i16,
+    /// 0x6072, per mille.
+    max_torque: u16,
+    /// 0x6071, per mille.
+    target_torque: i16,
+    /// 0x60FF, increments/s.
+    target_velocity: i32,
+    /// 0x6065, increments (`u32::MAX`: monitoring off).
+    following_window: u32,
+    /// 0x6066, ms.
+    following_timeout: u16,
+    /// 0x607D:01, increments.
+    limit_min: i32,
+    /// 0x607D:02, increments.
+    limit_max: i32,
+}
+
+/// Entry `addr` of `od`, 0 if it is missing or of another type.
+fn od_get<T: Primitive + Default>(od: &ObjectDictionary, addr: ObjectAddr) -> T {
+    od.get::<T>(addr).unwrap_or_default()
+}
+
+impl LoopEntries {
+    fn read(od: &ObjectDictionary) -> LoopEntries {
+        LoopEntries {
+            torque_offset: od_get(od, obj::TORQUE_OFFSET),
+            max_torque: od_get(od, obj::MAX_TORQUE),
+            target_torque: od_get(od, obj::TARGET_TORQUE),
+            target_velocity: od_get(od, obj::TARGET_VELOCITY),
+            following_window: od_get(od, obj::FOLLOWING_ERROR_WINDOW),
+            following_timeout: od_get(od, obj::FOLLOWING_ERROR_TIMEOUT),
+            limit_min: od_get(od, obj::SOFTWARE_LIMIT_MIN),
+            limit_max: od_get(od, obj::SOFTWARE_LIMIT_MAX),
+        }
+    }
+
+    /// Reads entry `addr` again, if it is one of these.
+    fn reread(&mut self, od: &ObjectDictionary, addr: ObjectAddr) {
+        match addr {
+            obj::TORQUE_OFFSET => self.torque_offset = od_get(od, addr),
+            obj::MAX_TORQUE => self.max_torque = od_get(od, addr),
+            obj::TARGET_TORQUE => self.target_torque = od_get(od, addr),
+            obj::TARGET_VELOCITY => self.target_velocity = od_get(od, addr),
+            obj::FOLLOWING_ERROR_WINDOW => self.following_window = od_get(od, addr),
+            obj::FOLLOWING_ERROR_TIMEOUT => self.following_timeout = od_get(od, addr),
+            obj::SOFTWARE_LIMIT_MIN => self.limit_min = od_get(od, addr),
+            obj::SOFTWARE_LIMIT_MAX => self.limit_max = od_get(od, addr),
+            _ => {}
+        }
+    }
+}
 
 /// A linear position demand segment (CSP interpolation between two targets).
 #[derive(Debug, Clone, Copy)]
@@ -196,6 +255,11 @@ pub struct Drive {
     /// event). A frame or poll that leaves the drive as it was (most frames are for another
     /// node) then needs no refresh.
     fresh: Option<Measured>,
+    /// What the dictionary holds in the entries the loop reads; `None` reads the dictionary
+    /// each time (the tests' reference). Only the node writes these entries, and each write
+    /// raises an event ([`NodeEvent::Written`], or a reset), which updates the copy before
+    /// anything reads it.
+    entries: Option<LoopEntries>,
 }
 
 impl std::fmt::Debug for Drive {
@@ -214,6 +278,7 @@ impl Drive {
     pub fn new(config: &SimConfig, joint: usize) -> Option<Drive> {
         let params = config.joints.get(joint)?.clone();
         let od = dictionary::build(config, &params, joint as u32 + 1);
+        let entries = Some(LoopEntries::read(&od));
         let mut node = DeviceNode::new(params.node_id, od);
         node.set_write_guard(Box::new(guard));
         Some(Drive {
@@ -235,6 +300,7 @@ impl Drive {
             last_control: None,
             written: None,
             fresh: None,
+            entries,
         })
     }
 
@@ -321,18 +387,31 @@ impl Drive {
             return;
         }
         let mut events = std::mem::take(&mut self.out.events);
+        // What the node changed in the dictionary, first: the handlers below read it.
+        for ev in &events {
+            match ev {
+                // A reset put the dictionary back to defaults: the next refresh writes every
+                // actual value again.
+                NodeEvent::ResetApplication | NodeEvent::ResetCommunication => {
+                    self.written = None;
+                    if self.entries.is_some() {
+                        self.entries = Some(LoopEntries::read(self.node.od()));
+                    }
+                }
+                NodeEvent::Written { addr, .. } => {
+                    // The bus wrote an actual value: the next refresh writes them all.
+                    if ACTUAL_ENTRIES.contains(addr) {
+                        self.written = None;
+                    }
+                    if let Some(e) = &mut self.entries {
+                        e.reread(self.node.od(), *addr);
+                    }
+                }
+                _ => {}
+            }
+        }
         let mut lost: Option<u16> = None;
         for ev in &events {
-            // A reset put the dictionary back to defaults, or the bus wrote an actual
-            // value: the next refresh writes every entry again.
-            let stale = match ev {
-                NodeEvent::ResetApplication | NodeEvent::ResetCommunication => true,
-                NodeEvent::Written { addr, .. } => ACTUAL_ENTRIES.contains(addr),
-                _ => false,
-            };
-            if stale {
-                self.written = None;
-            }
             match ev {
                 NodeEvent::Written { addr, .. } if *addr == obj::CONTROLWORD => {
                     self.on_controlword(now, m);
@@ -370,6 +449,12 @@ impl Drive {
         self.following_error = false;
         self.segment = Segment::hold(m.q, now);
         self.torque = 0.0;
+    }
+
+    /// The entries the loop reads, as the dictionary holds them.
+    fn entries(&self) -> LoopEntries {
+        self.entries
+            .unwrap_or_else(|| LoopEntries::read(self.node.od()))
     }
 
     fn od_i16(&self, addr: ObjectAddr) -> i16 {
@@ -456,9 +541,10 @@ impl Drive {
     /// The torque feed-forward of the current mode, N m (what a ramp keeps holding).
     fn feed_forward(&self) -> f64 {
         let s = &self.params.scale;
-        let offset = s.to_torque(f64::from(self.od_i16(obj::TORQUE_OFFSET)));
+        let e = self.entries();
+        let offset = s.to_torque(f64::from(e.torque_offset));
         match self.mode {
-            mode::CST => offset + s.to_torque(f64::from(self.od_i16(obj::TARGET_TORQUE))),
+            mode::CST => offset + s.to_torque(f64::from(e.target_torque)),
             _ => offset,
         }
     }
@@ -493,9 +579,8 @@ impl Drive {
     }
 
     fn software_limits(&self) -> Option<(i32, i32)> {
-        let lo = self.od_i32(obj::SOFTWARE_LIMIT_MIN);
-        let hi = self.od_i32(obj::SOFTWARE_LIMIT_MAX);
-        (lo < hi).then_some((lo, hi))
+        let e = self.entries();
+        (e.limit_min < e.limit_max).then_some((e.limit_min, e.limit_max))
     }
 
     fn on_target(&mut self, now: Duration) {
@@ -587,9 +672,10 @@ impl Drive {
             .map_or(0.0, |t| now.saturating_sub(t).as_secs_f64());
         self.last_control = Some(now);
         let s = self.params.scale;
-        let offset = s.to_torque(f64::from(self.od_i16(obj::TORQUE_OFFSET)));
+        let entries = self.entries();
+        let offset = s.to_torque(f64::from(entries.torque_offset));
         let limit = s
-            .to_torque(f64::from(self.od_u16(obj::MAX_TORQUE)))
+            .to_torque(f64::from(entries.max_torque))
             .min(self.params.torque_max);
         // What the loop does this substep: a torque straight through (CST), or a position
         // demand (p, v) followed by the PID with a torque bias.
@@ -601,11 +687,11 @@ impl Drive {
         let law = match state {
             PowerState::OperationEnabled => match self.mode {
                 mode::CST => {
-                    let target = s.to_torque(f64::from(self.od_i16(obj::TARGET_TORQUE)));
+                    let target = s.to_torque(f64::from(entries.target_torque));
                     Law::Torque(target + offset)
                 }
                 mode::CSV => {
-                    let v = s.to_rad(f64::from(self.od_i32(obj::TARGET_VELOCITY)));
+                    let v = s.to_rad(f64::from(entries.target_velocity));
                     self.csv_position += v * dt;
                     Law::Position {
                         p: self.csv_position,
@@ -685,14 +771,14 @@ impl Drive {
             return;
         }
         let s = self.params.scale;
-        let window_inc = self.od_u32(obj::FOLLOWING_ERROR_WINDOW);
+        let entries = self.entries();
+        let window_inc = entries.following_window;
         let window = s.to_rad(f64::from(window_inc));
         if self.mode == mode::CSP && window_inc != u32::MAX {
             if (demand - m.q).abs() > window {
                 let since = *self.following_since.get_or_insert(now);
                 self.following_error = true;
-                let timeout =
-                    Duration::from_millis(u64::from(self.od_u16(obj::FOLLOWING_ERROR_TIMEOUT)));
+                let timeout = Duration::from_millis(u64::from(entries.following_timeout));
                 if now.saturating_sub(since) >= timeout {
                     self.fault(emcy::code::FOLLOWING_ERROR, now, m, true);
                     return;
@@ -798,31 +884,32 @@ impl Drive {
             return;
         }
         let changed = |f: fn(&Actuals) -> i64| old.is_none_or(|o| f(&o) != f(&new));
-        let od = self.node.od_mut();
         // The entries exist with these types (dictionary::build), so the puts cannot fail.
         if changed(|a| a.position.into()) {
-            let _ = od.put(obj::POSITION_ACTUAL, new.position);
+            let _ = self.node.put(obj::POSITION_ACTUAL, new.position);
         }
         if changed(|a| a.velocity.into()) {
-            let _ = od.put(obj::VELOCITY_ACTUAL, new.velocity);
+            let _ = self.node.put(obj::VELOCITY_ACTUAL, new.velocity);
         }
         if changed(|a| a.torque.into()) {
-            let _ = od.put(obj::TORQUE_ACTUAL, new.torque);
+            let _ = self.node.put(obj::TORQUE_ACTUAL, new.torque);
         }
         if changed(|a| a.demand.into()) {
-            let _ = od.put(obj::POSITION_DEMAND, new.demand);
+            let _ = self.node.put(obj::POSITION_DEMAND, new.demand);
         }
         if changed(|a| a.following_error.into()) {
-            let _ = od.put(obj::FOLLOWING_ERROR_ACTUAL, new.following_error);
+            let _ = self
+                .node
+                .put(obj::FOLLOWING_ERROR_ACTUAL, new.following_error);
         }
         if changed(|a| a.error_code.into()) {
-            let _ = od.put(obj::ERROR_CODE, new.error_code);
+            let _ = self.node.put(obj::ERROR_CODE, new.error_code);
         }
         if changed(|a| a.mode.into()) {
-            let _ = od.put(obj::MODES_DISPLAY, new.mode);
+            let _ = self.node.put(obj::MODES_DISPLAY, new.mode);
         }
         if changed(|a| a.statusword.into()) {
-            let _ = od.put(obj::STATUSWORD, new.statusword);
+            let _ = self.node.put(obj::STATUSWORD, new.statusword);
         }
     }
 }
