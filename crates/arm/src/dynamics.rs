@@ -349,10 +349,17 @@ impl<const N: usize> Dynamics<N> {
             m[(i, i)] = n.z;
             for j in (0..i).rev() {
                 let r = &rot[j + 1];
+                let p = &self.bodies[j + 1].tree_pos;
                 f = r.apply(&f);
-                n = r.apply(&n) + self.bodies[j + 1].tree_pos.cross(&f);
-                m[(i, j)] = n.z;
-                m[(j, i)] = n.z;
+                let v = if j == 0 {
+                    // The base joint needs only the z moment, the chain ends there.
+                    r.apply_z(&n) + (p.x * f.y - p.y * f.x)
+                } else {
+                    n = r.apply(&n) + p.cross(&f);
+                    n.z
+                };
+                m[(i, j)] = v;
+                m[(j, i)] = v;
             }
         }
         m
@@ -700,6 +707,22 @@ impl JointRotation {
                 t.apply(&Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z))
             }
             Self::General(r) => r * v,
+        }
+    }
+
+    /// (r v).z, the one component the base joint needs.
+    #[inline]
+    fn apply_z(&self, v: &Vector3<f64>) -> f64 {
+        match self {
+            Self::Axes(t, c, s) => {
+                let turned = match t.axis[2] {
+                    0 => c * v.x - s * v.y,
+                    1 => s * v.x + c * v.y,
+                    _ => v.z,
+                };
+                signed(turned, t.negate[2])
+            }
+            Self::General(r) => r.row(2).transpose().dot(v),
         }
     }
 
