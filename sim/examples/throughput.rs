@@ -4,7 +4,8 @@
 //!
 //! By default every frame is fed through [`SimArm::step`]. With `--per-frame` the sim is
 //! driven as the wall-clock runner drives it: [`SimArm::handle`] for each frame as it
-//! arrives, [`SimArm::step`] once per physics period, a snapshot every 5 ms. `--noise` adds
+//! arrives, [`SimArm::step`] once per physics period, a raw snapshot (what the runner
+//! publishes) every 5 ms. `--noise` adds
 //! encoder noise and frame loss on every node (the paths that draw random numbers).
 //! `--idle` sends nothing: the drives stay pre-operational with their brakes on, as the sim
 //! process runs before a master connects. `--500hz` runs the physics at 500 Hz (as the
@@ -89,7 +90,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             sim.step(&mut sim_ep, clock.now())?;
             if ms.is_multiple_of(5) {
-                snapshots += std::hint::black_box(sim.snapshot()).drives.len() as u64;
+                std::hint::black_box(sim.raw_snapshot());
+                snapshots += 1;
             }
         } else {
             sim.step(&mut sim_ep, clock.now())?;
@@ -110,7 +112,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let s = sim.stats();
     format!("{:?}", sim.snapshot()).hash(&mut digest);
     println!(
-        "{}: {:.0} s simulated in {secs:.3} s wall: {:.0} physics steps/s, {:.1}x real time; {} frames in, {} out; {snapshots} drive snapshots; digest {:016x}",
+        "{}: {:.0} s simulated in {secs:.3} s wall: {:.0} physics steps/s, {:.1}x real time; {} frames in, {} out; {snapshots} snapshots; digest {:016x}",
         if per_frame { "per-frame" } else { "step" },
         simulated.as_secs_f64(),
         s.substeps as f64 / secs,

@@ -25,7 +25,7 @@ pub mod plant;
 mod runner;
 mod simarm;
 
-pub use crate::simarm::{DriveSnapshot, SimArm, SimSnapshot, SimStats};
+pub use crate::simarm::{DriveSnapshot, RawSnapshot, SimArm, SimSnapshot, SimStats};
 pub use config::{HandParams, JointSim, PositionGains, Scale, SimConfig};
 pub use drive::PowerState;
 pub use eds::{eds_text, write_eds};

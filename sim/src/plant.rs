@@ -117,8 +117,7 @@ impl Plant {
 
     /// Kinetic energy including the rotors, J.
     pub fn kinetic_energy(&self) -> f64 {
-        self.dynamics.kinetic_energy(&self.q, &self.qd)
-            + 0.5 * self.qd.component_mul(&self.armature).dot(&self.qd)
+        kinetic_energy(&self.dynamics, &self.armature, &self.q, &self.qd)
     }
 
     /// Potential energy in gravity, J.
@@ -195,6 +194,17 @@ impl Plant {
 }
 
 /// Checks a plant step's error into the simulator's error with the time.
+/// Kinetic energy of the bodies of `dynamics` and of rotors with inertia `armature` (kg m^2 at
+/// the joint) at `q`, `qd`, J.
+pub(crate) fn kinetic_energy(
+    dynamics: &Dynamics<6>,
+    armature: &Joints,
+    q: &Joints,
+    qd: &Joints,
+) -> f64 {
+    dynamics.kinetic_energy(q, qd) + 0.5 * qd.component_mul(armature).dot(qd)
+}
+
 pub(crate) fn dynamics_error(t_s: f64, source: arm::DynamicsError) -> SimError {
     SimError::Dynamics { t_s, source }
 }

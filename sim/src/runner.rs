@@ -3,7 +3,8 @@
 //! once. Used by `marcha sim --iface vcan0` (on SocketCAN) and by the pendant's embedded mode
 //! (on an in-process bus endpoint). The handle sends it commands (hand, jog, faults, a
 //! [`HandScript`] that takes hold when teaching starts) and reads its latest snapshot; nothing
-//! the handle does waits on the simulation.
+//! the handle does waits on the simulation. The thread publishes [`RawSnapshot`]s, cheap to
+//! take; the reader computes the tool position and the energies when it asks.
 
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
@@ -18,12 +19,13 @@ use crate::drive::PowerState;
 use crate::error::SimError;
 use crate::faults::Fault;
 use crate::hand::{HandScript, HandTarget, ScriptPhase};
-use crate::simarm::{SimArm, SimSnapshot, SimStats};
+use crate::simarm::{RawSnapshot, SimArm, SimSnapshot, SimStats};
 
 /// CiA 402 mode of operation: cyclic synchronous torque, the driver's teach mode.
 const MODE_CST: i8 = 10;
 
-/// How often the shared snapshot is refreshed (a pendant redraws at some tens of Hz).
+/// How often the shared snapshot is refreshed (a pendant redraws at some tens of Hz; tests
+/// poll the handle for what the arm did).
 const SNAPSHOT_PERIOD: Duration = Duration::from_millis(5);
 
 /// What the runner is asked to do.
@@ -51,7 +53,7 @@ pub struct SimSummary {
 #[derive(Debug)]
 pub struct SimHandle {
     tx: Sender<Control>,
-    snapshot: Arc<Mutex<SimSnapshot>>,
+    snapshot: Arc<Mutex<RawSnapshot>>,
     /// The hand script's phase ([`ScriptPhase`] as a number; `NO_SCRIPT` without one).
     script: Arc<AtomicU8>,
     thread: Option<JoinHandle<Result<SimSummary, SimError>>>,
@@ -87,7 +89,7 @@ where
     C: Clock + 'static,
 {
     let (tx, rx) = mpsc::channel();
-    let snapshot = Arc::new(Mutex::new(sim.snapshot()));
+    let snapshot = Arc::new(Mutex::new(sim.raw_snapshot()));
     let shared = Arc::clone(&snapshot);
     let script = Arc::new(AtomicU8::new(NO_SCRIPT));
     let script_shared = Arc::clone(&script);
@@ -105,8 +107,8 @@ where
     })
 }
 
-fn publish(shared: &Mutex<SimSnapshot>, sim: &SimArm) {
-    let snap = sim.snapshot();
+fn publish(shared: &Mutex<RawSnapshot>, sim: &SimArm) {
+    let snap = sim.raw_snapshot();
     *shared.lock().unwrap_or_else(PoisonError::into_inner) = snap;
 }
 
@@ -115,7 +117,7 @@ fn run<B: CanBus, C: Clock>(
     clock: C,
     mut sim: SimArm,
     rx: Receiver<Control>,
-    shared: Arc<Mutex<SimSnapshot>>,
+    shared: Arc<Mutex<RawSnapshot>>,
     script_phase: Arc<AtomicU8>,
 ) -> Result<SimSummary, SimError> {
     let period = sim.config().physics_period;
@@ -217,12 +219,15 @@ impl SimHandle {
         })?
     }
 
-    /// The latest state (refreshed every few milliseconds).
+    /// The latest state (refreshed every few milliseconds), completed here: the tool
+    /// position and the energies are computed on the caller's thread.
     pub fn snapshot(&self) -> SimSnapshot {
-        self.snapshot
+        let raw = self
+            .snapshot
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .clone()
+            .clone();
+        raw.complete()
     }
 
     /// Sets what the hand does.

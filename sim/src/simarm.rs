@@ -6,9 +6,10 @@
 //! node (a SYNC samples the TPDOs from the state at `now`), then lets the nodes do their
 //! time-driven work and sends what they produced.
 
+use std::sync::Arc;
 use std::time::Duration;
 
-use arm::{ArmModel, Joints};
+use arm::{ArmModel, Dynamics, Joints};
 use canopen::{BusError, CanBus, CanFrame, CobId, NmtState, NodeId};
 use nalgebra::Vector3;
 
@@ -17,7 +18,7 @@ use crate::drive::{Drive, Measured, PowerState};
 use crate::error::SimError;
 use crate::faults::{Fault, NodeFaults, Rng};
 use crate::hand::{Hand, HandTarget};
-use crate::plant::{Plant, dynamics_error};
+use crate::plant::{self, Plant, dynamics_error};
 
 /// Consecutive failed sends (other than bus-off) after which `step` gives up on the bus.
 const MAX_SEND_FAILURES: u32 = 100;
@@ -87,6 +88,56 @@ pub struct SimSnapshot {
     pub stats: SimStats,
 }
 
+/// A [`SimSnapshot`] before the parts computed from the arm model (tool position, energies):
+/// what the wall-clock runner publishes every few milliseconds, cheap to take (a copy of the
+/// state and of a handle on the model). Whoever reads it completes it, at its own rate.
+#[derive(Debug, Clone)]
+pub struct RawSnapshot {
+    /// Everything but the model's parts, which are zero here.
+    state: SimSnapshot,
+    /// The model the plant ran on when it was taken (payload included).
+    model: Arc<EnergyModel>,
+}
+
+/// What the parts of a snapshot computed from the model depend on besides the joints' state.
+#[derive(Debug, Clone)]
+struct EnergyModel {
+    dynamics: Dynamics<6>,
+    armature: Joints,
+}
+
+impl EnergyModel {
+    fn of(plant: &Plant) -> EnergyModel {
+        EnergyModel {
+            dynamics: plant.dynamics().clone(),
+            armature: *plant.armature(),
+        }
+    }
+}
+
+impl RawSnapshot {
+    /// The whole snapshot: the tool position and the energies for the joints' state, on
+    /// the model in force when it was taken (the values [`SimArm::snapshot`] gives then).
+    pub fn complete(&self) -> SimSnapshot {
+        let mut snap = self.state.clone();
+        derive(&mut snap, &self.model.dynamics, &self.model.armature);
+        snap
+    }
+
+    /// Simulated time it was taken at.
+    pub fn time(&self) -> Duration {
+        self.state.time
+    }
+}
+
+/// Fills in the parts of `snap` computed from the model (`dynamics`, the rotors' `armature`),
+/// for `snap.q` and `snap.qd`.
+fn derive(snap: &mut SimSnapshot, dynamics: &Dynamics<6>, armature: &Joints) {
+    snap.tool_position = dynamics.tool_pose(&snap.q).translation.vector;
+    snap.kinetic_energy = plant::kinetic_energy(dynamics, armature, &snap.q, &snap.qd);
+    snap.potential_energy = dynamics.potential_energy(&snap.q);
+}
+
 /// The simulated arm.
 #[derive(Debug)]
 pub struct SimArm {
@@ -108,6 +159,9 @@ pub struct SimArm {
     /// values for it: cleared by whatever moves the plant or changes a drive without the
     /// drive refreshing them itself, so `advance` re-measures only then.
     actuals_current: bool,
+    /// The plant's model, shared with raw snapshots: replaced whenever the plant's changes
+    /// (a payload on or off).
+    shared_model: Arc<EnergyModel>,
 }
 
 impl SimArm {
@@ -116,6 +170,7 @@ impl SimArm {
     pub fn new(config: SimConfig, model: &ArmModel) -> Result<SimArm, SimError> {
         config.validate()?;
         let plant = Plant::new(model.dynamics().clone(), &config);
+        let shared_model = Arc::new(EnergyModel::of(&plant));
         let drives = (0..config.joints.len())
             .map(|i| {
                 Drive::new(&config, i).ok_or_else(|| SimError::NoSuchDrive {
@@ -139,6 +194,7 @@ impl SimArm {
             send_failures: 0,
             bus_off: false,
             actuals_current: false,
+            shared_model,
             config,
         };
         sim.measure();
@@ -477,6 +533,7 @@ impl SimArm {
                     .dynamics_mut()
                     .set_payload(Some(p))
                     .map_err(SimError::Payload)?;
+                self.shared_model = Arc::new(EnergyModel::of(&self.plant));
             }
         }
         Ok(())
@@ -499,10 +556,13 @@ impl SimArm {
             self.faults[i] = NodeFaults::default();
         }
         self.collect(now);
-        self.plant
+        let cleared = self
+            .plant
             .dynamics_mut()
             .set_payload(None)
-            .map_err(SimError::Payload)
+            .map_err(SimError::Payload);
+        self.shared_model = Arc::new(EnergyModel::of(&self.plant));
+        cleared
     }
 
     /// The faults in force on each node, root to tool.
@@ -512,17 +572,33 @@ impl SimArm {
 
     /// The state now.
     pub fn snapshot(&self) -> SimSnapshot {
+        let mut snap = self.state();
+        derive(&mut snap, self.plant.dynamics(), self.plant.armature());
+        snap
+    }
+
+    /// The state now, the model's parts left for the reader to compute (see
+    /// [`RawSnapshot`]).
+    pub fn raw_snapshot(&self) -> RawSnapshot {
+        RawSnapshot {
+            state: self.state(),
+            model: Arc::clone(&self.shared_model),
+        }
+    }
+
+    /// The state now, with zeros for the parts computed from the model.
+    fn state(&self) -> SimSnapshot {
         SimSnapshot {
             time: self.time(),
             q: *self.plant.q(),
             qd: *self.plant.qd(),
             motor_torque: self.tau_motor,
             external_torque: self.tau_ext,
-            tool_position: self.tool_position(),
+            tool_position: Vector3::zeros(),
             hand_target: self.hand.target().map(|t| t.0),
             hand_force: self.hand.force(),
-            kinetic_energy: self.plant.kinetic_energy(),
-            potential_energy: self.plant.potential_energy(),
+            kinetic_energy: 0.0,
+            potential_energy: 0.0,
             drives: self
                 .drives
                 .iter()

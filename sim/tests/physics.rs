@@ -275,3 +275,57 @@ fn gravity_torque_holds_the_tool_within_a_millimetre_for_ten_seconds() {
         fell * 1e3
     );
 }
+
+/// A raw snapshot (what the wall-clock runner publishes) completes to the snapshot of the
+/// moment it was taken: on the falling arm with the hand on it, after a payload is put on and
+/// after it is taken off again, and also when it is completed later, after the arm moved on.
+#[test]
+fn raw_snapshots_complete_to_the_snapshot_of_their_time() {
+    use arm::Payload;
+    use nalgebra::Vector3;
+    use sim::Fault;
+
+    let mut rig = Rig::with(frictionless);
+    enable_torque_free(&mut rig);
+    rig.sim.jog(Vector3::new(0.05, 0.0, 0.0));
+    let mut kept = Vec::new();
+    let mut energies = Vec::new();
+    for tick in 0..120 {
+        if tick % 4 == 0 {
+            rig.cycle(
+                &[Cmd {
+                    cw: 0x0F,
+                    mode: 10,
+                    ..Cmd::default()
+                }; 6],
+            );
+        }
+        match tick {
+            40 => rig
+                .sim
+                .inject(Fault::Payload(Payload::point(
+                    2.0,
+                    Vector3::new(0.0, 0.0, 0.05),
+                )))
+                .unwrap(),
+            80 => rig.sim.clear_faults().unwrap(),
+            _ => {}
+        }
+        rig.tick();
+        let now = rig.sim.snapshot();
+        assert_eq!(rig.sim.raw_snapshot().complete(), now, "tick {tick}");
+        energies.push(now.potential_energy);
+        if tick % 20 == 10 {
+            kept.push((rig.sim.raw_snapshot(), now));
+        }
+    }
+    for (raw, then) in &kept {
+        assert_eq!(raw.time(), then.time);
+        assert_eq!(&raw.complete(), then);
+    }
+    // The payload was on from tick 40 to 80: it weighs in the potential energy.
+    let step = |t: usize| energies[t] - energies[t - 1];
+    assert!(step(40).abs() > 1.0 && step(80).abs() > 1.0);
+    assert!(step(39).abs() < 0.1 && step(79).abs() < 0.1);
+    assert!(kept[1].1.q != kept[0].1.q, "the arm moved");
+}
