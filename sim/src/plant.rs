@@ -193,7 +193,6 @@ impl Plant {
     }
 }
 
-/// Checks a plant step's error into the simulator's error with the time.
 /// Kinetic energy of the bodies of `dynamics` and of rotors with inertia `armature` (kg m^2 at
 /// the joint) at `q`, `qd`, J.
 pub(crate) fn kinetic_energy(
@@ -205,6 +204,7 @@ pub(crate) fn kinetic_energy(
     dynamics.kinetic_energy(q, qd) + 0.5 * qd.component_mul(armature).dot(qd)
 }
 
+/// Checks a plant step's error into the simulator's error with the time.
 pub(crate) fn dynamics_error(t_s: f64, source: arm::DynamicsError) -> SimError {
     SimError::Dynamics { t_s, source }
 }
