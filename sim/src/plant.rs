@@ -134,6 +134,25 @@ impl Plant {
         tau: &Joints,
         locked: &[bool; 6],
     ) -> Result<(), arm::DynamicsError> {
+        // Every brake on (a drive that is not enabled): the implicit step's system is the
+        // identity on the velocities with a zero right-hand side, so it ends at rest whatever
+        // M(q), the bias and the torques are; nothing to compute.
+        let x = if locked.iter().all(|&l| l) {
+            Joints::zeros()
+        } else {
+            self.implicit_velocity(h, tau, locked)?
+        };
+        self.advance(x, h);
+        Ok(())
+    }
+
+    /// The velocities at the end of a step of `h` s (implicit Euler, Newton on friction).
+    fn implicit_velocity(
+        &self,
+        h: f64,
+        tau: &Joints,
+        locked: &[bool; 6],
+    ) -> Result<Joints, arm::DynamicsError> {
         let mut m = self.dynamics.mass_matrix(&self.q);
         for i in 0..6 {
             m[(i, i)] += self.armature[i];
@@ -176,6 +195,11 @@ impl Plant {
         if !x.iter().all(|v| v.is_finite()) {
             return Err(arm::DynamicsError::NotPositiveDefinite);
         }
+        Ok(x)
+    }
+
+    /// Moves on by `h` s ending at velocities `x`, against the hard stops.
+    fn advance(&mut self, mut x: Joints, h: f64) {
         let mut q = self.q + x * h;
         // Hard stops: an inelastic impact, the joint rests against the stop.
         for i in 0..6 {
@@ -189,7 +213,6 @@ impl Plant {
         }
         self.q = q;
         self.qd = x;
-        Ok(())
     }
 }
 
@@ -207,4 +230,53 @@ pub(crate) fn kinetic_energy(
 /// Checks a plant step's error into the simulator's error with the time.
 pub(crate) fn dynamics_error(t_s: f64, source: arm::DynamicsError) -> SimError {
     SimError::Dynamics { t_s, source }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/arm/manfred.toml");
+
+    /// With every brake on, the step without the Newton solve ends exactly (bit for bit)
+    /// where the solve does: from rest, moving, under torque, past an end stop.
+    #[test]
+    fn a_fully_braked_step_ends_where_the_implicit_step_does() {
+        let (config, model) = SimConfig::load(CONFIG).unwrap();
+        let plant = Plant::new(model.dynamics().clone(), &config);
+        let locked = [true; 6];
+        let h = 2e-3;
+        let moving = Joints::from_fn(|i, _| 0.3 * i as f64 - 0.7);
+        let cases = [
+            (config.start, Joints::zeros(), Joints::zeros()),
+            (config.start, moving, Joints::from_fn(|i, _| 5.0 - i as f64)),
+            (
+                -config.start,
+                -moving,
+                Joints::from_fn(|i, _| -20.0 * i as f64),
+            ),
+        ];
+        for (k, (q, qd, tau)) in cases.into_iter().enumerate() {
+            let mut fast = plant.clone();
+            fast.set_state(q, qd);
+            let mut full = fast.clone();
+            fast.step(h, &tau, &locked).unwrap();
+            let x = full.implicit_velocity(h, &tau, &locked).unwrap();
+            full.advance(x, h);
+            let bits = |v: &Joints| v.map(f64::to_bits);
+            assert_eq!(bits(fast.q()), bits(full.q()), "case {k}");
+            assert_eq!(bits(fast.qd()), bits(full.qd()), "case {k}");
+        }
+        // Past a stop (set directly: set_state clamps).
+        let mut fast = plant.clone();
+        fast.q[1] = fast.upper[1] + 0.1;
+        let mut full = fast.clone();
+        fast.step(h, &Joints::zeros(), &locked).unwrap();
+        let x = full
+            .implicit_velocity(h, &Joints::zeros(), &locked)
+            .unwrap();
+        full.advance(x, h);
+        assert_eq!(fast.q(), full.q());
+        assert_eq!(fast.q[1], fast.upper[1]);
+    }
 }
