@@ -153,17 +153,17 @@ impl Plant {
         tau: &Joints,
         locked: &[bool; 6],
     ) -> Result<Joints, arm::DynamicsError> {
-        let mut m = self.dynamics.mass_matrix(&self.q);
-        for i in 0..6 {
-            m[(i, i)] += self.armature[i];
-        }
         let mut qd = self.qd;
         for (i, &l) in locked.iter().enumerate() {
             if l {
                 qd[i] = 0.0;
             }
         }
-        let bias = self.dynamics.bias_torques(&self.q, &qd);
+        // One pass over the joint rotations for both (bit-identical to the two calls).
+        let (mut m, bias) = self.dynamics.mass_matrix_and_bias_torques(&self.q, &qd);
+        for i in 0..6 {
+            m[(i, i)] += self.armature[i];
+        }
         let rhs = (tau - bias) * h;
         // Newton on r(x) = M (x - qd) + h f(x) - h rhs, from x = qd.
         let mut x = qd;
