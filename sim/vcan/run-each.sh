@@ -73,6 +73,20 @@ if ((${#launcher[@]})); then
     export MARCHA_E2E_LOOP_PRIO=$((rt_prio + 5))
     where+=" (both SCHED_FIFO $MARCHA_E2E_LOOP_PRIO)"
 fi
+# Kernel time stamps from the start: a frame is stamped when the sender queues it only while
+# some socket on the machine asks for time stamps (a static key the kernel turns on, in
+# deferred work, when the first such socket appears); before that, a capture's frames are
+# stamped when the capture reads them. So each test's first capture began with frames in the
+# wrong order, around the moment the key turned on (seen: a SYNC without its RPDOs, 7 ms in).
+# A candump that asks for time stamps and receives nothing (filter: the unused ID 0x7FE) keeps
+# the key on for the whole run.
+keeper=
+if [[ -n ${MARCHA_VCAN_IFACE:-} ]] && command -v candump >/dev/null; then
+    candump -L "$MARCHA_VCAN_IFACE,7FE:7FF" >/dev/null 2>&1 &
+    keeper=$!
+    trap '[[ -n $keeper ]] && kill "$keeper" 2>/dev/null' EXIT
+    sleep 0.2
+fi
 # A binary that fails is run again, up to MARCHA_VCAN_RETRIES more times (default 1), and
 # counts as passed only if a later run passes; every failed attempt stays in the log and the
 # summary names the binaries that needed one. Why: the end-to-end binaries hold a 4 ms control
