@@ -681,7 +681,11 @@ fn refused_sends_are_counted_in_the_state_and_the_other_frames_still_go_out() {
     // Three cycles of SYNC and twelve RPDOs, one of them refused each time (the drives'
     // answers on top).
     assert_eq!(r.ctrl.state().bus_errors, 3);
-    assert!(r.bus.frames_sent() - sent >= 3 * 12, "{}", r.bus.frames_sent() - sent);
+    assert!(
+        r.bus.frames_sent() - sent >= 3 * 12,
+        "{}",
+        r.bus.frames_sent() - sent
+    );
     // One drive missing its RPDO2 for three cycles keeps its setpoint; the arm holds.
     r.steps(5);
     assert_eq!(r.phase(), Phase::Holding);
