@@ -1,7 +1,7 @@
 //! `candump -L` on the test interface into a pipe, read back with the kernel's time stamps.
 //! candump's output stays block-buffered (4 KiB, about 110 lines, per write): line-buffered
-//! (`stdbuf -oL`, as this was) it made one write per frame and took 35 % of a TCG guest's CPU
-//! at the bus's 6,000 frames/s, starving the simulator. Nothing reads the log before the
+//! (`stdbuf -oL`, as this was) it made one write per frame at the bus's 6,000 frames/s (candump
+//! then took 31-35 % of a TCG guest's CPU; 22-28 % block-buffered). Nothing reads the log before the
 //! capture stops (SIGINT: candump flushes and exits). Every capture has a 4 MiB socket receive buffer (candump `-r`,
 //! forced as root: the guest runs the tests as root) and reports lost frames (`-d`): at the
 //! bus's 6,000 frames/s the default buffer holds some 30 ms, and a capture descheduled longer
