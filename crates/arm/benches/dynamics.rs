@@ -11,18 +11,13 @@
     reason = "a benchmark without the shipped model has nothing to measure"
 )]
 
+mod common;
+
 use std::hint::black_box;
 
 use arm::{ArmModel, Joints};
+use common::model;
 use criterion::Criterion;
-
-fn model() -> ArmModel {
-    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arm/manfred.urdf");
-    match ArmModel::from_urdf_file(urdf, "tool0") {
-        Ok(m) => m,
-        Err(e) => panic!("{e}"),
-    }
-}
 
 /// One call of the function named `name`, its result kept alive.
 fn call(model: &ArmModel, name: &str, q: &Joints, qd: &Joints) {

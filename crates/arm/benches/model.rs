@@ -8,18 +8,13 @@
     reason = "a benchmark without the shipped model has nothing to measure"
 )]
 
+mod common;
+
 use std::hint::black_box;
 
-use arm::{ArmModel, IkOptions, IkTarget, Joints};
+use arm::{IkOptions, IkTarget, Joints};
+use common::model;
 use criterion::{Criterion, criterion_group, criterion_main};
-
-fn model() -> ArmModel {
-    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arm/manfred.urdf");
-    match ArmModel::from_urdf_file(urdf, "tool0") {
-        Ok(m) => m,
-        Err(e) => panic!("{e}"),
-    }
-}
 
 fn bench(c: &mut Criterion) {
     let model = model();
