@@ -25,17 +25,17 @@ fn frictionless(c: &mut SimConfig) {
     }
 }
 
+/// Every drive in cyclic synchronous torque (mode 10) with zero torque, controlword `cw`.
+fn cst(cw: u16) -> [Cmd; 6] {
+    [Cmd {
+        cw,
+        mode: 10,
+        ..Cmd::default()
+    }; 6]
+}
+
 fn zero_torque(cw: u16) -> impl FnMut(Duration, &[common::Feedback], &arm::ArmModel) -> Vec<Cmd> {
-    move |_, _, _| {
-        vec![
-            Cmd {
-                cw,
-                mode: 10,
-                ..Cmd::default()
-            };
-            6
-        ]
-    }
+    move |_, _, _| cst(cw).to_vec()
 }
 
 /// Brings all drives to operation enabled in CST with zero torque; returns when the first
@@ -46,11 +46,7 @@ fn enable_torque_free(rig: &mut Rig) {
         rig.run_cycles(common::CYCLE * 2, zero_torque(cw));
     }
     // The enable command is applied at the next SYNC; from then on the arm is free.
-    let enable = [Cmd {
-        cw: 0x0F,
-        mode: 10,
-        ..Cmd::default()
-    }; 6];
+    let enable = cst(0x0F);
     for _ in 0..2 {
         rig.cycle(&enable);
         rig.tick();
@@ -111,13 +107,7 @@ fn fall(start: Joints, period: Duration, span: Duration) -> (Rig, Joints, Joints
     let (mut worst, mut ke_max) = (0.0f64, 0.0f64);
     let end = s0.time + span;
     while rig.sim.time() < end {
-        rig.cycle(
-            &[Cmd {
-                cw: 0x0F,
-                mode: 10,
-                ..Cmd::default()
-            }; 6],
-        );
+        rig.cycle(&cst(0x0F));
         for _ in 0..4 {
             rig.tick();
             let s = rig.sim.snapshot();
@@ -258,16 +248,7 @@ fn gravity_torque_holds_the_tool_within_a_millimetre_for_ten_seconds() {
     );
     assert!(worst < 1e-3, "tool moved {:.3} mm", worst * 1e3);
     // And without the gravity torque it does not stay (the check can fail).
-    rig.run_cycles(Duration::from_millis(300), |_, _, _| {
-        vec![
-            Cmd {
-                cw: 0x0F,
-                mode: 10,
-                ..Cmd::default()
-            };
-            6
-        ]
-    });
+    rig.run_cycles(Duration::from_millis(300), zero_torque(0x0F));
     let fell = (rig.sim.tool_position() - p0).norm();
     assert!(
         fell > 0.01,
@@ -292,13 +273,7 @@ fn raw_snapshots_complete_to_the_snapshot_of_their_time() {
     let mut energies = Vec::new();
     for tick in 0..120 {
         if tick % 4 == 0 {
-            rig.cycle(
-                &[Cmd {
-                    cw: 0x0F,
-                    mode: 10,
-                    ..Cmd::default()
-                }; 6],
-            );
+            rig.cycle(&cst(0x0F));
         }
         match tick {
             40 => rig
