@@ -110,24 +110,6 @@ pub fn intervals(times: &[f64]) -> Vec<f64> {
     times.windows(2).map(|w| w[1] - w[0]).collect()
 }
 
-/// The frames strictly between the `k`-th and the next SYNC (the last one: to the end).
-pub fn sync_windows(frames: &[LoggedFrame]) -> Vec<&[LoggedFrame]> {
-    let starts: Vec<usize> = frames
-        .iter()
-        .enumerate()
-        .filter(|(_, f)| f.id == SYNC)
-        .map(|(i, _)| i)
-        .collect();
-    starts
-        .iter()
-        .enumerate()
-        .map(|(k, &s)| {
-            let end = starts.get(k + 1).copied().unwrap_or(frames.len());
-            &frames[s + 1..end]
-        })
-        .collect()
-}
-
 /// How the frames with one identifier answer the SYNCs of a capture, when every SYNC is
 /// answered by exactly one such frame, in order (a drive's synchronous TPDO) and the capture
 /// went on until the last SYNC was answered.
@@ -187,10 +169,6 @@ mod tests {
         let d = intervals(&t);
         assert_eq!(f[0].time, 0.0);
         assert!((d[0] - 0.004).abs() < 1e-12);
-        let w = sync_windows(&f);
-        assert_eq!(w.len(), 2);
-        assert_eq!(w[0].len(), 1);
-        assert!(w[1].is_empty());
         let e =
             parse_candump("(1.000000) vcan0 1X1#00\n", Path::new("x.log"), "vcan0").unwrap_err();
         assert!(e.to_string().starts_with("x.log:1: identifier"), "{e}");
