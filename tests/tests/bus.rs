@@ -174,7 +174,7 @@ fn driver_as_master_syncs_every_4_ms_and_each_sync_carries_the_contracted_pdos()
         .iter()
         .find(|f| {
             f.id & !0x7F == 0x200
-                && Command::decode(controlword(f), 0) != Some(Command::EnableOperation)
+                && Command::decode(first_word(f), 0) != Some(Command::EnableOperation)
         })
         .map(|f| f.time)
         .expect("the quick stop of the drop in the capture");
@@ -248,7 +248,7 @@ fn driver_as_master_syncs_every_4_ms_and_each_sync_carries_the_contracted_pdos()
             assert_eq!(f.data[2], 8, "RPDO1 mode CSP: {f:X?}");
             if f.time >= stop_at {
                 assert_eq!(
-                    Command::decode(controlword(f), 0),
+                    Command::decode(first_word(f), 0),
                     Some(Command::QuickStop),
                     "RPDO1 after the quick stop at {stop_at:.6} s: {f:X?}"
                 );
@@ -276,7 +276,7 @@ fn driver_as_master_syncs_every_4_ms_and_each_sync_carries_the_contracted_pdos()
                 );
                 if base == 0x180 && k <= stop {
                     assert_eq!(
-                        State::from_statusword(statusword(f)),
+                        State::from_statusword(first_word(f)),
                         Some(State::OperationEnabled),
                         "TPDO1 answering SYNC #{k} (the stop from #{stop}): {f:X?}"
                     );
@@ -286,7 +286,7 @@ fn driver_as_master_syncs_every_4_ms_and_each_sync_carries_the_contracted_pdos()
             if base == 0x180 {
                 let last = mine.last().expect("answers");
                 assert_ne!(
-                    State::from_statusword(statusword(last)),
+                    State::from_statusword(first_word(last)),
                     Some(State::OperationEnabled),
                     "node {n}'s last TPDO1, after the quick stop: {last:X?}"
                 );
@@ -376,10 +376,8 @@ fn around(frames: &[LoggedFrame], t: f64) -> String {
         .join("\n")
 }
 
-fn controlword(f: &LoggedFrame) -> u16 {
-    u16::from_le_bytes([f.data[0], f.data[1]])
-}
-
-fn statusword(f: &LoggedFrame) -> u16 {
+/// The PDO's first word: RPDO1's controlword, TPDO1's statusword (the bus contract maps
+/// them first).
+fn first_word(f: &LoggedFrame) -> u16 {
     u16::from_le_bytes([f.data[0], f.data[1]])
 }
