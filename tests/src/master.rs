@@ -123,17 +123,12 @@ fn pin_control_thread() -> Result<(), E2eError> {
 
 /// The id of this process's thread called `name`, if it has one.
 fn thread_named(name: &str) -> Result<Option<String>, E2eError> {
-    let dir = std::path::Path::new("/proc/self/task");
-    let io = |source| E2eError::Io {
-        path: dir.to_owned(),
-        op: "list threads",
-        source,
-    };
-    for entry in std::fs::read_dir(dir).map_err(io)? {
-        let entry = entry.map_err(io)?;
-        let comm = std::fs::read_to_string(entry.path().join("comm")).unwrap_or_default();
+    for dir in crate::sched::threads(std::process::id())? {
+        let comm = std::fs::read_to_string(dir.join("comm")).unwrap_or_default();
         if comm.trim_end() == name {
-            return Ok(Some(entry.file_name().to_string_lossy().into_owned()));
+            return Ok(dir
+                .file_name()
+                .map(|tid| tid.to_string_lossy().into_owned()));
         }
     }
     Ok(None)

@@ -4,7 +4,7 @@
 //! machine starved the processes (a TCG guest on a busy host does) or the code was slow.
 
 use std::io;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 use crate::E2eError;
@@ -21,23 +21,20 @@ pub struct SchedTimes {
 impl SchedTimes {
     /// The process `pid`'s times, summed over the threads it has now.
     pub fn of(pid: u32) -> Result<SchedTimes, E2eError> {
-        let dir = PathBuf::from(format!("/proc/{pid}/task"));
-        let io_err = |path: &Path, op, source| E2eError::Io {
-            path: path.to_owned(),
-            op,
-            source,
-        };
         let mut total = SchedTimes::default();
-        for entry in std::fs::read_dir(&dir).map_err(|e| io_err(&dir, "list threads", e))? {
-            let path = entry
-                .map_err(|e| io_err(&dir, "list threads", e))?
-                .path()
-                .join("schedstat");
+        for dir in threads(pid)? {
+            let path = dir.join("schedstat");
             let text = match std::fs::read_to_string(&path) {
                 Ok(t) => t,
                 // The thread ended since the listing.
                 Err(e) if e.kind() == io::ErrorKind::NotFound => continue,
-                Err(e) => return Err(io_err(&path, "read", e)),
+                Err(source) => {
+                    return Err(E2eError::Io {
+                        path,
+                        op: "read",
+                        source,
+                    });
+                }
             };
             let t = SchedTimes::parse(&text).ok_or_else(|| E2eError::Log {
                 path: path.clone(),
@@ -83,6 +80,20 @@ impl SchedTimes {
             p(self.waited)
         )
     }
+}
+
+/// The `/proc/PID/task/TID` directories of the process `pid`'s threads, as they are now.
+pub fn threads(pid: u32) -> Result<Vec<PathBuf>, E2eError> {
+    let dir = PathBuf::from(format!("/proc/{pid}/task"));
+    let io_err = |source| E2eError::Io {
+        path: dir.clone(),
+        op: "list threads",
+        source,
+    };
+    std::fs::read_dir(&dir)
+        .map_err(io_err)?
+        .map(|entry| entry.map(|e| e.path()).map_err(io_err))
+        .collect()
 }
 
 #[cfg(test)]
