@@ -2,8 +2,9 @@
 //! second order) that turn neighbour times into a cell's time.
 //!
 //! Each solver keeps a state byte per cell in an array padded by one cell on every side of
-//! every axis, the padding marked [`BLOCKED`]. A neighbour is then `p ± pstride` with no
-//! bounds test and no division, and the same step on the unpadded arrays (times, speed) is
+//! every axis, plus one plane more at either end of the first axis, the padding marked
+//! [`BLOCKED`]. A neighbour is then `p ± pstride`, and the cell beyond it `p ± 2 pstride`,
+//! always inside the array, found with no division; the same step on the unpadded arrays (times, speed) is
 //! `i ± stride`; an unpadded neighbour index is only used after its state byte says it is an
 //! interior cell.
 
@@ -15,10 +16,11 @@ pub(crate) const FAR: u8 = 0;
 pub(crate) const TRIAL: u8 = 1;
 /// Time is final (Fast Marching) or was last used to update the neighbours (label-correcting).
 pub(crate) const FROZEN: u8 = 2;
-/// Impassable (speed 0) or padding: never gets a time, never lends one.
-pub(crate) const BLOCKED: u8 = 3;
 /// A source waiting in the queue: its time is given and never updated.
 pub(crate) const SOURCE: u8 = 4;
+/// Impassable (speed 0) or padding: never gets a time, never lends one. (A bit of its own,
+/// as `SOURCE` is: the sweep keeps its own states in the bits below them.)
+pub(crate) const BLOCKED: u8 = 8;
 
 /// `1 / 3`: the second-order difference's `(4 a1 - a2) / 3` as a product (a division
 /// would sit on the chain of updates a sweep waits on).
@@ -33,8 +35,13 @@ pub(crate) struct Stencil<const D: usize> {
     pub strides: [usize; D],
     /// Strides of the padded state array (each axis two cells longer).
     pub pstrides: [usize; D],
-    /// Cells in the padded state array.
+    /// Cells in the padded state array: the padded grid plus one more padding plane before
+    /// and after it on the first axis (see [`Stencil::base`]).
     pub plen: usize,
+    /// Padded index of the padded grid's first cell: one plane of the first axis, so that
+    /// a cell two steps from any interior cell along any axis lies inside the array (a
+    /// second-order update reads that far without a bounds test).
+    pub base: usize,
     /// `1 / h^2` per axis: the weight of a first-order difference.
     pub w1: [f64; D],
     /// `9 / (4 h^2)` per axis: the weight of a second-order one-sided difference.
@@ -82,6 +89,8 @@ impl<const D: usize> Stencil<D> {
             hs[d] = h;
             h2[d] = h / 1.5;
         }
+        let base = pstrides[0];
+        plen += 2 * base;
         let iso = grid.cell().iter().all(|&h| h == grid.cell()[0]);
         let table = |w: f64, hw: f64| -> Option<Iso<D>> {
             iso.then(|| Iso {
@@ -97,6 +106,7 @@ impl<const D: usize> Stencil<D> {
             strides,
             pstrides,
             plen,
+            base,
             w1,
             w2,
             h: hs,
@@ -106,24 +116,14 @@ impl<const D: usize> Stencil<D> {
         }
     }
 
-    /// The equal-weight table for an update whose finite axes are `first` first-order and
-    /// `second` second-order differences (axes with an infinite neighbour time are never
-    /// used, so their weight does not matter).
-    #[inline(always)]
-    pub fn iso(&self, first: bool, second: bool) -> Option<&Iso<D>> {
-        match (first, second) {
-            (_, false) => self.iso1.as_ref(),
-            (false, true) => self.iso2.as_ref(),
-            (true, true) => None,
-        }
-    }
-
     /// Padded index of an unpadded multi-index.
     pub fn padded(&self, idx: &[usize]) -> usize {
-        idx.iter()
-            .zip(&self.pstrides)
-            .map(|(&i, &ps)| (i + 1) * ps)
-            .sum()
+        self.base
+            + idx
+                .iter()
+                .zip(&self.pstrides)
+                .map(|(&i, &ps)| (i + 1) * ps)
+                .sum::<usize>()
     }
 
     /// Calls `f(i0, p0, n)` for every run of `n` cells along the last axis, with the unpadded
@@ -396,10 +396,9 @@ pub(crate) fn upwind<const D: usize, const SECOND: bool>(
     i: usize,
     slowness: f64,
 ) -> f64 {
-    let mut c = [f64::INFINITY; D];
-    let mut w = st.w1;
-    let mut hw = st.h;
-    let (mut first, mut second) = (false, false);
+    let mut c1 = [f64::INFINITY; D];
+    let mut c2 = [f64::INFINITY; D];
+    let mut second = false;
     for d in 0..D {
         let ps = st.pstrides[d];
         let s = st.strides[d];
@@ -414,8 +413,7 @@ pub(crate) fn upwind<const D: usize, const SECOND: bool>(
             f64::INFINITY
         };
         let (a1, forward) = if lo <= hi { (lo, false) } else { (hi, true) };
-        c[d] = a1;
-        let mut two = false;
+        c1[d] = a1;
         if SECOND && a1 < f64::INFINITY {
             // The first-order neighbour is interior, so its own neighbour on the same side
             // is at worst padding: both indices below are in range.
@@ -427,19 +425,56 @@ pub(crate) fn upwind<const D: usize, const SECOND: bool>(
             if state[p2] == FROZEN {
                 let a2 = t[i2];
                 if a2 <= a1 {
-                    c[d] = (4.0 * a1 - a2) * ONE_THIRD;
-                    w[d] = st.w2[d];
-                    hw[d] = st.h2[d];
-                    two = true;
+                    c2[d] = (4.0 * a1 - a2) * ONE_THIRD;
+                    c1[d] = f64::INFINITY;
+                    second = true;
                 }
             }
         }
-        second |= two;
-        first |= !two && a1 < f64::INFINITY;
     }
-    // Equal weights only while every axis used has the same order and cell size.
-    let iso = st.iso(first, second);
-    solve_quadratic(c, w, hw, slowness, iso)
+    solve_orders(st, c1, c2, second, slowness)
+}
+
+/// The upwind time from each axis's first-order value `c1[d]` or second-order value `c2[d]`
+/// (the other one infinite; `second` when some `c2` is finite): the root of
+/// [`solve_quadratic`] with each axis weighted by its order.
+///
+/// Most updates with second-order axes also have first-order ones (a fifth of them in 2-D,
+/// two fifths in 3-D, measured on issue 3's maps) whose value lies above the time, so they
+/// take no part. The second-order axes are therefore solved alone, with the equal-weight
+/// table, and the mixed solve runs only if a first-order value lies below that time. Both
+/// give the root of the same equation (an axis whose value is not below the root does not
+/// enter it), and in the same arithmetic wherever the mixed solve would have stopped before
+/// the first-order axis; only a value within rounding of the root can tell them apart.
+#[inline(always)]
+pub(crate) fn solve_orders<const D: usize>(
+    st: &Stencil<D>,
+    c1: [f64; D],
+    c2: [f64; D],
+    second: bool,
+    slowness: f64,
+) -> f64 {
+    if !second {
+        return solve_quadratic(c1, st.w1, st.h, slowness, st.iso1.as_ref());
+    }
+    let t = solve_quadratic(c2, st.w2, st.h2, slowness, st.iso2.as_ref());
+    let lowest1 = c1
+        .iter()
+        .fold(f64::INFINITY, |m, &v| if v < m { v } else { m });
+    if lowest1 >= t {
+        return t;
+    }
+    let mut c = c1;
+    let mut w = st.w1;
+    let mut hw = st.h;
+    for d in 0..D {
+        if c2[d] < f64::INFINITY {
+            c[d] = c2[d];
+            w[d] = st.w2[d];
+            hw[d] = st.h2[d];
+        }
+    }
+    solve_quadratic(c, w, hw, slowness, None)
 }
 
 #[cfg(test)]
@@ -496,11 +531,12 @@ mod tests {
         let g = Grid::new(&[2, 3, 4], &[1.0], 0u8).unwrap();
         let st = Stencil::<3>::new(&g);
         assert_eq!(st.pstrides, [30, 6, 1]);
+        assert_eq!((st.base, st.plen), (30, 6 * 30));
         let mut rows = Vec::new();
         st.for_each_row(|i0, p0| rows.push((i0, p0)));
         assert_eq!(rows.len(), 6);
-        assert_eq!(rows[0], (0, 30 + 6 + 1));
-        assert_eq!(rows[5], (20, 2 * 30 + 3 * 6 + 1));
+        assert_eq!(rows[0], (0, 30 + 30 + 6 + 1));
+        assert_eq!(rows[5], (20, 30 + 2 * 30 + 3 * 6 + 1));
         let state = st.states(|_| FAR);
         assert_eq!(state.iter().filter(|&&s| s == FAR).count(), 24);
     }

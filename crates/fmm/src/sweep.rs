@@ -27,12 +27,29 @@
 //! passes, never reached on the tested maps). The fixed point is what exact second-order
 //! Fast Marching computes wherever its freezing order does not matter (see `Solver::Sweep`).
 
-use crate::stencil::{FAR, ONE_THIRD, Speed, Stencil, TRIAL, solve_quadratic};
+use crate::stencil::{
+    BLOCKED, FAR, ONE_THIRD, SOURCE, Speed, Stencil, solve_orders, solve_quadratic,
+};
 
-/// A cell some neighbour of which has dropped since the cell's last update.
-const UNLOCKED: u8 = TRIAL;
+// A sweep's states are bits, so that the tests on the hot path are single comparisons.
 /// A cell with nothing new to learn from its neighbours.
 const LOCKED: u8 = FAR;
+/// Second order: a cell waiting for its update because a neighbour's time moved, which
+/// also answers for the cells beyond it if its own time does not move (see
+/// `Locks::unlock_around2`). A source can carry this bit too: it is then visited only to
+/// answer for its neighbours.
+const RELAY: u8 = 1;
+/// A cell waiting for its update with nothing to answer for (every unlocked cell of a
+/// first-order sweep).
+const PLAIN: u8 = 2;
+const _: () =
+    assert!((RELAY | PLAIN) & (SOURCE | BLOCKED) == 0 && SOURCE & BLOCKED == 0 && LOCKED == 0);
+
+/// Waiting for its update ([`RELAY`] or [`PLAIN`]).
+#[inline(always)]
+fn unlocked(state: u8) -> bool {
+    state & (RELAY | PLAIN) != 0
+}
 
 /// First-order Godunov upwind time of interior cell `p` from all its neighbours, read from
 /// the padded times (the padding and impassable cells hold infinity).
@@ -60,38 +77,30 @@ fn update<const D: usize, const SECOND: bool>(
     if !SECOND {
         return godunov(st, t, p, slowness);
     }
-    let mut c = [f64::INFINITY; D];
-    let mut w = st.w1;
-    let mut hw = st.h;
-    let (mut first, mut second) = (false, false);
+    let mut c1 = [f64::INFINITY; D];
+    let mut c2 = [f64::INFINITY; D];
+    let mut second = false;
     for d in 0..D {
         let ps = st.pstrides[d];
         let (lo, hi) = (t[p - ps], t[p + ps]);
-        // A finite a1 is an interior cell, so the cell beyond it is at worst padding (in
-        // range, infinite); on the first axis the cell beyond an infinite one may lie
-        // outside the array, hence `get`. Each side reads its own a2 inside its own arm,
-        // so the side is a branch (well predicted: it follows the pass's direction), not a
-        // select the next cell's update would wait on.
+        // The cell beyond a neighbour is in the array (see `Stencil::base`). Each side
+        // reads its own a2 inside its own arm, so the side is a branch (well predicted: it
+        // follows the pass's direction), not a select the next cell's update would wait on.
         let (a1, a2) = if lo <= hi {
-            (lo, t.get(p.wrapping_sub(2 * ps)).copied())
+            (lo, t[p - 2 * ps])
         } else {
-            (hi, t.get(p + 2 * ps).copied())
+            (hi, t[p + 2 * ps])
         };
-        c[d] = a1;
-        let mut two = false;
-        if a1 < f64::INFINITY {
-            let a2 = a2.unwrap_or(f64::INFINITY);
-            if a2 <= a1 {
-                c[d] = (4.0 * a1 - a2) * ONE_THIRD;
-                w[d] = st.w2[d];
-                hw[d] = st.h2[d];
-                two = true;
-            }
-        }
+        // Second order on this axis when a1 is finite and a2 <= a1. Which axes qualify
+        // changes from cell to cell (a fifth of the updates in 2-D, two fifths in 3-D, mix
+        // the orders), so the choice is a select, not a branch the processor would guess.
+        let two = a1 < f64::INFINITY && a2 <= a1;
+        let diff2 = (4.0 * a1 - a2) * ONE_THIRD;
+        c2[d] = if two { diff2 } else { f64::INFINITY };
+        c1[d] = if two { f64::INFINITY } else { a1 };
         second |= two;
-        first |= !two && a1 < f64::INFINITY;
     }
-    solve_quadratic(c, w, hw, slowness, st.iso(first, second))
+    solve_orders(st, c1, c2, second, slowness)
 }
 
 /// The unlocked cells: their state bytes plus one flag per padded row (a run along the last
@@ -101,7 +110,6 @@ struct Locks<'a, const D: usize> {
     rows: Vec<bool>,
     /// Row-index step per axis (0 on the last axis: same row).
     rstrides: [usize; D],
-    pending: usize,
 }
 
 impl<const D: usize> Locks<'_, D> {
@@ -114,31 +122,54 @@ impl<const D: usize> Locks<'_, D> {
             let rs = self.rstrides[d];
             for (q, rq) in [(p - ps, row - rs), (p + ps, row + rs)] {
                 if self.state[q] == LOCKED && t[q] > v {
-                    self.state[q] = UNLOCKED;
-                    self.pending += 1;
+                    self.state[q] = PLAIN;
                     self.rows[rq] = true;
                 }
             }
         }
     }
 
-    /// Second order: a cell also lends its time to the cells two steps away (as their
-    /// `a2`). Unlocks the passable, non-source cells one and two steps from `p` whose time is
-    /// later than `v` (the least of the old and new time of `p`).
+    /// Second order: after the time of `p` (in row `row`) has moved, `v` the least of its
+    /// old and new time, unlocks what [`Locks::unlock_around`] does, as [`RELAY`]s.
+    ///
+    /// A cell also reads the cells two steps away, through the cell `m` between them: as
+    /// `a2` behind `a1 = T(m)`, and only while `a2 <= a1` (else its difference on that axis
+    /// is first order). Rather than test those cells here (a fifth of a second-order
+    /// solve's time when it did), each neighbour `m` not earlier than `v` answers for the
+    /// cell beyond it: it is unlocked as a relay; if its own time then moves, its unlocks
+    /// reach that cell anyway, and if it does not, [`Locks::relay`] unlocks it. A source is
+    /// never updated, but is visited as a relay all the same. A neighbour `m` earlier than
+    /// `v` needs nothing: the cell beyond it read neither the old nor the new time of `p`
+    /// (both are later than its `a1`), and `m` cannot gain from a later time.
     #[inline(always)]
     fn unlock_around2(&mut self, st: &Stencil<D>, t: &[f64], p: usize, row: usize, v: f64) {
-        self.unlock_around(st, t, p, row, v);
         for d in 0..D {
-            let ps = 2 * st.pstrides[d];
-            let rs = 2 * self.rstrides[d];
-            // Two steps past the border land on padding (or outside, on the first axis).
-            for (q, rq) in [
-                (p.wrapping_sub(ps), row.wrapping_sub(rs)),
-                (p.wrapping_add(ps), row.wrapping_add(rs)),
-            ] {
-                if self.state.get(q) == Some(&LOCKED) && t[q] > v {
-                    self.state[q] = UNLOCKED;
-                    self.pending += 1;
+            let ps = st.pstrides[d];
+            let rs = self.rstrides[d];
+            for (m, rm) in [(p - ps, row - rs), (p + ps, row + rs)] {
+                let sm = self.state[m];
+                // Locked, a source, or waiting with nothing to answer for.
+                if sm & !(SOURCE | PLAIN) == 0 && t[m] >= v {
+                    self.state[m] = (sm & SOURCE) | RELAY;
+                    self.rows[rm] = true;
+                }
+            }
+        }
+    }
+
+    /// A [`RELAY`] cell `m` (in row `row`) whose time did not move, or a source: unlocks
+    /// its locked neighbours later than it, since one of them may read, through `m`, a
+    /// neighbour of `m` that did move (see [`Locks::unlock_around2`]). A neighbour not
+    /// later than `m` keeps its time: the value of its axis through `m` is at least `T(m)`.
+    #[inline(always)]
+    fn relay(&mut self, st: &Stencil<D>, t: &[f64], m: usize, row: usize) {
+        let tm = t[m];
+        for d in 0..D {
+            let ps = st.pstrides[d];
+            let rs = self.rstrides[d];
+            for (q, rq) in [(m - ps, row - rs), (m + ps, row + rs)] {
+                if self.state[q] == LOCKED && t[q] > tm {
+                    self.state[q] = PLAIN;
                     self.rows[rq] = true;
                 }
             }
@@ -173,11 +204,16 @@ fn visit<const D: usize, const SECOND: bool, S: Speed>(
     i: usize,
     row: usize,
 ) {
-    if locks.state[p] != UNLOCKED {
+    let was = locks.state[p];
+    if !unlocked(was) {
+        return;
+    }
+    if SECOND && was & SOURCE != 0 {
+        locks.state[p] = SOURCE;
+        locks.relay(st, t, p, row);
         return;
     }
     locks.state[p] = LOCKED;
-    locks.pending -= 1;
     let old = t[p];
     let v = update::<D, SECOND>(st, t, p, speed.slowness(i));
     if !SECOND {
@@ -193,6 +229,8 @@ fn visit<const D: usize, const SECOND: bool, S: Speed>(
         if (v - old).abs() > SECOND_TOL * scale {
             t[p] = v;
             locks.unlock_around2(st, t, p, row, if v < old { v } else { old });
+        } else if was == RELAY {
+            locks.relay(st, t, p, row);
         }
     }
 }
@@ -215,12 +253,12 @@ pub(crate) fn sweep<const D: usize, const SECOND: bool, S: Speed>(
             0
         }
     });
-    // Sources arrive as SOURCE and stay so: no pass updates them, no neighbour unlocks them.
+    // Sources arrive as SOURCE and stay so: no pass updates them (second order visits
+    // them as relays, see `Locks::unlock_around2`).
     let mut locks = Locks {
         state,
         rows: vec![false; st.plen / row_len],
         rstrides,
-        pending: 0,
     };
     for &(p, _) in &sources {
         if SECOND {
@@ -234,12 +272,14 @@ pub(crate) fn sweep<const D: usize, const SECOND: bool, S: Speed>(
     let mut dirs: usize = 0;
     let max_passes = MAX_ROUNDS << D;
     let mut passes = 0;
-    while locks.pending > 0 && (!SECOND || passes < max_passes) {
+    // Every unlocked cell's row is flagged, and a pass visits every flagged row: when no
+    // row is flagged, no cell is unlocked.
+    while locks.rows.contains(&true) && (!SECOND || passes < max_passes) {
         passes += 1;
         // One pass: axis d runs backwards when bit d of `dirs` is set.
         let mut idx = [0usize; D];
         'rows: loop {
-            let mut p0 = 0;
+            let mut p0 = st.base;
             let mut i0 = 0;
             for (d, &id) in idx.iter().enumerate().take(D - 1) {
                 let k = if dirs >> d & 1 == 1 {
@@ -310,5 +350,112 @@ pub(crate) fn sweep<const D: usize, const SECOND: bool, S: Speed>(
             }
         }
         dirs = (dirs + 1) % (1 << D);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Grid;
+    use crate::stencil::Field;
+    use crate::tests::{noise, random_map};
+
+    /// Runs the second-order sweep on `speed` from `sources` (cell, time) and returns the
+    /// largest `|update(p) - T(p)| / max(|T(p)|, 1)` over the cells it solved: what the
+    /// locks promise is at most [`SECOND_TOL`], whatever order the passes took.
+    fn residual<const D: usize>(speed: &Grid<f64>, sources: &[(Vec<usize>, f64)]) -> f64 {
+        let st = Stencil::<D>::new(speed);
+        let blocked = |i: usize| speed.data()[i] == 0.0;
+        let mut state = st.states(|i| if blocked(i) { BLOCKED } else { FAR });
+        let mut t = vec![f64::INFINITY; st.plen];
+        let mut queue = Vec::new();
+        for (cell, time) in sources {
+            let p = st.padded(cell);
+            let i: usize = cell.iter().zip(&st.strides).map(|(c, s)| c * s).sum();
+            t[p] = *time;
+            state[p] = SOURCE;
+            queue.push((p, i));
+        }
+        let passable = speed.data().iter().filter(|&&f| f > 0.0);
+        let field = Field {
+            f: speed.data(),
+            f_max: passable.clone().fold(0.0, |m, &f| f.max(m)),
+            f_min: passable.fold(f64::INFINITY, |m, &f| f.min(m)),
+        };
+        sweep::<D, true, _>(&st, &mut state, &mut t, field, queue);
+        let n = st.shape[D - 1];
+        let mut worst = 0.0f64;
+        st.for_each_row(|i0, p0| {
+            for k in 0..n {
+                let p = p0 + k;
+                let s = state[p];
+                assert!(
+                    s == LOCKED || s == SOURCE || s == BLOCKED,
+                    "cell {p} left {s}"
+                );
+                if s != LOCKED {
+                    continue;
+                }
+                let v = update::<D, true>(&st, &t, p, field.slowness(i0 + k));
+                if v != t[p] {
+                    worst = worst.max((v - t[p]).abs() / t[p].abs().max(1.0));
+                }
+            }
+        });
+        worst
+    }
+
+    /// Sources at random times on free cells, some in clusters: a late source next to cells
+    /// reached earlier from elsewhere is read through as an `a1` with their times as `a2`.
+    fn sources(speed: &Grid<f64>, count: usize, seed: u64) -> Vec<(Vec<usize>, f64)> {
+        let shape = speed.shape();
+        let mut s = seed;
+        let mut out: Vec<(Vec<usize>, f64)> = Vec::new();
+        while out.len() < count {
+            let mut cell: Vec<usize> = shape
+                .iter()
+                .map(|&n| ((noise(&mut s) * n as f64) as usize).min(n - 1))
+                .collect();
+            if let Some((last, _)) = out.last().filter(|_| noise(&mut s) < 0.5) {
+                // Next to the previous source, when that cell is free.
+                let axis = out.len() % shape.len();
+                cell.clone_from(last);
+                cell[axis] = if cell[axis] + 1 < shape[axis] {
+                    cell[axis] + 1
+                } else {
+                    cell[axis] - 1
+                };
+            }
+            if speed.get(&cell).is_some_and(|&f| f > 0.0) && !out.iter().any(|(c, _)| *c == cell) {
+                out.push((cell, 20.0 * noise(&mut s)));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn second_order_sweep_ends_at_a_fixed_point() {
+        let cases: [(&[usize], &[f64], f64); 5] = [
+            (&[80, 70], &[1.0], 0.0),
+            (&[80, 70], &[0.4, 1.3], 0.2),
+            (&[30, 25, 20], &[1.0], 0.1),
+            (&[30, 25, 20], &[1.0, 0.5, 2.0], 0.25),
+            (&[9, 8, 7, 6], &[1.0], 0.15),
+        ];
+        for (k, (shape, cell, walls)) in cases.into_iter().enumerate() {
+            let speed = random_map(shape, cell, walls, 5 + k as u64);
+            for seed in 1..=4u64 {
+                let src = sources(&speed, 6, 1000 * k as u64 + seed);
+                let r = match shape.len() {
+                    2 => residual::<2>(&speed, &src),
+                    3 => residual::<3>(&speed, &src),
+                    _ => residual::<4>(&speed, &src),
+                };
+                assert!(
+                    r <= SECOND_TOL,
+                    "case {k} {shape:?} seed {seed}: residual {r:e}"
+                );
+            }
+        }
     }
 }

@@ -295,7 +295,7 @@ fn exact_edt_is_euclidean_and_fast_marching_is_close() {
 }
 
 /// Deterministic pseudo-random numbers in [0, 1) for test maps (xorshift).
-fn noise(seed: &mut u64) -> f64 {
+pub(crate) fn noise(seed: &mut u64) -> f64 {
     *seed ^= *seed << 13;
     *seed ^= *seed >> 7;
     *seed ^= *seed << 17;
@@ -303,7 +303,7 @@ fn noise(seed: &mut u64) -> f64 {
 }
 
 /// A speed map with random obstacles (about `walls` of the cells) and speeds in [0.1, 1].
-fn random_map(shape: &[usize], cell: &[f64], walls: f64, seed: u64) -> Grid<f64> {
+pub(crate) fn random_map(shape: &[usize], cell: &[f64], walls: f64, seed: u64) -> Grid<f64> {
     let mut s = seed.max(1);
     let mut g = Grid::new(shape, cell, 1.0).unwrap();
     for v in g.data_mut() {

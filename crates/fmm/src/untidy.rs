@@ -15,8 +15,9 @@
 
 use crate::stencil::{BLOCKED, FROZEN, SOURCE, Speed, Stencil, TRIAL, solve_quadratic};
 
-/// A source that has been processed: fixed, never queued again.
-const FIXED: u8 = 5;
+/// A source that has been processed: fixed, never queued again (the source bit kept, so
+/// one test sees padding, walls and sources).
+const FIXED: u8 = SOURCE | 1;
 
 /// Most buckets in the ring. Speed ratios beyond what this covers widen the buckets instead
 /// (more cells visited twice, same result).
@@ -115,7 +116,7 @@ pub(crate) fn untidy<const D: usize, S: Speed>(
                         let sn = state[pn];
                         // Padding, walls and sources never change; a neighbour already
                         // earlier than this cell cannot gain from it.
-                        if sn >= BLOCKED || t[pn] <= tp {
+                        if sn & (SOURCE | BLOCKED) != 0 || t[pn] <= tp {
                             continue;
                         }
                         let v = godunov(st, t, pn, speed.slowness(inb));
