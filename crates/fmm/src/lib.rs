@@ -108,8 +108,8 @@ pub enum Solver {
     /// Measured (CPU ms of the solve, `examples/timing.rs`, 2-core machine shared with other
     /// work; source at the centre), first order sweep / untidy / Fast Marching:
     /// 2000x2000 speed 1: 116 / 664 / 990; 2000x2000 smooth field: 206 / 809 / 1734;
-    /// 200^3 speed 1: 484 / 3482 / 5733. Second order sweep / Fast Marching: 162 / 1088,
-    /// 283 / 1813, 843 / 6718 (1.4x, 1.4x and 1.7x the first-order sweep).
+    /// 200^3 speed 1: 484 / 3482 / 5733. Second order sweep / Fast Marching: 152 / 1088,
+    /// 256 / 1813, 690 / 6718 (1.3x, 1.3x and 1.4x the first-order sweep).
     Sweep,
 }
 

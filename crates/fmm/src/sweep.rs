@@ -11,7 +11,7 @@
 //! the wrong side before the pass from the right side corrects them. Measured on the maps
 //! of issue 3 (point source at the centre): 4 passes and 1.25 updates a cell at 2000x2000
 //! speed 1, 12 passes and 2.3 updates on the smooth field, 8 passes and 1.87 updates at
-//! 200^3; second order about the same counts. What remains is compute: along a row each
+//! 200^3; second order about the same counts (1.25, 2.24 and 1.98). What remains is compute: along a row each
 //! update waits on the one before, which is why two rows run side by side (see `visit`).
 //!
 //! First order: the result is the same as Fast Marching's up to rounding, for the reason
@@ -21,11 +21,14 @@
 //! upwind equations.
 //!
 //! Second order: the same passes with Sethian's second-order update from all neighbours. It
-//! is not monotone, so a time may rise as well as fall; a cell unlocks its neighbours one
-//! and two steps away (it is their `a2`) when its time moves by more than [`SECOND_TOL`]
-//! relative, and the passes stop when none does (capped at [`MAX_ROUNDS`] rounds of `2^D`
-//! passes, never reached on the tested maps). The fixed point is what exact second-order
-//! Fast Marching computes wherever its freezing order does not matter (see `Solver::Sweep`).
+//! is not monotone, so a time may rise as well as fall. A cell whose time moves by more
+//! than [`SECOND_TOL`] relative unlocks its neighbours; they also answer, as relays, for
+//! the cells two steps away, which read the moved time as their `a2` (see
+//! `Locks::unlock_around2`). The passes stop when no time moves (capped at [`MAX_ROUNDS`]
+//! rounds of `2^D` passes, never reached on the tested maps), at a fixed point of the
+//! update (tested: every cell within [`SECOND_TOL`] of its update). That fixed point is what
+//! exact second-order Fast Marching computes wherever its freezing order does not matter
+//! (see `Solver::Sweep`).
 
 use crate::stencil::{
     BLOCKED, FAR, ONE_THIRD, SOURCE, Speed, Stencil, solve_orders, solve_quadratic,
