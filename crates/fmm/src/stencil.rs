@@ -4,9 +4,9 @@
 //! Each solver keeps a state byte per cell in an array padded by one cell on every side of
 //! every axis, plus one plane more at either end of the first axis, the padding marked
 //! [`BLOCKED`]. A neighbour is then `p ± pstride`, and the cell beyond it `p ± 2 pstride`,
-//! always inside the array, found with no division; the same step on the unpadded arrays (times, speed) is
-//! `i ± stride`; an unpadded neighbour index is only used after its state byte says it is an
-//! interior cell.
+//! always inside the array and found with no division; the same step on the unpadded
+//! arrays (times, speed) is `i ± stride`; an unpadded neighbour index is only used after its
+//! state byte says it is an interior cell.
 
 use crate::grid::Grid;
 
@@ -439,9 +439,9 @@ pub(crate) fn upwind<const D: usize, const SECOND: bool>(
 /// (the other one infinite; `second` when some `c2` is finite): the root of
 /// [`solve_quadratic`] with each axis weighted by its order.
 ///
-/// Most updates with second-order axes also have first-order ones (a fifth of them in 2-D,
-/// two fifths in 3-D, measured on issue 3's maps) whose value lies above the time, so they
-/// take no part. The second-order axes are therefore solved alone, with the equal-weight
+/// Many updates with second-order axes also have first-order ones (a fifth of them in 2-D,
+/// two fifths in 3-D, measured on issue 3's maps), nearly always with a value above the
+/// time, so that they take no part. The second-order axes are therefore solved alone, with the equal-weight
 /// table, and the mixed solve runs only if a first-order value lies below that time. Both
 /// give the root of the same equation (an axis whose value is not below the root does not
 /// enter it), and in the same arithmetic wherever the mixed solve would have stopped before

@@ -167,17 +167,7 @@ impl<const D: usize> Locks<'_, D> {
     /// later than `m` keeps its time: the value of its axis through `m` is at least `T(m)`.
     #[inline(always)]
     fn relay(&mut self, st: &Stencil<D>, t: &[f64], m: usize, row: usize) {
-        let tm = t[m];
-        for d in 0..D {
-            let ps = st.pstrides[d];
-            let rs = self.rstrides[d];
-            for (q, rq) in [(m - ps, row - rs), (m + ps, row + rs)] {
-                if self.state[q] == LOCKED && t[q] > tm {
-                    self.state[q] = PLAIN;
-                    self.rows[rq] = true;
-                }
-            }
-        }
+        self.unlock_around(st, t, m, row, t[m]);
     }
 }
 
@@ -380,11 +370,11 @@ mod tests {
             state[p] = SOURCE;
             queue.push((p, i));
         }
-        let passable = speed.data().iter().filter(|&&f| f > 0.0);
+        let (f_min, f_max) = crate::check_speed(speed).unwrap();
         let field = Field {
             f: speed.data(),
-            f_max: passable.clone().fold(0.0, |m, &f| f.max(m)),
-            f_min: passable.fold(f64::INFINITY, |m, &f| f.min(m)),
+            f_max,
+            f_min,
         };
         sweep::<D, true, _>(&st, &mut state, &mut t, field, queue);
         let n = st.shape[D - 1];
