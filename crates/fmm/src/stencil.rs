@@ -441,11 +441,12 @@ pub(crate) fn upwind<const D: usize, const SECOND: bool>(
 ///
 /// Many updates with second-order axes also have first-order ones (a fifth of them in 2-D,
 /// two fifths in 3-D, measured on issue 3's maps), nearly always with a value above the
-/// time, so that they take no part. The second-order axes are therefore solved alone, with the equal-weight
-/// table, and the mixed solve runs only if a first-order value lies below that time. Both
-/// give the root of the same equation (an axis whose value is not below the root does not
-/// enter it), and in the same arithmetic wherever the mixed solve would have stopped before
-/// the first-order axis; only a value within rounding of the root can tell them apart.
+/// time, so that they take no part. The second-order axes are therefore solved alone, with
+/// the equal-weight table, and the mixed solve runs only if a first-order value lies below
+/// that time. Both give the root of the same equation (an axis whose value is not below the
+/// root does not enter it), and in the same arithmetic wherever the mixed solve would have
+/// stopped before the first-order axis; only a value within rounding of the root can tell
+/// them apart.
 #[inline(always)]
 pub(crate) fn solve_orders<const D: usize>(
     st: &Stencil<D>,
