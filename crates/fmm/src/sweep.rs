@@ -354,10 +354,14 @@ mod tests {
     use crate::stencil::Field;
     use crate::tests::{noise, random_map};
 
-    /// Runs the second-order sweep on `speed` from `sources` (cell, time) and returns the
-    /// largest `|update(p) - T(p)| / max(|T(p)|, 1)` over the cells it solved: what the
-    /// locks promise is at most [`SECOND_TOL`], whatever order the passes took.
-    fn residual<const D: usize>(speed: &Grid<f64>, sources: &[(Vec<usize>, f64)]) -> f64 {
+    /// Runs the sweep on `speed` from `sources` (cell, time) and returns the largest
+    /// `|update(p) - T(p)| / max(|T(p)|, 1)` over the cells it solved: what the locks
+    /// promise is 0 at first order (up to rounding) and at most [`SECOND_TOL`] at second,
+    /// whatever order the passes took.
+    fn residual<const D: usize, const SECOND: bool>(
+        speed: &Grid<f64>,
+        sources: &[(Vec<usize>, f64)],
+    ) -> f64 {
         let st = Stencil::<D>::new(speed);
         let blocked = |i: usize| speed.data()[i] == 0.0;
         let mut state = st.states(|i| if blocked(i) { BLOCKED } else { FAR });
@@ -376,7 +380,7 @@ mod tests {
             f_max,
             f_min,
         };
-        sweep::<D, true, _>(&st, &mut state, &mut t, field, queue);
+        sweep::<D, SECOND, _>(&st, &mut state, &mut t, field, queue);
         let n = st.shape[D - 1];
         let mut worst = 0.0f64;
         st.for_each_row(|i0, p0| {
@@ -390,7 +394,7 @@ mod tests {
                 if s != LOCKED {
                     continue;
                 }
-                let v = update::<D, true>(&st, &t, p, field.slowness(i0 + k));
+                let v = update::<D, SECOND>(&st, &t, p, field.slowness(i0 + k));
                 if v != t[p] {
                     worst = worst.max((v - t[p]).abs() / t[p].abs().max(1.0));
                 }
@@ -428,7 +432,7 @@ mod tests {
     }
 
     #[test]
-    fn second_order_sweep_ends_at_a_fixed_point() {
+    fn sweeps_end_at_a_fixed_point() {
         let cases: [(&[usize], &[f64], f64); 5] = [
             (&[80, 70], &[1.0], 0.0),
             (&[80, 70], &[0.4, 1.3], 0.2),
@@ -440,14 +444,29 @@ mod tests {
             let speed = random_map(shape, cell, walls, 5 + k as u64);
             for seed in 1..=4u64 {
                 let src = sources(&speed, 6, 1000 * k as u64 + seed);
-                let r = match shape.len() {
-                    2 => residual::<2>(&speed, &src),
-                    3 => residual::<3>(&speed, &src),
-                    _ => residual::<4>(&speed, &src),
+                let (r1, r2) = match shape.len() {
+                    2 => (
+                        residual::<2, false>(&speed, &src),
+                        residual::<2, true>(&speed, &src),
+                    ),
+                    3 => (
+                        residual::<3, false>(&speed, &src),
+                        residual::<3, true>(&speed, &src),
+                    ),
+                    _ => (
+                        residual::<4, false>(&speed, &src),
+                        residual::<4, true>(&speed, &src),
+                    ),
                 };
+                // First order: an unchanged update is bit-identical (the axes it did not use
+                // stay out of its arithmetic), so the residual is exactly 0.
+                assert_eq!(
+                    r1, 0.0,
+                    "case {k} {shape:?} seed {seed}: first-order residual"
+                );
                 assert!(
-                    r <= SECOND_TOL,
-                    "case {k} {shape:?} seed {seed}: residual {r:e}"
+                    r2 <= SECOND_TOL,
+                    "case {k} {shape:?} seed {seed}: second-order residual {r2:e}"
                 );
             }
         }
