@@ -108,16 +108,22 @@ mod tests {
         assert_eq!(SchedTimes::parse("12 x 3"), None);
         assert_eq!(SchedTimes::parse("12"), None);
 
+        // The kernel adds a running thread's time at its scheduler ticks, so a few
+        // milliseconds of work may not show yet: work until it does, for at most 2 s.
         let before = SchedTimes::of_self().unwrap();
+        let start = std::time::Instant::now();
         let mut x = 0u64;
-        for i in 0..5_000_000u64 {
-            x = x.wrapping_mul(31).wrapping_add(i);
+        let mut after = before;
+        while after.since(&before).ran == Duration::ZERO && start.elapsed().as_secs() < 2 {
+            for i in 0..1_000_000u64 {
+                x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(i));
+            }
+            after = SchedTimes::of_self().unwrap();
         }
-        std::hint::black_box(x);
-        let after = SchedTimes::of_self().unwrap();
         assert!(
             after.since(&before).ran > Duration::ZERO,
-            "{before:?} {after:?}"
+            "{before:?} {after:?} after {:?} of work",
+            start.elapsed()
         );
         assert_eq!(
             SchedTimes {
