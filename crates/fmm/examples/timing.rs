@@ -1,7 +1,7 @@
 //! Times one solve on the benchmark grids of issue 3:
 //! `cargo run --release -p fmm --example timing -- GRID ORDER SOLVER [REPEAT]`, GRID one of
-//! `500`, `2000`, `500s`, `2000s` (smooth field), `200c` (cube); ORDER 1 or 2; SOLVER `fmm`
-//! or another name `Solver::from_str` knows.
+//! `500`, `2000`, `500s`, `2000s` (smooth field), `Nc` (cube of side N, e.g. `200c`);
+//! ORDER 1 or 2; SOLVER `fmm` or another name `Solver::from_str` knows.
 
 use std::time::Instant;
 
@@ -20,8 +20,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "500" => (vec![500, 500], false),
         "500s" => (vec![500, 500], true),
         "2000s" => (vec![2000, 2000], true),
-        "200c" => (vec![200, 200, 200], false),
-        _ => (vec![2000, 2000], false),
+        "2000" => (vec![2000, 2000], false),
+        // `Nc`: a cube of side N.
+        cube => match cube.strip_suffix('c').map(str::parse::<usize>) {
+            Some(Ok(n)) => (vec![n, n, n], false),
+            _ => return Err(format!("unknown grid {cube}").into()),
+        },
     };
     let mut speed = Grid::new(&shape, &[1.0], 1.0)?;
     if smooth {
