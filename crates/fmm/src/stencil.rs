@@ -22,9 +22,18 @@ pub(crate) const SOURCE: u8 = 4;
 /// as `SOURCE` is: the sweep keeps its own states in the bits below them.)
 pub(crate) const BLOCKED: u8 = 8;
 
-/// `1 / 3`: the second-order difference's `(4 a1 - a2) / 3` as a product (a division
-/// would sit on the chain of updates a sweep waits on).
-pub(crate) const ONE_THIRD: f64 = 1.0 / 3.0;
+/// The value `(4 a1 - a2) / 3` that a second-order one-sided difference puts in the
+/// quadratic in place of the neighbour time `a1` (`a2` the cell beyond it), written as
+/// `a1 * 4/3 - a2 / 3`: in a sweep `a1` is often the time the previous update has just
+/// written, and this way only a product and a difference wait on it, not three steps (a
+/// division there would cost more still). Every solver uses this one, so they agree to the
+/// last bit.
+#[inline(always)]
+pub(crate) fn second_value(a1: f64, a2: f64) -> f64 {
+    const FOUR_THIRDS: f64 = 4.0 / 3.0;
+    const ONE_THIRD: f64 = 1.0 / 3.0;
+    a1 * FOUR_THIRDS - a2 * ONE_THIRD
+}
 
 /// Strides and weights for a grid of `D` axes.
 #[derive(Debug, Clone)]
@@ -425,7 +434,7 @@ pub(crate) fn upwind<const D: usize, const SECOND: bool>(
             if state[p2] == FROZEN {
                 let a2 = t[i2];
                 if a2 <= a1 {
-                    c2[d] = (4.0 * a1 - a2) * ONE_THIRD;
+                    c2[d] = second_value(a1, a2);
                     c1[d] = f64::INFINITY;
                     second = true;
                 }

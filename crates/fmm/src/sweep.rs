@@ -32,7 +32,7 @@
 //! (see `Solver::Sweep`).
 
 use crate::stencil::{
-    BLOCKED, FAR, ONE_THIRD, SOURCE, Speed, Stencil, solve_orders, solve_quadratic,
+    BLOCKED, FAR, SOURCE, Speed, Stencil, second_value, solve_orders, solve_quadratic,
 };
 
 // A sweep's states are bits, so that the tests on the hot path are single comparisons.
@@ -126,7 +126,7 @@ fn update<const D: usize, const SECOND: bool>(
         // changes from cell to cell (a fifth of the updates in 2-D, two fifths in 3-D, mix
         // the orders), so the choice is a select, not a branch the processor would guess.
         let two = a1 < f64::INFINITY && a2 <= a1;
-        let diff2 = (4.0 * a1 - a2) * ONE_THIRD;
+        let diff2 = second_value(a1, a2);
         c2[d] = if two { diff2 } else { f64::INFINITY };
         c1[d] = if two { f64::INFINITY } else { a1 };
         second |= two;
