@@ -291,6 +291,32 @@ fn visit<const D: usize, const SECOND: bool, S: Speed>(
     }
 }
 
+/// One pass over two neighbouring rows side by side (see [`visit`]), each given by the
+/// padded and unpadded index of its first cell and its row index, along the last axis
+/// backwards with `BACK`. Out of line, so that the registers are given to this loop alone.
+#[inline(never)]
+fn two_rows<const D: usize, const SECOND: bool, S: Speed, const BACK: bool>(
+    st: &Stencil<D>,
+    locks: &mut Locks<'_, D>,
+    t: &mut [f64],
+    speed: S,
+    [(pa, ia, ra), (pb, ib, rb)]: [(usize, usize, usize); 2],
+    n: usize,
+) {
+    // State and times of one length again (see `sweep`).
+    let t = &mut t[..locks.state.len()];
+    let at = |j: usize| if BACK { n - 1 - j } else { j };
+    let ka = at(0);
+    visit::<D, SECOND, S>(st, locks, t, speed, pa + ka, ia + ka, ra);
+    for j in 1..n {
+        let (ka, kb) = (at(j), at(j - 1));
+        visit::<D, SECOND, S>(st, locks, t, speed, pa + ka, ia + ka, ra);
+        visit::<D, SECOND, S>(st, locks, t, speed, pb + kb, ib + kb, rb);
+    }
+    let kb = at(n - 1);
+    visit::<D, SECOND, S>(st, locks, t, speed, pb + kb, ib + kb, rb);
+}
+
 /// Locked sweeping solve. `state` and `t` are padded (`t` infinite on padding and
 /// impassable cells, `state` `BLOCKED` there); `sources` are (padded, unpadded) indices of
 /// cells in state `SOURCE` with their times set; every other passable cell is [`FAR`].
@@ -375,15 +401,12 @@ pub(crate) fn sweep<const D: usize, const SECOND: bool, S: Speed>(
                 if locks.rows[row] || locks.rows[rb] {
                     locks.rows[row] = false;
                     locks.rows[rb] = false;
-                    let ka = at(0);
-                    visit::<D, SECOND, S>(st, &mut locks, t, speed, p0 + 1 + ka, i0 + ka, row);
-                    for j in 1..n_last {
-                        let (ka, kb) = (at(j), at(j - 1));
-                        visit::<D, SECOND, S>(st, &mut locks, t, speed, p0 + 1 + ka, i0 + ka, row);
-                        visit::<D, SECOND, S>(st, &mut locks, t, speed, pb + 1 + kb, ib + kb, rb);
+                    let rows = [(p0 + 1, i0, row), (pb + 1, ib, rb)];
+                    if back {
+                        two_rows::<D, SECOND, S, true>(st, &mut locks, t, speed, rows, n_last);
+                    } else {
+                        two_rows::<D, SECOND, S, false>(st, &mut locks, t, speed, rows, n_last);
                     }
-                    let kb = at(n_last - 1);
-                    visit::<D, SECOND, S>(st, &mut locks, t, speed, pb + 1 + kb, ib + kb, rb);
                 }
             } else if locks.rows[row] {
                 locks.rows[row] = false;
