@@ -107,9 +107,9 @@ pub enum Solver {
     ///
     /// Measured (CPU ms of the solve, `examples/timing.rs`, 2-core machine shared with other
     /// work; source at the centre), first order sweep / untidy / Fast Marching:
-    /// 2000x2000 speed 1: 116 / 664 / 990; 2000x2000 smooth field: 206 / 809 / 1734;
-    /// 200^3 speed 1: 484 / 3482 / 5733. Second order sweep / Fast Marching: 152 / 1088,
-    /// 256 / 1813, 690 / 6718 (1.3x, 1.3x and 1.4x the first-order sweep).
+    /// 2000x2000 speed 1: 120 / 664 / 990; 2000x2000 smooth field: 200 / 809 / 1734;
+    /// 200^3 speed 1: 468 / 3482 / 5733. Second order sweep / Fast Marching: 144 / 1132,
+    /// 244 / 1792, 592 / 5748 (1.20x, 1.22x and 1.26x the first-order sweep).
     Sweep,
 }
 

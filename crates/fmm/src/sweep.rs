@@ -10,7 +10,7 @@
 //! whole rows with no unlocked cell are skipped by a flag, and the cells a pass sets from
 //! the wrong side before the pass from the right side corrects them. Measured on the maps
 //! of issue 3 (point source at the centre): 4 passes and 1.25 updates a cell at 2000x2000
-//! speed 1, 12 passes and 2.3 updates on the smooth field, 8 passes and 1.87 updates at
+//! speed 1, 12 passes and 2.3 updates on the smooth field, 8 passes and 1.92 updates at
 //! 200^3; second order about the same counts (1.25, 2.24 and 1.98). What remains is
 //! compute: along a row each update waits on the one before, which is why two rows run
 //! side by side (see `visit`).
