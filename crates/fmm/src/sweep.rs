@@ -521,6 +521,36 @@ mod tests {
         out
     }
 
+    /// Constant speed, unit cells and whole-number source times make exact ties between
+    /// neighbouring times common, which random speeds never do. A neighbour whose time equals
+    /// the moved time must still answer for the cell beyond it (`t[m] >= v` in
+    /// `Locks::unlock_around2`): with `>` there, 17 of these 1200 maps end off the fixed
+    /// point, by up to 0.17 (e.g. 5x6 without walls, seed 74: 0.11).
+    #[test]
+    fn ties_between_equal_times_are_relayed() {
+        for n in [5usize, 6, 8, 10] {
+            for walls in [0.0, 0.2] {
+                for seed in 1..=150u64 {
+                    let mut speed = random_map(&[n, n + 1], &[1.0], walls, seed);
+                    for f in speed.data_mut().iter_mut().filter(|f| **f > 0.0) {
+                        *f = 1.0;
+                    }
+                    let mut src = sources(&speed, 1 + (seed % 4) as usize, 7 * seed + 1);
+                    for (k, s) in src.iter_mut().enumerate() {
+                        s.1 = ((seed as usize + k) % 4) as f64;
+                    }
+                    assert_eq!(
+                        residual::<2, false>(&speed, &src),
+                        0.0,
+                        "{n} {walls} {seed}"
+                    );
+                    let r2 = residual::<2, true>(&speed, &src);
+                    assert!(r2 <= SECOND_TOL, "{n} {walls} {seed}: {r2:e} from {src:?}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn sweeps_end_at_a_fixed_point() {
         let cases: [(&[usize], &[f64], f64); 5] = [
