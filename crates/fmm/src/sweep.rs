@@ -145,10 +145,47 @@ struct Locks<'a, const D: usize> {
 }
 
 impl<const D: usize> Locks<'_, D> {
-    /// Unlocks the passable, non-source neighbours of padded cell `p` (in row `row`) whose
-    /// time is later than `v`: the others cannot gain from a time of `v` here. `w` is the
-    /// [`row_window`] of `p`: the times of its neighbours along the row come from there, and
-    /// their states through one bounds test.
+    /// Gives each neighbour `q` of padded cell `p` (in row `row`) whose state `s` passes
+    /// `wants(s)` and whose time passes `later(T(q))` the state `to(s)`, and flags its row.
+    /// `w` is the [`row_window`] of `p`: the times of its neighbours along the row come from
+    /// there, and their states through one bounds test.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn mark(
+        &mut self,
+        st: &Stencil<D>,
+        t: &[f64],
+        w: &[f64; 5],
+        p: usize,
+        row: usize,
+        wants: impl Fn(u8) -> bool,
+        later: impl Fn(f64) -> bool,
+        to: impl Fn(u8) -> u8,
+    ) {
+        for d in 0..D - 1 {
+            let ps = st.pstrides[d];
+            let rs = self.rstrides[d];
+            for (q, rq) in [(p - ps, row - rs), (p + ps, row + rs)] {
+                let s = self.state[q];
+                if wants(s) && later(t[q]) {
+                    self.state[q] = to(s);
+                    self.rows[rq] = true;
+                }
+            }
+        }
+        let along = &mut self.state[p - 1..p + 2];
+        for (k, tq) in [(0, w[1]), (2, w[3])] {
+            let s = along[k];
+            if wants(s) && later(tq) {
+                along[k] = to(s);
+                self.rows[row] = true;
+            }
+        }
+    }
+
+    /// Unlocks the passable, non-source neighbours of padded cell `p` (in row `row`,
+    /// [`row_window`] `w`) whose time is later than `v`: the others cannot gain from a time
+    /// of `v` here.
     #[inline(always)]
     fn unlock_around(
         &mut self,
@@ -159,23 +196,7 @@ impl<const D: usize> Locks<'_, D> {
         row: usize,
         v: f64,
     ) {
-        for d in 0..D - 1 {
-            let ps = st.pstrides[d];
-            let rs = self.rstrides[d];
-            for (q, rq) in [(p - ps, row - rs), (p + ps, row + rs)] {
-                if self.state[q] == LOCKED && t[q] > v {
-                    self.state[q] = PLAIN;
-                    self.rows[rq] = true;
-                }
-            }
-        }
-        let along = &mut self.state[p - 1..p + 2];
-        for (k, tq) in [(0, w[1]), (2, w[3])] {
-            if along[k] == LOCKED && tq > v {
-                along[k] = PLAIN;
-                self.rows[row] = true;
-            }
-        }
+        self.mark(st, t, w, p, row, |s| s == LOCKED, |tq| tq > v, |_| PLAIN);
     }
 
     /// Second order: after the time of `p` (in row `row`) has moved, `v` the least of its
@@ -202,25 +223,16 @@ impl<const D: usize> Locks<'_, D> {
     ) {
         // Locked, a source, or waiting with nothing to answer for.
         let answers = |sm: u8| sm & !(SOURCE | PLAIN) == 0;
-        for d in 0..D - 1 {
-            let ps = st.pstrides[d];
-            let rs = self.rstrides[d];
-            for (m, rm) in [(p - ps, row - rs), (p + ps, row + rs)] {
-                let sm = self.state[m];
-                if answers(sm) && t[m] >= v {
-                    self.state[m] = (sm & SOURCE) | RELAY;
-                    self.rows[rm] = true;
-                }
-            }
-        }
-        let along = &mut self.state[p - 1..p + 2];
-        for (k, tm) in [(0, w[1]), (2, w[3])] {
-            let sm = along[k];
-            if answers(sm) && tm >= v {
-                along[k] = (sm & SOURCE) | RELAY;
-                self.rows[row] = true;
-            }
-        }
+        self.mark(
+            st,
+            t,
+            w,
+            p,
+            row,
+            answers,
+            |tm| tm >= v,
+            |sm| (sm & SOURCE) | RELAY,
+        );
     }
 
     /// A [`RELAY`] cell `m` (in row `row`, [`row_window`] `w`) whose time did not move, or a
