@@ -236,10 +236,10 @@ impl<const D: usize> Locks<'_, D> {
     }
 
     /// A [`RELAY`] cell `m` (in row `row`, [`row_window`] `w`) whose time did not move, or a
-    /// source: unlocks
-    /// its locked neighbours later than it, since one of them may read, through `m`, a
-    /// neighbour of `m` that did move (see [`Locks::unlock_around2`]). A neighbour not
-    /// later than `m` keeps its time: the value of its axis through `m` is at least `T(m)`.
+    /// source: unlocks its locked neighbours later than it, since one of them may read,
+    /// through `m`, a neighbour of `m` that did move (see [`Locks::unlock_around2`]). A
+    /// neighbour not later than `m` keeps its time: the value of its axis through `m` is at
+    /// least `T(m)`.
     #[inline(always)]
     fn relay(&mut self, st: &Stencil<D>, t: &[f64], w: &[f64; 5], m: usize, row: usize) {
         self.unlock_around(st, t, w, m, row, w[2]);
@@ -292,8 +292,8 @@ fn visit<const D: usize, const SECOND: bool, S: Speed>(
             locks.unlock_around(st, t, &w, p, row, v);
         }
     } else {
-        // Plain comparisons, not `f64::max`/`min`: no time here is NaN, and the NaN
-        // handling of those would cost a third of this test.
+        // Relative to the new time itself, near 0 too (no `max(|v|, 1)`: its NaN handling
+        // cost a third of this test, and a relative band is as safe from rounding there).
         if (v - old).abs() > SECOND_TOL * v.abs() {
             t[p] = v;
             locks.unlock_around2(st, t, &w, p, row, if v < old { v } else { old });
