@@ -1,12 +1,19 @@
-"""The LASA Handwriting benchmark: FM Learning (Marcha's planner) against a DMP baseline.
+"""The LASA Handwriting benchmark, leave-one-out: FM Learning (Marcha's planner, both
+learning methods) against a DMP and a GMR baseline.
 
 Run through `bash tests/lasa/run.sh`, which makes the venv, builds the Rust half
 (`crates/planner/examples/lasa.rs`) and calls the steps in order:
 
     python lasa.py selfcheck          metrics on curves with known answers; exits 1 if wrong
-    python lasa.py export OUT         demonstration CSVs and one task file per shape
-    (lasa OUT)                        FM Learning + reproductions, in Rust
-    python lasa.py evaluate OUT       DMP baseline, metrics, table, CSV, picture
+    python lasa.py export OUT         demonstration CSVs and two task files per shape
+    (lasa OUT)                        FM Learning, 7 folds per shape and method, in Rust
+    python lasa.py evaluate OUT       DMP and GMR folds, metrics, table, CSV, picture
+
+Leave-one-out: for each shape and each of its 7 demonstrations, every method learns from
+the other 6, reproduces from the held-out demonstration's first point, and is scored against
+the held-out demonstration (26 single-pattern shapes x 7 = 182 runs, the 4 multi-pattern
+shapes reported apart). Nothing is tuned on the held-out demonstration: every parameter below
+is fixed for all shapes and folds.
 
 Units: LASA gives positions in millimetres (within about +-50, goal at the origin). The
 planner's Cartesian spaces are in metres, so the CSVs and task files are in metres and every
@@ -17,6 +24,7 @@ The data set's licence forbids redistribution: it is read from the installed
 """
 
 import csv
+import math
 import os
 import sys
 import time
@@ -28,10 +36,12 @@ import numpy as np
 
 #: Cells along the longer side of each shape's box; the cells are square.
 CELLS = 200
-#: FM Learning's area of influence, in millimetres.
-AOI_MM = 3.0
-#: FM Learning's saturation.
-SAT = 0.02
+#: FM Learning per method (`learning.method`): area of influence (mm), saturation,
+#: speed across the demonstrated direction over the speed along it (`flow` only).
+FM = {
+    "paper": {"aoi_mm": 3.0, "sat": 0.02},
+    "flow": {"aoi_mm": 3.0, "sat": 0.02, "across": 0.2},
+}
 #: Sigma of the final Gaussian smoothing (step 6), in millimetres; 0 = off.
 SMOOTHING_MM = 0.0
 #: Free space around the demonstrations (and the goal), as a fraction of the shape's extent;
@@ -42,9 +52,17 @@ MARGIN = 0.10
 N_RESAMPLE = 1000
 #: "Reached the goal": the last point within this fraction of the shape's extent of it.
 REACH_FRACTION = 0.01
-#: The DMP baseline: fitted on this demonstration, rolled out from every other's start.
-DMP_FIT_DEMO = 0
+#: The DMP baseline (`movement_primitives`): fitted on one training demonstration (the first
+#: one that is not held out), this many weights per axis, library defaults otherwise.
 DMP_WEIGHTS_PER_DIM = 50
+#: The GMR baseline (`gmr`): a dynamical system xdot = E[xdot | x] from a Gaussian mixture
+#: of (x, xdot) over the 6 training demonstrations, this many components, seeded; integrated
+#: with the demonstrations' time step for at most this many times the held-out duration (as
+#: long as the DMP rolls out; a GMR system is not guaranteed stable, and a run that has not
+#: reached the goal by then is counted as not arriving).
+GMR_COMPONENTS = 8
+GMR_SEED = 0
+GMR_MAX_DURATION = 1.0
 
 MM = 1e-3  # metres per millimetre
 
@@ -195,11 +213,17 @@ def extent_of(demos):
     return float(np.max(pts.max(axis=0) - pts.min(axis=0)))
 
 
+def is_multi(name):
+    """The 4 multi-pattern shapes (several different motions in one shape)."""
+    return name.startswith("Multi_Models")
+
+
 def export(out):
     os.makedirs(out, exist_ok=True)
     names = shape_names()
     if len(names) != 30:
         sys.exit(f"expected the 30 LASA shapes, found {len(names)}")
+    reach_mm = max(2.0 * p["aoi_mm"] for p in FM.values())
     for name in names:
         demos = load_shape(name)
         if len(demos) != 7:
@@ -220,50 +244,120 @@ def export(out):
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         ext = float(np.max(hi - lo))
         cell = ext * (1 + 2 * MARGIN) / CELLS
-        margin = max(MARGIN * ext, AOI_MM + 2 * cell)
+        margin = max(MARGIN * ext, reach_mm + 2 * cell)
         lo, hi = lo - margin, hi + margin
         cell = float(np.max(hi - lo)) / CELLS
-        with open(os.path.join(d, "task.toml"), "w") as fh:
-            fh.write(
-                f"# LASA {name}: written by tests/lasa/lasa.py (millimetres / 1000 = metres).\n"
-                "# The shape's 7 demonstrations and the origin, with a margin; no walls or\n"
-                "# obstacles: free space, so W = 1 and the capped map is `sat` everywhere.\n"
-                f"goal = [0.0, 0.0]\n\n[space]\ncolumns = [\"x\", \"y\"]\n"
-                f"lower = [{lo[0] * MM:.9f}, {lo[1] * MM:.9f}]\n"
-                f"upper = [{hi[0] * MM:.9f}, {hi[1] * MM:.9f}]\n"
-                f"cell = {cell * MM:.9f}\nwalls = false\n\n"
-                f"[learning]\naoi = {AOI_MM * MM:.9f}\nsat = {SAT}\n"
-                f"smoothing = {SMOOTHING_MM * MM:.9f}\n"
-                "demonstrations = [" + ", ".join(f'"{f}"' for f in files) + "]\n"
-            )
+        for method, p in FM.items():
+            extra = f"across = {p['across']}\n" if "across" in p else ""
+            with open(os.path.join(d, f"task-{method}.toml"), "w") as fh:
+                fh.write(
+                    f"# LASA {name}: written by tests/lasa/lasa.py (millimetres / 1000 = metres).\n"
+                    "# The shape's 7 demonstrations and the origin, with a margin; no walls or\n"
+                    "# obstacles: free space, so W = 1 and the capped map is `sat` everywhere.\n"
+                    f"goal = [0.0, 0.0]\n\n[space]\ncolumns = [\"x\", \"y\"]\n"
+                    f"lower = [{lo[0] * MM:.9f}, {lo[1] * MM:.9f}]\n"
+                    f"upper = [{hi[0] * MM:.9f}, {hi[1] * MM:.9f}]\n"
+                    f"cell = {cell * MM:.9f}\nwalls = false\n\n"
+                    f"[learning]\nmethod = \"{method}\"\naoi = {p['aoi_mm'] * MM:.9f}\n"
+                    f"sat = {p['sat']}\n{extra}smoothing = {SMOOTHING_MM * MM:.9f}\n"
+                    "demonstrations = [" + ", ".join(f'"{f}"' for f in files) + "]\n"
+                )
     with open(os.path.join(out, "shapes.txt"), "w") as fh:
         fh.write("\n".join(names) + "\n")
     print(f"exported {len(names)} shapes x 7 demonstrations to {out}")
 
 
 # ---------------------------------------------------------------------------------------
-# Evaluate: DMP baseline, metrics, table, CSV, picture.
+# Baselines, fold by fold.
 
 
-def dmp_shape(demos):
-    """DMP fitted on demo DMP_FIT_DEMO, rolled out from every other start to the origin.
-    Returns ({k: rollout (n, 2) mm}, seconds)."""
+def dmp_fold(demos, k):
+    """DMP fitted on the first training demonstration, rolled out from demo k's start."""
     from movement_primitives.dmp import DMP
 
-    t0 = time.perf_counter()
-    t, pos = demos[DMP_FIT_DEMO]
+    fit = 1 if k == 0 else 0
+    t, pos = demos[fit]
     t = t - t[0]
     dt = float(np.mean(np.diff(t)))
     dmp = DMP(n_dims=2, execution_time=float(t[-1]), dt=dt, n_weights_per_dim=DMP_WEIGHTS_PER_DIM)
     dmp.imitate(t, pos)
-    out = {}
-    for k, (_, p) in enumerate(demos):
-        if k == DMP_FIT_DEMO:
-            continue
-        dmp.configure(start_y=p[0], goal_y=np.zeros(2))
-        _, y = dmp.open_loop()
-        out[k] = y
-    return out, time.perf_counter() - t0
+    dmp.configure(start_y=demos[k][1][0], goal_y=np.zeros(2))
+    _, y = dmp.open_loop()
+    return y
+
+
+class Gmr:
+    """The GMR dynamical system xdot = E[xdot | x] of a Gaussian mixture over (x, xdot).
+
+    The mixture is fitted by scikit-learn's EM (full covariances, seeded; `gmr`'s own EM takes
+    about 10 s a fold here) and handed to `gmr.GMM`, whose `predict` is the regression. The
+    integration calls `velocity`, the same conditional mean written out for one point in
+    2-D (about 50 times faster than a `predict` call a step); `check` compares the two."""
+
+    def __init__(self, demos):
+        from gmr import GMM
+        from sklearn.mixture import GaussianMixture
+
+        xs, vs = [], []
+        for t, p in demos:
+            xs.append(p)
+            vs.append(np.gradient(p, t, axis=0))
+        data = np.hstack([np.concatenate(xs), np.concatenate(vs)])
+        em = GaussianMixture(n_components=GMR_COMPONENTS, covariance_type="full", random_state=GMR_SEED)
+        em.fit(data)
+        self.gmm = GMM(n_components=GMR_COMPONENTS, priors=em.weights_, means=em.means_,
+                       covariances=em.covariances_)
+        self.mx, self.mv = em.means_[:, :2], em.means_[:, 2:]
+        sxx = em.covariances_[:, :2, :2]
+        svx = em.covariances_[:, 2:, :2]
+        inv = np.linalg.inv(sxx)
+        gain = svx @ inv
+        logp = np.log(em.weights_) - 0.5 * np.log(np.linalg.det(sxx))
+        self.rows = [
+            tuple(float(v) for v in (self.mx[i, 0], self.mx[i, 1], inv[i, 0, 0], inv[i, 0, 1], inv[i, 1, 1],
+                                     logp[i], self.mv[i, 0], self.mv[i, 1], gain[i, 0, 0], gain[i, 0, 1],
+                                     gain[i, 1, 0], gain[i, 1, 1]))
+            for i in range(GMR_COMPONENTS)
+        ]
+
+    def velocity(self, x):
+        # Plain floats: on 8 components a step is ~20x cheaper than numpy's small-array calls.
+        x0, x1 = float(x[0]), float(x[1])
+        logw, v0, v1 = [], [], []
+        for m0, m1, a, b, c, lp, u0, u1, g00, g01, g10, g11 in self.rows:
+            d0, d1 = x0 - m0, x1 - m1
+            # Log-sum-exp weights: far from every component the plain ones underflow to 0.
+            logw.append(lp - 0.5 * (a * d0 * d0 + 2.0 * b * d0 * d1 + c * d1 * d1))
+            v0.append(u0 + g00 * d0 + g01 * d1)
+            v1.append(u1 + g10 * d0 + g11 * d1)
+        top = max(logw)
+        w = [math.exp(v - top) for v in logw]
+        total = sum(w)
+        return np.array([sum(a * b for a, b in zip(w, v0)) / total, sum(a * b for a, b in zip(w, v1)) / total])
+
+    def check(self, points):
+        """Largest difference between `velocity` and `gmr`'s `predict` at `points`."""
+        want = self.gmm.predict(np.array([0, 1]), points)
+        got = np.array([self.velocity(x) for x in points])
+        return float(np.max(np.abs(got - want)) / max(1e-12, float(np.max(np.abs(want)))))
+
+
+def gmr_fold(demos, k, reach):
+    """GMR trained on every demonstration but k, integrated (explicit Euler, the
+    demonstrations' time step) from k's start until it is within `reach` of the goal or
+    GMR_MAX_DURATION times the held-out duration has passed (then it has not arrived)."""
+    model = Gmr([d for j, d in enumerate(demos) if j != k])
+    t, p = demos[k]
+    dt = float(np.mean(np.diff(t)))
+    steps = int(GMR_MAX_DURATION * (t[-1] - t[0]) / dt)
+    x = p[0].astype(float).copy()
+    out = [x.copy()]
+    for _ in range(steps):
+        x = x + dt * model.velocity(x)
+        out.append(x.copy())
+        if np.linalg.norm(x) <= reach:
+            break
+    return np.array(out), model
 
 
 def read_path(f):
@@ -273,104 +367,148 @@ def read_path(f):
 
 
 COLS = ["mean", "dtw", "frechet", "area", "reach"]
+METHODS = ["FM paper", "FM flow", "DMP", "GMR"]
+
+
+def score(path, demo, goal, ext):
+    if path is None:  # the descent failed: counts as not reaching, no distances
+        return {c: (0.0 if c == "reach" else np.nan) for c in COLS}
+    return metrics(path, demo, goal, ext)
 
 
 def evaluate(out):
     names = [n for n in open(os.path.join(out, "shapes.txt")).read().split() if n]
-    times = {}
+    fm_times = {}
     with open(os.path.join(out, "fm_times.csv")) as fh:
         for r in csv.DictReader(fh):
-            times[r["shape"]] = r
-    if set(times) != set(names):
-        sys.exit(f"fm_times.csv has {len(times)} shapes, expected {len(names)}")
-    rows, fm_all, dmp_all, fm_same = [], [], [], []
+            fm_times[(r["shape"], r["method"])] = r
+    if len(fm_times) != 2 * len(names):
+        sys.exit(f"fm_times.csv has {len(fm_times)} rows, expected {2 * len(names)}")
+    shapes = []  # (name, {method: [fold scores]}, {method: seconds}, in-sample {method: [scores]})
     pictures = []
     for name in names:
         demos = load_shape(name)
         ext = extent_of(demos)
         goal = np.zeros(2)
-        r = times[name]
-        fm_time = sum(float(r[c]) for c in ["first_wave_s", "learn_s", "second_wave_s", "descend_s"])
-        fm_paths, fm_m = {}, []
-        for k, (_, p) in enumerate(demos):
-            path = read_path(os.path.join(out, name, f"fm-{k}.csv"))
-            if path is None:  # the descent failed: counts as not reaching, no distances
-                fm_m.append({c: (0.0 if c == "reach" else np.nan) for c in COLS} | {"k": k})
-                continue
-            fm_paths[k] = path
-            fm_m.append(metrics(path, p, goal, ext) | {"k": k})
-        dmp_paths, dmp_time = dmp_shape(demos)
-        dmp_m = [metrics(y, demos[k][1], goal, ext) | {"k": k} for k, y in dmp_paths.items()]
-        fm_avg = {c: float(np.nanmean([m[c] for m in fm_m])) for c in COLS}
-        fm_same_avg = {c: float(np.nanmean([m[c] for m in fm_m if m["k"] != DMP_FIT_DEMO])) for c in COLS}
-        dmp_avg = {c: float(np.mean([m[c] for m in dmp_m])) for c in COLS}
-        fm_avg["time"], dmp_avg["time"], fm_same_avg["time"] = fm_time, dmp_time, fm_time
-        fm_all.append(fm_avg)
-        fm_same.append(fm_same_avg)
-        dmp_all.append(dmp_avg)
-        rows.append((name, int(r["cells"]), int(r["failed"]), fm_avg, dmp_avg))
-        pictures.append((name, demos, fm_paths, dmp_paths))
-
-    def avg(lst):
-        return {c: float(np.nanmean([m[c] for m in lst])) for c in COLS + ["time"]}
-
-    fm_mean, dmp_mean, fm_same_mean = avg(fm_all), avg(dmp_all), avg(fm_same)
-    print_table(rows, fm_mean, dmp_mean, fm_same_mean)
-    write_csv(os.path.join(out, "results.csv"), rows, fm_mean, dmp_mean)
+        reach = REACH_FRACTION * ext
+        folds = {m: [] for m in METHODS}
+        secs = {m: 0.0 for m in METHODS}
+        ins = {"FM paper": [], "FM flow": []}
+        paths = {m: {} for m in METHODS}
+        for method, key in (("paper", "FM paper"), ("flow", "FM flow")):
+            r = fm_times[(name, method)]
+            secs[key] = float(r["loo_s"])
+            for k in range(len(demos)):
+                p = read_path(os.path.join(out, name, f"loo-{method}-{k}.csv"))
+                folds[key].append(score(p, demos[k][1], goal, ext))
+                paths[key][k] = p
+                q = read_path(os.path.join(out, name, f"ins-{method}-{k}.csv"))
+                ins[key].append(score(q, demos[k][1], goal, ext))
+        for k in range(len(demos)):
+            t0 = time.perf_counter()
+            y = dmp_fold(demos, k)
+            secs["DMP"] += time.perf_counter() - t0
+            folds["DMP"].append(score(y, demos[k][1], goal, ext))
+            paths["DMP"][k] = y
+            t0 = time.perf_counter()
+            y, model = gmr_fold(demos, k, reach)
+            secs["GMR"] += time.perf_counter() - t0
+            if k == 0:
+                # The hand-written conditional mean is gmr's regression (else no table).
+                err = model.check(demos[k][1][::50])
+                if not err < 1e-9:
+                    sys.exit(f"{name}: the GMR velocity differs from gmr's predict by {err:.3g}")
+            folds["GMR"].append(score(y, demos[k][1], goal, ext))
+            paths["GMR"][k] = y
+        shapes.append((name, folds, secs, ins))
+        pictures.append((name, demos, paths))
+        print(f"  {name:<18} " + "  ".join(
+            f"{m} {np.nanmean([f['frechet'] for f in folds[m]]):5.2f}" for m in METHODS
+        ) + "  (Frechet, mm)", flush=True)
+    summary = print_table(shapes)
+    write_csv(os.path.join(out, "results.csv"), shapes)
     draw(os.path.join(out, "lasa.png"), pictures)
-    failed = sum(r[2] for r in rows)
-    if failed:
-        print(f"WARNING: {failed} FM Learning descents failed (see the Rust output above)")
-    return fm_mean, dmp_mean
+    return summary
 
 
-HEAD = ("mean", "DTW", "Frechet", "area", "reach", "time")
+def shape_avg(folds):
+    return {c: float(np.nanmean([f[c] for f in folds])) for c in COLS}
 
 
 def fmt(m):
-    return (
-        f"{m['mean']:6.2f} {m['dtw']:8.0f} {m['frechet']:7.2f} {m['area']:7.0f} "
-        f"{100 * m['reach']:5.0f}% {m['time']:6.2f}"
-    )
+    return f"{m['mean']:5.2f} {m['frechet']:6.2f} {m['area']:5.0f} {100 * m['reach']:4.0f}%"
 
 
-def print_table(rows, fm_mean, dmp_mean, fm_same_mean):
-    sub = f"{HEAD[0]:>6} {HEAD[1]:>8} {HEAD[2]:>7} {HEAD[3]:>7} {HEAD[4]:>6} {HEAD[5]:>6}"
+def group_rows(shapes):
+    rows = []
+    for name, folds, secs, _ in shapes:
+        rows.append((name, {m: shape_avg(folds[m]) for m in METHODS}))
+    return rows
+
+
+def print_table(shapes):
+    single = [s for s in shapes if not is_multi(s[0])]
+    multi = [s for s in shapes if is_multi(s[0])]
+    sub = f"{'mean':>5} {'Fr.':>6} {'area':>5} {'reach':>5}"
     w = len(sub)
+    line = "-" * (19 + len(METHODS) * (w + 3))
     print()
-    print(f"{'':<18} | {'FM Learning (Marcha)':^{w}} | {'DMP (movement_primitives)':^{w}}")
-    print(f"{'shape':<18} | {sub} | {sub}")
-    print("-" * (21 + 2 * w + 3))
-    for name, _, failed, fm, dmp in rows:
-        flag = f"  ({failed} failed)" if failed else ""
-        print(f"{name:<18} | {fmt(fm)} | {fmt(dmp)}{flag}")
-    print("-" * (21 + 2 * w + 3))
-    print(f"{'average':<18} | {fmt(fm_mean)} | {fmt(dmp_mean)}")
-    print(f"{'FM, starts 1-6':<18} | {fmt(fm_same_mean)} |")
+    print("Leave-one-out: learn from 6 demonstrations, reproduce from the 7th's start, score against the 7th.")
+    print(f"{'':<18} | " + " | ".join(f"{m:^{w}}" for m in METHODS))
+    print(f"{'shape':<18} | " + " | ".join(sub for _ in METHODS))
+    summary = {}
+    for label, group in (("26 single-pattern shapes", single), ("4 multi-pattern shapes", multi)):
+        print(line)
+        rows = group_rows(group)
+        for name, avg in rows:
+            print(f"{name:<18} | " + " | ".join(fmt(avg[m]) for m in METHODS))
+        print(line)
+        means = {m: {c: float(np.nanmean([a[m][c] for _, a in rows])) for c in COLS} for m in METHODS}
+        print(f"{'average':<18} | " + " | ".join(fmt(means[m]) for m in METHODS) + f"   ({label})")
+        runs = sum(len(f[1]["DMP"]) for f in group)
+        arrivals = {m: int(sum(sum(x["reach"] for x in s[1][m]) for s in group)) for m in METHODS}
+        print(f"{'reach the goal':<18} | " + " | ".join(f"{f'{arrivals[m]} / {runs}':^{w}}" for m in METHODS))
+        secs = {m: sum(s[2][m] for s in group) for m in METHODS}
+        print(f"{'time, all folds':<18} | " + " | ".join(f"{f'{secs[m]:.1f} s':^{w}}" for m in METHODS))
+        for fm in ("FM flow", "FM paper"):
+            for base in ("DMP", "GMR"):
+                won = sum(a[fm]["frechet"] < a[base]["frechet"] for _, a in rows)
+                print(f"  {fm} has the lower Frechet on {won} of {len(rows)} shapes against {base}")
+        gmr_arrived = [x["frechet"] for s in group for x in s[1]["GMR"] if x["reach"]]
+        if gmr_arrived:
+            print(f"  GMR where it arrives: {np.mean(gmr_arrived):.2f} mm Frechet ({len(gmr_arrived)} runs)")
+        summary[label] = {"means": means, "arrivals": arrivals, "runs": runs, "secs": secs}
+    # In-sample, labelled as such: the model has learned the demonstration it is scored on.
+    ins = {m: float(np.nanmean([np.nanmean([x["frechet"] for x in s[3][m]]) for s in single]))
+           for m in ("FM paper", "FM flow")}
+    print(f"\nin-sample (learned from all 7, scored against each of them; not comparable with the"
+          f" table): FM paper {ins['FM paper']:.2f} mm, FM flow {ins['FM flow']:.2f} mm mean Frechet"
+          f" over the 26 single-pattern shapes")
     print(
-        "\nmm: mean distance (arc-length resampled to %d points), DTW (sum over the %d points),"
-        "\n    discrete Frechet; mm^2: swept error area; reach: last point within %g %% of the"
-        "\n    shape's extent of the goal; time: s per shape (FM: first wave + learning + second"
-        "\n    wave + 7 descents; DMP: fit + 6 roll-outs)."
-        % (N_RESAMPLE, N_RESAMPLE, 100 * REACH_FRACTION)
+        "\nmm: mean distance (arc-length resampled to %d points) and discrete Frechet (Fr.);"
+        " mm^2: swept error area;\nreach: last point within %g %% of the shape's extent of the"
+        " goal; time: seconds over the shapes' 7 folds\n(FM: learning + second wave + descent in"
+        " Rust, release; DMP: fit + roll-out; GMR: EM fit + integration, Python)."
+        % (N_RESAMPLE, 100 * REACH_FRACTION)
     )
+    fm_desc = "; ".join(f"{m}: " + ", ".join(f"{k} {v}" for k, v in p.items()) for m, p in FM.items())
     print(
-        f"FM Learning: all 7 demonstrations learned, reproduced from each of the 7 starts;"
-        f" aoi {AOI_MM} mm, sat {SAT}, smoothing sigma {SMOOTHING_MM} mm, {CELLS} cells on the"
-        f" longer side.\nDMP: fitted on demo {DMP_FIT_DEMO} ({DMP_WEIGHTS_PER_DIM} weights per"
-        f" axis), rolled out from demos 1-6's starts to the origin for the demo's duration;"
-        f"\n    'FM, starts 1-6' is FM on the same 6 starts."
+        f"FM Learning ({fm_desc}; smoothing {SMOOTHING_MM} mm, {CELLS} cells on the longer side);"
+        f"\nDMP: {DMP_WEIGHTS_PER_DIM} weights per axis, fitted on one training demonstration;"
+        f" GMR: {GMR_COMPONENTS} components over the 6 training demonstrations, integrated"
+        f" from the held-out start."
     )
+    return summary
 
 
-def write_csv(path, rows, fm_mean, dmp_mean):
-    keys = COLS + ["time"]
+def write_csv(path, shapes):
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["shape", "cells", "fm_failed"] + [f"fm_{k}" for k in keys] + [f"dmp_{k}" for k in keys])
-        for name, cells, failed, fm, dmp in rows:
-            w.writerow([name, cells, failed] + [f"{fm[k]:.6g}" for k in keys] + [f"{dmp[k]:.6g}" for k in keys])
-        w.writerow(["average", "", sum(r[2] for r in rows)] + [f"{fm_mean[k]:.6g}" for k in keys] + [f"{dmp_mean[k]:.6g}" for k in keys])
+        w.writerow(["shape", "fold", "method"] + COLS)
+        for name, folds, _, _ in shapes:
+            for m in METHODS:
+                for k, f in enumerate(folds[m]):
+                    w.writerow([name, k, m] + [f"{f[c]:.6g}" for c in COLS])
     print(f"wrote {path}")
 
 
@@ -380,14 +518,19 @@ def draw(path, pictures):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    style = {
+        "FM flow": dict(color="tab:blue", lw=1.0, zorder=3),
+        "DMP": dict(color="tab:red", lw=0.9, ls="--", zorder=2),
+        "GMR": dict(color="tab:green", lw=0.9, ls=":", zorder=2),
+    }
     fig, axes = plt.subplots(5, 6, figsize=(18, 15.5))
-    for ax, (name, demos, fm, dmp) in zip(axes.ravel(), pictures):
+    for ax, (name, demos, paths) in zip(axes.ravel(), pictures):
         for _, p in demos:
             ax.plot(p[:, 0], p[:, 1], color="0.6", lw=2.2, zorder=1)
-        for p in fm.values():
-            ax.plot(p[:, 0], p[:, 1], color="tab:blue", lw=1.0, zorder=2)
-        for p in dmp.values():
-            ax.plot(p[:, 0], p[:, 1], color="tab:red", lw=1.0, ls="--", zorder=3)
+        for m, st in style.items():
+            for p in paths[m].values():
+                if p is not None:
+                    ax.plot(p[:, 0], p[:, 1], **st)
         for _, p in demos:
             ax.plot(*p[0], "o", color="k", ms=2.5, zorder=4)
         ax.plot(0, 0, "*", color="k", ms=8, zorder=5)
@@ -395,20 +538,15 @@ def draw(path, pictures):
         ax.set_aspect("equal")
         ax.tick_params(labelsize=7)
     fig.legend(
-        handles=[
-            plt.Line2D([], [], color="0.6", lw=2.2, label="demonstrations (7)"),
-            plt.Line2D([], [], color="tab:blue", lw=1.0, label="FM Learning (Marcha), 7 starts"),
-            plt.Line2D([], [], color="tab:red", lw=1.0, ls="--", label=f"DMP fitted on demo {DMP_FIT_DEMO}, 6 starts"),
-        ],
+        handles=[plt.Line2D([], [], color="0.6", lw=2.2, label="demonstrations (7)")]
+        + [plt.Line2D([], [], label=f"{m}, held out", **{k: v for k, v in st.items() if k != "zorder"})
+           for m, st in style.items()],
         loc="lower center",
-        ncol=3,
+        ncol=4,
         fontsize=11,
     )
-    fig.suptitle(
-        f"LASA handwriting (mm): FM Learning aoi {AOI_MM} mm, sat {SAT}, smoothing {SMOOTHING_MM} mm,"
-        f" {CELLS} cells; DMP {DMP_WEIGHTS_PER_DIM} weights/axis",
-        fontsize=12,
-    )
+    fig.suptitle("LASA handwriting (mm), leave-one-out: each curve learned from the other 6"
+                 " demonstrations, started at the held-out one's first point", fontsize=12)
     fig.tight_layout(rect=(0, 0.03, 1, 0.97))
     fig.savefig(path, dpi=90)
     print(f"wrote {path}")

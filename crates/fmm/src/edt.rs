@@ -6,9 +6,34 @@
 /// transformed in place, axis by axis. `shape`, `strides` and `cell` describe the C-order
 /// layout.
 pub(crate) fn squared_edt(f: &mut [f64], shape: &[usize], strides: &[usize], cell: &[f64]) {
+    transform(f, None, shape, strides, cell);
+}
+
+/// As [`squared_edt`], and `nearest[i]` becomes the flat index of the feature cell nearest to
+/// cell `i` (on input: each feature cell's own index, `usize::MAX` elsewhere; it stays so
+/// where there is no feature). Ties go to the feature the lower envelope keeps.
+pub(crate) fn squared_edt_nearest(
+    f: &mut [f64],
+    nearest: &mut [usize],
+    shape: &[usize],
+    strides: &[usize],
+    cell: &[f64],
+) {
+    transform(f, Some(nearest), shape, strides, cell);
+}
+
+fn transform(
+    f: &mut [f64],
+    mut nearest: Option<&mut [usize]>,
+    shape: &[usize],
+    strides: &[usize],
+    cell: &[f64],
+) {
     let nmax = shape.iter().copied().max().unwrap_or(0);
     let mut line = vec![0.0; nmax];
     let mut out = vec![0.0; nmax];
+    let mut arg = vec![0usize; nmax];
+    let mut feat = vec![0usize; nmax];
     let mut v = vec![0usize; nmax];
     let mut z = vec![0.0; nmax + 1];
     let len = f.len();
@@ -22,19 +47,34 @@ pub(crate) fn squared_edt(f: &mut [f64], shape: &[usize], strides: &[usize], cel
             for k in 0..n {
                 line[k] = f[start + k * s];
             }
-            envelope(&line[..n], h2, &mut out[..n], &mut v, &mut z);
+            envelope(&line[..n], h2, &mut out[..n], &mut arg[..n], &mut v, &mut z);
             for k in 0..n {
                 f[start + k * s] = out[k];
+            }
+            if let Some(near) = nearest.as_deref_mut() {
+                for k in 0..n {
+                    feat[k] = near[start + k * s];
+                }
+                for k in 0..n {
+                    near[start + k * s] = feat[arg[k]];
+                }
             }
         }
     }
 }
 
-/// One-dimensional transform: `out[q] = min_p (h2 (q - p)^2 + g[p])`.
+/// One-dimensional transform: `out[q] = min_p (h2 (q - p)^2 + g[p])`, `arg[q]` the `p`.
 ///
 /// Infinite `g[p]` (no feature on this line yet) are left out of the envelope; a line with
 /// none at all stays infinite.
-fn envelope(g: &[f64], h2: f64, out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
+fn envelope(
+    g: &[f64],
+    h2: f64,
+    out: &mut [f64],
+    arg: &mut [usize],
+    v: &mut [usize],
+    z: &mut [f64],
+) {
     // Intersection abscissa (in cells) of the parabolas rooted at p and q > p.
     let cross = |p: usize, q: usize| -> f64 {
         let (pf, qf) = (p as f64, q as f64);
@@ -66,15 +106,19 @@ fn envelope(g: &[f64], h2: f64, out: &mut [f64], v: &mut [usize], z: &mut [f64])
     }
     if !any {
         out.fill(f64::INFINITY);
+        for (q, a) in arg.iter_mut().enumerate() {
+            *a = q;
+        }
         return;
     }
     let mut k = 0;
-    for (q, o) in out.iter_mut().enumerate() {
+    for (q, (o, a)) in out.iter_mut().zip(arg.iter_mut()).enumerate() {
         while z[k + 1] < q as f64 {
             k += 1;
         }
         let d = q as f64 - v[k] as f64;
         *o = h2 * d * d + g[v[k]];
+        *a = v[k];
     }
 }
 
@@ -108,6 +152,29 @@ mod tests {
                 let want = brute(&features, r, c, h);
                 let got = f[r * nc + c];
                 assert!((got - want).abs() < 1e-9, "({r},{c}) {got} {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn nearest_names_a_feature_at_the_distance() {
+        let (nr, nc) = (13, 17);
+        let h = [0.7, 0.3];
+        let features = [(0, 0), (5, 9), (12, 3), (7, 16), (6, 9)];
+        let mut f = vec![f64::INFINITY; nr * nc];
+        let mut near = vec![usize::MAX; nr * nc];
+        for &(r, c) in &features {
+            f[r * nc + c] = 0.0;
+            near[r * nc + c] = r * nc + c;
+        }
+        squared_edt_nearest(&mut f, &mut near, &[nr, nc], &[nc, 1], &h);
+        for r in 0..nr {
+            for c in 0..nc {
+                let i = r * nc + c;
+                let (fr, fc) = (near[i] / nc, near[i] % nc);
+                assert!(features.contains(&(fr, fc)), "({r},{c}) -> {}", near[i]);
+                let to = brute(&[(fr, fc)], r, c, h);
+                assert!((to - f[i]).abs() < 1e-9, "({r},{c}) {to} {}", f[i]);
             }
         }
     }

@@ -123,6 +123,13 @@ pub enum SolveError {
         /// Multi-index of the first cell whose speed is negative, NaN or infinite.
         cell: Vec<usize>,
     },
+    /// A metric tensor that is not symmetric positive definite with finite entries (or has
+    /// the wrong number of entries for the grid's axes).
+    #[error("metric at cell {cell:?} is not a finite positive definite matrix")]
+    BadMetric {
+        /// Multi-index of the cell.
+        cell: Vec<usize>,
+    },
     /// The result grid could not be built. The solvers build it with the input's shape and
     /// cell sizes, which were already valid, so this is not expected in practice; it carries
     /// the layout error rather than a panic.

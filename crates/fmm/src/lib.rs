@@ -7,7 +7,9 @@
 //! - [`solve`]: arrival times from one or many sources, by Fast Marching (first or second
 //!   order, exact ordering) or a faster solver (see [`Solver`] for each one's error bound).
 //! - [`distance`]: distance to a set of cells (the first wave of FM²), by Fast Marching or an
-//!   exact Euclidean distance transform.
+//!   exact Euclidean distance transform; [`nearest`] also names each cell's nearest one.
+//! - [`solve_metric`]: arrival times under a Riemannian [`Metric`] (a matrix per cell, fast
+//!   along some directions and slow across them), by a semi-Lagrangian scheme.
 //!
 //! Memory: a solve holds the speed (8 bytes a cell, the caller's), the times (8, padded by
 //! one cell per axis side for [`Solver::Untidy`] and [`Solver::Sweep`]) and a padded state
@@ -25,6 +27,7 @@ mod edt;
 mod error;
 pub mod grid;
 mod march;
+pub mod metric;
 #[cfg(feature = "npy")]
 pub mod npy;
 mod queue;
@@ -35,6 +38,7 @@ mod untidy;
 
 pub use error::{GridError, SolveError};
 pub use grid::{Grid, MAX_DIM};
+pub use metric::{Metric, solve_metric};
 
 use stencil::{BLOCKED, FAR, Field, SOURCE, Speed, Stencil, Uniform};
 
@@ -220,6 +224,22 @@ pub fn distance(mask: &Grid<bool>, method: DistanceMethod) -> Result<Grid<f64>, 
             Ok(Grid::from_vec(mask.shape(), mask.cell(), f)?)
         }
     }
+}
+
+/// As [`distance`] by [`DistanceMethod::ExactEdt`], with the flat index of each cell's nearest
+/// `true` cell (`usize::MAX` everywhere when `mask` has none).
+pub fn nearest(mask: &Grid<bool>) -> Result<(Grid<f64>, Vec<usize>), SolveError> {
+    let mut f = Vec::with_capacity(mask.len());
+    let mut near = Vec::with_capacity(mask.len());
+    for (i, &m) in mask.data().iter().enumerate() {
+        f.push(if m { 0.0 } else { f64::INFINITY });
+        near.push(if m { i } else { usize::MAX });
+    }
+    edt::squared_edt_nearest(&mut f, &mut near, mask.shape(), mask.strides(), mask.cell());
+    for v in &mut f {
+        *v = v.sqrt();
+    }
+    Ok((Grid::from_vec(mask.shape(), mask.cell(), f)?, near))
 }
 
 /// Rejects speeds no solver can use, naming the first bad cell; returns the smallest

@@ -11,22 +11,26 @@
 //!    the index box between the old and the new cell is free (so the segment cannot clip an
 //!    obstacle corner), its interpolation stencil is fully reachable, and V drops by at least
 //!    `MIN_DROP * length`.
+//!    With a [`Metric`] (FM Learning's `flow` method) the step follows `M⁻¹ ∇D` instead, the
+//!    direction of the anisotropic eikonal equation's characteristic.
 //! 2. *Neighbour step* (near the goal, where the interpolated gradient is poor, next to
-//!    obstacles, and on plateaus): jump to the centre of the cell, among the 3^n cells around
-//!    the current one, of steepest descent `(V(x) - D(m)) / |x - centre(m)|` with `D(m) < V(x)`
-//!    and a free index box between the two cells.
+//!    obstacles, and on plateaus): jump to the centre of the cell, among the cells within the
+//!    solver's reach around the current one (the 3^n block; 5 x 5 with a 2-D metric, see
+//!    [`Metric::reach`]), of steepest descent `(V(x) - D(m)) / |x - centre(m)|` with
+//!    `D(m) < V(x)` and a free index box between the two cells.
 //!
-//! Why a neighbour step always exists: at a cell centre, `V = D(cell)` and a first-order Fast
-//! Marching value is always larger than that of the face neighbour it was computed from. At
-//! any other accepted point the stencil is complete, so V is a convex combination of the
-//! stencil's D values, all within the 3^n neighbourhood and in one free box: either one of
-//! them is lower than V, or all equal V, and then the cell's own centre argument applies.
+//! Why a neighbour step always exists: at a cell centre, `V = D(cell)`, and both solvers give
+//! a cell a time larger than that of a neighbour within their reach it was computed from,
+//! with a free box between the two. At any other accepted point the stencil is complete, so
+//! V is a convex combination of the stencil's D values, all within the 3^n neighbourhood and
+//! in one free box: either one of them is lower than V, or all equal V, and then the cell's
+//! own centre argument applies.
 //! With a finite number of cells and a minimum drop per gradient step, the descent from any
 //! reachable cell ends at the goal. The path stops as soon as it is in the goal's cell or
 //! within `tolerance` of the goal with a free box between them; its last point is the goal
 //! itself, where D is 0 by definition (the second wave's source).
 
-use fmm::Grid;
+use fmm::{Grid, Metric};
 
 use crate::error::PlanError;
 use crate::occupancy::for_each_in_box;
@@ -50,6 +54,7 @@ pub struct Field<'a> {
     w: &'a [f64],
     strides: Idx,
     ndim: usize,
+    metric: Option<&'a Metric>,
 }
 
 /// The 2^k cells whose centres surround a point, with their weights.
@@ -69,7 +74,16 @@ impl<'a> Field<'a> {
             w: w.data(),
             strides: space.strides(),
             ndim: space.ndim(),
+            metric: None,
         }
+    }
+
+    /// Descends along the metric's direction of steepest descent `M⁻¹ ∇D` (the
+    /// characteristic of the anisotropic eikonal equation) instead of `∇D`; `metric` must lie
+    /// on the same grid, blocked where `w == 0`.
+    pub fn with_metric(mut self, metric: &'a Metric) -> Field<'a> {
+        self.metric = Some(metric);
+        self
     }
 
     fn flat(&self, idx: &Idx) -> usize {
@@ -211,6 +225,13 @@ impl<'a> Field<'a> {
         if !self.gradient(&x[..n], &mut g) {
             return None;
         }
+        if let Some(m) = self.metric {
+            let mut raised = [0.0; MAX_DIM];
+            if !m.raise(self.flat(cx), &g[..n], &mut raised[..n]) {
+                return None;
+            }
+            g = raised;
+        }
         let norm = g[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
         if !(norm.is_finite() && norm > 0.0) {
             return None;
@@ -236,10 +257,11 @@ impl<'a> Field<'a> {
 
     fn neighbour_step(&self, x: &Pt, cx: &Idx, v: f64) -> Option<(Pt, Idx, f64)> {
         let n = self.ndim;
+        let reach = self.metric.map_or(1, Metric::reach);
         let (mut lo, mut hi) = ([0; MAX_DIM], [0; MAX_DIM]);
         for a in 0..n {
-            lo[a] = cx[a].saturating_sub(1);
-            hi[a] = (cx[a] + 1).min(self.space.shape()[a] - 1);
+            lo[a] = cx[a].saturating_sub(reach);
+            hi[a] = (cx[a] + reach).min(self.space.shape()[a] - 1);
         }
         let mut best: Option<(f64, Idx, f64)> = None;
         let mut centre = [0.0; MAX_DIM];

@@ -1,6 +1,8 @@
 //! FM Learning (the paper's section III-A): the demonstrations bend the FM² velocity map.
 //!
-//! The six steps, as implemented:
+//! [`learn`] runs the task's `learning.method`: `"flow"` (the default) is
+//! [`crate::flow`], directed tubes around each demonstration; `"paper"` is the paper's six
+//! steps, bit for bit, as implemented here:
 //!
 //! 1. **Connect** the points of each demonstration in the order they were recorded into the
 //!    binary map Wp. `connect = "fm2"` (the default, as the paper recommends) joins two
@@ -24,13 +26,14 @@
 //!    the exact Euclidean one, which Fast Marching approximates. If the dilated region covers
 //!    the whole grid, the map is `1 - sat` everywhere.
 //! 4. **Add** it to W saturated at `sat` (capped, not rescaled: `min(W, sat)`, whose maximum
-//!    is `sat`), so the learned map reaches 1 along the demonstrations away from obstacles
-//!    and stays `min(W, sat)` outside the area of influence.
+//!    is `sat`), so the learned map reaches 1 along the ridge of the area of influence (the
+//!    demonstration itself when there is one) away from obstacles, and stays `min(W, sat)`
+//!    outside the area of influence.
 //! 5. **Restore** the obstacles (and the cells the robot radius blocks) to 0.
 //! 6. **Smooth** (optional, `smoothing` = Gaussian sigma in the space's unit, 0 = off), then
 //!    apply step 5 again so that smoothing can never open an obstacle.
 
-use fmm::{DistanceMethod, Grid, Source};
+use fmm::{DistanceMethod, Grid, Metric, Source};
 
 use crate::demo::Demonstration;
 use crate::descent::Field;
@@ -38,7 +41,7 @@ use crate::error::{InputError, PlanError};
 use crate::filter::{gaussian, paste, sub_box};
 use crate::fm2::Environment;
 use crate::space::{Idx, MAX_DIM, Space};
-use crate::task::{Connect, LearningParams, PathParams};
+use crate::task::{Connect, LearningParams, Method, PathParams};
 
 /// Every intermediate map of FM Learning (the paper's Fig. 6), and the result.
 #[derive(Debug, Clone)]
@@ -49,8 +52,12 @@ pub struct Learned {
     pub dilated: Grid<bool>,
     /// Step 3: the gray-scale area-of-influence map, in `[0, 1 - sat]`.
     pub wp_map: Grid<f64>,
-    /// Steps 4-6: the learned velocity map, in `[0, 1]`, 0 exactly on blocked cells.
+    /// Steps 4-6: the learned velocity map, in `[0, 1]`, 0 exactly on blocked cells (for
+    /// the `flow` method the speed along the demonstrated direction).
     pub w: Grid<f64>,
+    /// The `flow` method's anisotropic metric ([`crate::flow`]); `None` for the paper's
+    /// isotropic map, where W alone is the map.
+    pub metric: Option<Metric>,
 }
 
 /// Where learning has got to, for progress bars.
@@ -94,6 +101,9 @@ pub fn learn(
                 .into());
             }
         }
+    }
+    if params.method == Method::Flow {
+        return crate::flow::learn(env, demos, params, progress);
     }
     let sat = params.sat;
 
@@ -155,6 +165,7 @@ pub fn learn(
         dilated,
         wp_map,
         w,
+        metric: None,
     })
 }
 
@@ -482,6 +493,8 @@ mod tests {
             sat: 0.4,
             smoothing: 0.0,
             connect: Connect::Straight,
+            method: Method::Paper,
+            across: 1.0,
         }
     }
 

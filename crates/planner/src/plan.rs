@@ -1,7 +1,7 @@
 //! A plan: a velocity map W (plain, saturated or learned), the second wave D from the goal,
 //! and the paths down D. This is what the pendant previews and the replay step follows.
 
-use fmm::Grid;
+use fmm::{Grid, Metric, Source};
 
 use crate::descent::Field;
 use crate::error::{PlanError, Problem};
@@ -11,11 +11,12 @@ use crate::path::Path;
 use crate::space::Space;
 use crate::task::{PathParams, Task};
 
-/// W, D and the goal: everything gradient descent needs.
+/// W (or a metric), D and the goal: everything gradient descent needs.
 #[derive(Debug, Clone)]
 pub struct Plan {
     space: Space,
     w: Grid<f64>,
+    metric: Option<Metric>,
     d: Grid<f64>,
     goal: Vec<f64>,
 }
@@ -27,18 +28,57 @@ impl Plan {
         Ok(Plan {
             space: space.clone(),
             w,
+            metric: None,
             d,
             goal: goal.to_vec(),
         })
+    }
+
+    /// Runs the second wave from `goal` under `metric` ([`fmm::solve_metric`]); `w` is the
+    /// speed along the fastest direction, 0 exactly on the metric's blocked cells (what the
+    /// pictures show and the descent checks cells against).
+    pub fn with_metric(
+        space: &Space,
+        w: Grid<f64>,
+        metric: Metric,
+        goal: &[f64],
+    ) -> Result<Plan, PlanError> {
+        let idx = space
+            .cell_index(goal)
+            .ok_or_else(|| PlanError::GoalOutside {
+                point: goal.to_vec(),
+            })?;
+        let d = fmm::solve_metric(&metric, &[Source::at(&idx)])?;
+        Ok(Plan {
+            space: space.clone(),
+            w,
+            metric: Some(metric),
+            d,
+            goal: goal.to_vec(),
+        })
+    }
+
+    /// The second wave on what FM Learning learned: its metric when it has one (the `flow`
+    /// method), else its W.
+    pub fn learned(space: &Space, learned: &Learned, goal: &[f64]) -> Result<Plan, PlanError> {
+        match &learned.metric {
+            Some(m) => Plan::with_metric(space, learned.w.clone(), m.clone(), goal),
+            None => Plan::new(space, learned.w.clone(), goal),
+        }
     }
 
     /// The space W and D are laid over.
     pub fn space(&self) -> &Space {
         &self.space
     }
-    /// The velocity map the second wave ran on.
+    /// The velocity map the second wave ran on (with a metric: the speed along its fastest
+    /// direction).
     pub fn w(&self) -> &Grid<f64> {
         &self.w
+    }
+    /// The anisotropic metric the second wave ran on, if any.
+    pub fn metric(&self) -> Option<&Metric> {
+        self.metric.as_ref()
     }
     /// Arrival time of the second wave (the Lyapunov function of the paths); infinite where
     /// the goal cannot be reached.
@@ -52,7 +92,11 @@ impl Plan {
     /// D and W as one field for gradient descent, for callers that descend from many starts
     /// or sample D between cells.
     pub fn field(&self) -> Field<'_> {
-        Field::new(&self.space, &self.d, &self.w)
+        let f = Field::new(&self.space, &self.d, &self.w);
+        match &self.metric {
+            Some(m) => f.with_metric(m),
+            None => f,
+        }
     }
 
     /// The path from `start` to the goal by gradient descent on D.
@@ -117,7 +161,7 @@ pub fn learn_task(
 ) -> Result<(Learned, Plan), PlanError> {
     let learned = learn_only(task, env, progress)?;
     let goal = task_goal(task, env)?;
-    let plan = Plan::new(&task.space, learned.w.clone(), &goal)?;
+    let plan = Plan::learned(&task.space, &learned, &goal)?;
     Ok((learned, plan))
 }
 

@@ -25,6 +25,24 @@ pub enum Connect {
     Straight,
 }
 
+/// Which learner turns the demonstrations into a map (`learning.method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The paper's six steps, bit for bit: an isotropic map whose speed peaks along the
+    /// middle of the demonstrations' merged area of influence.
+    Paper,
+    /// A tube around each demonstration whose speed peaks along the demonstration, and a
+    /// direction: the map is an anisotropic metric, fast along the demonstrated direction and
+    /// `across` times that speed across it, so the path follows the demonstrated flow.
+    #[default]
+    Flow,
+}
+
+/// Default ratio of the speed across the demonstrated direction to the speed along it
+/// (`learning.across`, the `flow` method only).
+pub const DEFAULT_ACROSS: f64 = 0.2;
+
 /// Parameters of plain FM² (`marcha plan`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fm2Params {
@@ -43,6 +61,11 @@ pub struct LearningParams {
     pub smoothing: f64,
     /// How step 1 joins consecutive demonstrated points (`learning.connect`, default FM²).
     pub connect: Connect,
+    /// Which learner (`learning.method`, default `flow`).
+    pub method: Method,
+    /// `flow` only: speed across the demonstrated direction over the speed along it, in
+    /// (0, 1] (`learning.across`; 1 makes the map isotropic).
+    pub across: f64,
 }
 
 /// How gradient descent walks D.
@@ -460,6 +483,8 @@ struct RawLearning {
     sat: Option<Spanned<Num>>,
     smoothing: Option<Spanned<Num>>,
     connect: Option<Connect>,
+    method: Option<Method>,
+    across: Option<Spanned<Num>>,
     demonstrations: Option<Spanned<Vec<Spanned<String>>>>,
 }
 
@@ -602,6 +627,10 @@ impl RawTask {
                     Some(v) => at.non_negative(v, "learning.smoothing")?,
                     None => 0.0,
                 };
+                let across = match &l.across {
+                    Some(v) => at.unit_interval(v, "learning.across")?,
+                    None => DEFAULT_ACROSS,
+                };
                 if let Some(list) = &l.demonstrations {
                     demos_line = at.line(list.span().start);
                     for (i, name) in list.get_ref().iter().enumerate() {
@@ -625,6 +654,8 @@ impl RawTask {
                     sat,
                     smoothing,
                     connect: l.connect.unwrap_or(Connect::Fm2),
+                    method: l.method.unwrap_or_default(),
+                    across,
                 })
             }
         };

@@ -10,7 +10,8 @@ use std::path::{Path as FsPath, PathBuf};
 use planner::path::distance_to_polyline;
 use planner::task::Obstacle;
 use planner::{
-    Connect, Demonstration, Environment, LearningParams, Path, PathParams, Plan, Space, Task, learn,
+    Connect, Demonstration, Environment, LearningParams, Method, Path, PathParams, Plan, Space, Task,
+    learn,
 };
 
 /// A small deterministic generator (xorshift64*).
@@ -206,7 +207,7 @@ fn stability_on_random_maps_every_reachable_start_reaches_the_goal() {
     for case in 0..16 {
         let (ndim, cells, every) = if case < 13 { (2, 48, 3) } else { (3, 16, 3) };
         let (env, demos, goal) = random_case(&mut rng, ndim, cells);
-        let params = LearningParams {
+        let mut params = LearningParams {
             aoi: rng.uniform(0.02, 0.2),
             sat: rng.uniform(0.1, 1.0),
             smoothing: if rng.next().is_multiple_of(2) {
@@ -219,15 +220,24 @@ fn stability_on_random_maps_every_reachable_start_reaches_the_goal() {
             } else {
                 Connect::Fm2
             },
+            method: Method::Paper,
+            across: rng.uniform(0.05, 1.0),
         };
-        let learned = learn(&env, &demos, &params, &mut |_| {}).unwrap();
+        let paper = learn(&env, &demos, &params, &mut |_| {}).unwrap();
+        params.method = Method::Flow;
+        let flow = learn(&env, &demos, &params, &mut |_| {}).unwrap();
+        assert!(flow.metric.is_some() && paper.metric.is_none());
         let h = 1.0 / cells as f64;
         let path = PathParams {
             step: rng.uniform(0.2, 1.5) * h,
             tolerance: h,
         };
-        for w in [learned.w.clone(), env.saturated(params.sat)] {
-            let plan = Plan::new(env.space(), w, &goal).unwrap();
+        let plans = [
+            Plan::learned(env.space(), &paper, &goal).unwrap(),
+            Plan::learned(env.space(), &flow, &goal).unwrap(),
+            Plan::new(env.space(), env.saturated(params.sat), &goal).unwrap(),
+        ];
+        for plan in plans {
             let (tried, faults) = lattice_check(&plan, every, &path);
             assert!(
                 faults.is_empty(),
@@ -265,7 +275,7 @@ fn learned_path(task: &Task, aoi: Option<f64>, sat: Option<f64>, start: &[f64]) 
     params.sat = sat.unwrap_or(params.sat);
     let learned = learn(&env, &task.demonstrations, &params, &mut |_| {}).unwrap();
     let goal = planner::task_goal(task, &env).unwrap();
-    let plan = Plan::new(&task.space, learned.w, &goal).unwrap();
+    let plan = Plan::learned(&task.space, &learned, &goal).unwrap();
     plan.path_from(start, &task.path).unwrap()
 }
 

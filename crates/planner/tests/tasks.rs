@@ -50,7 +50,7 @@ fn run(task: &Task) -> Result<(), PlanError> {
 fn broken_task_files_name_file_line_and_field() {
     check(
         "unknown-key.toml",
-        "tests/data/unknown-key.toml:8: learning.aio: unknown field `aio`, expected one of `aoi`, `sat`, `smoothing`, `connect`, `demonstrations`",
+        "tests/data/unknown-key.toml:8: learning.aio: unknown field `aio`, expected one of `aoi`, `sat`, `smoothing`, `connect`, `method`, `across`, `demonstrations`",
     );
     check(
         "aoi-negative.toml",

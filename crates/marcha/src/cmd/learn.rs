@@ -63,7 +63,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     })?;
     progress.stage("second wave (from the goal)");
     let goal = planner::task_goal(&task, &env)?;
-    let (plan, t_second) = timed(|| planner::Plan::new(&task.space, learned.w.clone(), &goal))?;
+    let (plan, t_second) = timed(|| planner::Plan::learned(&task.space, &learned, &goal))?;
     let mut paths = Vec::with_capacity(starts.len());
     let mut times = Vec::with_capacity(starts.len());
     for (k, s) in starts.iter().enumerate() {
@@ -89,9 +89,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     print_task(&task);
     if let Some(l) = &task.learning {
         println!(
-            "learning  {} ({} demonstrations, aoi {} {u}, sat {}, smoothing {} {u}, connect {:?})",
+            "learning  {} ({} demonstrations, method {:?}, aoi {} {u}, sat {}, smoothing {} {u}, connect {:?})",
             ms(t_learn),
             task.demonstrations.len(),
+            l.method,
             l.aoi,
             l.sat,
             l.smoothing,

@@ -68,16 +68,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     progress.stage("first wave (obstacles and walls)");
     let (env, t_first) = timed(|| planner::Environment::from_task(&task))?;
     let learn = task.learning.is_some() && !task.demonstrations.is_empty();
-    let (w, t_learn) = if learn {
+    let (learned, t_learn) = if learn {
         progress.stage("learning");
         let (learned, t) = timed(|| planner::learn_only(&task, &env, &mut |_| {}))?;
-        (learned.w, Some(t))
+        (Some(learned), Some(t))
     } else {
-        (env.saturated(task.fm2.sat), None)
+        (None, None)
     };
     progress.stage("second wave (from the goal)");
     let goal = planner::task_goal(&task, &env)?;
-    let (plan, t_second) = timed(|| planner::Plan::new(&task.space, w, &goal))?;
+    let (plan, t_second) = timed(|| match &learned {
+        Some(l) => planner::Plan::learned(&task.space, l, &goal),
+        None => planner::Plan::new(&task.space, env.saturated(task.fm2.sat), &goal),
+    })?;
 
     progress.stage("bringing the arm up");
     let stack = ArmStack::start(args.iface.as_deref(), &config, &model)?;

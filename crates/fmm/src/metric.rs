@@ -1,0 +1,727 @@
+//! Anisotropic (Riemannian) arrival times: `T(x) = min over paths of ∫ sqrt(vᵀ M v)`, with a
+//! symmetric positive definite matrix `M(x)` per cell, so that a step can be cheap along one
+//! direction and dear across it. FM Learning's `flow` method uses it to make the
+//! demonstrated direction fast.
+//!
+//! The scheme is semi-Lagrangian on a stencil of neighbour offsets:
+//!
+//! `T(x) = min over stencil pairs (a, b), λ in [0, 1] of
+//!         (1 - λ) T(x + e_a) + λ T(x + e_b) + |(1 - λ) e_a + λ e_b|_M(x)`
+//!
+//! where `|v|_M = sqrt(vᵀ M v)`. In 2-D the stencil is the 16 primitive offsets within two
+//! cells (`(1, 0), (2, 1), (1, 1), (1, 2), ..`), paired with their angular neighbours: no
+//! direction is more than 26.6° from a stencil offset, against 45° for the 8 neighbours,
+//! which is what keeps strong anisotropy accurate. In 3-D and up the stencil is the
+//! `3^n - 1` ring, pairs being offsets one cell apart along one axis (the ring's edges; its
+//! faces are not used), which limits the directions a single update sees and so adds an
+//! error of a few percent for strong anisotropy (`three_d_constant_metric_within_its_bound`). For a constant metric the minimum over `λ`
+//! has a closed form (`segment_min`): the cost is the norm of an affine function of `λ`, so
+//! the objective is convex.
+//!
+//! The anisotropic stencil is not causal (a cell can depend on a neighbour with a larger
+//! time), so the equations are solved by label correction: a binary heap ordered by time,
+//! a cell re-entered whenever a neighbour lowers it by more than a relative `1e-12`. The
+//! result is the scheme's fixed point.
+//!
+//! What the planner's descent relies on holds by construction: every reachable cell other
+//! than a source takes its time from one or two neighbours of strictly lower time plus a
+//! positive cost, and a neighbour is used only when every cell in the index box between the
+//! two is passable (no cutting across a blocked corner).
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use crate::error::{GridError, SolveError};
+use crate::grid::Grid;
+use crate::{MAX_DIM, Source, check_sources};
+
+/// Relative improvement below which a cell is not re-entered into the heap.
+const RELATIVE_TOL: f64 = 1e-12;
+
+/// A symmetric positive definite matrix per cell of a grid, packed as the upper triangle
+/// row by row (`m00, m01, .., m0n, m11, ..`); a cell can instead be impassable.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Metric {
+    layout: Grid<()>,
+    /// Entries per cell: `n (n + 1) / 2`.
+    k: usize,
+    data: Vec<f64>,
+    blocked: Vec<bool>,
+}
+
+impl Metric {
+    /// The Euclidean metric (`M = I`, speed 1 in every direction) on `shape` with `cell`.
+    pub fn identity(shape: &[usize], cell: &[f64]) -> Result<Metric, GridError> {
+        let layout = Grid::new(shape, cell, ())?;
+        let n = layout.ndim();
+        let k = n * (n + 1) / 2;
+        let mut unit = vec![0.0; k];
+        for a in 0..n {
+            unit[packed(n, a, a)] = 1.0;
+        }
+        let cells = layout.len();
+        let mut data = Vec::new();
+        data.try_reserve_exact(cells * k)
+            .map_err(|_| GridError::OutOfMemory {
+                shape: shape.to_vec(),
+            })?;
+        for _ in 0..cells {
+            data.extend_from_slice(&unit);
+        }
+        Ok(Metric {
+            layout,
+            k,
+            data,
+            blocked: vec![false; cells],
+        })
+    }
+
+    /// The isotropic metric of a speed map: `M = I / F^2`, impassable where `F = 0`.
+    pub fn isotropic(speed: &Grid<f64>) -> Result<Metric, SolveError> {
+        let mut m = Metric::identity(speed.shape(), speed.cell())?;
+        let n = m.ndim();
+        let mut t = vec![0.0; m.k];
+        for (i, &f) in speed.data().iter().enumerate() {
+            if f == 0.0 {
+                m.block(i);
+                continue;
+            }
+            t.fill(0.0);
+            for a in 0..n {
+                t[packed(n, a, a)] = 1.0 / (f * f);
+            }
+            m.set(i, &t)?;
+        }
+        Ok(m)
+    }
+
+    /// Number of axes.
+    pub fn ndim(&self) -> usize {
+        self.layout.ndim()
+    }
+    /// Chebyshev radius, in cells, of the neighbours [`solve_metric`] takes a cell's time
+    /// from: 2 in 2-D, 1 otherwise. Every reached cell other than a source has a neighbour
+    /// this close, with a lower time and a free index box between the two.
+    pub fn reach(&self) -> usize {
+        if self.ndim() == 2 { REACH_2D as usize } else { 1 }
+    }
+    /// Cells per axis.
+    pub fn shape(&self) -> &[usize] {
+        self.layout.shape()
+    }
+    /// Cell size per axis.
+    pub fn cell(&self) -> &[f64] {
+        self.layout.cell()
+    }
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.layout.len()
+    }
+    /// True for a grid without cells (never: every axis has at least one).
+    pub fn is_empty(&self) -> bool {
+        self.layout.is_empty()
+    }
+    /// The grid layout (shape, strides, cell size) without data.
+    pub fn layout(&self) -> &Grid<()> {
+        &self.layout
+    }
+
+    /// Sets the packed upper triangle of cell `flat` (`n (n + 1) / 2` entries). Refuses a
+    /// matrix that is not symmetric positive definite with finite entries, naming the cell.
+    pub fn set(&mut self, flat: usize, upper: &[f64]) -> Result<(), SolveError> {
+        let bad = || SolveError::BadMetric {
+            cell: self.layout.index_of(flat),
+        };
+        if upper.len() != self.k || flat >= self.len() {
+            return Err(bad());
+        }
+        if upper.iter().any(|v| !v.is_finite()) || cholesky(self.ndim(), upper).is_none() {
+            return Err(bad());
+        }
+        self.data[flat * self.k..(flat + 1) * self.k].copy_from_slice(upper);
+        self.blocked[flat] = false;
+        Ok(())
+    }
+
+    /// Makes cell `flat` impassable.
+    pub fn block(&mut self, flat: usize) {
+        if let Some(b) = self.blocked.get_mut(flat) {
+            *b = true;
+        }
+    }
+
+    /// True if cell `flat` is impassable (or past the end).
+    pub fn is_blocked(&self, flat: usize) -> bool {
+        self.blocked.get(flat).copied().unwrap_or(true)
+    }
+
+    /// The packed upper triangle of cell `flat`.
+    pub fn tensor(&self, flat: usize) -> &[f64] {
+        &self.data[flat * self.k..(flat + 1) * self.k]
+    }
+
+    /// `vᵀ M v` at cell `flat`: the squared cost of the step `v` (length units).
+    pub fn quadratic(&self, flat: usize, v: &[f64]) -> f64 {
+        quad(self.ndim(), self.tensor(flat), v, v)
+    }
+
+    /// The direction of fastest descent of a function with gradient `g` at cell `flat` under
+    /// the metric: `M⁻¹ g` into `out` (the characteristic direction of the eikonal
+    /// equation). False on a blocked cell.
+    pub fn raise(&self, flat: usize, g: &[f64], out: &mut [f64]) -> bool {
+        let n = self.ndim();
+        if self.is_blocked(flat) {
+            return false;
+        }
+        let Some(l) = cholesky(n, self.tensor(flat)) else {
+            return false;
+        };
+        // L y = g, then Lᵀ x = y.
+        let mut y = [0.0; MAX_DIM];
+        for i in 0..n {
+            let mut s = g[i];
+            for j in 0..i {
+                s -= l[i * MAX_DIM + j] * y[j];
+            }
+            y[i] = s / l[i * MAX_DIM + i];
+        }
+        for i in (0..n).rev() {
+            let mut s = y[i];
+            for j in i + 1..n {
+                s -= l[j * MAX_DIM + i] * out[j];
+            }
+            out[i] = s / l[i * MAX_DIM + i];
+        }
+        true
+    }
+}
+
+/// Index of entry `(i, j)`, `i <= j`, in the packed upper triangle of an `n x n` matrix.
+fn packed(n: usize, i: usize, j: usize) -> usize {
+    let (i, j) = if i <= j { (i, j) } else { (j, i) };
+    i * n - i * (i + 1) / 2 + j
+}
+
+/// `uᵀ M v` for the packed symmetric `m`.
+fn quad(n: usize, m: &[f64], u: &[f64], v: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for i in 0..n {
+        for j in 0..n {
+            s += u[i] * m[packed(n, i, j)] * v[j];
+        }
+    }
+    s
+}
+
+/// Cholesky factor (lower, row-major with row stride `MAX_DIM`) of the packed symmetric
+/// `m`; `None` unless positive definite.
+fn cholesky(n: usize, m: &[f64]) -> Option<[f64; MAX_DIM * MAX_DIM]> {
+    let mut l = [0.0; MAX_DIM * MAX_DIM];
+    for i in 0..n {
+        for j in 0..=i {
+            let mut s = m[packed(n, i, j)];
+            for k in 0..j {
+                s -= l[i * MAX_DIM + k] * l[j * MAX_DIM + k];
+            }
+            if i == j {
+                if !(s > 0.0 && s.is_finite()) {
+                    return None;
+                }
+                l[i * MAX_DIM + i] = s.sqrt();
+            } else {
+                l[i * MAX_DIM + j] = s / l[j * MAX_DIM + j];
+            }
+        }
+    }
+    Some(l)
+}
+
+/// `min over λ in [0, 1] of (1 - λ) ta + λ tb + |p + λ r|_M`, with `r = q - p`, given the
+/// quadratic form's coefficients `c = pᵀMp`, `bb = pᵀMr`, `a = rᵀMr`.
+///
+/// The objective is convex (a linear term plus a norm of an affine map). Its stationary
+/// point solves `(aλ + bb) = -δ sqrt(aλ² + 2bbλ + c)`, `δ = tb - ta`; with
+/// `u = aλ + bb` and `k = ac - bb² >= 0` that is `u² (a - δ²) = δ² k`, so for `a > δ²`
+/// `u = -sign(δ) |δ| sqrt(k / (a - δ²))`, clamped to the segment; otherwise the objective is
+/// monotone and the better end wins.
+fn segment_min(ta: f64, tb: f64, a: f64, bb: f64, c: f64) -> f64 {
+    let at = |l: f64| (1.0 - l) * ta + l * tb + (a * l * l + 2.0 * bb * l + c).max(0.0).sqrt();
+    let ends = at(0.0).min(at(1.0));
+    let delta = tb - ta;
+    let room = a - delta * delta;
+    if a <= 0.0 || room <= 0.0 {
+        return ends;
+    }
+    let k = (a * c - bb * bb).max(0.0);
+    let u = -delta * (k / room).sqrt();
+    let l = (u - bb) / a;
+    if l > 0.0 && l < 1.0 {
+        ends.min(at(l))
+    } else {
+        ends
+    }
+}
+
+/// One neighbour offset: its cell steps, its length vector, and the cells (as steps) that
+/// must be passable for it to be used: the index box between the two cells.
+struct Offset {
+    steps: [i8; MAX_DIM],
+    vec: [f64; MAX_DIM],
+    box_steps: Vec<[i8; MAX_DIM]>,
+    /// Offsets whose segment with this one is an update triangle's far side.
+    adjacent: Vec<usize>,
+}
+
+/// Chebyshev radius of the 2-D stencil (16 directions); 1 (the `3^n - 1` ring) otherwise.
+const REACH_2D: i8 = 2;
+
+/// The stencil's offsets with their boxes and adjacency.
+///
+/// In 2-D: the 16 primitive vectors of Chebyshev length at most 2, in angular order, each
+/// adjacent to its two angular neighbours (consecutive vectors span a unit-area triangle, so
+/// every direction lies in exactly one update triangle, at most 26.6° wide). In 3-D and up:
+/// the `3^n - 1` ring, offsets adjacent when they differ by one cell along one axis.
+fn offsets(n: usize, cell: &[f64]) -> Vec<Offset> {
+    let mut all: Vec<[i8; MAX_DIM]> = Vec::new();
+    let mut adjacency: Vec<Vec<usize>> = Vec::new();
+    if n == 2 {
+        let r = REACH_2D;
+        for i in -r..=r {
+            for j in -r..=r {
+                if gcd(i.unsigned_abs(), j.unsigned_abs()) == 1 {
+                    let mut s = [0i8; MAX_DIM];
+                    s[0] = i;
+                    s[1] = j;
+                    all.push(s);
+                }
+            }
+        }
+        all.sort_by(|a, b| {
+            let angle = |s: &[i8; MAX_DIM]| f64::from(s[1]).atan2(f64::from(s[0]));
+            angle(a).total_cmp(&angle(b))
+        });
+        let k = all.len();
+        adjacency = (0..k).map(|i| vec![(i + k - 1) % k, (i + 1) % k]).collect();
+    } else {
+        let total = 3usize.pow(n as u32);
+        for code in 0..total {
+            let mut s = [0i8; MAX_DIM];
+            let mut c = code;
+            for step in s.iter_mut().take(n) {
+                *step = (c % 3) as i8 - 1;
+                c /= 3;
+            }
+            if s[..n].iter().any(|&v| v != 0) {
+                all.push(s);
+            }
+        }
+        let find = |s: &[i8; MAX_DIM]| all.iter().position(|t| t[..n] == s[..n]);
+        for s in &all {
+            let mut adjacent = Vec::new();
+            for a in 0..n {
+                for d in [-1i8, 1] {
+                    let mut t = *s;
+                    t[a] += d;
+                    if t[a].abs() <= 1 && t[..n].iter().any(|&v| v != 0) {
+                        adjacent.extend(find(&t));
+                    }
+                }
+            }
+            adjacency.push(adjacent);
+        }
+    }
+    all.iter()
+        .zip(adjacency)
+        .map(|(s, adjacent)| {
+            let mut vec = [0.0; MAX_DIM];
+            for a in 0..n {
+                vec[a] = f64::from(s[a]) * cell[a];
+            }
+            Offset {
+                steps: *s,
+                vec,
+                box_steps: box_between(n, s),
+                adjacent,
+            }
+        })
+        .collect()
+}
+
+fn gcd(a: u8, b: u8) -> u8 {
+    if b == 0 { a } else { gcd(b, a % b) }
+}
+
+/// Every cell of the index box between the origin and `s`, as steps, the origin left out.
+fn box_between(n: usize, s: &[i8; MAX_DIM]) -> Vec<[i8; MAX_DIM]> {
+    let mut out = vec![[0i8; MAX_DIM]];
+    for a in 0..n {
+        let (lo, hi) = (s[a].min(0), s[a].max(0));
+        out = out
+            .into_iter()
+            .flat_map(|t| {
+                (lo..=hi).map(move |v| {
+                    let mut u = t;
+                    u[a] = v;
+                    u
+                })
+            })
+            .collect();
+    }
+    out.retain(|t| t[..n].iter().any(|&v| v != 0));
+    out
+}
+
+#[derive(Clone, Copy, PartialEq)]
+struct Entry(f64, usize);
+impl Eq for Entry {}
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Entry {
+    // Reversed: the heap pops the smallest time first.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.0.total_cmp(&self.0).then(other.1.cmp(&self.1))
+    }
+}
+
+/// Arrival times under `metric` from `sources` (each keeps its time exactly). Unreachable
+/// and impassable cells get `f64::INFINITY`. Errors as [`crate::solve`] for the sources.
+pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, SolveError> {
+    let layout = &metric.layout;
+    let starts = check_sources(layout, sources, |i| metric.is_blocked(i))?;
+    let n = layout.ndim();
+    let shape = layout.shape();
+    let strides = layout.strides();
+    let offs = offsets(n, layout.cell());
+    let mut t = vec![f64::INFINITY; layout.len()];
+    let mut fixed = vec![false; layout.len()];
+    let mut heap = BinaryHeap::new();
+    for (_, i, time) in &starts {
+        if *time < t[*i] {
+            t[*i] = *time;
+        }
+        fixed[*i] = true;
+    }
+    for (_, i, _) in &starts {
+        heap.push(Entry(t[*i], *i));
+    }
+    // Flat index of `cell + steps`, if inside the grid.
+    let shift = |idx: &[usize; MAX_DIM], steps: &[i8; MAX_DIM], sign: i64| -> Option<usize> {
+        let mut f = 0usize;
+        for a in 0..n {
+            let c = idx[a] as i64 + sign * i64::from(steps[a]);
+            if c < 0 || c >= shape[a] as i64 {
+                return None;
+            }
+            f += c as usize * strides[a];
+        }
+        Some(f)
+    };
+    let mut cidx = [0usize; MAX_DIM];
+    let mut xidx = [0usize; MAX_DIM];
+    let mut diff = [0.0; MAX_DIM];
+    while let Some(Entry(tc, c)) = heap.pop() {
+        if tc > t[c] {
+            continue; // stale
+        }
+        layout.unravel(c, &mut cidx[..n]);
+        // Every cell x that sees c as its neighbour `a` (x = c - e_a).
+        for oa in &offs {
+            let Some(x) = shift(&cidx, &oa.steps, -1) else {
+                continue;
+            };
+            if fixed[x] || metric.is_blocked(x) {
+                continue;
+            }
+            layout.unravel(x, &mut xidx[..n]);
+            let usable = |o: &Offset| {
+                o.box_steps
+                    .iter()
+                    .all(|b| shift(&xidx, b, 1).is_some_and(|f| !metric.is_blocked(f)))
+            };
+            if !usable(oa) {
+                continue;
+            }
+            let m = metric.tensor(x);
+            let pa = &oa.vec[..n];
+            let caa = quad(n, m, pa, pa);
+            let mut best = tc + caa.sqrt();
+            for &bi in &oa.adjacent {
+                let ob = &offs[bi];
+                let Some(b) = shift(&xidx, &ob.steps, 1) else {
+                    continue;
+                };
+                let tb = t[b];
+                if !tb.is_finite() || !usable(ob) {
+                    continue;
+                }
+                for k in 0..n {
+                    diff[k] = ob.vec[k] - pa[k];
+                }
+                let r = &diff[..n];
+                let v = segment_min(tc, tb, quad(n, m, r, r), quad(n, m, pa, r), caa);
+                best = best.min(v);
+            }
+            if best < t[x] - RELATIVE_TOL * best.abs() {
+                t[x] = best;
+                heap.push(Entry(best, x));
+            }
+        }
+    }
+    Ok(Grid::from_vec(shape, layout.cell(), t)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `M = along⁻² uuᵀ + across⁻² (I - uuᵀ)` in 2-D for the unit direction at `angle`.
+    fn directed(angle: f64, along: f64, across: f64) -> [f64; 3] {
+        let (s, c) = angle.sin_cos();
+        let (ia, ic) = (1.0 / (along * along), 1.0 / (across * across));
+        [ia * c * c + ic * s * s, (ia - ic) * c * s, ia * s * s + ic * c * c]
+    }
+
+    fn constant(shape: &[usize], cell: f64, upper: &[f64]) -> Metric {
+        let mut m = Metric::identity(shape, &[cell]).unwrap();
+        for i in 0..m.len() {
+            m.set(i, upper).unwrap();
+        }
+        m
+    }
+
+    /// Largest and mean relative error against `sqrt(xᵀMx)` over cells at least `skip`
+    /// cells from the source at the grid's centre.
+    fn relative_error(m: &Metric, upper: &[f64], skip: f64) -> (f64, f64) {
+        let n = m.ndim();
+        let centre: Vec<usize> = m.shape().iter().map(|s| s / 2).collect();
+        let t = solve_metric(m, &[Source::at(&centre)]).unwrap();
+        let h = m.cell()[0];
+        let mut idx = vec![0; n];
+        let (mut worst, mut sum, mut count) = (0.0f64, 0.0, 0.0);
+        for f in 0..m.len() {
+            m.layout().unravel(f, &mut idx);
+            let v: Vec<f64> = (0..n)
+                .map(|a| (idx[a] as f64 - centre[a] as f64) * h)
+                .collect();
+            let r = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if r < skip * h {
+                continue;
+            }
+            let exact = quad(n, upper, &v, &v).sqrt();
+            let e = (t.data()[f] - exact).abs() / exact;
+            worst = worst.max(e);
+            sum += e;
+            count += 1.0;
+        }
+        (worst, sum / count)
+    }
+
+    #[test]
+    fn isotropic_metric_gives_euclidean_distances() {
+        let upper = [1.0, 0.0, 1.0];
+        let m = constant(&[81, 81], 0.5, &upper);
+        let (worst, mean) = relative_error(&m, &upper, 4.0);
+        assert!(worst < 0.02 && mean < 0.005, "{worst} {mean}");
+        // Speed 2 halves every time.
+        let fast = [0.25, 0.0, 0.25];
+        let m2 = constant(&[81, 81], 0.5, &fast);
+        let (worst2, mean2) = relative_error(&m2, &fast, 4.0);
+        assert!((worst2 - worst).abs() < 1e-12 && (mean2 - mean).abs() < 1e-12);
+    }
+
+    #[test]
+    fn constant_metric_gives_ellipse_distances() {
+        // Along 10°, 30°, 45° and 80°, across 4, 5 and 10 times slower than along. The
+        // worst cell is in the slow direction near the source, where the stencil's nearest
+        // offsets are furthest from the characteristic; over the whole grid the error is a
+        // fraction of a percent (measured: worst 0.106 / 0.152 / 0.423 at 10°, mean at most
+        // 0.012).
+        for angle in [10f64, 30.0, 45.0, 80.0] {
+            for (across, bound) in [(0.25, 0.12), (0.2, 0.17), (0.1, 0.45)] {
+                let upper = directed(angle.to_radians(), 1.0, across);
+                let m = constant(&[81, 81], 1.0, &upper);
+                let (worst, mean) = relative_error(&m, &upper, 8.0);
+                assert!(
+                    worst < bound && mean < 0.015,
+                    "angle {angle} across {across}: worst {worst} mean {mean}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_error_falls_with_the_cell_size() {
+        // The time at one physical point, (10, 4) from the source, on ever finer grids.
+        let upper = directed(0.5, 1.0, 0.3);
+        let exact = quad(2, &upper, &[10.0, 4.0], &[10.0, 4.0]).sqrt();
+        let mut last = f64::INFINITY;
+        for k in [1usize, 2, 4, 8] {
+            let h = 1.0 / k as f64;
+            let size = 24 * k + 1;
+            let m = constant(&[size, size], h, &upper);
+            let c = size / 2;
+            let t = solve_metric(&m, &[Source::at(&[c, c])]).unwrap();
+            let got = *t.get(&[c + 10 * k, c + 4 * k]).unwrap();
+            let err = (got - exact).abs();
+            assert!(err < last, "h {h}: {err} not below {last}");
+            last = err;
+        }
+        assert!(last / exact < 0.01, "{last}");
+    }
+
+    #[test]
+    fn three_d_constant_metric_within_its_bound() {
+        // Isotropic, then fast along (1, 1, 1) / sqrt 3 and 4 times slower across.
+        let iso = [1.0, 0.0, 0.0, 1.0, 0.0, 1.0];
+        let (worst, mean) = relative_error(&constant(&[25, 25, 25], 1.0, &iso), &iso, 4.0);
+        assert!(worst < 0.1 && mean < 0.04, "{worst} {mean}");
+        let u = [1.0 / 3f64.sqrt(); 3];
+        let (ia, ic) = (1.0, 16.0);
+        let mut upper = [0.0; 6];
+        for i in 0..3 {
+            for j in i..3 {
+                let delta = if i == j { 1.0 } else { 0.0 };
+                upper[packed(3, i, j)] = ia * u[i] * u[j] + ic * (delta - u[i] * u[j]);
+            }
+        }
+        let (worst, mean) = relative_error(&constant(&[25, 25, 25], 1.0, &upper), &upper, 4.0);
+        // Measured: worst 0.29 (slow direction next to the source), mean 0.034.
+        assert!(worst < 0.35 && mean < 0.04, "{worst} {mean}");
+    }
+
+    #[test]
+    fn walls_block_and_corners_are_not_cut() {
+        // A wall across the middle column with a gap at the bottom; two cells touching at a
+        // corner in the left half must not be crossed diagonally.
+        let (rows, cols) = (20, 21);
+        let mut m = Metric::identity(&[rows, cols], &[1.0]).unwrap();
+        for r in 0..rows - 1 {
+            m.block(r * cols + 10);
+        }
+        let t = solve_metric(&m, &[Source::at(&[0, 0])]).unwrap();
+        // Around the wall: at least down to the gap and back up.
+        let across = *t.get(&[0, 12]).unwrap();
+        assert!(across > 2.0 * 18.0, "{across}");
+        assert!(t.get(&[5, 10]).unwrap().is_infinite());
+        // A closed pocket: a cell boxed in by blocked cells on its four faces and four corners.
+        let mut m = Metric::identity(&[9, 9], &[1.0]).unwrap();
+        for (r, c) in [(3, 3), (3, 4), (3, 5), (4, 3), (4, 5), (5, 3), (5, 4), (5, 5)] {
+            m.block(r * 9 + c);
+        }
+        let t = solve_metric(&m, &[Source::at(&[0, 0])]).unwrap();
+        assert!(t.get(&[4, 4]).unwrap().is_infinite());
+        // Two diagonal blocked cells: (2,2)-(3,3) touching at a corner. (2,3) to (3,2)
+        // directly would cut it; the time must go around through a free face neighbour.
+        let mut m = Metric::identity(&[6, 6], &[1.0]).unwrap();
+        m.block(2 * 6 + 2);
+        m.block(3 * 6 + 3);
+        let t = solve_metric(&m, &[Source::at(&[2, 3])]).unwrap();
+        assert!(*t.get(&[3, 2]).unwrap() > 2.0 - 1e-9);
+    }
+
+    #[test]
+    fn every_reached_cell_has_a_lower_usable_neighbour() {
+        // A varying metric (direction turning across the grid, speeds 0.1 to 1) with blocked
+        // cells: the property the planner's descent is built on.
+        let (rows, cols) = (40, 37);
+        let mut m = Metric::identity(&[rows, cols], &[0.05]).unwrap();
+        let mut seed = 12345u64;
+        let offs = offsets(2, &[0.05, 0.05]);
+        for r in 0..rows {
+            for c in 0..cols {
+                let f = r * cols + c;
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                if (seed >> 33) % 9 == 0 && (r, c) != (20, 18) {
+                    m.block(f);
+                    continue;
+                }
+                let angle = 0.1 * r as f64 + 0.05 * c as f64;
+                let along = 0.1 + 0.9 * ((seed >> 40) % 100) as f64 / 100.0;
+                m.set(f, &directed(angle, along, 0.2 * along)).unwrap();
+            }
+        }
+        let t = solve_metric(&m, &[Source::at(&[20, 18])]).unwrap();
+        let mut reached = 0;
+        for r in 0..rows {
+            for c in 0..cols {
+                let f = r * cols + c;
+                let tf = t.data()[f];
+                if !tf.is_finite() || (r, c) == (20, 18) {
+                    continue;
+                }
+                reached += 1;
+                let lower = offs.iter().any(|o| {
+                    let cell = |s: &[i8; MAX_DIM]| {
+                        let (rr, cc) = (r as i64 + i64::from(s[0]), c as i64 + i64::from(s[1]));
+                        (rr >= 0 && cc >= 0 && rr < rows as i64 && cc < cols as i64)
+                            .then(|| rr as usize * cols + cc as usize)
+                    };
+                    let free = o
+                        .box_steps
+                        .iter()
+                        .all(|b| cell(b).is_some_and(|g| !m.is_blocked(g)));
+                    free && cell(&o.steps).is_some_and(|g| t.data()[g] < tf)
+                });
+                assert!(lower, "cell ({r}, {c}) at {tf} has no lower free neighbour");
+            }
+        }
+        assert!(reached > 1000, "{reached}");
+    }
+
+    #[test]
+    fn bad_tensors_are_refused_by_cell() {
+        let mut m = Metric::identity(&[3, 4], &[1.0]).unwrap();
+        for bad in [[1.0, 2.0, 1.0], [-1.0, 0.0, 1.0], [f64::NAN, 0.0, 1.0], [1.0, 0.0, 0.0]] {
+            assert_eq!(
+                m.set(6, &bad),
+                Err(SolveError::BadMetric { cell: vec![1, 2] })
+            );
+        }
+        assert!(m.set(6, &[1.0, 0.0]).is_err());
+        assert!(m.set(6, &[2.0, 0.5, 1.0]).is_ok());
+    }
+
+    #[test]
+    fn raise_solves_the_metric() {
+        let mut m = Metric::identity(&[2, 2, 2], &[1.0]).unwrap();
+        let upper = [4.0, 1.0, 0.5, 3.0, 0.2, 2.0];
+        m.set(3, &upper).unwrap();
+        let g = [1.0, -2.0, 0.5];
+        let mut x = [0.0; 3];
+        assert!(m.raise(3, &g, &mut x));
+        for i in 0..3 {
+            let row: f64 = (0..3).map(|j| upper[packed(3, i, j)] * x[j]).sum();
+            assert!((row - g[i]).abs() < 1e-12, "{row} {}", g[i]);
+        }
+        m.block(3);
+        assert!(!m.raise(3, &g, &mut x));
+    }
+
+    #[test]
+    fn sources_are_checked_and_kept() {
+        let mut m = Metric::identity(&[5, 5], &[1.0]).unwrap();
+        m.block(0);
+        assert!(matches!(
+            solve_metric(&m, &[Source::at(&[0, 0])]),
+            Err(SolveError::SourceBlocked { .. })
+        ));
+        assert_eq!(solve_metric(&m, &[]), Err(SolveError::NoSource));
+        let t = solve_metric(
+            &m,
+            &[
+                Source {
+                    cell: vec![2, 2],
+                    time: 3.0,
+                },
+                Source::at(&[4, 4]),
+            ],
+        )
+        .unwrap();
+        assert_eq!(*t.get(&[2, 2]).unwrap(), 3.0);
+        assert_eq!(*t.get(&[4, 4]).unwrap(), 0.0);
+        assert!(t.get(&[0, 0]).unwrap().is_infinite());
+    }
+}

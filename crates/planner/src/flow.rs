@@ -1,0 +1,260 @@
+//! FM Learning's `flow` method: a learner that follows the demonstrated direction.
+//!
+//! The paper's map (`method = "paper"`, [`crate::learn`]) is isotropic and, where the areas of
+//! influence of several demonstrations merge, fastest along the middle of the union: the
+//! path takes the fastest lane through the union, hopping between strokes and cutting
+//! corners. This learner changes two things:
+//!
+//! 1. **A tube per demonstration, fastest along it.** The speed along the flow depends on the
+//!    distance `d` to the nearest demonstrated cell: `1` up to `aoi`, falling smoothly
+//!    (half a cosine) to the saturated FM² map `min(W, sat)` at `2 aoi`. Overlapping tubes
+//!    take the nearest demonstration's value, so they never add up to a faster lane between
+//!    two demonstrations.
+//! 2. **Direction.** Each demonstrated cell keeps the mean of `t tᵀ` over the demonstrated
+//!    segments through it (`t` the unit direction, weighted by the segment's length), a
+//!    matrix `T` with trace 1; every cell of a tube takes the `T` of its nearest demonstrated
+//!    cell. The map is the metric `M = I / F⊥² + (1 / F∥² - 1 / F⊥²) T`: along a demonstrated
+//!    direction the speed is `F∥`, across it `F⊥ = max(min(W, sat), across · F∥)`. Where
+//!    demonstrations cross, `T` is the mean of their directions and the metric is less
+//!    directed. Outside the tubes `M = I / min(W, sat)²`, the saturated FM² map.
+//!
+//! The second wave is [`fmm::solve_metric`] on `M`, and the descent follows the metric's
+//! direction of steepest descent `M⁻¹ ∇D` ([`crate::descent`]). Obstacles (and the cells the
+//! robot radius blocks) are impassable cells of `M`; `smoothing` smooths the tube profile
+//! before it is combined, so it can never open an obstacle. `learning.connect` is the
+//! paper's step 1 only: here every pair of consecutive points is joined by its segment, and
+//! segment cells inside an obstacle are skipped.
+
+use std::collections::HashMap;
+
+use fmm::{Grid, Metric};
+
+use crate::demo::Demonstration;
+use crate::error::PlanError;
+use crate::filter::{gaussian, paste, sub_box};
+use crate::fm2::Environment;
+use crate::learn::{Learned, Stage};
+use crate::space::{MAX_DIM, Space};
+use crate::task::LearningParams;
+
+/// Entries of a packed symmetric `n x n` matrix.
+fn packed_len(n: usize) -> usize {
+    n * (n + 1) / 2
+}
+
+/// Index of `(i, j)`, `i <= j`, in the packed upper triangle (as [`fmm::Metric`] lays it).
+fn packed(n: usize, i: usize, j: usize) -> usize {
+    let (i, j) = if i <= j { (i, j) } else { (j, i) };
+    i * n - i * (i + 1) / 2 + j
+}
+
+/// The tube profile: 1 up to `aoi`, half a cosine down to 0 at `2 aoi`.
+fn profile(d: f64, aoi: f64) -> f64 {
+    if d <= aoi {
+        1.0
+    } else if d >= 2.0 * aoi {
+        0.0
+    } else {
+        0.5 * (1.0 + (std::f64::consts::PI * (d - aoi) / aoi).cos())
+    }
+}
+
+/// Per demonstrated cell: the length-weighted sum of `t tᵀ` (packed) and the total length.
+struct Directions {
+    n: usize,
+    cells: HashMap<usize, (Vec<f64>, f64)>,
+}
+
+impl Directions {
+    /// Joins consecutive points by their segments, sampled every quarter of the smallest
+    /// cell; each free cell a sample falls in gets the segment's direction, weighted by the
+    /// sample's share of the segment's length. The first point of each demonstration is
+    /// marked even when its demonstration does not move.
+    fn of(space: &Space, blocked: &Grid<bool>, demos: &[Demonstration]) -> Directions {
+        let n = space.ndim();
+        let k = packed_len(n);
+        let strides = space.strides();
+        let mut cells: HashMap<usize, (Vec<f64>, f64)> = HashMap::new();
+        let mut add = |x: &[f64], t: &[f64], len: f64| {
+            let Some(c) = space.cell_of(x) else {
+                return;
+            };
+            let flat: usize = (0..n).map(|a| c[a] * strides[a]).sum();
+            if blocked.data()[flat] {
+                return;
+            }
+            let e = cells.entry(flat).or_insert_with(|| (vec![0.0; k], 0.0));
+            for i in 0..n {
+                for j in i..n {
+                    e.0[packed(n, i, j)] += len * t[i] * t[j];
+                }
+            }
+            e.1 += len;
+        };
+        for demo in demos {
+            add(demo.first(), &[0.0; MAX_DIM][..n], 0.0);
+            for (p, q) in demo.points().zip(demo.points().skip(1)) {
+                let len = crate::path::distance(p, q);
+                if !(len > 0.0) {
+                    continue;
+                }
+                let mut t = [0.0; MAX_DIM];
+                for a in 0..n {
+                    t[a] = (q[a] - p[a]) / len;
+                }
+                let samples = (len / (0.25 * space.min_cell())).ceil().max(1.0) as usize;
+                let share = len / samples as f64;
+                let mut x = [0.0; MAX_DIM];
+                for s in 0..samples {
+                    let f = (s as f64 + 0.5) / samples as f64;
+                    for a in 0..n {
+                        x[a] = p[a] + f * (q[a] - p[a]);
+                    }
+                    add(&x[..n], &t[..n], share);
+                }
+            }
+        }
+        Directions { n, cells }
+    }
+
+    /// `T` of a demonstrated cell: the mean direction matrix (trace 1), or `I / n` where no
+    /// segment passed (a demonstration that did not move).
+    fn tensor(&self, flat: usize, out: &mut [f64]) {
+        let n = self.n;
+        out.fill(0.0);
+        match self.cells.get(&flat) {
+            Some((sum, len)) if *len > 0.0 => {
+                for (o, s) in out.iter_mut().zip(sum) {
+                    *o = s / len;
+                }
+            }
+            _ => {
+                for a in 0..n {
+                    out[packed(n, a, a)] = 1.0 / n as f64;
+                }
+            }
+        }
+    }
+}
+
+/// The `flow` learner (see the module documentation). Demonstrated points have been checked
+/// free by the caller.
+pub(crate) fn learn(
+    env: &Environment,
+    demos: &[Demonstration],
+    params: &LearningParams,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<Learned, PlanError> {
+    let space = env.space();
+    let n = space.ndim();
+    let sat = params.sat;
+    let aoi = params.aoi;
+    let blocked = env.blocked();
+
+    let total: usize = demos.iter().map(|d| d.len().saturating_sub(1)).sum();
+    progress(Stage::Connect { done: 0, total });
+    let directions = Directions::of(space, blocked, demos);
+    let mut wp = space.grid(false)?;
+    for &flat in directions.cells.keys() {
+        wp.data_mut()[flat] = true;
+    }
+    progress(Stage::Connect { done: total, total });
+
+    // The box the tubes can reach: demonstrated cells grown by 2 aoi and one cell.
+    let shape = space.shape();
+    let strides = space.strides();
+    let (mut lo, mut hi) = ([usize::MAX; MAX_DIM], [0usize; MAX_DIM]);
+    for &f in directions.cells.keys() {
+        for a in 0..n {
+            let i = (f / strides[a]) % shape[a];
+            lo[a] = lo[a].min(i);
+            hi[a] = hi[a].max(i + 1);
+        }
+    }
+    if lo[0] == usize::MAX {
+        lo = [0; MAX_DIM];
+        hi[..n].copy_from_slice(shape);
+    }
+    for a in 0..n {
+        let margin = (2.0 * aoi / space.cell()[a]).ceil() as usize + 1;
+        lo[a] = lo[a].saturating_sub(margin);
+        hi[a] = (hi[a] + margin).min(shape[a]);
+    }
+    let (lo, hi) = (&lo[..n], &hi[..n]);
+
+    progress(Stage::Distance);
+    let local = sub_box(&wp, lo, hi)?;
+    let (dist, near_local) = fmm::nearest(&local)?;
+    let local_strides = local.strides().to_vec();
+    let local_shape = local.shape().to_vec();
+    // A local flat index as the whole grid's.
+    let global = |l: usize| -> usize {
+        (0..n)
+            .map(|a| ((l / local_strides[a]) % local_shape[a] + lo[a]) * strides[a])
+            .sum()
+    };
+    let mut tube = dist.map(|&d| (1.0 - sat) * profile(d, aoi));
+    if params.smoothing > 0.0 {
+        progress(Stage::Smooth);
+        gaussian(&mut tube, params.smoothing);
+    }
+    let mut dilated = space.grid(false)?;
+    paste(&mut dilated, lo, &dist.map(|&d| d <= aoi));
+    let mut wp_map = space.grid(0.0)?;
+    paste(&mut wp_map, lo, &tube);
+
+    progress(Stage::Combine);
+    let mut metric = Metric::identity(shape, space.cell())?;
+    let k = packed_len(n);
+    let mut t = vec![0.0; k];
+    let mut m = vec![0.0; k];
+    let mut w = space.grid(0.0)?;
+    let floor = env.w().data();
+    // Cells of the box: their tube value and nearest demonstrated cell.
+    let mut in_box = vec![usize::MAX; space.len()];
+    for l in 0..local.len() {
+        in_box[global(l)] = l;
+    }
+    for f in 0..space.len() {
+        if blocked.data()[f] {
+            metric.block(f);
+            continue;
+        }
+        let base = floor[f].min(sat);
+        if !(base > 0.0) {
+            metric.block(f);
+            continue;
+        }
+        let (along, across) = match in_box[f] {
+            usize::MAX => (base, base),
+            l => {
+                let along = (base + tube.data()[l]).min(1.0);
+                (along, base.max(params.across * along).min(along))
+            }
+        };
+        w.data_mut()[f] = along;
+        let (ia, ic) = (1.0 / (along * along), 1.0 / (across * across));
+        m.fill(0.0);
+        for a in 0..n {
+            m[packed(n, a, a)] = ic;
+        }
+        if ia != ic {
+            let l = in_box[f];
+            let near = near_local.get(l).copied().unwrap_or(usize::MAX);
+            if near != usize::MAX {
+                directions.tensor(global(near), &mut t);
+                for (mi, ti) in m.iter_mut().zip(&t) {
+                    *mi += (ia - ic) * ti;
+                }
+            }
+        }
+        metric.set(f, &m)?;
+    }
+    Ok(Learned {
+        wp,
+        dilated,
+        wp_map,
+        w,
+        metric: Some(metric),
+    })
+}
