@@ -40,7 +40,7 @@ CELLS = 200
 #: speed across the demonstrated direction over the speed along it (`flow` only).
 FM = {
     "paper": {"aoi_mm": 3.0, "sat": 0.02},
-    "flow": {"aoi_mm": 3.0, "sat": 0.02, "across": 0.2},
+    "flow": {"aoi_mm": 2.0, "sat": 0.02, "across": 0.05},
 }
 #: Sigma of the final Gaussian smoothing (step 6), in millimetres; 0 = off.
 SMOOTHING_MM = 0.0

@@ -20,8 +20,10 @@
 //!
 //! The anisotropic stencil is not causal (a cell can depend on a neighbour with a larger
 //! time), so the equations are solved by label correction: a binary heap ordered by time,
-//! a cell re-entered whenever a neighbour lowers it by more than a relative `1e-12`. The
-//! result is the scheme's fixed point.
+//! a cell re-entered whenever a neighbour lowers it by more than a relative `1e-3`
+//! ([`RELATIVE_TOL`]). The result is the scheme's fixed point to that tolerance; a tighter
+//! one costs many more passes with a strong drift (on a learned LASA map with drift 0.6:
+//! 1.8 heap pops per cell at `1e-3`, 63 at `1e-6`, for paths within 0.1 % of each other).
 //!
 //! What the planner's descent relies on holds by construction: every reachable cell other
 //! than a source takes its time from one or two neighbours of strictly lower time plus a
@@ -36,16 +38,21 @@ use crate::grid::Grid;
 use crate::{MAX_DIM, Source, check_sources};
 
 /// Relative improvement below which a cell is not re-entered into the heap.
-const RELATIVE_TOL: f64 = 1e-12;
+pub const RELATIVE_TOL: f64 = 1e-3;
 
-/// A symmetric positive definite matrix per cell of a grid, packed as the upper triangle
-/// row by row (`m00, m01, .., m0n, m11, ..`); a cell can instead be impassable.
+/// A symmetric positive definite matrix `M` per cell of a grid, packed as the upper
+/// triangle row by row (`m00, m01, .., m0n, m11, ..`), and optionally a drift vector `ω`
+/// per cell: a step `v` from the sources outwards costs `|v|_M + ⟨ω, v⟩` (a Randers
+/// metric, cheaper against `ω` than along it; `|ω|_M⁻¹ < 1` keeps every cost positive). A
+/// cell can instead be impassable.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Metric {
     layout: Grid<()>,
     /// Entries per cell: `n (n + 1) / 2`.
     k: usize,
     data: Vec<f64>,
+    /// `n` entries per cell once a drift has been set, all zero until then.
+    drift: Vec<f64>,
     blocked: Vec<bool>,
 }
 
@@ -72,6 +79,7 @@ impl Metric {
             layout,
             k,
             data,
+            drift: Vec::new(),
             blocked: vec![false; cells],
         })
     }
@@ -103,7 +111,11 @@ impl Metric {
     /// from: 2 in 2-D, 1 otherwise. Every reached cell other than a source has a neighbour
     /// this close, with a lower time and a free index box between the two.
     pub fn reach(&self) -> usize {
-        if self.ndim() == 2 { REACH_2D as usize } else { 1 }
+        if self.ndim() == 2 {
+            REACH_2D as usize
+        } else {
+            1
+        }
     }
     /// Cells per axis.
     pub fn shape(&self) -> &[usize] {
@@ -141,6 +153,45 @@ impl Metric {
         self.data[flat * self.k..(flat + 1) * self.k].copy_from_slice(upper);
         self.blocked[flat] = false;
         Ok(())
+    }
+
+    /// Sets the drift `ω` of cell `flat` (`n` entries, after its matrix: the bound depends on
+    /// it). Refuses a non-finite `ω` or one with `|ω|_M⁻¹ >= 1` (some step would cost
+    /// nothing or less), naming the cell.
+    pub fn set_drift(&mut self, flat: usize, omega: &[f64]) -> Result<(), SolveError> {
+        let n = self.ndim();
+        let bad = || SolveError::BadMetric {
+            cell: self.layout.index_of(flat),
+        };
+        if omega.len() != n || flat >= self.len() || omega.iter().any(|v| !v.is_finite()) {
+            return Err(bad());
+        }
+        let mut raised = [0.0; MAX_DIM];
+        if !self.raise(flat, omega, &mut raised[..n]) {
+            return Err(bad());
+        }
+        let dual: f64 = (0..n).map(|a| omega[a] * raised[a]).sum();
+        if dual.is_nan() || dual >= 1.0 {
+            return Err(bad());
+        }
+        if self.drift.is_empty() {
+            let mut zeros = Vec::new();
+            zeros
+                .try_reserve_exact(self.len() * n)
+                .map_err(|_| GridError::OutOfMemory {
+                    shape: self.shape().to_vec(),
+                })?;
+            zeros.resize(self.len() * n, 0.0);
+            self.drift = zeros;
+        }
+        self.drift[flat * n..(flat + 1) * n].copy_from_slice(omega);
+        Ok(())
+    }
+
+    /// The drift `ω` of cell `flat`, `None` where none was ever set on this metric.
+    pub fn drift(&self, flat: usize) -> Option<&[f64]> {
+        let n = self.ndim();
+        self.drift.get(flat * n..(flat + 1) * n)
     }
 
     /// Makes cell `flat` impassable.
@@ -419,6 +470,28 @@ pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, So
         }
         Some(f)
     };
+    // Cells within the stencil's reach of a blocked cell: only there can an offset's box
+    // hold a blocked cell, so only there are the boxes checked.
+    let reach = metric.reach() as i8;
+    let mut near_blocked = vec![false; layout.len()];
+    let mut idx = [0usize; MAX_DIM];
+    let around = box_between(n, &[2 * reach; MAX_DIM]);
+    for f in (0..layout.len()).filter(|&f| metric.is_blocked(f)) {
+        layout.unravel(f, &mut idx[..n]);
+        let mut corner = [0i8; MAX_DIM];
+        corner[..n].fill(-reach);
+        for g in std::iter::once(corner).chain(around.iter().map(|s| {
+            let mut u = *s;
+            for v in u.iter_mut().take(n) {
+                *v -= reach;
+            }
+            u
+        })) {
+            if let Some(h) = shift(&idx, &g, 1) {
+                near_blocked[h] = true;
+            }
+        }
+    }
     let mut cidx = [0usize; MAX_DIM];
     let mut xidx = [0usize; MAX_DIM];
     let mut diff = [0.0; MAX_DIM];
@@ -436,10 +509,12 @@ pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, So
                 continue;
             }
             layout.unravel(x, &mut xidx[..n]);
+            let check = near_blocked[x];
             let usable = |o: &Offset| {
-                o.box_steps
-                    .iter()
-                    .all(|b| shift(&xidx, b, 1).is_some_and(|f| !metric.is_blocked(f)))
+                !check
+                    || o.box_steps
+                        .iter()
+                        .all(|b| shift(&xidx, b, 1).is_some_and(|f| !metric.is_blocked(f)))
             };
             if !usable(oa) {
                 continue;
@@ -447,7 +522,12 @@ pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, So
             let m = metric.tensor(x);
             let pa = &oa.vec[..n];
             let caa = quad(n, m, pa, pa);
-            let mut best = tc + caa.sqrt();
+            // The wave steps from `x + e` to `x`, so `-e`: the drift's share `-<ω, e>` of the
+            // step is linear in λ and moves into the end times.
+            let omega = metric.drift(x);
+            let lean = |e: &[f64]| omega.map_or(0.0, |w| -(0..n).map(|a| w[a] * e[a]).sum::<f64>());
+            let ta = tc + lean(pa);
+            let mut best = ta + caa.sqrt();
             for &bi in &oa.adjacent {
                 let ob = &offs[bi];
                 let Some(b) = shift(&xidx, &ob.steps, 1) else {
@@ -457,11 +537,12 @@ pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, So
                 if !tb.is_finite() || !usable(ob) {
                     continue;
                 }
+                let tb = tb + lean(&ob.vec[..n]);
                 for k in 0..n {
                     diff[k] = ob.vec[k] - pa[k];
                 }
                 let r = &diff[..n];
-                let v = segment_min(tc, tb, quad(n, m, r, r), quad(n, m, pa, r), caa);
+                let v = segment_min(ta, tb, quad(n, m, r, r), quad(n, m, pa, r), caa);
                 best = best.min(v);
             }
             if best < t[x] - RELATIVE_TOL * best.abs() {
@@ -481,7 +562,11 @@ mod tests {
     fn directed(angle: f64, along: f64, across: f64) -> [f64; 3] {
         let (s, c) = angle.sin_cos();
         let (ia, ic) = (1.0 / (along * along), 1.0 / (across * across));
-        [ia * c * c + ic * s * s, (ia - ic) * c * s, ia * s * s + ic * c * c]
+        [
+            ia * c * c + ic * s * s,
+            (ia - ic) * c * s,
+            ia * s * s + ic * c * c,
+        ]
     }
 
     fn constant(shape: &[usize], cell: f64, upper: &[f64]) -> Metric {
@@ -593,6 +678,54 @@ mod tests {
     }
 
     #[test]
+    fn constant_drift_gives_randers_distances() {
+        // A constant Randers metric is a norm: T(x) = |x|_M + <ω, x>, cheap against ω.
+        let upper = directed(0.4, 1.0, 0.3);
+        // The worst cell is upstream next to the source, where the exact time is smallest
+        // (measured: 0.45 at kappa 0.9); the mean is below 1 %.
+        for (kappa, bound) in [(0.5, 0.25), (0.9, 0.5)] {
+            let mut m = constant(&[81, 81], 1.0, &upper);
+            // ω along the fast direction with |ω|_M⁻¹ = kappa (the fast speed is 1).
+            let omega = [kappa * 0.4f64.cos(), kappa * 0.4f64.sin()];
+            for i in 0..m.len() {
+                m.set_drift(i, &omega).unwrap();
+            }
+            let t = solve_metric(&m, &[Source::at(&[40, 40])]).unwrap();
+            let (mut worst, mut sum, mut count) = (0.0f64, 0.0, 0.0);
+            for i in 0..81 {
+                for j in 0..81 {
+                    let v = [i as f64 - 40.0, j as f64 - 40.0];
+                    if v[0].hypot(v[1]) < 8.0 {
+                        continue;
+                    }
+                    let exact = quad(2, &upper, &v, &v).sqrt() + omega[0] * v[0] + omega[1] * v[1];
+                    let e = (t.get(&[i, j]).unwrap() - exact).abs() / exact;
+                    worst = worst.max(e);
+                    sum += e;
+                    count += 1.0;
+                }
+            }
+            assert!(
+                worst < bound && sum / count < 0.02,
+                "kappa {kappa}: {worst} {}",
+                sum / count
+            );
+            // Downstream of ω is dear, upstream cheap: the far ends differ by the drift.
+            let up = *t.get(&[40 - 30, 40 - 12]).unwrap();
+            let down = *t.get(&[40 + 30, 40 + 12]).unwrap();
+            assert!(down > up, "{down} {up}");
+        }
+        // Too strong a drift is refused.
+        let mut m = constant(&[3, 3], 1.0, &upper);
+        assert_eq!(
+            m.set_drift(4, &[0.4f64.cos(), 0.4f64.sin()]),
+            Err(SolveError::BadMetric { cell: vec![1, 1] })
+        );
+        assert!(m.set_drift(4, &[f64::NAN, 0.0]).is_err());
+        assert!(m.drift(4).is_none());
+    }
+
+    #[test]
     fn walls_block_and_corners_are_not_cut() {
         // A wall across the middle column with a gap at the bottom; two cells touching at a
         // corner in the left half must not be crossed diagonally.
@@ -608,7 +741,16 @@ mod tests {
         assert!(t.get(&[5, 10]).unwrap().is_infinite());
         // A closed pocket: a cell boxed in by blocked cells on its four faces and four corners.
         let mut m = Metric::identity(&[9, 9], &[1.0]).unwrap();
-        for (r, c) in [(3, 3), (3, 4), (3, 5), (4, 3), (4, 5), (5, 3), (5, 4), (5, 5)] {
+        for (r, c) in [
+            (3, 3),
+            (3, 4),
+            (3, 5),
+            (4, 3),
+            (4, 5),
+            (5, 3),
+            (5, 4),
+            (5, 5),
+        ] {
             m.block(r * 9 + c);
         }
         let t = solve_metric(&m, &[Source::at(&[0, 0])]).unwrap();
@@ -633,8 +775,10 @@ mod tests {
         for r in 0..rows {
             for c in 0..cols {
                 let f = r * cols + c;
-                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                if (seed >> 33) % 9 == 0 && (r, c) != (20, 18) {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                if (seed >> 33).is_multiple_of(9) && (r, c) != (20, 18) {
                     m.block(f);
                     continue;
                 }
@@ -674,7 +818,12 @@ mod tests {
     #[test]
     fn bad_tensors_are_refused_by_cell() {
         let mut m = Metric::identity(&[3, 4], &[1.0]).unwrap();
-        for bad in [[1.0, 2.0, 1.0], [-1.0, 0.0, 1.0], [f64::NAN, 0.0, 1.0], [1.0, 0.0, 0.0]] {
+        for bad in [
+            [1.0, 2.0, 1.0],
+            [-1.0, 0.0, 1.0],
+            [f64::NAN, 0.0, 1.0],
+            [1.0, 0.0, 0.0],
+        ] {
             assert_eq!(
                 m.set(6, &bad),
                 Err(SolveError::BadMetric { cell: vec![1, 2] })

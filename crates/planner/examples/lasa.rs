@@ -36,7 +36,10 @@ struct Times {
     ins_failed: usize,
 }
 
-fn write_path(file: &Path, path: &std::result::Result<planner::Path, planner::PlanError>) -> Result<()> {
+fn write_path(
+    file: &Path,
+    path: &std::result::Result<planner::Path, planner::PlanError>,
+) -> Result<()> {
     let mut out = std::io::BufWriter::new(std::fs::File::create(file)?);
     writeln!(out, "x,y")?;
     if let Ok(path) = path {
@@ -54,7 +57,10 @@ fn learn_and_reproduce(
     env: &planner::Environment,
     demos: Vec<planner::Demonstration>,
     starts: &[Vec<f64>],
-) -> Result<(Vec<std::result::Result<planner::Path, planner::PlanError>>, Duration)> {
+) -> Result<(
+    Vec<std::result::Result<planner::Path, planner::PlanError>>,
+    Duration,
+)> {
     let mut t = task.clone();
     t.demonstrations = demos;
     let t0 = Instant::now();
@@ -110,7 +116,11 @@ fn main() -> Result<()> {
         .ok_or("usage: lasa DIR (DIR/shapes.txt lists the shapes)")?;
     let list = dir.join("shapes.txt");
     let names = std::fs::read_to_string(&list).map_err(|e| format!("{}: {e}", list.display()))?;
-    let names: Vec<&str> = names.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    let names: Vec<&str> = names
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
     let threads = std::env::var("MARCHA_LASA_THREADS")
         .ok()
         .and_then(|v| v.parse().ok())

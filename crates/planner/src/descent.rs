@@ -11,8 +11,9 @@
 //!    the index box between the old and the new cell is free (so the segment cannot clip an
 //!    obstacle corner), its interpolation stencil is fully reachable, and V drops by at least
 //!    `MIN_DROP * length`.
-//!    With a [`Metric`] (FM Learning's `flow` method) the step follows `M⁻¹ ∇D` instead, the
-//!    direction of the anisotropic eikonal equation's characteristic.
+//!    With a [`Metric`] (FM Learning's `flow` method) the step follows `M⁻¹ (∇D - ω)`
+//!    instead, the characteristic of the anisotropic eikonal equation `|∇D - ω|_M⁻¹ = 1`
+//!    (`ω` the metric's drift, zero without one).
 //! 2. *Neighbour step* (near the goal, where the interpolated gradient is poor, next to
 //!    obstacles, and on plateaus): jump to the centre of the cell, among the cells within the
 //!    solver's reach around the current one (the 3^n block; 5 x 5 with a 2-D metric, see
@@ -226,8 +227,14 @@ impl<'a> Field<'a> {
             return None;
         }
         if let Some(m) = self.metric {
+            let here = self.flat(cx);
+            if let Some(omega) = m.drift(here) {
+                for a in 0..n {
+                    g[a] -= omega[a];
+                }
+            }
             let mut raised = [0.0; MAX_DIM];
-            if !m.raise(self.flat(cx), &g[..n], &mut raised[..n]) {
+            if !m.raise(here, &g[..n], &mut raised[..n]) {
                 return None;
             }
             g = raised;

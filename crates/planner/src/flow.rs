@@ -59,7 +59,8 @@ fn profile(d: f64, aoi: f64) -> f64 {
     }
 }
 
-/// Per demonstrated cell: the length-weighted sum of `t tᵀ` (packed) and the total length.
+/// Per demonstrated cell: the length-weighted sums of `t tᵀ` (packed) and of `t` (after
+/// it), and the total length.
 struct Directions {
     n: usize,
     cells: HashMap<usize, (Vec<f64>, f64)>,
@@ -83,11 +84,12 @@ impl Directions {
             if blocked.data()[flat] {
                 return;
             }
-            let e = cells.entry(flat).or_insert_with(|| (vec![0.0; k], 0.0));
+            let e = cells.entry(flat).or_insert_with(|| (vec![0.0; k + n], 0.0));
             for i in 0..n {
                 for j in i..n {
                     e.0[packed(n, i, j)] += len * t[i] * t[j];
                 }
+                e.0[k + i] += len * t[i];
             }
             e.1 += len;
         };
@@ -95,7 +97,7 @@ impl Directions {
             add(demo.first(), &[0.0; MAX_DIM][..n], 0.0);
             for (p, q) in demo.points().zip(demo.points().skip(1)) {
                 let len = crate::path::distance(p, q);
-                if !(len > 0.0) {
+                if len.is_nan() || len <= 0.0 {
                     continue;
                 }
                 let mut t = [0.0; MAX_DIM];
@@ -135,7 +137,26 @@ impl Directions {
             }
         }
     }
+
+    /// The mean signed direction of a demonstrated cell (length below 1 where the
+    /// demonstrations through it disagree; zero where none moved).
+    fn heading(&self, flat: usize, out: &mut [f64]) {
+        let k = packed_len(self.n);
+        out.fill(0.0);
+        if let Some((sum, len)) = self.cells.get(&flat)
+            && *len > 0.0
+        {
+            for (o, s) in out.iter_mut().zip(&sum[k..]) {
+                *o = s / len;
+            }
+        }
+    }
 }
+
+/// How much cheaper a tube is to follow the demonstrated way than against it: the drift's
+/// dual norm `|ω|_M⁻¹` where the demonstrations through the nearest cell agree. Following
+/// costs `(1 - DRIFT) / F∥` per metre, going back `(1 + DRIFT) / F∥`.
+pub const DRIFT: f64 = 0.9;
 
 /// The `flow` learner (see the module documentation). Demonstrated points have been checked
 /// free by the caller.
@@ -208,6 +229,7 @@ pub(crate) fn learn(
     let k = packed_len(n);
     let mut t = vec![0.0; k];
     let mut m = vec![0.0; k];
+    let (mut u, mut raised) = ([0.0; MAX_DIM], [0.0; MAX_DIM]);
     let mut w = space.grid(0.0)?;
     let floor = env.w().data();
     // Cells of the box: their tube value and nearest demonstrated cell.
@@ -221,7 +243,7 @@ pub(crate) fn learn(
             continue;
         }
         let base = floor[f].min(sat);
-        if !(base > 0.0) {
+        if base.is_nan() || base <= 0.0 {
             metric.block(f);
             continue;
         }
@@ -238,17 +260,31 @@ pub(crate) fn learn(
         for a in 0..n {
             m[packed(n, a, a)] = ic;
         }
-        if ia != ic {
-            let l = in_box[f];
-            let near = near_local.get(l).copied().unwrap_or(usize::MAX);
-            if near != usize::MAX {
-                directions.tensor(global(near), &mut t);
-                for (mi, ti) in m.iter_mut().zip(&t) {
-                    *mi += (ia - ic) * ti;
-                }
+        let near = match in_box[f] {
+            usize::MAX => usize::MAX,
+            l => near_local.get(l).map_or(usize::MAX, |&g| global(g)),
+        };
+        if ia != ic && near != usize::MAX {
+            directions.tensor(near, &mut t);
+            for (mi, ti) in m.iter_mut().zip(&t) {
+                *mi += (ia - ic) * ti;
             }
         }
         metric.set(f, &m)?;
+        if near != usize::MAX {
+            // The wave runs from the goal, against the demonstrations: its step `-u` must be
+            // the cheap one, so `ω` points along the heading `u`.
+            directions.heading(near, &mut u[..n]);
+            let agree = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
+            if agree > 0.0 && metric.raise(f, &u[..n], &mut raised[..n]) {
+                let dual: f64 = (0..n).map(|a| u[a] * raised[a]).sum::<f64>().sqrt();
+                let c = DRIFT * agree / dual;
+                for v in u.iter_mut().take(n) {
+                    *v *= c;
+                }
+                metric.set_drift(f, &u[..n])?;
+            }
+        }
     }
     Ok(Learned {
         wp,

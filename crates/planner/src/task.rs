@@ -41,7 +41,7 @@ pub enum Method {
 
 /// Default ratio of the speed across the demonstrated direction to the speed along it
 /// (`learning.across`, the `flow` method only).
-pub const DEFAULT_ACROSS: f64 = 0.2;
+pub const DEFAULT_ACROSS: f64 = 0.05;
 
 /// Parameters of plain FM² (`marcha plan`).
 #[derive(Debug, Clone, PartialEq)]

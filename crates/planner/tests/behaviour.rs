@@ -10,8 +10,8 @@ use std::path::{Path as FsPath, PathBuf};
 use planner::path::distance_to_polyline;
 use planner::task::Obstacle;
 use planner::{
-    Connect, Demonstration, Environment, LearningParams, Method, Path, PathParams, Plan, Space, Task,
-    learn,
+    Connect, Demonstration, Environment, LearningParams, Method, Path, PathParams, Plan, Space,
+    Task, learn,
 };
 
 /// A small deterministic generator (xorshift64*).
