@@ -35,13 +35,20 @@ cargo test --workspace --locked
 # In one boot: canopen's SocketCAN transport suite and can-utils interplay; `marcha sim` as its
 # own process checked with candump (boot-ups, heartbeats, SYNC every 4 ms with the contracted
 # PDOs, jitter printed); teach -> record -> learn -> replay through real frames; the simulator
-# killed mid-replay. The simulated arm integrates at 500 Hz there (its default is 1 kHz): the
+# killed mid-replay; python-canopen against the simulated arm and our driver against Python
+# drives. The simulated arm integrates at 500 Hz there (its default is 1 kHz): the
 # emulated guest is slow, and 500 Hz is still twice the bus rate.
-say "kernel vcan: transport suite, can-utils, marcha sim on the bus, teach-learn-replay, fault, bus errors"
+# The interop test: python-canopen as a third-party master against `marcha sim`, and Python
+# CiA 402 drives on its LocalNode under our driver (tests/interop/). Its venv (PyPI, pinned
+# versions) is made here on the host; the guest has no network but sees the host's files.
+say "python-canopen venv for the interop test"
+bash tests/interop/venv.sh
+say "kernel vcan: transport suite, can-utils, marcha sim on the bus, teach-learn-replay, fault, bus errors, interop"
 # The e2e tests start target/debug/marcha (next to their own binaries; MARCHA_BIN overrides).
 cargo build -p marcha --locked
 MARCHA_E2E_PHYSICS_RATE=500 sim/vcan/run-tests.sh -p canopen -p e2e --features canopen/vcan,e2e/vcan \
-    --test vcan --test bus --test fault --test bus_error --test teach_replay --locked -- --test-threads=1 --nocapture
+    --test vcan --test bus --test fault --test bus_error --test teach_replay --test interop --locked \
+    -- --test-threads=1 --nocapture
 
 # A short run of every fuzz target (frame decoders, the SDO server, the EDS reader).
 say "fuzzing (short run)"

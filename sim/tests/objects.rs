@@ -32,8 +32,8 @@ fn sdo_reads_of_the_listed_objects() {
             (a(0x1016, 1), 0x007F_0000 | 150),
             (a(0x1400, 1), 0x200 + u32::from(n.get())),
             (a(0x1401, 1), 0x300 + u32::from(n.get())),
-            (a(0x1800, 1), 0x180 + u32::from(n.get())),
-            (a(0x1801, 1), 0x280 + u32::from(n.get())),
+            (a(0x1800, 1), 0x4000_0180 + u32::from(n.get())),
+            (a(0x1801, 1), 0x4000_0280 + u32::from(n.get())),
             (a(0x1600, 1), 0x6040_0010),
             (a(0x1600, 2), 0x6060_0008),
             (a(0x1600, 3), 0x607A_0020),
@@ -155,7 +155,7 @@ fn eds_files_are_written_and_read_back() {
         assert_eq!(back, built, "{}", path.display());
         // Read at another node id, the PDO identifiers follow it.
         let other = canopen::od::eds::read(&text, NodeId::new(42).unwrap()).unwrap();
-        assert_eq!(other.get::<u32>(a(0x1800, 1)), Ok(0x180 + 42));
+        assert_eq!(other.get::<u32>(a(0x1800, 1)), Ok(0x4000_0180 + 42));
         assert_eq!(other.get::<u32>(a(0x6502, 0)), Ok(0x380));
     }
 }

@@ -100,11 +100,21 @@ fn quick_stop_ramps_down_and_holds_with_option_6() {
     let v = 1.0;
     let target = moving(&mut rig, v, Duration::from_millis(400));
     let q_stop = *rig.sim.plant().q();
-    rig.run_cycles(Duration::from_millis(600), |_, _, m| csp(&target, m, 0x02));
+    // The 100 ms ramp is running: quick stop active, target not reached (bit 10 clear).
+    rig.run_cycles(Duration::from_millis(40), |_, _, m| csp(&target, m, 0x02));
+    for (i, f) in rig.feedback.iter().enumerate() {
+        assert_eq!(f.statusword & 0x046F, 0x0007, "joint {i} ramping");
+    }
+    rig.run_cycles(Duration::from_millis(560), |_, _, m| csp(&target, m, 0x02));
     let s = rig.sim.snapshot();
     for (i, d) in s.drives.iter().enumerate() {
         assert_eq!(d.state, sim::PowerState::QuickStopActive, "joint {i}");
-        assert_eq!(rig.feedback[i].statusword & 0x6F, 0x07, "joint {i}");
+        // Halted with option 6: CiA 402 sets bit 10, the "stop done" a master waits for.
+        assert_eq!(
+            rig.feedback[i].statusword & 0x046F,
+            0x0407,
+            "joint {i} halted"
+        );
         assert!(s.qd[i].abs() < 5e-3, "joint {i} still at {} rad/s", s.qd[i]);
         // 10 rad/s² from 1 rad/s: 0.05 rad, plus the cycle it took to arrive.
         let travelled = s.q[i] - q_stop[i];

@@ -240,9 +240,11 @@ pick_kernel() {
     [[ -r /boot/vmlinuz-$kver ]] || die "/boot/vmlinuz-$kver is not readable by $(id -un)"
 }
 
-# The guest needs CAN (vcan, can-raw) and 9p over virtio-pci; their dependencies come from
-# modinfo, in load order (each module after what it depends on).
-module_roots=(vcan can-raw 9p 9pnet_virtio virtio_pci)
+# The guest needs CAN (vcan, can-raw, and can-bcm, the broadcast manager python-can's cyclic
+# sends use: a SYNC producer, a heartbeat, `PdoMap.start`) and 9p over virtio-pci; their
+# dependencies come from modinfo, in load order (each module after what it depends on). The
+# guest cannot load a module on demand (its initramfs has no /sbin/modprobe).
+module_roots=(vcan can-raw can-bcm 9p 9pnet_virtio virtio_pci)
 module_files=()
 declare -A module_seen=()
 resolve_module() {

@@ -78,6 +78,32 @@ PY
         nok "$python raw CAN socket" "$out"
     fi
 
+    # The broadcast manager (can-bcm): python-can sends cyclic frames through it (python-canopen's
+    # SYNC producer, heartbeat, PdoMap.start), so a third-party master needs it. Two frames
+    # of a 10 ms cyclic job must arrive on a raw socket.
+    if out=$("$python" - 2>&1 <<'PY'
+import socket, struct
+rx = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+rx.bind(("vcan0",))
+rx.settimeout(10)
+bcm = socket.socket(socket.AF_CAN, socket.SOCK_DGRAM, socket.CAN_BCM)
+bcm.connect(("vcan0",))
+TX_SETUP, SETTIMER, STARTTIMER = 1, 0x0001, 0x0002
+# struct bcm_msg_head (opcode, flags, count, ival1, ival2, can_id, nframes) + one can_frame,
+# in native sizes and alignment (the timevals are two longs each, 8-aligned)
+head = struct.pack("@3I4l2I0q", TX_SETUP, SETTIMER | STARTTIMER, 0, 0, 0, 0, 10000, 0x456, 1)
+frame = struct.pack("=IB3x8s", 0x456, 2, b"\xAB\xCD".ljust(8, b"\x00"))
+bcm.send(head + frame)
+got = [struct.unpack("=IB3x8s", rx.recv(16))[0] for _ in range(2)]
+assert got == [0x456, 0x456], got
+print("two cyclic frames 0x456 from a CAN_BCM socket")
+PY
+    ); then
+        ok "$python broadcast manager (AF_CAN, SOCK_DGRAM, CAN_BCM) on vcan0: $out"
+    else
+        nok "$python broadcast manager (can-bcm)" "$out"
+    fi
+
     [[ $PWD == "$expected_cwd" ]]
     judge $? "cwd is the caller's ($PWD)" "cwd" "$PWD, not $expected_cwd"
     [[ ${MARCHA_SELFTEST_VAR:-} == "$expected_var" ]]

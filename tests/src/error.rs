@@ -16,6 +16,15 @@ pub enum E2eError {
         /// Where it looked and why there (`MARCHA_BIN`, or next to the test binary).
         tried: String,
     },
+    /// The peer tools' venv is missing.
+    #[error(
+        "no python-canopen venv at {tried}: make it with tests/interop/venv.sh (tests/run.sh \
+         does) or point MARCHA_INTEROP_PYTHON at a python that has canopen and python-can"
+    )]
+    NoPython {
+        /// The path looked at.
+        tried: String,
+    },
     /// A child process (`marcha sim`, `candump`, `kill`) could not be started.
     #[error("cannot start `{program}`: {source}")]
     Spawn {

@@ -13,6 +13,7 @@ pub mod buslog;
 pub mod candump;
 pub mod errframe;
 pub mod error;
+pub mod interop;
 pub mod master;
 pub mod process;
 pub mod sched;

@@ -162,9 +162,14 @@ impl Master {
     /// Loads config/arm/manfred.toml and starts the control thread on the interface with
     /// these watchdogs.
     pub fn start(watchdogs: Watchdogs) -> Result<Master, E2eError> {
+        let config = ArmConfig::load(arm_config_path()).map_err(arm_err)?;
+        Master::start_with(config, watchdogs)
+    }
+
+    /// Starts the control thread on the interface with `config` (a test's changes to
+    /// config/arm/manfred.toml: a slower cycle for a slow peer) and these watchdogs.
+    pub fn start_with(mut config: ArmConfig, watchdogs: Watchdogs) -> Result<Master, E2eError> {
         let options = watchdogs.options();
-        let path = arm_config_path();
-        let mut config = ArmConfig::load(&path).map_err(arm_err)?;
         config.heartbeat.drive_timeout = watchdogs.drive_heartbeat_timeout;
         config.heartbeat.master_timeout = DRIVES_MASTER_TIMEOUT;
         let model = ArmModel::from_config(&config).map_err(arm_err)?;

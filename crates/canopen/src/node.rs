@@ -406,9 +406,7 @@ impl DeviceNode {
             operational: self.nmt.state() == NmtState::Operational,
             written: Vec::new(),
         };
-        if let Some(r) = self.sdo.handle(frame, now, &mut access) {
-            out.frames.push(r);
-        }
+        self.sdo.handle(frame, now, &mut access, &mut out.frames);
         let written = access.written;
         for addr in written {
             self.follow_write(addr);

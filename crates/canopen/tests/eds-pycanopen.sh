@@ -5,24 +5,17 @@
 #
 #   crates/canopen/tests/eds-pycanopen.sh
 #
-# Needs python3 with venv and PyPI; the venv lives under $CARGO_TARGET_DIR (or target/) and is
-# reused. Exits non-zero when the tool cannot be installed, the EDS cannot be written, or any
-# check fails. CANOPEN_PY_VERSION pins the PyPI version (default: the latest).
+# Needs python3 with venv and PyPI; the venv is tests/interop/venv.sh's (under
+# $CARGO_TARGET_DIR or target/, python-canopen and python-can at pinned versions), made once
+# and reused. Exits non-zero when the tool cannot be installed, the EDS cannot be written, or
+# any check fails.
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../../.." && pwd)"
 target="${CARGO_TARGET_DIR:-$repo/target}"
-venv="$target/pycanopen-venv"
 out="$target/pycanopen-eds"
-spec="canopen${CANOPEN_PY_VERSION:+==$CANOPEN_PY_VERSION}"
-
-if [[ ! -x "$venv/bin/python" ]]; then
-    python3 -m venv "$venv"
-fi
-if ! "$venv/bin/python" -c 'import canopen' 2>/dev/null; then
-    "$venv/bin/pip" install --quiet --disable-pip-version-check "$spec"
-fi
+python=$(bash "$repo/tests/interop/venv.sh")
 
 mkdir -p "$out"
 (cd "$repo" && cargo run --quiet -p canopen --example drive_eds) >"$out/drive.eds"
@@ -30,4 +23,4 @@ if [[ ! -s "$out/drive.eds" ]]; then
     echo "eds-pycanopen: the drive_eds example wrote nothing" >&2
     exit 1
 fi
-"$venv/bin/python" "$here/eds_pycanopen.py" "$out/drive.eds"
+"$python" "$here/eds_pycanopen.py" "$out/drive.eds"

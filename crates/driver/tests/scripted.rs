@@ -134,8 +134,8 @@ fn bring_up_writes_the_shared_conventions_to_every_drive() {
         for (comm, cob) in [
             (0x1400, 0x200),
             (0x1401, 0x300),
-            (0x1800, 0x180),
-            (0x1801, 0x280),
+            (0x1800, 0x4000_0180),
+            (0x1801, 0x4000_0280),
         ] {
             assert_eq!(u32_at(d, comm, 1), cob + id, "{comm:#06x} enabled last");
             assert_eq!(u32_at(d, comm, 2), 1, "{comm:#06x} on every SYNC");

@@ -5,6 +5,7 @@
 
 use canopen::cia402::{Mode, device, typical_pdos};
 use canopen::od::comm::{self, CommProfile, Identity};
+use canopen::pdo::PdoCobId;
 use canopen::{Access, Entry, NodeId, Object, ObjectAddr, ObjectDictionary, Value};
 
 use crate::config::{JointSim, SimConfig};
@@ -97,12 +98,14 @@ pub fn build(config: &SimConfig, joint: &JointSim, serial: u32) -> ObjectDiction
         Value::U32((u32::from(config.master_node.get()) << 16) | u32::from(master_ms)),
     );
     // Power-on PDOs: the bus contract's mapping (the one the master writes at bring-up),
-    // valid, with its COB-IDs and transmission type.
+    // valid, with its COB-IDs (TPDOs with bit 30, "no RTR": the drives answer no remote
+    // request) and transmission type.
     for setup in typical_pdos() {
         let comm = |sub| ObjectAddr::new(setup.pdo.comm_index(), sub);
         let map = |sub| ObjectAddr::new(setup.pdo.mapping_index(), sub);
         if let Some(cob) = setup.cob_id.or_else(|| setup.pdo.default_cob_id(node)) {
-            set_default(&mut od, comm(1), Value::U32(u32::from(cob.raw())));
+            let entry = PdoCobId::for_pdo(setup.pdo, cob, true);
+            set_default(&mut od, comm(1), Value::U32(entry.to_u32()));
         }
         set_default(&mut od, comm(2), Value::U8(setup.transmission.code()));
         for (s, e) in (1u8..).zip(&setup.mapping) {

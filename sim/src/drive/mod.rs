@@ -820,7 +820,9 @@ impl Drive {
                     (self.segment.end - self.demand).abs() < 1e-12 && (self.demand - q).abs() <= tol
                 }
             },
-            PowerState::QuickStopActive | PowerState::FaultReactionActive => false,
+            // CiA 402: bit 10 in quick stop active says the ramp has ended (0x605A 5..=8).
+            PowerState::QuickStopActive => self.psm.quick_stop_halted(),
+            PowerState::FaultReactionActive => false,
             _ => true,
         };
         if reached {

@@ -1,6 +1,6 @@
 //! A CiA 402 device node (SDO server, PDO rules, NMT, PDO engine) fed arbitrary frame
-//! sequences: it must never panic, every SDO answer must decode, and constant objects must
-//! stay constant.
+//! sequences: it must never panic, every SDO answer must decode (as a response, or as a
+//! segment of a block upload's sub-block), and constant objects must stay constant.
 #![no_main]
 
 use std::time::Duration;
@@ -8,7 +8,7 @@ use std::time::Duration;
 use canopen::cia402::device::{self as drive, Drive402};
 use canopen::cia402::{self, Mode};
 use canopen::od::comm::{self, CommProfile};
-use canopen::sdo::SdoResponse;
+use canopen::sdo::{BlockSegment, SdoResponse};
 use canopen::{CanFrame, CobId, DeviceNode, NodeId, Outbox, Value};
 use libfuzzer_sys::fuzz_target;
 
@@ -64,7 +64,11 @@ fuzz_target!(|data: &[u8]| {
         node.poll(now, &mut out);
         for r in &out.frames {
             if r.id() == CobId::new(0x585).unwrap_or(CobId::NMT) {
-                assert!(SdoResponse::decode(r.data()).is_ok(), "bad SDO answer {r}");
+                let segment = BlockSegment::decode(r.data()).is_ok_and(|s| s.seqno != 0);
+                assert!(
+                    SdoResponse::decode(r.data()).is_ok() || segment,
+                    "bad SDO answer {r}"
+                );
             }
         }
     }

@@ -90,6 +90,8 @@ pub struct PowerStateMachine {
     fault_present: bool,
     error_code: u16,
     extra: u16,
+    /// In quick stop active with 0x605A 5..=8: the ramp has ended (statusword bit 10).
+    halted: bool,
 }
 
 impl Default for PowerStateMachine {
@@ -109,6 +111,7 @@ impl PowerStateMachine {
             fault_present: false,
             error_code: 0,
             extra: 0,
+            halted: false,
         }
     }
 
@@ -168,15 +171,30 @@ impl PowerStateMachine {
         self.extra = (self.extra & !mask) | (value & mask);
     }
 
+    /// In quick stop active with 0x605A 5..=8, the stopping ramp has ended
+    /// ([`PowerStateMachine::quick_stop_complete`]): the drive holds at rest there.
+    pub fn quick_stop_halted(&self) -> bool {
+        self.state == State::QuickStopActive && self.halted
+    }
+
     /// The statusword: the state's pattern, voltage enabled while the power stage is on,
-    /// and the application's bits.
+    /// and the application's bits. In quick stop active the machine owns bit 10 (target
+    /// reached): clear while the ramp runs, set once it has ended with 0x605A 5..=8
+    /// (CiA 402 6.2), so a master can wait for "stop done".
     pub fn statusword(&self) -> u16 {
         let voltage = if self.power_stage_on() {
             sw::VOLTAGE_ENABLED
         } else {
             0
         };
-        self.state.pattern().1 | voltage | self.extra
+        let mut word = self.state.pattern().1 | voltage | self.extra;
+        if self.state == State::QuickStopActive {
+            word &= !sw::TARGET_REACHED;
+            if self.halted {
+                word |= sw::TARGET_REACHED;
+            }
+        }
+        word
     }
 
     /// The error code of the last fault (0x603F), 0 after a successful reset.
@@ -191,6 +209,7 @@ impl PowerStateMachine {
             to,
         });
         self.state = to;
+        self.halted = false;
     }
 
     /// Transition 1: initialisation finished.
@@ -251,13 +270,16 @@ impl PowerStateMachine {
     }
 
     /// The stopping ramp of a quick stop ended (motor at rest): transition 12 for 0x605A
-    /// options 1..=4; options 5..=8 stay in quick stop active.
+    /// options 1..=4; options 5..=8 stay in quick stop active, halted (statusword bit 10).
     pub fn quick_stop_complete(&mut self) -> Vec<Transition> {
         let mut out = Vec::new();
-        if self.state == State::QuickStopActive
-            && matches!(self.quick_stop, QuickStopOption::RampThenDisable(_))
-        {
-            self.go(12, State::SwitchOnDisabled, &mut out);
+        if self.state != State::QuickStopActive {
+            return out;
+        }
+        match self.quick_stop {
+            QuickStopOption::RampThenDisable(_) => self.go(12, State::SwitchOnDisabled, &mut out),
+            QuickStopOption::RampThenStay(_) => self.halted = true,
+            QuickStopOption::DisableDrive => {}
         }
         out
     }
@@ -693,6 +715,43 @@ mod tests {
         m.set_fault_reaction(0).unwrap();
         assert_eq!(numbers(&m.fault(0x1000)), [13, 14]);
         assert_eq!(m.set_fault_reaction(5), Err(AbortCode::InvalidValue));
+    }
+
+    #[test]
+    fn quick_stop_with_options_5_to_8_reports_the_halt_in_bit_10() {
+        for option in 5..=8 {
+            let mut m = enabled();
+            m.set_status_bits(sw::TARGET_REACHED, sw::TARGET_REACHED);
+            m.set_quick_stop_option(option).unwrap();
+            m.controlword(cw::QUICK_STOP);
+            assert_eq!(m.statusword() & 0x6F, 0x07, "{option}: quick stop active");
+            assert_eq!(
+                m.statusword() & sw::TARGET_REACHED,
+                0,
+                "{option}: ramp running"
+            );
+            assert!(!m.quick_stop_halted());
+            assert!(m.quick_stop_complete().is_empty());
+            assert!(m.quick_stop_halted());
+            assert_eq!(
+                m.statusword() & 0x046F,
+                0x0407,
+                "{option}: halted, bit 10 set in quick stop active"
+            );
+            // Back to operation enabled: the halt is over, the application's bit again.
+            m.set_status_bits(sw::TARGET_REACHED, 0);
+            m.controlword(cw::ENABLE_OPERATION);
+            assert_eq!(m.state(), S::OperationEnabled);
+            assert!(!m.quick_stop_halted());
+            assert_eq!(m.statusword() & sw::TARGET_REACHED, 0);
+            // A second quick stop starts with the ramp running again.
+            m.controlword(cw::QUICK_STOP);
+            assert_eq!(
+                m.statusword() & sw::TARGET_REACHED,
+                0,
+                "{option}: ramp again"
+            );
+        }
     }
 
     #[test]

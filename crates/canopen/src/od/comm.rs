@@ -96,9 +96,13 @@ impl Default for CommProfile {
 
 /// Bit 31 of a PDO COB-ID entry: the PDO is not valid (disabled).
 pub const PDO_INVALID: u32 = 0x8000_0000;
+/// Bit 30 of a TPDO COB-ID entry: no remote request (RTR) is answered on this PDO. Set in
+/// every TPDO here: no device of this crate serves RTR.
+pub const PDO_NO_RTR: u32 = 0x4000_0000;
 
 /// A dictionary with the communication area of `profile` for node `node`. PDOs start
-/// disabled (bit 31 set) with empty mappings; the device profile maps and enables them.
+/// disabled (bit 31 set) with empty mappings, TPDOs with "no RTR" (bit 30); the device
+/// profile maps and enables them.
 pub fn dictionary(node: NodeId, profile: &CommProfile) -> ObjectDictionary {
     let mut od = ObjectDictionary::new();
     add(&mut od, node, profile);
@@ -230,12 +234,13 @@ fn add_pdo(od: &mut ObjectDictionary, node: NodeId, tx: bool, n: u8) {
         (RPDO_COMM, RPDO_MAP, "RPDO")
     };
     let num = u16::from(n);
+    let flags = PDO_INVALID | if tx { PDO_NO_RTR } else { 0 };
     let mut cob = Entry::new(
         "COB-ID used by PDO",
-        Value::U32(PDO_INVALID | pdo_base(tx, n).map_or(0, |b| b + u32::from(node.get()))),
+        Value::U32(flags | pdo_base(tx, n).map_or(0, |b| b + u32::from(node.get()))),
     );
     if let Some(b) = pdo_base(tx, n) {
-        cob = cob.node_relative(PDO_INVALID | b);
+        cob = cob.node_relative(flags | b);
     }
     let mut subs = vec![
         (1, cob),
@@ -292,8 +297,8 @@ mod tests {
         assert_eq!(od.get::<u32>(ObjectAddr::new(0x1200, 2)), Ok(0x583));
         assert_eq!(od.get::<u32>(ObjectAddr::new(0x1400, 1)), Ok(0x8000_0203));
         assert_eq!(od.get::<u32>(ObjectAddr::new(0x1403, 1)), Ok(0x8000_0503));
-        assert_eq!(od.get::<u32>(ObjectAddr::new(0x1800, 1)), Ok(0x8000_0183));
-        assert_eq!(od.get::<u32>(ObjectAddr::new(0x1803, 1)), Ok(0x8000_0483));
+        assert_eq!(od.get::<u32>(ObjectAddr::new(0x1800, 1)), Ok(0xC000_0183));
+        assert_eq!(od.get::<u32>(ObjectAddr::new(0x1803, 1)), Ok(0xC000_0483));
         assert_eq!(od.get::<u8>(ObjectAddr::new(0x1800, 0)), Ok(6));
         assert_eq!(od.get::<u8>(ObjectAddr::new(0x1400, 0)), Ok(5));
         assert_eq!(od.get::<u8>(ObjectAddr::new(0x1A00, 0)), Ok(0));
@@ -306,7 +311,7 @@ mod tests {
         assert_eq!(od.get::<u8>(ObjectAddr::new(0x1016, 0)), Ok(4));
         assert_eq!(
             od.entry(ObjectAddr::new(0x1800, 1)).unwrap().node_base,
-            Some(0x8000_0180)
+            Some(0xC000_0180)
         );
     }
 }

@@ -619,7 +619,7 @@ mod tests {
         assert_eq!(s["1018SUB4"].get("DefaultValue"), Some("0x4D2"));
         assert_eq!(
             s["1800SUB1"].get("DefaultValue"),
-            Some("$NODEID+0x80000180")
+            Some("$NODEID+0xC0000180")
         );
         assert_eq!(s["1016"].get("ObjectType"), Some("0x8"));
         assert_eq!(s["6060"].get("DefaultValue"), Some("8"));

@@ -71,7 +71,8 @@ pub struct NoCobId {
 
 /// The SDO writes that remap `setup.pdo` on `node`: disable (bit 31), mapping sub 0 = 0,
 /// the entries, sub 0 = N, transmission type (and for TPDOs inhibit time and event
-/// timer), then enable with the identifier.
+/// timer), then enable with the identifier. TPDO COB-IDs carry "no RTR" (bit 30, see
+/// [`PdoCobId::for_pdo`]): the master never sends remote requests.
 pub fn remap_writes(node: NodeId, setup: &PdoSetup) -> Result<Vec<SdoWrite>, NoCobId> {
     let pdo = setup.pdo;
     let id = setup
@@ -81,7 +82,7 @@ pub fn remap_writes(node: NodeId, setup: &PdoSetup) -> Result<Vec<SdoWrite>, NoC
     let comm = |s| ObjectAddr::new(pdo.comm_index(), s);
     let map = |s| ObjectAddr::new(pdo.mapping_index(), s);
     let mut w = vec![
-        SdoWrite::u32(comm(1), PdoCobId { id, valid: false }.to_u32()),
+        SdoWrite::u32(comm(1), PdoCobId::for_pdo(pdo, id, false).to_u32()),
         SdoWrite::u8(map(0), 0),
     ];
     for (i, e) in (1u8..).zip(&setup.mapping) {
@@ -96,7 +97,7 @@ pub fn remap_writes(node: NodeId, setup: &PdoSetup) -> Result<Vec<SdoWrite>, NoC
     }
     w.push(SdoWrite::u32(
         comm(1),
-        PdoCobId { id, valid: true }.to_u32(),
+        PdoCobId::for_pdo(pdo, id, true).to_u32(),
     ));
     Ok(w)
 }
@@ -112,7 +113,7 @@ pub fn disable_writes(
         .ok_or(NoCobId { pdo, node })?;
     Ok(vec![SdoWrite::u32(
         ObjectAddr::new(pdo.comm_index(), 1),
-        PdoCobId { id, valid: false }.to_u32(),
+        PdoCobId::for_pdo(pdo, id, false).to_u32(),
     )])
 }
 

@@ -13,7 +13,7 @@ pub use engine::{PdoEngine, RpdoOutcome, SyncOutput};
 
 use crate::frame::CanFrame;
 use crate::id::{CobId, NodeId, ObjectAddr};
-use crate::od::comm::{PDO_INVALID, RPDO_COMM, RPDO_MAP, TPDO_COMM, TPDO_MAP};
+use crate::od::comm::{PDO_INVALID, PDO_NO_RTR, RPDO_COMM, RPDO_MAP, TPDO_COMM, TPDO_MAP};
 use crate::od::{DataType, ObjectDictionary};
 use crate::sdo::AbortCode;
 
@@ -109,9 +109,9 @@ pub enum TransmissionType {
     SyncAcyclic,
     /// 1..=240: every n-th SYNC (TPDO); applied at SYNC (RPDO).
     SyncCyclic(u8),
-    /// 252: sampled at SYNC, sent on remote request (not supported on this bus).
+    /// 252: sampled at SYNC, sent on remote request (refused by this crate's devices).
     SyncRtr,
-    /// 253: sent on remote request (not supported on this bus).
+    /// 253: sent on remote request (refused by this crate's devices).
     EventRtr,
     /// 254: event-driven, manufacturer-specific events.
     EventManufacturer,
@@ -161,20 +161,41 @@ impl TransmissionType {
     }
 }
 
-/// Sub 1 of a PDO communication parameter: identifier and the valid bit.
+/// Sub 1 of a PDO communication parameter: identifier, the valid bit and the RTR bit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct PdoCobId {
     /// The 11-bit identifier.
     pub id: CobId,
     /// Bit 31 clear: the PDO exists.
     pub valid: bool,
+    /// Bit 30 set: no remote request (RTR) is answered on this PDO (CiA 301 7.5.2.35). It
+    /// matters for TPDOs only; for RPDOs the bit is reserved.
+    pub no_rtr: bool,
 }
 
 impl PdoCobId {
-    /// The u32 of sub 1 (bit 31 = not valid; bits 30 and 29 clear: no RTR, 11-bit).
+    /// The entry this crate writes for `pdo` with identifier `id`: TPDOs say "no RTR" (bit
+    /// 30), since no device here answers remote frames (the SocketCAN transport drops
+    /// them, and transmission types 252 and 253 are refused); RPDOs leave the reserved bit
+    /// clear.
+    pub const fn for_pdo(pdo: Pdo, id: CobId, valid: bool) -> PdoCobId {
+        PdoCobId {
+            id,
+            valid,
+            no_rtr: matches!(pdo.direction, PdoDirection::Tx),
+        }
+    }
+    /// The u32 of sub 1: bit 31 set = not valid, bit 30 set = no RTR allowed, bit 29 clear
+    /// = 11-bit identifier.
     pub const fn to_u32(self) -> u32 {
-        let v = self.id.raw() as u32;
-        if self.valid { v } else { v | PDO_INVALID }
+        let mut v = self.id.raw() as u32;
+        if !self.valid {
+            v |= PDO_INVALID;
+        }
+        if self.no_rtr {
+            v |= PDO_NO_RTR;
+        }
+        v
     }
     /// Parses sub 1; 29-bit identifiers (bit 29) are not supported.
     pub fn from_u32(v: u32) -> Option<PdoCobId> {
@@ -185,6 +206,7 @@ impl PdoCobId {
         Some(PdoCobId {
             id,
             valid: v & PDO_INVALID == 0,
+            no_rtr: v & PDO_NO_RTR != 0,
         })
     }
 }
@@ -454,8 +476,9 @@ fn check_entry(od: &ObjectDictionary, pdo: Pdo, entry: MappingEntry) -> Result<(
 /// (bit 31) and sub 0 is 0 (else 0x06010000); entries must exist (0x06020000), be mappable
 /// in that direction (0x06040041) and have their object's length (0x06040043); sub 0 = N
 /// checks the N entries and 64 bits (0x06040042); a valid PDO keeps its identifier
-/// (0x06090030); reserved transmission types are refused (0x06090030). Writes outside the
-/// PDO parameters pass.
+/// (0x06090030); reserved transmission types are refused (0x06090030). Remote requests are
+/// not served, so a valid TPDO COB-ID with bit 30 clear ("RTR allowed") and the RTR
+/// transmission types 252 and 253 are refused (0x06090030). Writes outside the PDO parameters pass.
 pub fn check_write(od: &ObjectDictionary, addr: ObjectAddr, data: &[u8]) -> Result<(), AbortCode> {
     let Some((pdo, kind)) = Pdo::of_index(addr.index.0) else {
         return Ok(());
@@ -470,6 +493,10 @@ pub fn check_write(od: &ObjectDictionary, addr: ObjectAddr, data: &[u8]) -> Resu
         (ParamKind::Communication, 1) => {
             let new = u32_of(data)?;
             let parsed = PdoCobId::from_u32(new).ok_or(AbortCode::InvalidValue)?;
+            // A valid TPDO must say "no RTR": these devices answer no remote request.
+            if pdo.direction == PdoDirection::Tx && parsed.valid && !parsed.no_rtr {
+                return Err(AbortCode::InvalidValue);
+            }
             let old = od.get::<u32>(addr).ok().and_then(PdoCobId::from_u32);
             if valid && parsed.valid && old.is_some_and(|o| o.id != parsed.id) {
                 return Err(AbortCode::InvalidValue);

@@ -124,8 +124,19 @@ fn pdo_indices_and_default_identifiers() {
         PdoCobId::from_u32(0x8000_0183),
         Some(PdoCobId {
             id: CobId::new(0x183).unwrap(),
-            valid: false
+            valid: false,
+            no_rtr: false,
         })
+    );
+    // Bit 30 set means "no RTR allowed" (CiA 301 7.5.2.35), bit 31 set "not valid".
+    let t1 = Pdo::tpdo(1).unwrap();
+    let id = CobId::new(0x183).unwrap();
+    assert_eq!(PdoCobId::for_pdo(t1, id, true).to_u32(), 0x4000_0183);
+    assert_eq!(PdoCobId::for_pdo(t1, id, false).to_u32(), 0xC000_0183);
+    assert_eq!(PdoCobId::for_pdo(r1, id, true).to_u32(), 0x0000_0183);
+    assert_eq!(
+        PdoCobId::from_u32(0x4000_0183),
+        Some(PdoCobId::for_pdo(t1, id, true))
     );
     assert_eq!(
         PdoCobId::from_u32(0x2000_0183),
@@ -211,6 +222,9 @@ fn remap_writes_follow_the_cia301_sequence() {
     );
     let t = remap_writes(NODE, &tpdo1(TransmissionType::SyncCyclic(1))).unwrap();
     assert_eq!(t.len(), 9, "TPDOs also get inhibit time and event timer");
+    // A TPDO is disabled and enabled with bit 30 set: no RTR (the master sends none).
+    assert_eq!(t[0].data, 0xC000_0183u32.to_le_bytes());
+    assert_eq!(t[8].data, 0x4000_0183u32.to_le_bytes());
     let mut far = rpdo1();
     far.pdo = Pdo::rpdo(9).unwrap();
     assert!(remap_writes(NODE, &far).is_err());
@@ -295,6 +309,53 @@ fn remapping_rules_answer_with_the_standard_abort_codes() {
             .bits(),
         64
     );
+}
+
+#[test]
+fn tpdos_advertise_no_rtr_and_refuse_to_allow_it() {
+    // No device here answers a remote request: its TPDOs say so from power-on (bit 30),
+    // as python-canopen reads it (`rtr_allowed = cob_id & (1 << 30) == 0`).
+    let mut od = od();
+    let cob = |od: &ObjectDictionary, i| od.get::<u32>(ObjectAddr::new(i, 1)).unwrap();
+    for i in 0x1800..=0x1803 {
+        assert_ne!(
+            cob(&od, i) & 0x4000_0000,
+            0,
+            "{i:#06x}: no RTR from power-on"
+        );
+    }
+    assert_eq!(
+        cob(&od, 0x1400) & 0x4000_0000,
+        0,
+        "RPDOs: reserved bit clear"
+    );
+    configure(&mut od, &tpdo1(TransmissionType::SyncCyclic(1)));
+    assert_eq!(cob(&od, 0x1800), 0x4000_0183);
+    let w = |d: u32| SdoWrite {
+        addr: ObjectAddr::new(0x1800, 1),
+        data: d.to_le_bytes().to_vec(),
+    };
+    sdo(&mut od, &w(0xC000_0183)).unwrap();
+    assert_eq!(
+        sdo(&mut od, &w(0x0000_0183)),
+        Err(AbortCode::InvalidValue),
+        "enabling a TPDO with RTR allowed is refused"
+    );
+    sdo(&mut od, &w(0x8000_0183)).expect("disabling with either bit 30 is accepted");
+    sdo(&mut od, &w(0x4000_0183)).unwrap();
+    let t = |code: u8| SdoWrite {
+        addr: ObjectAddr::new(0x1800, 2),
+        data: vec![code],
+    };
+    assert_eq!(sdo(&mut od, &t(252)), Err(AbortCode::InvalidValue));
+    assert_eq!(sdo(&mut od, &t(253)), Err(AbortCode::InvalidValue));
+    // RPDOs ignore the reserved bit.
+    configure(&mut od, &rpdo1());
+    let r = SdoWrite {
+        addr: ObjectAddr::new(0x1400, 1),
+        data: 0xC000_0203u32.to_le_bytes().to_vec(),
+    };
+    sdo(&mut od, &r).unwrap();
 }
 
 #[test]

@@ -4,6 +4,14 @@
 //! Command byte: bits 7..5 the command specifier; for initiate frames bits 3..2 `n` (bytes
 //! unused in an expedited payload), bit 1 `e` (expedited), bit 0 `s` (size indicated); for
 //! segments bit 4 the toggle, bits 3..1 `n` (bytes unused of 7) and bit 0 `c` (last segment).
+//!
+//! Block transfers (CiA 301 7.2.4.3.9-7.2.4.3.16): the client's ccs 6 (download) and 5
+//! (upload), the server's scs 5 (download) and 6 (upload), bit 2 `cc`/`sc` (CRC supported),
+//! the subcommand in bit 0 (ccs 6, scs 6) or bits 1..0 (ccs 5, scs 5), and in the end frames
+//! bits 4..2 `n` (bytes unused in the last segment). The segments of a sub-block carry no
+//! command specifier (byte 0 is `c` and the sequence number): they are [`BlockSegment`]s,
+//! decoded only where a block is due, never by [`SdoRequest::decode`] or
+//! [`SdoResponse::decode`].
 
 use super::AbortCode;
 use crate::frame::CanFrame;
@@ -171,6 +179,46 @@ pub enum SdoRequest {
         /// The client's reason (e.g. 0x05040000 on a timeout).
         code: AbortCode,
     },
+    /// Start a block download to `addr` (ccs 6, cs 0).
+    BlockDownloadInit {
+        /// Object written.
+        addr: ObjectAddr,
+        /// Total number of bytes, if indicated.
+        size: Option<u32>,
+        /// The client computes the CRC (`cc`).
+        crc: bool,
+    },
+    /// End a block download (ccs 6, cs 1): how many bytes of the last segment are padding,
+    /// and the CRC of all the data.
+    BlockDownloadEnd {
+        /// Bytes of the last segment that carry no data (0..=7).
+        unused: u8,
+        /// CRC-16 of the data ([`crc16`]); 0 when either side has no CRC.
+        crc: u16,
+    },
+    /// Start a block upload of `addr` (ccs 5, cs 0).
+    BlockUploadInit {
+        /// Object read.
+        addr: ObjectAddr,
+        /// Segments per sub-block the client takes (1..=127).
+        blksize: u8,
+        /// Protocol switch threshold: 0, or the size up to which the server may answer with
+        /// a plain upload instead.
+        pst: u8,
+        /// The client checks the CRC (`cc`).
+        crc: bool,
+    },
+    /// The client is ready for the first sub-block (ccs 5, cs 3).
+    BlockUploadStart,
+    /// A sub-block received (ccs 5, cs 2): up to `ackseq` in order, and the next block size.
+    BlockUploadAck {
+        /// The last sequence number received in order (0: none).
+        ackseq: u8,
+        /// Segments in the next sub-block (1..=127).
+        blksize: u8,
+    },
+    /// The client confirms the server's end frame (ccs 5, cs 1).
+    BlockUploadEnd,
 }
 
 /// A frame from an SDO server (COB-ID 0x580 + server node).
@@ -209,6 +257,111 @@ pub enum SdoResponse {
         /// The server's reason (no object, read only, wrong length, ...).
         code: AbortCode,
     },
+    /// Block download accepted (scs 5, ss 0): send sub-blocks of `blksize` segments.
+    BlockDownloadInit {
+        /// Object written.
+        addr: ObjectAddr,
+        /// Segments per sub-block the server takes (1..=127).
+        blksize: u8,
+        /// The server checks the CRC (`sc`).
+        crc: bool,
+    },
+    /// A sub-block received (scs 5, ss 2): up to `ackseq` in order, and the next block size.
+    BlockDownloadAck {
+        /// The last sequence number received in order (0: none).
+        ackseq: u8,
+        /// Segments in the next sub-block (1..=127).
+        blksize: u8,
+    },
+    /// Block download done (scs 5, ss 1): the data was written.
+    BlockDownloadEnd,
+    /// Block upload answer (scs 6, ss 0): the size; the client then sends
+    /// [`SdoRequest::BlockUploadStart`].
+    BlockUploadInit {
+        /// Object read.
+        addr: ObjectAddr,
+        /// Total number of bytes, if indicated.
+        size: Option<u32>,
+        /// The server computes the CRC (`sc`).
+        crc: bool,
+    },
+    /// End of a block upload (scs 6, ss 1): padding of the last segment and the CRC.
+    BlockUploadEnd {
+        /// Bytes of the last segment that carry no data (0..=7).
+        unused: u8,
+        /// CRC-16 of the data ([`crc16`]); 0 when either side has no CRC.
+        crc: u16,
+    },
+}
+
+/// The largest number of segments in one sub-block (CiA 301: 1..=127).
+pub const MAX_BLKSIZE: u8 = 127;
+
+/// One segment of a sub-block (both directions): byte 0 is `c` (bit 7, no more segments
+/// follow in the whole transfer) and the sequence number 1..=127, then 7 data bytes, all of
+/// them sent (how many of the last one count is said by the end frame).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BlockSegment {
+    /// 1..=127, counted from 1 in each sub-block.
+    pub seqno: u8,
+    /// The last segment of the transfer.
+    pub last: bool,
+    /// The 7 data bytes.
+    pub data: [u8; 7],
+}
+
+impl BlockSegment {
+    /// The segment carrying `chunk` (at most 7 bytes; the rest is zero padding).
+    pub fn new(seqno: u8, last: bool, chunk: &[u8]) -> BlockSegment {
+        let mut data = [0u8; 7];
+        let n = chunk.len().min(7);
+        data[..n].copy_from_slice(&chunk[..n]);
+        BlockSegment { seqno, last, data }
+    }
+
+    /// The 8 data bytes of this segment.
+    pub fn encode(&self) -> [u8; 8] {
+        let mut out = [0u8; 8];
+        out[0] = (u8::from(self.last) << 7) | (self.seqno & 0x7F);
+        out[1..].copy_from_slice(&self.data);
+        out
+    }
+
+    /// Reads a segment; the sequence number is not checked here (0 is not a segment but may
+    /// be an abort: see [`is_abort`]).
+    pub fn decode(data: &[u8]) -> Result<BlockSegment, SdoFrameError> {
+        let b = eight(data)?;
+        let mut d = [0u8; 7];
+        d.copy_from_slice(&b[1..]);
+        Ok(BlockSegment {
+            seqno: b[0] & 0x7F,
+            last: b[0] & 0x80 != 0,
+            data: d,
+        })
+    }
+}
+
+/// Whether a frame in the middle of a sub-block is an abort rather than a segment: command
+/// byte 0x80 would be segment 0 with `c`, and there is no segment 0.
+pub fn is_abort(data: &[u8]) -> bool {
+    data.len() == 8 && data.first() == Some(&0x80)
+}
+
+/// The CRC of block transfers (CiA 301 7.2.4.3.16): CRC-16-CCITT, polynomial
+/// x^16 + x^12 + x^5 + 1 (0x1021), initial value 0, no reflection, over the data bytes only.
+pub fn crc16(data: &[u8]) -> u16 {
+    let mut crc: u16 = 0;
+    for &b in data {
+        crc ^= u16::from(b) << 8;
+        for _ in 0..8 {
+            crc = if crc & 0x8000 != 0 {
+                (crc << 1) ^ 0x1021
+            } else {
+                crc << 1
+            };
+        }
+    }
+    crc
 }
 
 /// Bytes that are not an SDO frame.
@@ -220,13 +373,13 @@ pub enum SdoFrameError {
         /// Data bytes in the frame received.
         len: usize,
     },
-    /// A command specifier this implementation does not speak (block transfers, 7).
+    /// A command specifier (or block subcommand) CiA 301 does not define.
     #[error("SDO command byte 0x{command:02X} has unsupported specifier {specifier}")]
     UnknownCommand {
         /// Byte 0 of the frame as received.
         command: u8,
-        /// Its bits 7..5: the client or server command specifier (5 and 6 are the block
-        /// transfers, 7 is undefined).
+        /// Its bits 7..5: the client or server command specifier (7 is undefined; 5 and 6
+        /// with a subcommand that does not exist).
         specifier: u8,
     },
 }
@@ -256,6 +409,11 @@ fn abort_of(b: &[u8; 8]) -> (ObjectAddr, AbortCode) {
     )
 }
 
+fn end_bytes(cmd: u8, unused: u8, crc: u16) -> [u8; 8] {
+    let c = crc.to_le_bytes();
+    [cmd | ((unused & 0b111) << 2), c[0], c[1], 0, 0, 0, 0, 0]
+}
+
 fn data4(b: &[u8; 8]) -> [u8; 4] {
     [b[4], b[5], b[6], b[7]]
 }
@@ -274,6 +432,22 @@ impl SdoRequest {
                 [0x60 | (u8::from(toggle) << 4), 0, 0, 0, 0, 0, 0, 0]
             }
             SdoRequest::Abort { addr, code } => abort_bytes(addr, code),
+            SdoRequest::BlockDownloadInit { addr, size, crc } => {
+                let cmd = 0xC0 | (u8::from(crc) << 2) | (u8::from(size.is_some()) << 1);
+                with_addr(cmd, addr, size.unwrap_or(0).to_le_bytes())
+            }
+            SdoRequest::BlockDownloadEnd { unused, crc } => end_bytes(0xC1, unused, crc),
+            SdoRequest::BlockUploadInit {
+                addr,
+                blksize,
+                pst,
+                crc,
+            } => with_addr(0xA0 | (u8::from(crc) << 2), addr, [blksize, pst, 0, 0]),
+            SdoRequest::BlockUploadStart => [0xA3, 0, 0, 0, 0, 0, 0, 0],
+            SdoRequest::BlockUploadAck { ackseq, blksize } => {
+                [0xA2, ackseq, blksize, 0, 0, 0, 0, 0]
+            }
+            SdoRequest::BlockUploadEnd => [0xA1, 0, 0, 0, 0, 0, 0, 0],
         }
     }
 
@@ -299,6 +473,29 @@ impl SdoRequest {
                 let (addr, code) = abort_of(b);
                 SdoRequest::Abort { addr, code }
             }
+            5 => match cmd & 0b11 {
+                0 => SdoRequest::BlockUploadInit {
+                    addr: addr_of(b),
+                    blksize: b[4],
+                    pst: b[5],
+                    crc: cmd & 0b100 != 0,
+                },
+                1 => SdoRequest::BlockUploadEnd,
+                2 => SdoRequest::BlockUploadAck {
+                    ackseq: b[1],
+                    blksize: b[2],
+                },
+                _ => SdoRequest::BlockUploadStart,
+            },
+            6 if cmd & 1 == 0 => SdoRequest::BlockDownloadInit {
+                addr: addr_of(b),
+                size: (cmd & 0b10 != 0).then(|| u32::from_le_bytes(data4(b))),
+                crc: cmd & 0b100 != 0,
+            },
+            6 => SdoRequest::BlockDownloadEnd {
+                unused: (cmd >> 2) & 0b111,
+                crc: u16::from_le_bytes([b[1], b[2]]),
+            },
             specifier => {
                 return Err(SdoFrameError::UnknownCommand {
                     command: cmd,
@@ -328,6 +525,18 @@ impl SdoResponse {
             }
             SdoResponse::UploadSegment { toggle, last, data } => data.encode(0x00, toggle, last),
             SdoResponse::Abort { addr, code } => abort_bytes(addr, code),
+            SdoResponse::BlockDownloadInit { addr, blksize, crc } => {
+                with_addr(0xA0 | (u8::from(crc) << 2), addr, [blksize, 0, 0, 0])
+            }
+            SdoResponse::BlockDownloadAck { ackseq, blksize } => {
+                [0xA2, ackseq, blksize, 0, 0, 0, 0, 0]
+            }
+            SdoResponse::BlockDownloadEnd => [0xA1, 0, 0, 0, 0, 0, 0, 0],
+            SdoResponse::BlockUploadInit { addr, size, crc } => {
+                let cmd = 0xC0 | (u8::from(crc) << 2) | (u8::from(size.is_some()) << 1);
+                with_addr(cmd, addr, size.unwrap_or(0).to_le_bytes())
+            }
+            SdoResponse::BlockUploadEnd { unused, crc } => end_bytes(0xC1, unused, crc),
         }
     }
 
@@ -353,6 +562,33 @@ impl SdoResponse {
                 let (addr, code) = abort_of(b);
                 SdoResponse::Abort { addr, code }
             }
+            5 => match cmd & 0b11 {
+                0 => SdoResponse::BlockDownloadInit {
+                    addr: addr_of(b),
+                    blksize: b[4],
+                    crc: cmd & 0b100 != 0,
+                },
+                1 => SdoResponse::BlockDownloadEnd,
+                2 => SdoResponse::BlockDownloadAck {
+                    ackseq: b[1],
+                    blksize: b[2],
+                },
+                _ => {
+                    return Err(SdoFrameError::UnknownCommand {
+                        command: cmd,
+                        specifier: 5,
+                    });
+                }
+            },
+            6 if cmd & 1 == 0 => SdoResponse::BlockUploadInit {
+                addr: addr_of(b),
+                size: (cmd & 0b10 != 0).then(|| u32::from_le_bytes(data4(b))),
+                crc: cmd & 0b100 != 0,
+            },
+            6 => SdoResponse::BlockUploadEnd {
+                unused: (cmd >> 2) & 0b111,
+                crc: u16::from_le_bytes([b[1], b[2]]),
+            },
             specifier => {
                 return Err(SdoFrameError::UnknownCommand {
                     command: cmd,
@@ -528,6 +764,104 @@ mod tests {
     }
 
     #[test]
+    fn block_frames_as_cia_301_lays_them_out() {
+        let name = ObjectAddr::new(0x1008, 0);
+        // Block download: initiate with CRC and size 30, the server's answer (blksize 127,
+        // CRC), an ack of 127 segments, the end with 5 unused bytes and the CRC, done.
+        req(
+            SdoRequest::BlockDownloadInit {
+                addr: name,
+                size: Some(30),
+                crc: true,
+            },
+            [0xC6, 0x08, 0x10, 0x00, 30, 0, 0, 0],
+        );
+        req(
+            SdoRequest::BlockDownloadInit {
+                addr: name,
+                size: None,
+                crc: false,
+            },
+            [0xC0, 0x08, 0x10, 0x00, 0, 0, 0, 0],
+        );
+        resp(
+            SdoResponse::BlockDownloadInit {
+                addr: name,
+                blksize: 127,
+                crc: true,
+            },
+            [0xA4, 0x08, 0x10, 0x00, 127, 0, 0, 0],
+        );
+        resp(
+            SdoResponse::BlockDownloadAck {
+                ackseq: 127,
+                blksize: 64,
+            },
+            [0xA2, 127, 64, 0, 0, 0, 0, 0],
+        );
+        req(
+            SdoRequest::BlockDownloadEnd {
+                unused: 5,
+                crc: 0x31C3,
+            },
+            [0xD5, 0xC3, 0x31, 0, 0, 0, 0, 0],
+        );
+        resp(SdoResponse::BlockDownloadEnd, [0xA1, 0, 0, 0, 0, 0, 0, 0]);
+        // Block upload: initiate (blksize 127, no protocol switch), the size, start, ack,
+        // the server's end, the client's end.
+        req(
+            SdoRequest::BlockUploadInit {
+                addr: name,
+                blksize: 127,
+                pst: 0,
+                crc: true,
+            },
+            [0xA4, 0x08, 0x10, 0x00, 127, 0, 0, 0],
+        );
+        resp(
+            SdoResponse::BlockUploadInit {
+                addr: name,
+                size: Some(30),
+                crc: true,
+            },
+            [0xC6, 0x08, 0x10, 0x00, 30, 0, 0, 0],
+        );
+        req(SdoRequest::BlockUploadStart, [0xA3, 0, 0, 0, 0, 0, 0, 0]);
+        req(
+            SdoRequest::BlockUploadAck {
+                ackseq: 5,
+                blksize: 127,
+            },
+            [0xA2, 5, 127, 0, 0, 0, 0, 0],
+        );
+        resp(
+            SdoResponse::BlockUploadEnd {
+                unused: 5,
+                crc: 0xBEEF,
+            },
+            [0xD5, 0xEF, 0xBE, 0, 0, 0, 0, 0],
+        );
+        req(SdoRequest::BlockUploadEnd, [0xA1, 0, 0, 0, 0, 0, 0, 0]);
+        // Segments: seqno in bits 6..0, c in bit 7; all 7 bytes sent.
+        let s = BlockSegment::new(1, false, b"Marcha ");
+        assert_eq!(s.encode(), [0x01, b'M', b'a', b'r', b'c', b'h', b'a', b' ']);
+        let last = BlockSegment::new(5, true, b"j1");
+        assert_eq!(last.encode(), [0x85, b'j', b'1', 0, 0, 0, 0, 0]);
+        assert_eq!(BlockSegment::decode(&last.encode()), Ok(last));
+        assert!(is_abort(&[0x80, 0x08, 0x10, 0, 0, 0, 4, 5]));
+        assert!(!is_abort(&[0x81, 0, 0, 0, 0, 0, 0, 0]));
+    }
+
+    #[test]
+    fn crc_is_ccitt_xmodem() {
+        // The standard check value of CRC-16/XMODEM (poly 0x1021, init 0, no reflection).
+        assert_eq!(crc16(b"123456789"), 0x31C3);
+        assert_eq!(crc16(b""), 0);
+        assert_eq!(crc16(&[0x00]), 0);
+        assert_eq!(crc16(b"A"), 0x58E5);
+    }
+
+    #[test]
     fn malformed_frames_are_errors() {
         assert_eq!(
             SdoRequest::decode(&[0x40, 0x41, 0x60]),
@@ -537,10 +871,19 @@ mod tests {
             SdoResponse::decode(&[0; 9]),
             Err(SdoFrameError::Length { len: 9 })
         );
-        // Block download (ccs 6), block upload (ccs 5), ccs 7.
-        for cmd in [0xC0u8, 0xA0, 0xE0] {
+        // ccs 7 is undefined; scs 5 has no subcommand 3.
+        for cmd in [0xE0u8, 0xF3] {
             assert_eq!(
                 SdoRequest::decode(&[cmd, 0, 0, 0, 0, 0, 0, 0]),
+                Err(SdoFrameError::UnknownCommand {
+                    command: cmd,
+                    specifier: cmd >> 5
+                })
+            );
+        }
+        for cmd in [0xE0u8, 0xA3, 0xA7] {
+            assert_eq!(
+                SdoResponse::decode(&[cmd, 0, 0, 0, 0, 0, 0, 0]),
                 Err(SdoFrameError::UnknownCommand {
                     command: cmd,
                     specifier: cmd >> 5

@@ -1,7 +1,9 @@
 //! SDO (service data objects, CiA 301 7.2.4): abort codes, the frame codec, and the client
-//! (master) and server (device) state machines, expedited and segmented, both directions.
+//! (master) and server (device) state machines, expedited, segmented and block (with CRC),
+//! both directions.
 
 mod abort;
+mod block_client;
 mod client;
 mod codec;
 mod server;
@@ -9,8 +11,12 @@ mod server;
 mod tests;
 
 pub use abort::AbortCode;
+pub use block_client::{BlockStep, SdoBlockClient};
 pub use client::{DEFAULT_CLIENT_TIMEOUT, MAX_UPLOAD, SdoClient, SdoStep};
-pub use codec::{InitPayload, SdoFrameError, SdoRequest, SdoResponse, Segment};
+pub use codec::{
+    BlockSegment, InitPayload, MAX_BLKSIZE, SdoFrameError, SdoRequest, SdoResponse, Segment, crc16,
+    is_abort,
+};
 pub use server::{DEFAULT_SERVER_TIMEOUT, MAX_DOWNLOAD, SdoServer};
 
 use std::time::Duration;

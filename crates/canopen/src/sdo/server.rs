@@ -1,10 +1,13 @@
 //! The SDO server state machine (device side): fed request frames and the time, answers
-//! with response frames, reading and writing through an [`ObjectAccess`].
+//! with response frames, reading and writing through an [`ObjectAccess`]. Expedited,
+//! segmented and block transfers (with CRC), both directions.
 
 use std::time::Duration;
 
 use super::AbortCode;
-use super::codec::{InitPayload, SdoRequest, SdoResponse, Segment};
+use super::codec::{
+    BlockSegment, InitPayload, MAX_BLKSIZE, SdoRequest, SdoResponse, Segment, crc16, is_abort,
+};
 use crate::frame::CanFrame;
 use crate::id::{CobId, NodeId, ObjectAddr};
 use crate::od::ObjectAccess;
@@ -14,6 +17,12 @@ pub const DEFAULT_SERVER_TIMEOUT: Duration = Duration::from_secs(1);
 
 /// Largest segmented download the server buffers (larger ones abort with 0x05040005).
 pub const MAX_DOWNLOAD: usize = 64 * 1024;
+
+/// What a request gets back: one response, or the next sub-block of a block upload.
+enum Answer {
+    One(SdoResponse),
+    SubBlock,
+}
 
 #[derive(Debug)]
 enum State {
@@ -32,11 +41,52 @@ enum State {
         pos: usize,
         last: Duration,
     },
+    /// Receiving sub-blocks (`end` false), then waiting for the end frame (`end` true).
+    BlockDownload {
+        addr: ObjectAddr,
+        size: Option<u32>,
+        crc: bool,
+        buf: Vec<u8>,
+        /// The last sequence number received in order in this sub-block.
+        ackseq: u8,
+        /// A segment was lost in this sub-block: the rest is ignored until its end.
+        broken: bool,
+        end: bool,
+        last: Duration,
+    },
+    /// Sending sub-blocks: `acked` bytes confirmed, the current sub-block started at
+    /// `acked` with `sent` segments; `started` false until the client's start frame,
+    /// `end` true once the end frame went out.
+    BlockUpload {
+        addr: ObjectAddr,
+        crc: bool,
+        data: Vec<u8>,
+        blksize: u8,
+        acked: usize,
+        sent: u8,
+        started: bool,
+        end: bool,
+        last: Duration,
+    },
+}
+
+/// Segments of 7 bytes `len` bytes take in a block transfer (at least one: an empty
+/// transfer sends one segment of padding).
+fn block_segments(len: usize) -> usize {
+    len.div_ceil(7).max(1)
+}
+
+/// Padding bytes in the last segment of a block transfer of `len` bytes.
+fn block_unused(len: usize) -> u8 {
+    // 7 * segments - len is 0..=7, so the cast is exact.
+    (7 * block_segments(len) - len) as u8
 }
 
 /// One SDO server channel (the default one: requests on 0x600 + node, responses on
-/// 0x580 + node). Handles expedited and segmented transfers in both directions; block
-/// transfers are answered with 0x05040001 (unknown command).
+/// 0x580 + node). Handles expedited, segmented and block transfers in both directions. In
+/// block transfers it always offers the CRC and sub-blocks of 127 segments, never switches a
+/// block upload to a plain one, and after a lost segment acknowledges what came in order so
+/// the client repeats the rest (CiA 301 7.2.4.3.9).
 #[derive(Debug)]
 pub struct SdoServer {
     node: NodeId,
@@ -70,27 +120,43 @@ impl SdoServer {
         !matches!(self.state, State::Idle)
     }
 
-    /// Feeds one received frame. Frames not addressed to this server are ignored (`None`);
-    /// every request gets exactly one response or abort, except a client abort, which ends
-    /// the transfer silently. Never panics, whatever the bytes.
+    /// Feeds one received frame; the answers go to `out`, in order. Frames not addressed to
+    /// this server are ignored. Every request gets one response or abort, except a client
+    /// abort (which ends the transfer silently), a block segment that does not end its
+    /// sub-block (no answer) and a block upload start or acknowledgement (a whole sub-block
+    /// of up to 127 segments, or the end frame). Never panics, whatever the bytes.
     pub fn handle(
         &mut self,
         frame: &CanFrame,
         now: Duration,
         od: &mut dyn ObjectAccess,
-    ) -> Option<CanFrame> {
+        out: &mut Vec<CanFrame>,
+    ) {
         if frame.id() != CobId::sdo_rx(self.node) {
-            return None;
+            return;
         }
-        let resp = self.respond(frame.data(), now, od)?;
-        Some(resp.to_frame(self.node))
+        if matches!(self.state, State::BlockDownload { end: false, .. }) && !is_abort(frame.data())
+        {
+            if let Some(r) = self.block_download_segment(frame.data(), now) {
+                out.push(r.to_frame(self.node));
+            }
+            return;
+        }
+        match self.respond(frame.data(), now, od) {
+            Some(Answer::One(r)) => out.push(r.to_frame(self.node)),
+            Some(Answer::SubBlock) => self.send_sub_block(out),
+            None => {}
+        }
     }
 
     /// Aborts a stalled segmented transfer with 0x05040000 once its timeout has passed.
     pub fn poll(&mut self, now: Duration) -> Option<CanFrame> {
         let (addr, last) = match &self.state {
             State::Idle => return None,
-            State::Download { addr, last, .. } | State::Upload { addr, last, .. } => (*addr, *last),
+            State::Download { addr, last, .. }
+            | State::Upload { addr, last, .. }
+            | State::BlockDownload { addr, last, .. }
+            | State::BlockUpload { addr, last, .. } => (*addr, *last),
         };
         if now.saturating_sub(last) < self.timeout {
             return None;
@@ -112,29 +178,29 @@ impl SdoServer {
 
     fn transfer_addr(&self) -> ObjectAddr {
         match &self.state {
-            State::Download { addr, .. } | State::Upload { addr, .. } => *addr,
+            State::Download { addr, .. }
+            | State::Upload { addr, .. }
+            | State::BlockDownload { addr, .. }
+            | State::BlockUpload { addr, .. } => *addr,
             State::Idle => ObjectAddr::new(0, 0),
         }
     }
 
-    fn respond(
-        &mut self,
-        data: &[u8],
-        now: Duration,
-        od: &mut dyn ObjectAccess,
-    ) -> Option<SdoResponse> {
+    fn respond(&mut self, data: &[u8], now: Duration, od: &mut dyn ObjectAccess) -> Option<Answer> {
         let req = match SdoRequest::decode(data) {
             Ok(r) => r,
             Err(_) => {
                 // Name the object the frame meant, if it got that far.
                 let addr = match data {
-                    [_, a, b, c, ..] => ObjectAddr::from_sdo_bytes([*a, *b, *c]),
+                    [_, a, b, c, ..] if !self.in_progress() => {
+                        ObjectAddr::from_sdo_bytes([*a, *b, *c])
+                    }
                     _ => self.transfer_addr(),
                 };
-                return self.abort(addr, AbortCode::UnknownCommand);
+                return self.abort(addr, AbortCode::UnknownCommand).map(Answer::One);
             }
         };
-        match req {
+        let one = match req {
             SdoRequest::Abort { .. } => {
                 self.state = State::Idle;
                 None
@@ -151,7 +217,267 @@ impl SdoServer {
                 self.initiate_upload(addr, now, od)
             }
             SdoRequest::UploadSegment { toggle } => self.upload_segment(toggle, now),
+            SdoRequest::BlockDownloadInit { addr, size, crc } => {
+                self.state = State::Idle;
+                self.block_download_init(addr, size, crc, now)
+            }
+            SdoRequest::BlockDownloadEnd { unused, crc } => {
+                self.block_download_end(unused, crc, od)
+            }
+            SdoRequest::BlockUploadInit {
+                addr, blksize, crc, ..
+            } => {
+                self.state = State::Idle;
+                self.block_upload_init(addr, blksize, crc, now, od)
+            }
+            SdoRequest::BlockUploadStart => return self.block_upload_start(now),
+            SdoRequest::BlockUploadAck { ackseq, blksize } => {
+                return self.block_upload_ack(ackseq, blksize, now);
+            }
+            SdoRequest::BlockUploadEnd => {
+                if matches!(self.state, State::BlockUpload { end: true, .. }) {
+                    self.state = State::Idle;
+                    None
+                } else {
+                    let addr = self.transfer_addr();
+                    self.abort(addr, AbortCode::UnknownCommand)
+                }
+            }
+        };
+        one.map(Answer::One)
+    }
+
+    fn block_download_init(
+        &mut self,
+        addr: ObjectAddr,
+        size: Option<u32>,
+        crc: bool,
+        now: Duration,
+    ) -> Option<SdoResponse> {
+        if size.is_some_and(|s| s as usize > MAX_DOWNLOAD) {
+            return self.abort(addr, AbortCode::OutOfMemory);
         }
+        self.state = State::BlockDownload {
+            addr,
+            size,
+            crc,
+            buf: Vec::new(),
+            ackseq: 0,
+            broken: false,
+            end: false,
+            last: now,
+        };
+        Some(SdoResponse::BlockDownloadInit {
+            addr,
+            blksize: MAX_BLKSIZE,
+            crc: true,
+        })
+    }
+
+    /// One frame of a sub-block. Segments in order are kept; after a gap the rest of the
+    /// sub-block is ignored; its last segment (sequence number 127 or `c`) is answered
+    /// with the last one kept in order, from which the client repeats.
+    fn block_download_segment(&mut self, data: &[u8], now: Duration) -> Option<SdoResponse> {
+        let State::BlockDownload {
+            addr,
+            buf,
+            ackseq,
+            broken,
+            end,
+            last,
+            ..
+        } = &mut self.state
+        else {
+            return None;
+        };
+        let addr = *addr;
+        let Ok(seg) = BlockSegment::decode(data) else {
+            return self.abort(addr, AbortCode::UnknownCommand);
+        };
+        if seg.seqno == 0 {
+            return self.abort(addr, AbortCode::InvalidSequenceNumber);
+        }
+        *last = now;
+        if !*broken && seg.seqno == *ackseq + 1 {
+            if buf.len() >= MAX_DOWNLOAD {
+                return self.abort(addr, AbortCode::OutOfMemory);
+            }
+            buf.extend_from_slice(&seg.data);
+            *ackseq = seg.seqno;
+        } else {
+            *broken = true;
+        }
+        if seg.seqno < MAX_BLKSIZE && !seg.last {
+            return None;
+        }
+        let acked = *ackseq;
+        // The transfer's last segment arrived in order: only the end frame is due.
+        if seg.last && !*broken && acked == seg.seqno {
+            *end = true;
+        }
+        *ackseq = 0;
+        *broken = false;
+        Some(SdoResponse::BlockDownloadAck {
+            ackseq: acked,
+            blksize: MAX_BLKSIZE,
+        })
+    }
+
+    fn block_download_end(
+        &mut self,
+        unused: u8,
+        crc: u16,
+        od: &mut dyn ObjectAccess,
+    ) -> Option<SdoResponse> {
+        let State::BlockDownload {
+            addr,
+            size,
+            crc: client_crc,
+            buf,
+            end: true,
+            ..
+        } = &mut self.state
+        else {
+            let addr = self.transfer_addr();
+            return self.abort(addr, AbortCode::UnknownCommand);
+        };
+        let (addr, size, client_crc) = (*addr, *size, *client_crc);
+        let mut data = std::mem::take(buf);
+        self.state = State::Idle;
+        let Some(len) = data.len().checked_sub(usize::from(unused)) else {
+            return self.abort(addr, AbortCode::LengthMismatch);
+        };
+        data.truncate(len);
+        if size.is_some_and(|s| s as usize != data.len()) {
+            return self.abort(addr, AbortCode::LengthMismatch);
+        }
+        if client_crc && crc16(&data) != crc {
+            return self.abort(addr, AbortCode::CrcError);
+        }
+        match od.write(addr, &data) {
+            Ok(()) => Some(SdoResponse::BlockDownloadEnd),
+            Err(code) => self.abort(addr, code),
+        }
+    }
+
+    fn block_upload_init(
+        &mut self,
+        addr: ObjectAddr,
+        blksize: u8,
+        crc: bool,
+        now: Duration,
+        od: &mut dyn ObjectAccess,
+    ) -> Option<SdoResponse> {
+        if !(1..=MAX_BLKSIZE).contains(&blksize) {
+            return self.abort(addr, AbortCode::InvalidBlockSize);
+        }
+        let data = match od.read(addr) {
+            Ok(d) => d,
+            Err(code) => return self.abort(addr, code),
+        };
+        let Ok(size) = u32::try_from(data.len()) else {
+            return self.abort(addr, AbortCode::OutOfMemory);
+        };
+        self.state = State::BlockUpload {
+            addr,
+            crc,
+            data,
+            blksize,
+            acked: 0,
+            sent: 0,
+            started: false,
+            end: false,
+            last: now,
+        };
+        Some(SdoResponse::BlockUploadInit {
+            addr,
+            size: Some(size),
+            crc: true,
+        })
+    }
+
+    fn block_upload_start(&mut self, now: Duration) -> Option<Answer> {
+        let State::BlockUpload { started, last, .. } = &mut self.state else {
+            let addr = self.transfer_addr();
+            return self.abort(addr, AbortCode::UnknownCommand).map(Answer::One);
+        };
+        if *started {
+            let addr = self.transfer_addr();
+            return self.abort(addr, AbortCode::UnknownCommand).map(Answer::One);
+        }
+        *started = true;
+        *last = now;
+        Some(Answer::SubBlock)
+    }
+
+    fn block_upload_ack(&mut self, ackseq: u8, blksize: u8, now: Duration) -> Option<Answer> {
+        let State::BlockUpload {
+            addr,
+            crc,
+            data,
+            blksize: size,
+            acked,
+            sent,
+            started: true,
+            end: false,
+            last,
+        } = &mut self.state
+        else {
+            let addr = self.transfer_addr();
+            return self.abort(addr, AbortCode::UnknownCommand).map(Answer::One);
+        };
+        let addr = *addr;
+        if ackseq > *sent {
+            return self
+                .abort(addr, AbortCode::InvalidSequenceNumber)
+                .map(Answer::One);
+        }
+        if !(1..=MAX_BLKSIZE).contains(&blksize) {
+            return self
+                .abort(addr, AbortCode::InvalidBlockSize)
+                .map(Answer::One);
+        }
+        *last = now;
+        *size = blksize;
+        let done_segments = *acked / 7 + usize::from(ackseq);
+        *acked = (done_segments * 7).min(data.len());
+        if done_segments >= block_segments(data.len()) {
+            let unused = block_unused(data.len());
+            let crc = if *crc { crc16(data) } else { 0 };
+            if let State::BlockUpload { end, .. } = &mut self.state {
+                *end = true;
+            }
+            return Some(Answer::One(SdoResponse::BlockUploadEnd { unused, crc }));
+        }
+        Some(Answer::SubBlock)
+    }
+
+    /// The next sub-block of a block upload, from the first byte not acknowledged.
+    fn send_sub_block(&mut self, out: &mut Vec<CanFrame>) {
+        let State::BlockUpload {
+            data,
+            blksize,
+            acked,
+            sent,
+            ..
+        } = &mut self.state
+        else {
+            return;
+        };
+        let total = block_segments(data.len());
+        let first = *acked / 7;
+        let n = (total - first).min(usize::from(*blksize));
+        for k in 0..n {
+            let seg = first + k;
+            let chunk = data
+                .get(seg * 7..((seg + 1) * 7).min(data.len()))
+                .unwrap_or(&[]);
+            // k < blksize <= 127, so the sequence number fits.
+            let seqno = (k + 1) as u8;
+            let frame = BlockSegment::new(seqno, seg + 1 == total, chunk).encode();
+            out.push(CanFrame::new8(CobId::sdo_tx(self.node), frame));
+        }
+        *sent = n as u8;
     }
 
     fn initiate_download(

@@ -1,5 +1,7 @@
 //! SDO client against SDO server over the in-process bus, on simulated time.
 
+mod block;
+
 use std::time::Duration;
 
 use proptest::prelude::*;
@@ -99,7 +101,9 @@ impl Link {
         for _ in 0..10_000 {
             if let Some(server) = self.server.as_mut() {
                 while let Some(f) = self.device.recv(Duration::ZERO).unwrap() {
-                    if let Some(r) = server.handle(&f, self.clock.now(), &mut self.od) {
+                    let mut out = Vec::new();
+                    server.handle(&f, self.clock.now(), &mut self.od, &mut out);
+                    for r in out {
                         self.device.send(&r).unwrap();
                     }
                 }
@@ -317,6 +321,19 @@ fn server_abort_paths() {
     );
 }
 
+/// The server's answer to one frame, for requests that get at most one.
+fn one(
+    s: &mut SdoServer,
+    f: &CanFrame,
+    now: Duration,
+    od: &mut ObjectDictionary,
+) -> Option<CanFrame> {
+    let mut out = Vec::new();
+    s.handle(f, now, od, &mut out);
+    assert!(out.len() <= 1, "{out:?}");
+    out.pop()
+}
+
 fn raw(bytes: [u8; 8]) -> CanFrame {
     CanFrame::new8(CobId::sdo_rx(NODE), bytes)
 }
@@ -333,27 +350,27 @@ fn server_answers_unknown_commands_bad_toggles_oversize_and_stalls() {
     let mut od = dictionary();
     let mut s = SdoServer::new(NODE);
     let t = Duration::ZERO;
-    // Block upload request (ccs 5) and block download (ccs 6): unknown command.
-    for cmd in [0xA4u8, 0xC2] {
-        let r = s.handle(&raw([cmd, 0x08, 0x10, 0, 0, 0, 0, 0]), t, &mut od);
+    // ccs 7 is undefined: unknown command.
+    for cmd in [0xE0u8, 0xFF] {
+        let r = one(&mut s, &raw([cmd, 0x08, 0x10, 0, 0, 0, 0, 0]), t, &mut od);
         assert_eq!(abort_of(r), (a(0x1008), AbortCode::UnknownCommand));
     }
     // A short frame is not an SDO request either.
     let short = CanFrame::new(CobId::sdo_rx(NODE), &[0x40, 0x41, 0x60, 0]).unwrap();
     assert_eq!(
-        abort_of(s.handle(&short, t, &mut od)),
+        abort_of(one(&mut s, &short, t, &mut od)),
         (a(0x6041), AbortCode::UnknownCommand)
     );
     // A segment with no transfer open.
-    let r = s.handle(&raw([0x00, 1, 2, 3, 4, 5, 6, 7]), t, &mut od);
+    let r = one(&mut s, &raw([0x00, 1, 2, 3, 4, 5, 6, 7]), t, &mut od);
     assert_eq!(abort_of(r).1, AbortCode::UnknownCommand);
     // Toggle error in a segmented download: first segment must have toggle 0.
     let init = SdoRequest::InitiateDownload {
         addr: a(0x2005),
         payload: InitPayload::Segmented { size: Some(10) },
     };
-    assert!(s.handle(&init.to_frame(NODE), t, &mut od).is_some());
-    let r = s.handle(&raw([0x10, 1, 2, 3, 4, 5, 6, 7]), t, &mut od);
+    assert!(one(&mut s, &init.to_frame(NODE), t, &mut od).is_some());
+    let r = one(&mut s, &raw([0x10, 1, 2, 3, 4, 5, 6, 7]), t, &mut od);
     assert_eq!(abort_of(r), (a(0x2005), AbortCode::ToggleBit));
     assert!(!s.in_progress());
     // Announced size too large for the server.
@@ -364,16 +381,16 @@ fn server_answers_unknown_commands_bad_toggles_oversize_and_stalls() {
         },
     };
     assert_eq!(
-        abort_of(s.handle(&huge.to_frame(NODE), t, &mut od)),
+        abort_of(one(&mut s, &huge.to_frame(NODE), t, &mut od)),
         (a(0x2005), AbortCode::OutOfMemory)
     );
     // Announced size differs from what arrived.
-    assert!(s.handle(&init.to_frame(NODE), t, &mut od).is_some());
-    let r = s.handle(&raw([0x0B, b'a', b'b', 0, 0, 0, 0, 0]), t, &mut od);
+    assert!(one(&mut s, &init.to_frame(NODE), t, &mut od).is_some());
+    let r = one(&mut s, &raw([0x0B, b'a', b'b', 0, 0, 0, 0, 0]), t, &mut od);
     assert_eq!(abort_of(r), (a(0x2005), AbortCode::LengthMismatch));
     // A stalled upload is aborted with 0x05040000 after the server timeout.
     let up = SdoRequest::InitiateUpload { addr: a(0x1008) };
-    assert!(s.handle(&up.to_frame(NODE), t, &mut od).is_some());
+    assert!(one(&mut s, &up.to_frame(NODE), t, &mut od).is_some());
     assert_eq!(
         s.poll(DEFAULT_SERVER_TIMEOUT - Duration::from_millis(1)),
         None
@@ -383,26 +400,27 @@ fn server_answers_unknown_commands_bad_toggles_oversize_and_stalls() {
         (a(0x1008), AbortCode::Timeout)
     );
     // A client abort ends a transfer without an answer.
-    assert!(s.handle(&up.to_frame(NODE), t, &mut od).is_some());
+    assert!(one(&mut s, &up.to_frame(NODE), t, &mut od).is_some());
     let ab = SdoRequest::Abort {
         addr: a(0x1008),
         code: AbortCode::General,
     };
-    assert_eq!(s.handle(&ab.to_frame(NODE), t, &mut od), None);
+    assert_eq!(one(&mut s, &ab.to_frame(NODE), t, &mut od), None);
     assert!(!s.in_progress());
     // Frames for other nodes are ignored.
     let other = CanFrame::new8(
         CobId::new(0x606).unwrap(),
         [0x40, 0x08, 0x10, 0, 0, 0, 0, 0],
     );
-    assert_eq!(s.handle(&other, t, &mut od), None);
+    assert_eq!(one(&mut s, &other, t, &mut od), None);
 }
 
 #[test]
 fn expedited_download_without_size_uses_the_entry_size() {
     let mut od = dictionary();
     let mut s = SdoServer::new(NODE);
-    let r = s.handle(
+    let r = one(
+        &mut s,
         &raw([0x22, 0x02, 0x20, 0, 0x34, 0x12, 0xFF, 0xFF]),
         Duration::ZERO,
         &mut od,
@@ -519,7 +537,7 @@ fn blocking_wrappers_against_a_server_thread_on_the_wall_clock() {
         let mut s = SdoServer::new(NODE);
         while !stop2.load(std::sync::atomic::Ordering::Acquire) {
             if let Some(f) = device.recv(Duration::from_millis(5)).unwrap()
-                && let Some(r) = s.handle(&f, clock.now(), &mut od)
+                && let Some(r) = one(&mut s, &f, clock.now(), &mut od)
             {
                 device.send(&r).unwrap();
             }
@@ -647,9 +665,12 @@ proptest! {
         for (bytes, dt) in frames.iter().zip(steps) {
             now += Duration::from_millis(dt);
             let f = CanFrame::new(CobId::sdo_rx(NODE), bytes).unwrap();
-            if let Some(r) = s.handle(&f, now, &mut od) {
+            let mut out = Vec::new();
+            s.handle(&f, now, &mut od, &mut out);
+            for r in &out {
                 prop_assert_eq!(r.id(), CobId::sdo_tx(NODE));
-                prop_assert!(SdoResponse::decode(r.data()).is_ok());
+                let segment = BlockSegment::decode(r.data()).is_ok_and(|s| s.seqno != 0);
+                prop_assert!(SdoResponse::decode(r.data()).is_ok() || segment);
             }
             if let Some(r) = s.poll(now) {
                 prop_assert!(SdoResponse::decode(r.data()).is_ok());
