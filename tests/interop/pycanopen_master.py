@@ -156,7 +156,7 @@ def run(c, net, args, tasks, frames):
     ids = sorted(nodes)
     counts = [sum(1 for _ in nodes[i].object_dictionary) for i in ids]
     c.check(all(k >= 40 for k in counts), "EDS files load", f"objects per node {counts}")
-    c.equal(nodes[ids[0]].object_dictionary[0x1800][1].default, 0xC0000180 + ids[0], "EDS 0x1800:1 default ($NODEID, no RTR)")
+    c.equal(nodes[ids[0]].object_dictionary[0x1800][1].default, 0x40000180 + ids[0], "EDS 0x1800:1 default ($NODEID, valid, no RTR)")
 
     # NMT and heartbeats.
     states = {i: nodes[i].nmt.wait_for_heartbeat(5) for i in ids}

@@ -47,7 +47,8 @@ fn block_transfers(node: u8, what: &str) -> String {
         .unwrap_or_else(|e| panic!("{what}: block download of 0x1017: {e}"));
     let name = String::from_utf8_lossy(&name).into_owned();
     println!(
-        "  our SdoBlockClient against {what}, node {node}: 0x1008 {name:?}, 0x1017 {heartbeat:02X?}          read and written back, {:.0} ms",
+        "  our SdoBlockClient against {what}, {node}: 0x1008 {name:?}, 0x1017 {heartbeat:02X?} \
+         read and written back, {:.0} ms",
         t.elapsed().as_secs_f64() * 1000.0
     );
     name

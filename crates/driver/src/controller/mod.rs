@@ -104,7 +104,28 @@ impl Default for ControllerOptions {
     }
 }
 
+/// Control cycles a drive gets for each wait on its state machine or its first process
+/// data, whatever the time-outs say. A drive answers a controlword two SYNCs later at the
+/// earliest (applied at the next SYNC, its statusword sampled at the one after), and enabling
+/// takes three transitions: six cycles with no slack. The time-outs in [`ControllerOptions`]
+/// suit 250 Hz, where 500 ms is 125 cycles; at 25 Hz (a slow master or a slow drive, such as
+/// one on python-canopen) they would be 12.5 cycles, and a correct drive a little late would
+/// fail the bring-up.
+pub const MIN_WAIT_CYCLES: u32 = 40;
+
 impl ControllerOptions {
+    /// These options with the first-data, enable and fault-reset time-outs raised to at least
+    /// [`MIN_WAIT_CYCLES`] control cycles of `period`.
+    pub fn at_least_cycles(&self, period: Duration) -> ControllerOptions {
+        let floor = period.saturating_mul(MIN_WAIT_CYCLES);
+        ControllerOptions {
+            first_data_timeout: self.first_data_timeout.max(floor),
+            enable_timeout: self.enable_timeout.max(floor),
+            reset_timeout: self.reset_timeout.max(floor),
+            ..self.clone()
+        }
+    }
+
     /// Checks every field against the range its documentation gives, naming the first one
     /// out of range ([`DriverError::Option`], or [`DriverError::MasterNode`] for a
     /// `master_node` outside 1..=127). [`Controller::new`] calls it: a zero
@@ -355,6 +376,7 @@ impl Controller {
                 ),
             });
         }
+        let options = options.at_least_cycles(period);
         let jc = &config.joints;
         let lower = joints_from(|i| jc[i].position_min);
         let upper = joints_from(|i| jc[i].position_max);
@@ -1356,6 +1378,26 @@ mod tests {
         let config = config();
         let model = ArmModel::from_config(&config).unwrap();
         Controller::new(&config, model, options)
+    }
+
+    #[test]
+    fn state_machine_waits_last_at_least_40_cycles_at_any_rate() {
+        // 250 Hz: the defaults (500 ms = 125 cycles) stand.
+        let d = ControllerOptions::default();
+        assert_eq!(d.at_least_cycles(Duration::from_millis(4)), d);
+        // 25 Hz (a python-canopen drive): 40 cycles of 40 ms, not 12.5.
+        let slow = d.at_least_cycles(Duration::from_millis(40));
+        assert_eq!(slow.enable_timeout, Duration::from_millis(1600));
+        assert_eq!(slow.reset_timeout, Duration::from_millis(1600));
+        assert_eq!(slow.first_data_timeout, Duration::from_millis(1600));
+        assert_eq!(slow.sdo_timeout, d.sdo_timeout);
+        assert_eq!(slow.boot_timeout, d.boot_timeout);
+        // The controller applies it.
+        let mut config = config();
+        config.bus.cycle_rate = 25.0;
+        let model = ArmModel::from_config(&config).unwrap();
+        let c = Controller::new(&config, model, d).unwrap();
+        assert_eq!(c.options.enable_timeout, Duration::from_millis(1600));
     }
 
     fn option_at_fault(options: ControllerOptions) -> &'static str {
