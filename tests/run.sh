@@ -50,12 +50,14 @@ MARCHA_E2E_PHYSICS_RATE=500 sim/vcan/run-tests.sh -p canopen -p e2e --features c
     --test vcan --test bus --test fault --test bus_error --test teach_replay --test interop --locked \
     -- --test-threads=1 --nocapture
 
-# A short run of every fuzz target (frame decoders, the SDO server, the EDS reader).
+# A short run of every fuzz target (frame decoders, the SDO server, the EDS reader; the task
+# TOML, demonstration CSV, `.npy` and occupancy PNG readers).
 say "fuzzing (short run)"
 if ! rustup run nightly rustc --version >/dev/null 2>&1; then
     rustup toolchain install nightly --profile minimal
 fi
 bash crates/canopen/fuzz/run-short.sh "${MARCHA_FUZZ_SECONDS:-10}"
+bash crates/planner/fuzz/run-short.sh "${MARCHA_FUZZ_SECONDS:-10}"
 
 # The simulated drives' EDS files read by an independent CANopen implementation (Python
 # `canopen` from PyPI, in a venv under the target directory).

@@ -34,23 +34,28 @@ fn file_name(joint: usize, name: &str) -> String {
     format!("joint{}_{name}.eds", joint + 1)
 }
 
-/// Writes one EDS per drive into `dir` (created if missing): `joint<N>_<name>.eds`.
-pub fn write_eds(dir: &Path, config: &SimConfig) -> Result<Vec<PathBuf>, SimError> {
-    std::fs::create_dir_all(dir).map_err(|source| SimError::WriteEds {
-        path: dir.to_owned(),
-        source,
-    })?;
-    let mut written = Vec::with_capacity(config.joints.len());
+/// Writes one EDS per drive into `dir` (created if missing): `joint<N>_<name>.eds`. The
+/// files appear together or not at all, never over one of `inputs` (the arm description
+/// and URDF the config came from) nor over anything but a regular file.
+pub fn write_eds(
+    dir: &Path,
+    config: &SimConfig,
+    inputs: &[fileio::FileId],
+) -> Result<Vec<PathBuf>, SimError> {
+    fileio::output::prepare_folder(dir)?;
+    let mut texts = Vec::with_capacity(config.joints.len());
     for (i, j) in config.joints.iter().enumerate() {
-        let path = dir.join(file_name(i, &j.name));
         let text = eds_text(config, i).ok_or_else(|| SimError::NoSuchDrive {
             what: format!("joint {i}"),
         })?;
-        std::fs::write(&path, text).map_err(|source| SimError::WriteEds {
-            path: path.clone(),
-            source,
-        })?;
-        written.push(path);
+        texts.push((dir.join(file_name(i, &j.name)), text));
     }
-    Ok(written)
+    let mut set = fileio::OutputSet::new(inputs.iter().copied());
+    for (path, _) in &texts {
+        set.check(path)?;
+    }
+    for (path, text) in &texts {
+        set.write(path, |w| std::io::Write::write_all(w, text.as_bytes()))?;
+    }
+    Ok(set.commit()?)
 }

@@ -35,6 +35,10 @@ pub enum SimError {
     /// The bus failed in a way a drive cannot ride out (bus-off is ridden out).
     #[error("bus: {0}")]
     Bus(#[from] canopen::BusError),
+    /// A demonstration file for the hand is not a regular file within its bound, or cannot
+    /// be opened (the message names the path).
+    #[error(transparent)]
+    Input(fileio::InputFileError),
     /// A demonstration file for the hand could not be read.
     #[error("{}:{line}: {message}", path.display())]
     Script {
@@ -46,15 +50,10 @@ pub enum SimError {
         /// What is wrong with that line (missing column, not a number, time not increasing).
         message: String,
     },
-    /// An EDS file could not be written.
-    #[error("{}: cannot write the EDS: {source}", path.display())]
-    WriteEds {
-        /// The EDS file, or the folder when the folder cannot be created.
-        path: PathBuf,
-        /// What the OS said.
-        #[source]
-        source: std::io::Error,
-    },
+    /// The EDS files could not be written (the output policy's error, naming the file or
+    /// folder as given); none of them was replaced then.
+    #[error(transparent)]
+    WriteEds(#[from] fileio::OutputError),
     /// A joint or node the simulator does not have.
     #[error("no simulated drive is {what}")]
     NoSuchDrive {

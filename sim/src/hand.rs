@@ -67,10 +67,13 @@ impl Demonstration {
             line,
             message,
         };
+        // The workspace's input policy: a regular file within the demonstration bound,
+        // streamed row by row.
+        let input = fileio::input::open(path, fileio::ReadLimit::DEMONSTRATION)
+            .map_err(SimError::Input)?;
         let mut reader = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
-            .from_path(path)
-            .map_err(|e| err(0, e.to_string()))?;
+            .from_reader(input);
         let headers = reader.headers().map_err(|e| err(1, e.to_string()))?.clone();
         let col = |name: &str| {
             headers.iter().position(|h| h == name).ok_or_else(|| {
@@ -78,7 +81,7 @@ impl Demonstration {
                     1,
                     format!(
                         "no `{name}` column in the header `{}`",
-                        headers.iter().collect::<Vec<_>>().join(",")
+                        fileio::excerpt(&headers.iter().collect::<Vec<_>>().join(","))
                     ),
                 )
             })
@@ -100,7 +103,10 @@ impl Demonstration {
                     .ok_or_else(|| {
                         err(
                             line,
-                            format!("column `{name}`: `{s}` is not a finite number"),
+                            format!(
+                                "column `{name}`: `{}` is not a finite number",
+                                fileio::excerpt(s)
+                            ),
                         )
                     })
             };
@@ -108,7 +114,14 @@ impl Demonstration {
             if let Some(&last) = times.last()
                 && t.partial_cmp(&last) != Some(std::cmp::Ordering::Greater)
             {
-                return Err(err(line, format!("t = {t} does not follow {last}")));
+                return Err(err(
+                    line,
+                    format!(
+                        "t = {} does not follow {}",
+                        fileio::Num(t),
+                        fileio::Num(last)
+                    ),
+                ));
             }
             times.push(t);
             points.push(Vector3::new(num(cx, "x")?, num(cy, "y")?, num(cz, "z")?));

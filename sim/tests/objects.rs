@@ -142,7 +142,7 @@ fn sdo_refusals_carry_the_right_abort_codes() {
 fn eds_files_are_written_and_read_back() {
     let (config, _) = common::config();
     let dir = tempfile::tempdir().unwrap();
-    let files = sim::write_eds(dir.path(), &config).unwrap();
+    let files = sim::write_eds(dir.path(), &config, &[]).unwrap();
     assert_eq!(files.len(), 6);
     for (i, (path, j)) in files.iter().zip(&config.joints).enumerate() {
         assert_eq!(

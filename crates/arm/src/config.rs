@@ -18,14 +18,14 @@ use crate::{JointLimits, JointVector};
 /// A config that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// The config file itself cannot be read (missing, unreadable, not UTF-8).
-    #[error("{}: cannot read: {source}", path.display())]
+    /// The config file itself cannot be read (missing, not a regular file, over
+    /// [`fileio::ReadLimit::TEXT`], not UTF-8); the message names the path.
+    #[error("{source}")]
     Read {
         /// The config file, as given to [`ArmConfig::load`].
         path: PathBuf,
-        /// What the OS said.
-        #[source]
-        source: std::io::Error,
+        /// What the input policy or the OS said.
+        source: fileio::InputFileError,
     },
     /// A value is missing, malformed or out of range. `field` is a path like
     /// `joints[2].node_id`.
@@ -231,13 +231,21 @@ fn seconds<'de, D: Deserializer<'de>>(d: D) -> Result<Duration, D::Error> {
     })
 }
 
+/// The size bound of an arm description (a few kB in practice).
+const ARM_LIMIT: fileio::ReadLimit = fileio::ReadLimit {
+    max_bytes: fileio::ReadLimit::TEXT.max_bytes,
+    what: "an arm description",
+};
+
 impl ArmConfig {
     /// Reads and checks the config at `path`, and the URDF it names.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_owned(),
-            source,
+        let text = fileio::input::read_to_string(path, ARM_LIMIT).map_err(|source| {
+            ConfigError::Read {
+                path: path.to_owned(),
+                source,
+            }
         })?;
         Self::from_toml_str(&text, path)
     }

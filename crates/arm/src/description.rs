@@ -18,14 +18,14 @@ use crate::JointLimits;
 /// text was given) and the link or joint at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum UrdfError {
-    /// The URDF file cannot be read.
-    #[error("{file}: cannot read the URDF: {source}")]
+    /// The URDF file cannot be read (missing, not a regular file, over
+    /// [`fileio::ReadLimit::TEXT`], not UTF-8); the message names the path.
+    #[error("{source}")]
     Read {
         /// The URDF's path.
         file: String,
-        /// What the OS said.
-        #[source]
-        source: std::io::Error,
+        /// What the input policy or the OS said.
+        source: fileio::InputFileError,
     },
     /// The text is not URDF XML that `urdf-rs` accepts.
     #[error("{file}: not a valid URDF: {message}")]
@@ -315,13 +315,21 @@ pub struct ChainDescription {
     pub(crate) robot: urdf_rs::Robot,
 }
 
+/// The size bound of a URDF (ours is a few kB; meshes are separate files, never read).
+const URDF_LIMIT: fileio::ReadLimit = fileio::ReadLimit {
+    max_bytes: fileio::ReadLimit::TEXT.max_bytes,
+    what: "a URDF",
+};
+
 impl ChainDescription {
     /// Reads the URDF at `path` and extracts the chain ending at `tool_link`.
     pub fn from_file(path: &Path, tool_link: &str) -> Result<Self, UrdfError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| UrdfError::Read {
-            file: file.clone(),
-            source,
+        let text = fileio::input::read_to_string(path, URDF_LIMIT).map_err(|source| {
+            UrdfError::Read {
+                file: file.clone(),
+                source,
+            }
         })?;
         Self::from_str(&text, &file, tool_link)
     }

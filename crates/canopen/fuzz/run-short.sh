@@ -6,8 +6,11 @@
 # Needs the nightly toolchain (`rustup toolchain install nightly`); installs cargo-fuzz from
 # crates.io when missing. Exits non-zero when a target crashes (libFuzzer keeps the input
 # under fuzz/artifacts/<target>/).
+#
+# Another cargo-fuzz project reuses it by naming its folder in FUZZ_PROJECT
+# (crates/planner/fuzz/run-short.sh does).
 set -euo pipefail
-cd "$(dirname "$0")"
+cd "${FUZZ_PROJECT:-$(dirname "$0")}"
 secs="${1:-20}"
 
 if ! cargo +nightly fuzz --version >/dev/null 2>&1; then

@@ -2,34 +2,51 @@
 //! bool masks; C order only, the layout `Grid` keeps.
 //!
 //! Parsing is `npyz`'s; this module checks what a solver needs (dtype, order, shape) and
-//! names the file in every error. Files are written next to their destination and renamed
-//! into place, so a reader never sees half a file.
+//! names the file in every error. Files are read under the workspace's input policy
+//! (`fileio`: regular files only), the header is bounded ([`MAX_HEADER`]) before it is
+//! read, and the file's length must be exactly what the header's shape says, checked
+//! before the data is read (a longer file is not silently cut, a shorter one not
+//! allocated for). Files are written next to their destination and renamed into place
+//! (`fileio`'s output policy), so a reader never sees half a file and nothing but a
+//! regular file is ever replaced.
 
-use std::fs::File;
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{Cursor, Read, Write};
 use std::path::{Path, PathBuf};
 
+use fileio::input::{Input, InputFileError, ReadLimit};
+use fileio::output::{OutputError, OutputSet};
+
 use crate::{Grid, GridError};
+
+/// Most bytes of a `.npy` header read. NumPy writes a few hundred and by default refuses to
+/// read more than 10000; a larger one is refused before it is allocated.
+pub const MAX_HEADER: usize = 1 << 16;
 
 /// Why a `.npy` file could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum NpyError {
-    /// Opening, reading, creating, writing or renaming failed at the OS level.
+    /// Opening or reading failed at the OS level.
     #[error("{path}: {source}")]
     Io {
-        /// The file read, or when writing, the temporary file beside the destination (the
-        /// destination itself if the final rename fails).
+        /// The file read.
         path: PathBuf,
         /// What the OS said.
         source: std::io::Error,
     },
-    /// The bytes are not a `.npy` file: bad magic or header, or data shorter than the
-    /// header's shape.
+    /// The file is not one the input policy reads (not a regular file, missing).
+    #[error(transparent)]
+    Input(#[from] InputFileError),
+    /// The destination is not one the output policy replaces, or writing failed; the error
+    /// names the destination as given.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// The bytes are not a `.npy` file: bad magic or header, a header over [`MAX_HEADER`],
+    /// or data shorter or longer than the header's shape.
     #[error("{path}: not a NumPy .npy file ({reason})")]
     Format {
         /// The file read.
         path: PathBuf,
-        /// `npyz`'s message; "data ends early (...)" for a truncated payload.
+        /// What is wrong; "data ends early (...)" for a truncated payload.
         reason: String,
     },
     /// An element type this reader does not take (e.g. `<i8` or `<f4` where f64 is read).
@@ -87,21 +104,68 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> NpyError + '_ {
     }
 }
 
-/// Opens a file, checks dtype (one of `accept`) and order, and returns the reader and shape.
-fn open(
+/// The size bound of a `.npy` input: none of its own, since the length must match the
+/// header exactly (checked in [`open`]) and the grid's size is bounded by [`Grid`].
+const NPY_LIMIT: ReadLimit = ReadLimit {
+    max_bytes: u64::MAX,
+    what: "a .npy file",
+};
+
+type Data<R> = std::io::Chain<Cursor<Vec<u8>>, R>;
+
+/// Opens a file under the input policy: the reader and the file's length.
+fn open_file(path: &Path) -> Result<(Input, u64), NpyError> {
+    let input = fileio::input::open(path, NPY_LIMIT)?;
+    let len = input.len;
+    Ok((input, len))
+}
+
+/// Reads the header from `input` (`file_len` bytes long, named `path` in errors), checks
+/// dtype (one of `accept`), order, shape and length, and returns the reader (at the data)
+/// and shape.
+fn open<R: Read>(
+    mut input: R,
+    file_len: u64,
     path: &Path,
     accept: &[&str],
     expected: &'static str,
-) -> Result<(npyz::NpyFile<BufReader<File>>, Vec<usize>), NpyError> {
-    let file = File::open(path).map_err(io(path))?;
-    let npy = npyz::NpyFile::new(BufReader::new(file)).map_err(|e| {
+) -> Result<(npyz::NpyFile<Data<R>>, Vec<usize>), NpyError> {
+    let format = |reason: String| NpyError::Format {
+        path: path.to_path_buf(),
+        reason,
+    };
+    // Magic (6), version (2), header length (2 in version 1, 4 later): bounded before the
+    // header is allocated.
+    let mut head = vec![0u8; 10];
+    read_exact(&mut input, &mut head, path)
+        .map_err(|_| format("shorter than a .npy header".to_string()))?;
+    if &head[..6] != b"\x93NUMPY" {
+        return Err(format("bad magic: it does not start with \\x93NUMPY".to_string()));
+    }
+    let header_len = if head[6] == 1 {
+        usize::from(u16::from_le_bytes([head[8], head[9]]))
+    } else {
+        let mut more = [0u8; 2];
+        read_exact(&mut input, &mut more, path)
+            .map_err(|_| format("shorter than a .npy header".to_string()))?;
+        head.extend_from_slice(&more);
+        u32::from_le_bytes([head[8], head[9], more[0], more[1]]) as usize
+    };
+    if header_len > MAX_HEADER {
+        return Err(format(format!(
+            "a header of {header_len} bytes; at most {MAX_HEADER} are read"
+        )));
+    }
+    let offset = head.len() + header_len;
+    let mut header = vec![0u8; header_len];
+    read_exact(&mut input, &mut header, path)
+        .map_err(|_| format("data ends early (inside the header)".to_string()))?;
+    head.extend_from_slice(&header);
+    let npy = npyz::NpyFile::new(Cursor::new(head).chain(input)).map_err(|e| {
         if e.kind() == std::io::ErrorKind::InvalidData
             || e.kind() == std::io::ErrorKind::UnexpectedEof
         {
-            NpyError::Format {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            }
+            format(e.to_string())
         } else {
             io(path)(e)
         }
@@ -138,12 +202,38 @@ fn open(
     if let Err(e) = Grid::new(&shape, &[1.0], ()) {
         return Err(shape_err(e));
     }
+    // Every accepted dtype is 8 or 1 bytes wide.
+    let item = if found == "|b1" { 1u64 } else { 8u64 };
+    let data = file_len.saturating_sub(offset as u64);
+    let want = npy.len().checked_mul(item);
+    match want {
+        Some(want) if want == data => {}
+        Some(want) if data < want => {
+            return Err(format(format!(
+                "data ends early: {data} bytes of data, the shape {:?} needs {want}",
+                npy.shape()
+            )));
+        }
+        _ => {
+            return Err(format(format!(
+                "the data is longer than the header says: {data} bytes, the shape {:?} needs {}",
+                npy.shape(),
+                want.unwrap_or(u64::MAX)
+            )));
+        }
+    }
     Ok((npy, shape))
 }
 
-fn read_vec<T: npyz::Deserialize>(
+fn read_exact(input: &mut impl Read, buf: &mut [u8], path: &Path) -> Result<(), NpyError> {
+    input
+        .read_exact(buf)
+        .map_err(|e| NpyError::Input(fileio::input::error_of(path, e)))
+}
+
+fn read_vec<T: npyz::Deserialize, R: Read>(
     path: &Path,
-    npy: npyz::NpyFile<BufReader<File>>,
+    npy: npyz::NpyFile<Data<R>>,
 ) -> Result<Vec<T>, NpyError> {
     npy.into_vec::<T>().map_err(|e| {
         if e.kind() == std::io::ErrorKind::UnexpectedEof {
@@ -152,7 +242,7 @@ fn read_vec<T: npyz::Deserialize>(
                 reason: format!("data ends early ({e})"),
             }
         } else {
-            io(path)(e)
+            NpyError::Input(fileio::input::error_of(path, e))
         }
     })
 }
@@ -160,7 +250,28 @@ fn read_vec<T: npyz::Deserialize>(
 /// Reads an f64 array (either byte order) in C order, of 1 to [`crate::MAX_DIM`] axes, as a
 /// grid of cell size `cell` (one entry, or one per axis).
 pub fn read_npy_with_cell(path: &Path, cell: &[f64]) -> Result<Grid<f64>, NpyError> {
-    let (npy, shape) = open(path, &["<f8", ">f8"], "float64 (<f8)")?;
+    let (input, len) = open_file(path)?;
+    grid_from(input, len, path, cell)
+}
+
+/// [`read_npy_with_cell`] on the bytes of a `.npy` file held in memory (`name` names it in
+/// errors): the same checks, for data that did not come from a file (and for fuzzing).
+pub fn parse_npy_with_cell(bytes: &[u8], name: &Path, cell: &[f64]) -> Result<Grid<f64>, NpyError> {
+    grid_from(bytes, bytes.len() as u64, name, cell)
+}
+
+/// [`read_npy_mask`] on the bytes of a `.npy` file held in memory.
+pub fn parse_npy_mask(bytes: &[u8], name: &Path) -> Result<Grid<bool>, NpyError> {
+    mask_from(bytes, bytes.len() as u64, name)
+}
+
+fn grid_from<R: Read>(
+    input: R,
+    len: u64,
+    path: &Path,
+    cell: &[f64],
+) -> Result<Grid<f64>, NpyError> {
+    let (npy, shape) = open(input, len, path, &["<f8", ">f8"], "float64 (<f8)")?;
     let cell_err = |source| NpyError::Cell {
         path: path.to_path_buf(),
         shape: shape.iter().map(|&n| n as u64).collect(),
@@ -192,7 +303,12 @@ pub fn read_npy(path: impl AsRef<Path>) -> Result<Grid<f64>, NpyError> {
 /// Reads a bool array (NumPy `|b1`) in C order, cell size 1 (masks for [`crate::distance`]).
 pub fn read_npy_mask(path: impl AsRef<Path>) -> Result<Grid<bool>, NpyError> {
     let path = path.as_ref();
-    let (npy, shape) = open(path, &["|b1"], "bool (|b1)")?;
+    let (input, len) = open_file(path)?;
+    mask_from(input, len, path)
+}
+
+fn mask_from<R: Read>(input: R, len: u64, path: &Path) -> Result<Grid<bool>, NpyError> {
+    let (npy, shape) = open(input, len, path, &["|b1"], "bool (|b1)")?;
     let data = read_vec::<bool>(path, npy)?;
     Grid::from_vec(&shape, &[1.0], data).map_err(|source| NpyError::Shape {
         path: path.to_path_buf(),
@@ -202,39 +318,27 @@ pub fn read_npy_mask(path: impl AsRef<Path>) -> Result<Grid<bool>, NpyError> {
 }
 
 /// Writes a grid as a little-endian f64 array in C order (the cell size is not stored).
-/// The file appears whole or not at all.
+/// The file appears whole or not at all, and only a missing or regular file is replaced
+/// (a caller with inputs to protect, or several outputs, uses an [`OutputSet`] and
+/// [`write_npy_to`]).
 pub fn write_npy(path: impl AsRef<Path>, grid: &Grid<f64>) -> Result<(), NpyError> {
-    let path = path.as_ref();
-    let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
-    tmp_name.push(format!(".{}.tmp", std::process::id()));
-    let tmp = path.with_file_name(tmp_name);
-    let result = write_to(&tmp, grid).and_then(|()| std::fs::rename(&tmp, path).map_err(io(path)));
-    if result.is_err() {
-        // Best effort: the temporary file is ours and useless now.
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    let mut set = OutputSet::new([]);
+    set.write(path.as_ref(), |w| write_npy_to(w, grid))?;
+    set.commit()?;
+    Ok(())
 }
 
-fn write_to(tmp: &Path, grid: &Grid<f64>) -> Result<(), NpyError> {
+/// Writes a grid as a little-endian f64 `.npy` array in C order into `out`.
+pub fn write_npy_to(out: &mut impl Write, grid: &Grid<f64>) -> std::io::Result<()> {
     use npyz::WriterBuilder;
-    let file = File::create(tmp).map_err(io(tmp))?;
     let shape: Vec<u64> = grid.shape().iter().map(|&n| n as u64).collect();
-    let mut out = BufWriter::with_capacity(1 << 20, file);
-    {
-        let mut writer = npyz::WriteOptions::new()
-            .default_dtype()
-            .shape(&shape)
-            .writer(&mut out)
-            .begin_nd()
-            .map_err(io(tmp))?;
-        writer
-            .extend(grid.data().iter().copied())
-            .map_err(io(tmp))?;
-        writer.finish().map_err(io(tmp))?;
-    }
-    out.flush().map_err(io(tmp))?;
-    Ok(())
+    let mut writer = npyz::WriteOptions::new()
+        .default_dtype()
+        .shape(&shape)
+        .writer(out)
+        .begin_nd()?;
+    writer.extend(grid.data().iter().copied())?;
+    writer.finish()
 }
 
 #[cfg(test)]
@@ -417,5 +521,67 @@ mod tests {
                 ..
             }
         ));
+    }
+
+    #[test]
+    fn the_length_must_be_what_the_header_says() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("long.npy");
+        let dict = "{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }";
+        std::fs::write(&p, npy_bytes(dict, &f64_payload(&[1.0, 2.0, 3.0]))).unwrap();
+        let err = read_npy(&p).unwrap_err();
+        assert!(matches!(err, NpyError::Format { .. }), "{err}");
+        assert!(err.to_string().contains("longer than the header says"), "{err}");
+        let p = dir.path().join("mask.npy");
+        let dict = "{'descr': '|b1', 'fortran_order': False, 'shape': (2,), }";
+        std::fs::write(&p, npy_bytes(dict, &[1, 0, 1])).unwrap();
+        assert!(matches!(
+            read_npy_mask(&p).unwrap_err(),
+            NpyError::Format { .. }
+        ));
+    }
+
+    #[test]
+    fn a_huge_header_is_refused_before_it_is_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("big-header.npy");
+        // Version 2: a u32 header length of 50 MB, and a file far shorter than that.
+        let mut bytes = b"\x93NUMPY\x02\x00".to_vec();
+        bytes.extend_from_slice(&50_000_000u32.to_le_bytes());
+        bytes.extend_from_slice(b"{'descr': '<f8'");
+        std::fs::write(&p, bytes).unwrap();
+        let err = read_npy(&p).unwrap_err();
+        assert!(err.to_string().contains("a header of 50000000 bytes"), "{err}");
+    }
+
+    #[test]
+    fn only_regular_files_are_read_and_replaced() {
+        let err = read_npy("/dev/zero").unwrap_err();
+        assert!(
+            matches!(
+                err,
+                NpyError::Input(InputFileError::NotRegular {
+                    kind: fileio::Kind::CharDevice,
+                    ..
+                })
+            ),
+            "{err}"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let g = Grid::from_vec(&[2], &[1.0], vec![1.0, 2.0]).unwrap();
+        let target = dir.path().join("target.npy");
+        std::fs::write(&target, "keep").unwrap();
+        let link = dir.path().join("link.npy");
+        std::os::unix::fs::symlink(&target, &link).unwrap();
+        let err = write_npy(&link, &g).unwrap_err();
+        assert!(err.to_string().contains("is a symbolic link"), "{err}");
+        assert_eq!(std::fs::read_to_string(&target).unwrap(), "keep");
+        let missing = dir.path().join("no/such/t.npy");
+        let err = write_npy(&missing, &g).unwrap_err();
+        assert!(
+            err.to_string().starts_with(&format!("cannot write {}", missing.display())),
+            "{err}"
+        );
+        assert!(!err.to_string().contains(".tmp"), "{err}");
     }
 }

@@ -51,7 +51,9 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("marcha: error: {err:#}");
+            // Each cause once: many errors already quote their source's text.
+            let message = fileio::join_causes(err.chain().map(|e| e.to_string()));
+            eprintln!("marcha: error: {message}");
             std::process::ExitCode::FAILURE
         }
     }

@@ -109,6 +109,19 @@ fn replay_learns_from_the_demonstrations_first() {
 }
 
 #[test]
+fn replay_of_fig10_works_from_the_arms_home_pose() {
+    // The home pose lies within robot.radius of the wall x = 0.5 (issue 18): the path first
+    // leaves the margin along the first wave's gradient.
+    let stdout = replay_reaches_the_goal(&root().join("config/tasks/fig10.toml"));
+    let start = line(&stdout, "start");
+    assert!(
+        stdout.contains("left the margin along the first wave's gradient"),
+        "{stdout}"
+    );
+    assert!(!start.contains("0000000"), "{start}");
+}
+
+#[test]
 fn bad_input_is_named_and_fails() {
     let out = marcha(&["replay", "config/tasks/no-such-task.toml"]);
     assert!(!out.status.success());
@@ -136,7 +149,17 @@ fn bad_input_is_named_and_fails() {
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
-        stderr.contains("cannot load the arm description config/arm/missing.toml"),
+        stderr.contains(
+            "marcha: error: cannot load the arm description: cannot read config/arm/missing.toml: No such file"
+        ),
         "{stderr}"
+    );
+    // Each part of the message once (issue 18).
+    assert_eq!(
+        stderr.matches("missing.toml").count(),
+        1,
+        "{stderr}"
+    );
+    assert_eq!(stderr.matches("No such file").count(), 1, "{stderr}"
     );
 }

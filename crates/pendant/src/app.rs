@@ -200,11 +200,14 @@ impl Config {
                 path: arm_config.urdf_path(),
                 source: Box::new(source),
             })?;
+        // Loaded first: the task's input policy (a regular file within its bound) holds
+        // before its text is read again for the session.
+        let loaded = Task::load(task)?;
         let task_text = std::fs::read_to_string(task).map_err(|source| SessionError::Io {
             path: task.to_path_buf(),
             source,
         })?;
-        let task = Task::load(task)?;
+        let task = loaded;
         let mut damping = arm::Joints::zeros();
         for (d, v) in damping.iter_mut().zip(&arm_config.teach.damping) {
             *d = *v;

@@ -18,60 +18,92 @@ pub struct Demonstration {
     ndim: usize,
     /// Points, `ndim` coordinates each, flat.
     points: Vec<f64>,
-    /// The CSV line of each point.
-    lines: Vec<usize>,
+    /// The CSV line of each point (u32: a file within the size bound has fewer lines).
+    lines: Vec<u32>,
 }
 
 impl Demonstration {
-    /// Reads a demonstration CSV; a file that cannot be opened gives an error with line 0
-    /// (the task loader then points at the task's entry instead).
+    /// Reads a demonstration CSV, streamed (the text is never held whole); a file that
+    /// cannot be read (missing, not a regular file, over
+    /// [`fileio::ReadLimit::DEMONSTRATION`]) gives an error with line 0 (the task loader
+    /// then points at the task's entry instead).
     pub fn read(path: &Path, space: &Space) -> Result<Demonstration, InputError> {
-        let text = std::fs::read_to_string(path).map_err(|e| InputError {
-            file: path.to_path_buf(),
-            line: 0,
-            field: String::new(),
-            problem: Box::new(Problem::Read {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            }),
-        })?;
-        Demonstration::parse(&text, path, space)
+        Demonstration::read_input(path, space).map(|(d, _)| d)
+    }
+
+    /// [`Demonstration::read`], with the identity of the file read (for the output policy).
+    pub fn read_input(
+        path: &Path,
+        space: &Space,
+    ) -> Result<(Demonstration, fileio::FileId), InputError> {
+        let input =
+            fileio::input::open(path, fileio::ReadLimit::DEMONSTRATION).map_err(|e| InputError {
+                file: path.to_path_buf(),
+                line: 0,
+                field: String::new(),
+                problem: Box::new(Problem::File(e)),
+            })?;
+        let id = input.id;
+        Ok((Demonstration::parse_reader(input, path, space)?, id))
     }
 
     /// Parses CSV text; `file` names it in errors.
     pub fn parse(text: &str, file: &Path, space: &Space) -> Result<Demonstration, InputError> {
+        Demonstration::parse_reader(text.as_bytes(), file, space)
+    }
+
+    /// Parses CSV from a reader, row by row; `file` names it in errors. Messages quote at
+    /// most a short, printable excerpt of the file's text.
+    pub fn parse_reader(
+        input: impl std::io::Read,
+        file: &Path,
+        space: &Space,
+    ) -> Result<Demonstration, InputError> {
         let err = |line: usize, field: &str, problem: Problem| InputError {
             file: file.to_path_buf(),
             line,
             field: field.to_string(),
             problem: Box::new(problem),
         };
+        // A read error of the input (the size bound passed, the OS) is the file's, not a
+        // syntax error.
+        let csv_error = |e: csv::Error, line: usize| -> InputError {
+            let problem = match e.kind() {
+                csv::ErrorKind::UnequalLengths {
+                    expected_len, len, ..
+                } => Problem::FieldCount {
+                    expected: *expected_len as usize,
+                    got: *len as usize,
+                },
+                csv::ErrorKind::Io(_) => match e.into_kind() {
+                    csv::ErrorKind::Io(io) => {
+                        return err(0, "", Problem::File(fileio::input::error_of(file, io)));
+                    }
+                    _ => Problem::Syntax {
+                        message: "cannot be read".to_string(),
+                    },
+                },
+                _ => Problem::Syntax {
+                    message: e.to_string(),
+                },
+            };
+            err(line, "", problem)
+        };
         let mut reader = csv::ReaderBuilder::new()
             .has_headers(true)
             .trim(csv::Trim::All)
             .comment(Some(b'#'))
-            .from_reader(text.as_bytes());
-        let header = reader
-            .headers()
-            .map_err(|e| {
-                err(
-                    1,
-                    "",
-                    Problem::Syntax {
-                        message: e.to_string(),
-                    },
-                )
-            })?
-            .clone();
+            .from_reader(input);
+        let header = reader.headers().map_err(|e| csv_error(e, 1))?.clone();
         let header_line = header.position().map_or(1, |p| p.line() as usize);
         let names: Vec<&str> = header.iter().collect();
         for (i, n) in names.iter().enumerate() {
             if names[..i].contains(n) {
                 return Err(err(
                     header_line,
-                    n,
+                    &fileio::excerpt(n),
                     Problem::DuplicateColumn {
-                        column: n.to_string(),
+                        column: fileio::excerpt(n),
                     },
                 ));
             }
@@ -83,7 +115,7 @@ impl Demonstration {
                     column,
                     Problem::MissingColumn {
                         column: column.to_string(),
-                        header: names.join(","),
+                        header: fileio::excerpt(&names.join(",")),
                     },
                 )
             })
@@ -111,18 +143,7 @@ impl Demonstration {
                 Ok(false) => break,
                 Err(e) => {
                     let line = e.position().map_or(0, |p| p.line() as usize);
-                    let problem = match e.kind() {
-                        csv::ErrorKind::UnequalLengths {
-                            expected_len, len, ..
-                        } => Problem::FieldCount {
-                            expected: *expected_len as usize,
-                            got: *len as usize,
-                        },
-                        _ => Problem::Syntax {
-                            message: e.to_string(),
-                        },
-                    };
-                    return Err(err(line, "", problem));
+                    return Err(csv_error(e, line));
                 }
             }
             let line = record.position().map_or(0, |p| p.line() as usize);
@@ -133,7 +154,7 @@ impl Demonstration {
                         line,
                         names[col],
                         Problem::NotNumber {
-                            text: text.to_string(),
+                            text: fileio::excerpt(text),
                         },
                     )
                 })?;
@@ -144,7 +165,7 @@ impl Demonstration {
                         line,
                         names[col],
                         Problem::NotFinite {
-                            text: text.to_string(),
+                            text: fileio::excerpt(text),
                         },
                     ))
                 }
@@ -177,7 +198,7 @@ impl Demonstration {
             }
             demo.t.push(t);
             demo.points.extend_from_slice(&point);
-            demo.lines.push(line);
+            demo.lines.push(u32::try_from(line).unwrap_or(u32::MAX));
         }
         if demo.t.is_empty() {
             return Err(err(header_line, "", Problem::NoSamples));
@@ -212,7 +233,9 @@ impl Demonstration {
             t: (0..n).map(|i| i as f64).collect(),
             ndim,
             points,
-            lines: (2..n + 2).collect(),
+            lines: (2..n + 2)
+                .map(|l| u32::try_from(l).unwrap_or(u32::MAX))
+                .collect(),
         })
     }
 
@@ -246,7 +269,7 @@ impl Demonstration {
     }
     /// The CSV line sample `i` was read from.
     pub fn line(&self, i: usize) -> usize {
-        self.lines.get(i).copied().unwrap_or(0)
+        self.lines.get(i).map_or(0, |&l| l as usize)
     }
     /// Length of the polyline through the samples.
     pub fn length(&self) -> f64 {

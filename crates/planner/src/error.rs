@@ -5,6 +5,9 @@
 use std::fmt;
 use std::path::PathBuf;
 
+use fileio::Num;
+use fileio::text::point as pt;
+
 /// A mistake in a file a person wrote, located precisely enough to fix it:
 /// `config/tasks/fig7.toml:14: learning.aoi: must be > 0, got -1`.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -22,6 +25,13 @@ pub struct InputError {
 
 impl fmt::Display for InputError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.line == 0
+            && self.field.is_empty()
+            && matches!(*self.problem, Problem::File(_) | Problem::Read { .. })
+        {
+            // The problem names the file itself.
+            return write!(f, "{}", self.problem);
+        }
         write!(f, "{}", self.file.display())?;
         if self.line > 0 {
             write!(f, ":{}", self.line)?;
@@ -53,19 +63,47 @@ pub enum Problem {
         message: String,
     },
     /// A value that must be strictly positive and finite (a sphere's radius, a step).
-    #[error("must be > 0, got {value}")]
+    #[error("must be > 0, got {}", Num(*value))]
     NotPositive {
         /// The value as written (may be NaN or infinite).
         value: f64,
     },
     /// A value that must be zero or more and finite (`robot.radius`, `learning.smoothing`).
-    #[error("must be >= 0, got {value}")]
+    #[error("must be >= 0, got {}", Num(*value))]
     Negative {
         /// The value as written (may be NaN or infinite).
         value: f64,
     },
+    /// A value above what it can sensibly be (a smoothing sigma wider than the space).
+    #[error("must be at most {} ({why}), got {}", Num(*max), Num(*value))]
+    AboveMax {
+        /// The value as written.
+        value: f64,
+        /// The largest value accepted.
+        max: f64,
+        /// What the bound is.
+        why: &'static str,
+    },
+    /// A file the input policy does not read (not a regular file, too large, outside the
+    /// task's folder, missing); the message names the file.
+    #[error("{0}")]
+    File(fileio::InputFileError),
+    /// An occupancy image with more pixels than the grid's budget
+    /// ([`crate::occupancy::pixel_budget`]); refused from its header, before decoding.
+    #[error(
+        "{width} x {height} pixels is more than the {} this grid allows (a picture needs at most a few pixels per cell)",
+        fileio::Count(*budget as f64)
+    )]
+    TooManyPixels {
+        /// Pixels across.
+        width: u32,
+        /// Pixels down.
+        height: u32,
+        /// The budget, pixels.
+        budget: u64,
+    },
     /// A value outside a fixed interval (a saturation in (0, 1], an image threshold).
-    #[error("must be in {range}, got {value}")]
+    #[error("must be in {range}, got {}", Num(*value))]
     OutOfRange {
         /// The value as written.
         value: f64,
@@ -85,7 +123,11 @@ pub enum Problem {
     #[error("{0}")]
     Space(#[from] crate::space::SpaceError),
     /// An obstacle box with `lower >= upper` on some axis.
-    #[error("lower bound {lower} of axis {axis} is not below upper bound {upper}")]
+    #[error(
+        "lower bound {} of axis {axis} is not below upper bound {}",
+        Num(*lower),
+        Num(*upper)
+    )]
     EmptyBox {
         /// 0-based axis, in `space.columns` order.
         axis: usize,
@@ -95,7 +137,12 @@ pub enum Problem {
         upper: f64,
     },
     /// A goal or demonstration point outside `[space.lower, space.upper]`.
-    #[error("{value} on axis {axis} ({name}) lies outside the space's bounds [{lower}, {upper}]")]
+    #[error(
+        "{} on axis {axis} ({name}) lies outside the space's bounds [{}, {}]",
+        Num(*value),
+        Num(*lower),
+        Num(*upper)
+    )]
     OutsideBounds {
         /// 0-based axis of the first coordinate outside.
         axis: usize,
@@ -111,7 +158,9 @@ pub enum Problem {
     /// A goal or demonstration point on a blocked cell, once obstacles are enlarged by the
     /// robot's radius.
     #[error(
-        "{point:?} lies inside an obstacle (obstacles are enlarged by robot.radius = {radius})"
+        "{} lies inside an obstacle (obstacles are enlarged by robot.radius = {})",
+        pt(point),
+        Num(*radius)
     )]
     InsideObstacle {
         /// The point, one coordinate per axis, space's unit.
@@ -166,7 +215,11 @@ pub enum Problem {
         text: String,
     },
     /// A CSV row whose `t` is not after the previous row's.
-    #[error("time must increase: {value} s after {previous} s")]
+    #[error(
+        "time must increase: {} s after {} s",
+        Num(*value),
+        Num(*previous)
+    )]
     TimeNotIncreasing {
         /// The previous row's `t`, s.
         previous: f64,
@@ -203,7 +256,7 @@ pub enum PlanError {
     #[error(transparent)]
     Input(#[from] InputError),
     /// A start point with the wrong number of coordinates.
-    #[error("start {point:?} has {got} coordinates; the space has {ndim} axes")]
+    #[error("start {} has {got} coordinates; the space has {ndim} axes", pt(point))]
     StartAxes {
         /// The start as given.
         point: Vec<f64>,
@@ -214,7 +267,11 @@ pub enum PlanError {
     },
     /// A start point outside the space's bounds.
     #[error(
-        "start {point:?} lies outside the space (axis {axis}: {value} not in [{lower}, {upper}])"
+        "start {} lies outside the space (axis {axis}: {} not in [{}, {}])",
+        pt(point),
+        Num(*value),
+        Num(*lower),
+        Num(*upper)
     )]
     StartOutside {
         /// The start as given, space's unit.
@@ -229,19 +286,31 @@ pub enum PlanError {
         upper: f64,
     },
     /// The goal has no cell of the grid (outside the bounds).
-    #[error("goal {point:?} lies outside the grid")]
+    #[error("goal {} lies outside the grid", pt(point))]
     GoalOutside {
         /// The goal, space's unit.
         point: Vec<f64>,
     },
     /// The start's cell is blocked (an obstacle enlarged by `robot.radius`, or a wall).
-    #[error("start {point:?} lies inside an obstacle (enlarged by the robot radius)")]
+    #[error("start {} lies inside an obstacle (enlarged by the robot radius)", pt(point))]
     StartBlocked {
         /// The start, space's unit.
         point: Vec<f64>,
     },
+    /// The start lies inside an obstacle itself (not only in the robot-radius margin around
+    /// it, which [`crate::margin::path_from`] leaves).
+    #[error("start {} lies inside {obstacle}", pt(point))]
+    StartInObstacle {
+        /// The start, space's unit.
+        point: Vec<f64>,
+        /// The task's name of the obstacle (`obstacles.box[0]`).
+        obstacle: String,
+    },
     /// The start is free but the second wave D never reached it: no free passage.
-    #[error("the goal cannot be reached from start {point:?}: no free passage connects them")]
+    #[error(
+        "the goal cannot be reached from start {}: no free passage connects them",
+        pt(point)
+    )]
     Unreachable {
         /// The start, space's unit.
         point: Vec<f64>,
@@ -249,7 +318,9 @@ pub enum PlanError {
     /// Gradient descent found neither a gradient step nor a lower neighbour cell: D is not a
     /// valid arrival-time map (a bug, not a user mistake).
     #[error(
-        "gradient descent from {start:?} stopped at {at:?} after {steps} steps without reaching the goal (no lower neighbour: the D map is not a valid arrival-time map)"
+        "gradient descent from {} stopped at {} after {steps} steps without reaching the goal (no lower neighbour: the D map is not a valid arrival-time map)",
+        pt(start),
+        pt(at)
     )]
     Stuck {
         /// The start, space's unit.
@@ -261,7 +332,7 @@ pub enum PlanError {
     },
     /// Gradient descent exceeded its step cap, which D's drop per step and the cell count
     /// bound for a valid arrival-time map (again a bug, not a user mistake).
-    #[error("gradient descent from {start:?} exceeded {steps} steps")]
+    #[error("gradient descent from {} exceeded {steps} steps", pt(start))]
     TooManySteps {
         /// The start, space's unit.
         start: Vec<f64>,

@@ -8,9 +8,9 @@ use crate::fm2::for_each_row;
 use crate::space::MAX_DIM;
 
 /// Smooths `g` in place with a Gaussian of standard deviation `sigma` (in the grid's length
-/// unit), one axis after the other. The kernel is cut at 3 sigma; at the border it is
-/// renormalised over the cells that exist, so a constant map stays constant. Axes whose
-/// sigma is under a thousandth of a cell are left alone.
+/// unit), one axis after the other. The kernel is cut at 3 sigma and at the grid's extent;
+/// at the border it is renormalised over the cells that exist, so a constant map stays
+/// constant. Axes whose sigma is under a thousandth of a cell are left alone.
 pub fn gaussian(g: &mut Grid<f64>, sigma: f64) {
     if sigma.is_nan() || sigma <= 0.0 {
         return;
@@ -28,11 +28,14 @@ pub fn gaussian(g: &mut Grid<f64>, sigma: f64) {
         if s < 1e-3 {
             continue;
         }
-        let r = (3.0 * s).ceil() as usize;
-        let kernel: Vec<f64> = (0..=r)
-            .map(|i| (-((i * i) as f64) / (2.0 * s * s)).exp())
-            .collect();
         let (n, st) = (shape[axis], strides[axis]);
+        // Cut at 3 sigma and at the grid's extent: no cell is further than n - 1 cells
+        // away, so a sigma of any size costs at most a kernel as long as the axis (computed
+        // in f64 first, so a huge sigma never reaches an allocation).
+        let r = (3.0 * s).ceil().min(n.saturating_sub(1) as f64) as usize;
+        let kernel: Vec<f64> = (0..=r)
+            .map(|i| (-((i as f64) * (i as f64)) / (2.0 * s * s)).exp())
+            .collect();
         for start in (0..len).step_by(n * st).flat_map(|b| b..b + st) {
             for k in 0..n {
                 line[k] = data[start + k * st];
@@ -114,6 +117,23 @@ mod tests {
         let peak = 1.0 / k.iter().sum::<f64>();
         assert!((g.data()[20] - peak).abs() < 1e-12);
         assert!((g.data()[22] - peak * (-0.5f64).exp()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_huge_sigma_costs_no_more_than_the_grid() {
+        // Before the kernel was cut at the grid: 1e300 overflowed a capacity (panic), 1e9
+        // asked for 4.8 TB (abort), 1e5 took 475 MB for this 100 x 100 grid.
+        for sigma in [1e5, 1e9, 1e300, f64::INFINITY] {
+            let mut g = Grid::new(&[100, 100], &[0.01], 0.0).unwrap();
+            g.data_mut()[0] = 1.0;
+            gaussian(&mut g, sigma);
+            // Flat: every cell holds the mean, up to the Gaussian's curvature over 1 m.
+            let mean = 1.0 / 10_000.0;
+            assert!(
+                g.data().iter().all(|v| (v - mean).abs() < 1e-9),
+                "sigma {sigma}"
+            );
+        }
     }
 
     #[test]

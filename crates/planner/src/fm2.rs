@@ -182,7 +182,7 @@ pub fn second_wave(space: &Space, w: &Grid<f64>, goal: &[f64]) -> Result<Grid<f6
 }
 
 /// `d = min(d, distance to the walls)` for every cell (see the module documentation).
-fn min_with_walls(space: &Space, d: &mut Grid<f64>) {
+pub(crate) fn min_with_walls(space: &Space, d: &mut Grid<f64>) {
     let shape = space.shape().to_vec();
     let cell = space.cell().to_vec();
     let n = shape.len();

@@ -18,6 +18,7 @@ pub mod filter;
 pub mod flow;
 pub mod fm2;
 pub mod learn;
+pub mod margin;
 pub mod occupancy;
 pub mod output;
 pub mod path;

@@ -34,18 +34,59 @@ pub struct OccupancyImage {
 }
 
 impl OccupancyImage {
-    /// Reads a PNG (any colour type and depth) and thresholds its luminance.
-    pub fn read(path: &Path, threshold: u8) -> Result<OccupancyImage, Problem> {
-        let bytes = std::fs::read(path).map_err(|e| Problem::Read {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        let image = |e: png::DecodingError| Problem::Image {
-            message: e.to_string(),
+    /// Reads a PNG (any colour type and depth) and thresholds its luminance; a picture of
+    /// more than `max_pixels` pixels is refused from its header, before it is decoded.
+    pub fn read(path: &Path, threshold: u8, max_pixels: u64) -> Result<OccupancyImage, Problem> {
+        OccupancyImage::read_input(path, threshold, max_pixels).map(|(i, _)| i)
+    }
+
+    /// [`OccupancyImage::read`], with the identity of the file read (for the output policy).
+    pub fn read_input(
+        path: &Path,
+        threshold: u8,
+        max_pixels: u64,
+    ) -> Result<(OccupancyImage, fileio::FileId), Problem> {
+        let mut input =
+            fileio::input::open(path, fileio::ReadLimit::IMAGE).map_err(Problem::File)?;
+        let id = input.id;
+        // The compressed bytes (bounded by the read limit); the decoder needs to seek.
+        let mut bytes = Vec::new();
+        std::io::Read::read_to_end(&mut input, &mut bytes)
+            .map_err(|e| Problem::File(fileio::input::error_of(path, e)))?;
+        Ok((OccupancyImage::decode(bytes, path, threshold, max_pixels)?, id))
+    }
+
+    /// Decodes the bytes of a PNG held in memory (`path` names it) under the same pixel
+    /// budget as [`OccupancyImage::read`].
+    pub fn decode(
+        bytes: Vec<u8>,
+        path: &Path,
+        threshold: u8,
+        max_pixels: u64,
+    ) -> Result<OccupancyImage, Problem> {
+        let image = |e: png::DecodingError| match e {
+            png::DecodingError::IoError(io) => Problem::File(fileio::input::error_of(path, io)),
+            e => Problem::Image {
+                message: e.to_string(),
+            },
         };
-        let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+        // The decoder's own allocations are bounded too: at most 8 bytes a pixel (16-bit
+        // RGBA) of the budget, and a little for the chunks around them.
+        let limits = png::Limits {
+            bytes: usize::try_from(max_pixels.saturating_mul(8).saturating_add(1 << 20))
+                .unwrap_or(usize::MAX),
+        };
+        let mut decoder = png::Decoder::new_with_limits(std::io::Cursor::new(bytes), limits);
         decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
         let mut reader = decoder.read_info().map_err(image)?;
+        let (width, height) = (reader.info().width, reader.info().height);
+        if u64::from(width) * u64::from(height) > max_pixels {
+            return Err(Problem::TooManyPixels {
+                width,
+                height,
+                budget: max_pixels,
+            });
+        }
         let size = reader.output_buffer_size().ok_or_else(|| Problem::Image {
             message: "image too large".to_string(),
         })?;
@@ -53,8 +94,7 @@ impl OccupancyImage {
         let info = reader.next_frame(&mut buf).map_err(image)?;
         let (w, h) = (info.width as usize, info.height as usize);
         let channels = info.color_type.samples();
-        let mut luma = Vec::with_capacity(w * h);
-        let mut alpha = Vec::with_capacity(w * h);
+        let mut occupied = Vec::with_capacity(w * h);
         for row in buf[..info.buffer_size()].chunks_exact(info.line_size) {
             for px in row[..w * channels].chunks_exact(channels) {
                 let (l, a) = match px {
@@ -64,21 +104,28 @@ impl OccupancyImage {
                     [r, g, b, a, ..] => (rec601(*r, *g, *b), *a),
                     _ => (255, 255),
                 };
-                luma.push(l);
-                alpha.push(a);
+                occupied.push(a > 0 && l < threshold);
             }
         }
         Ok(OccupancyImage {
             file: path.to_path_buf(),
             width: w,
             height: h,
-            occupied: luma
-                .iter()
-                .zip(&alpha)
-                .map(|(&l, &a)| a > 0 && l < threshold)
-                .collect(),
+            occupied,
         })
     }
+}
+
+/// Fewest pixels an occupancy picture may have whatever the grid (2048 x 2048).
+pub const MIN_PIXEL_BUDGET: u64 = 1 << 22;
+
+/// Pixels an occupancy picture may have over `space`: 16 a cell (4 x 4 pixels give every
+/// cell its own detail), and never less than [`MIN_PIXEL_BUDGET`]. A picture larger than
+/// this is refused before it is decoded, so a small file that inflates to gigabytes (a
+/// "decompression bomb") costs nothing.
+pub fn pixel_budget(space: &Space) -> u64 {
+    let cells: u64 = space.shape().iter().take(2).map(|&n| n as u64).product();
+    cells.saturating_mul(16).max(MIN_PIXEL_BUDGET)
 }
 
 /// Luminance of an sRGB pixel with the Rec. 601 weights (integer arithmetic).

@@ -10,14 +10,17 @@
 //! | `Wp.png` | (learning) step 1: the cells of the connected demonstrations, white on black |
 //! | `Wp-dilated.png` | (learning) step 3: the dilated Wp after Fast Marching, gray, black outside the area of influence, with the demonstrations |
 
+use std::io::Write;
 use std::path::{Path as FsPath, PathBuf};
+
+use fileio::{FileId, OutputSet};
 
 use crate::demo::Demonstration;
 use crate::learn::Learned;
 use crate::path::Path;
-use crate::picture::{self, Canvas, PictureError};
+use crate::picture::{self, Canvas};
 use crate::plan::Plan;
-use fmm::npy::{NpyError, write_npy};
+use fmm::npy::write_npy_to;
 
 /// Everything that goes into the output folder.
 #[derive(Debug, Clone, Copy)]
@@ -32,26 +35,17 @@ pub struct Outputs<'a> {
     pub paths: &'a [Path],
     /// Drawn on `D.png` only, not written as CSV.
     pub streamlines: &'a [Path],
+    /// The files the run read ([`crate::Task::inputs`]): an output that is one of them is
+    /// refused rather than written over it.
+    pub inputs: &'a [FileId],
 }
 
-/// Why the outputs could not be written.
-#[derive(Debug, thiserror::Error)]
-pub enum OutputError {
-    /// Creating the folder or writing a path CSV failed.
-    #[error("cannot write {path}: {source}")]
-    Io {
-        /// The folder or file.
-        path: PathBuf,
-        /// What the OS said.
-        source: std::io::Error,
-    },
-    /// Writing `W.npy` or `D.npy` failed (the error names the file).
-    #[error(transparent)]
-    Npy(#[from] NpyError),
-    /// Writing a PNG failed (the error names the file).
-    #[error(transparent)]
-    Picture(#[from] PictureError),
-}
+/// Why the outputs could not be written: the output policy's error, naming the file or
+/// folder as given (never a temporary name). Nothing in the folder has changed then.
+pub type OutputError = fileio::OutputError;
+
+/// Writes one output file's bytes.
+type Writer<'a> = Box<dyn Fn(&mut dyn Write) -> std::io::Result<()> + 'a>;
 
 /// Starts per axis of the streamline lattice in `D.png`.
 pub const STREAMLINES_PER_AXIS: usize = 12;
@@ -65,25 +59,31 @@ pub fn path_file_name(k: usize, count: usize) -> String {
     }
 }
 
-/// Writes every file into `dir` (created if needed); returns what it wrote.
+/// Writes every file into `dir` (created if needed); returns what it wrote. The files
+/// appear together or not at all: each is written under a temporary name first, and only
+/// when all are written are they renamed into place. An output that is one of the run's
+/// inputs, or a destination that is not a regular file, is refused before anything is
+/// written.
 pub fn write_outputs(dir: &FsPath, out: &Outputs<'_>) -> Result<Vec<PathBuf>, OutputError> {
-    let io = |path: &FsPath| {
-        let path = path.to_path_buf();
-        move |source| OutputError::Io { path, source }
-    };
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let mut written = Vec::new();
+    write_outputs_with(dir, out, &mut |_| Ok(()))
+}
+
+/// [`write_outputs`] with a hook called before each file is written (tests make it fail on
+/// one file to check that nothing of the run is left).
+pub fn write_outputs_with(
+    dir: &FsPath,
+    out: &Outputs<'_>,
+    before: &mut dyn FnMut(&FsPath) -> std::io::Result<()>,
+) -> Result<Vec<PathBuf>, OutputError> {
+    fileio::output::prepare_folder(dir)?;
+    let plan = out.plan;
+    let mut files: Vec<(PathBuf, Writer<'_>)> = Vec::new();
     for (k, p) in out.paths.iter().enumerate() {
         let file = dir.join(path_file_name(k, out.paths.len()));
-        let f = std::fs::File::create(&file).map_err(io(&file))?;
-        p.write_csv(std::io::BufWriter::new(f)).map_err(io(&file))?;
-        written.push(file);
+        files.push((file, Box::new(move |w: &mut dyn Write| p.write_csv(w))));
     }
-    let plan = out.plan;
     for (name, g) in [("W.npy", plan.w()), ("D.npy", plan.d())] {
-        let file = dir.join(name);
-        write_npy(&file, g)?;
-        written.push(file);
+        files.push((dir.join(name), Box::new(move |mut w: &mut dyn Write| write_npy_to(&mut w, g))));
     }
 
     let space = plan.space();
@@ -105,10 +105,11 @@ pub fn write_outputs(dir: &FsPath, out: &Outputs<'_>) -> Result<Vec<PathBuf>, Ou
         c.marker(plan.goal(), picture::GOAL, 5.0);
     };
 
+    let mut pictures = Vec::new();
     let mut w = Canvas::new(space, &slice);
     w.gray(plan.w(), 1.0);
     overlay(&mut w);
-    written.push(save(&w, dir, "W.png")?);
+    pictures.push(("W.png", w));
 
     let mut d = Canvas::new(space, &slice);
     let max = d.colour(plan.d());
@@ -117,12 +118,12 @@ pub fn write_outputs(dir: &FsPath, out: &Outputs<'_>) -> Result<Vec<PathBuf>, Ou
         d.polyline(s.points(), picture::STREAM, 1.0, 0.5);
     }
     overlay(&mut d);
-    written.push(save(&d, dir, "D.png")?);
+    pictures.push(("D.png", d));
 
     if let Some(l) = out.learned {
         let mut wp = Canvas::new(space, &slice);
         wp.mask(&l.wp, picture::WP, 1.0);
-        written.push(save(&wp, dir, "Wp.png")?);
+        pictures.push(("Wp.png", wp));
 
         let mut dil = Canvas::new(space, &slice);
         let max = l.wp_map.data().iter().copied().fold(0.0, f64::max);
@@ -130,13 +131,22 @@ pub fn write_outputs(dir: &FsPath, out: &Outputs<'_>) -> Result<Vec<PathBuf>, Ou
         for demo in out.demos {
             dil.polyline(demo.points(), picture::DEMO, 1.0, 1.0);
         }
-        written.push(save(&dil, dir, "Wp-dilated.png")?);
+        pictures.push(("Wp-dilated.png", dil));
     }
-    Ok(written)
-}
+    for (name, canvas) in &pictures {
+        files.push((dir.join(name), Box::new(move |mut w: &mut dyn Write| canvas.encode(&mut w))));
+    }
 
-fn save(c: &Canvas, dir: &FsPath, name: &str) -> Result<PathBuf, PictureError> {
-    let file = dir.join(name);
-    c.save(&file)?;
-    Ok(file)
+    let mut set = OutputSet::new(out.inputs.iter().copied());
+    // Every destination checked before the first byte is written.
+    for (file, _) in &files {
+        set.check(file)?;
+    }
+    for (file, write) in &files {
+        set.write(file, |w| {
+            before(file)?;
+            write(w)
+        })?;
+    }
+    set.commit()
 }

@@ -9,7 +9,6 @@
 //! larger than 1000 shrunk (nearest cell), so a picture is always 400 to 1000 pixels wide or
 //! high.
 
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use fmm::Grid;
@@ -18,11 +17,11 @@ use crate::space::Space;
 
 /// Why a picture could not be written.
 #[derive(Debug, thiserror::Error)]
-#[error("cannot write picture {path}: {message}")]
+#[error("{message}")]
 pub struct PictureError {
     /// The PNG being written.
     pub path: PathBuf,
-    /// The OS's or the PNG encoder's message.
+    /// What went wrong, naming the file (the output policy's message).
     pub message: String,
 }
 
@@ -314,22 +313,28 @@ impl Canvas {
         }
     }
 
-    /// Writes the canvas as an 8-bit RGB PNG.
+    /// Writes the canvas as an 8-bit RGB PNG (through the output policy: only a missing or
+    /// regular file is replaced, and it appears whole or not at all).
     pub fn save(&self, path: &Path) -> Result<(), PictureError> {
-        let err = |message: String| PictureError {
-            path: path.to_path_buf(),
-            message,
-        };
-        let file = std::fs::File::create(path).map_err(|e| err(e.to_string()))?;
-        let mut enc =
-            png::Encoder::new(BufWriter::new(file), self.width as u32, self.height as u32);
+        let mut set = fileio::OutputSet::new([]);
+        set.write(path, |w| self.encode(w))
+            .and_then(|()| set.commit().map(|_| ()))
+            .map_err(|e| PictureError {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })
+    }
+
+    /// Encodes the canvas as an 8-bit RGB PNG into `out`.
+    pub fn encode(&self, out: &mut impl std::io::Write) -> std::io::Result<()> {
+        let mut enc = png::Encoder::new(out, self.width as u32, self.height as u32);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().map_err(|e| err(e.to_string()))?;
+        let mut writer = enc.write_header().map_err(std::io::Error::other)?;
         writer
             .write_image_data(&self.rgb)
-            .map_err(|e| err(e.to_string()))?;
-        writer.finish().map_err(|e| err(e.to_string()))
+            .map_err(std::io::Error::other)?;
+        writer.finish().map_err(std::io::Error::other)
     }
 
     /// The colour at a pixel (for tests).

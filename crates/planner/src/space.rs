@@ -155,13 +155,15 @@ pub enum SpaceError {
     },
     /// The grid would exceed [`MAX_CELLS`] (the planner's memory budget).
     #[error(
-        "the grid would have {cells} cells (shape {shape:?}); at most {max} fit: use larger cells"
+        "the grid would have {} cells (shape [{}]); at most {max} fit: use larger cells",
+        fileio::Count(*cells),
+        shape.iter().map(|n| fileio::Count(*n).to_string()).collect::<Vec<_>>().join(", ")
     )]
     TooManyCells {
-        /// Total cells (saturates at `u128::MAX`).
-        cells: u128,
-        /// Cells per axis.
-        shape: Vec<u128>,
+        /// Total cells (may be infinite for an absurd cell size).
+        cells: f64,
+        /// Cells per axis, as computed (in exponent form when huge).
+        shape: Vec<f64>,
         /// [`MAX_CELLS`].
         max: usize,
     },
@@ -265,8 +267,8 @@ impl Space {
             .unwrap_or(u128::MAX);
         if cells > MAX_CELLS as u128 {
             return Err(SpaceError::TooManyCells {
-                cells,
-                shape: wide,
+                cells: shape.iter().product(),
+                shape,
                 max: MAX_CELLS,
             });
         }
@@ -323,6 +325,16 @@ impl Space {
     /// The largest cell size: the natural default goal tolerance.
     pub fn max_cell(&self) -> f64 {
         self.cell.iter().copied().fold(0.0, f64::max)
+    }
+
+    /// The largest `upper - lower` of any axis: what a length parameter (a smoothing sigma)
+    /// can sensibly reach.
+    pub fn max_extent(&self) -> f64 {
+        self.lower
+            .iter()
+            .zip(&self.upper)
+            .map(|(lo, hi)| hi - lo)
+            .fold(0.0, f64::max)
     }
 
     /// True if `x` (with `ndim` coordinates) lies in the closed box `[lower, upper]`.

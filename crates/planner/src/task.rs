@@ -14,6 +14,14 @@ use crate::demo::Demonstration;
 use crate::error::{InputError, Problem};
 use crate::space::Space;
 
+pub use fileio::input::Containment;
+
+/// The size bound of a task file.
+const TASK_LIMIT: fileio::ReadLimit = fileio::ReadLimit {
+    max_bytes: fileio::ReadLimit::TEXT.max_bytes,
+    what: "a task file",
+};
+
 /// How step 1 of FM Learning joins consecutive demonstrated points into the map Wp.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -123,6 +131,9 @@ pub struct Task {
     pub path: PathParams,
     /// `learning.demonstrations`, read and checked against the space when the task loaded.
     pub demonstrations: Vec<Demonstration>,
+    /// The identities of the files read for this task (the task file, its demonstrations
+    /// and images): outputs are never written over one of them.
+    pub inputs: Vec<fileio::FileId>,
     goal_line: usize,
     demos_line: usize,
     learning_line: usize,
@@ -138,25 +149,45 @@ pub enum GoalSource {
 }
 
 impl Task {
-    /// Reads, parses and checks a task file and the demonstrations it names (relative to the
-    /// task file's folder).
+    /// Reads, parses and checks a task file and the demonstrations and images it names
+    /// (relative to the task file's folder, and inside its folder tree).
     pub fn load(path: &Path) -> Result<Task, InputError> {
-        let text = std::fs::read_to_string(path).map_err(|e| InputError {
+        Task::load_with(path, Containment::Inside)
+    }
+
+    /// [`Task::load`], with `containment` saying whether the files the task names may lie
+    /// outside its folder tree (`Anywhere` only when the user said so: `marcha
+    /// --allow-outside-task`).
+    pub fn load_with(path: &Path, containment: Containment) -> Result<Task, InputError> {
+        let file_error = |e: fileio::InputFileError| InputError {
             file: path.to_path_buf(),
             line: 0,
             field: String::new(),
-            problem: Box::new(Problem::Read {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            }),
-        })?;
+            problem: Box::new(Problem::File(e)),
+        };
+        let mut input = fileio::input::open(path, TASK_LIMIT).map_err(file_error)?;
+        let mut text = String::new();
+        std::io::Read::read_to_string(&mut input, &mut text)
+            .map_err(|e| file_error(fileio::input::error_of(path, e)))?;
         let base = path.parent().unwrap_or(Path::new("."));
-        Task::parse(&text, path, base)
+        let mut task = Task::parse_with(&text, path, base, containment)?;
+        task.inputs.push(input.id);
+        Ok(task)
     }
 
     /// Parses task text; `file` names it in errors and `base` is the folder demonstration and
-    /// image paths are relative to.
+    /// image paths are relative to (and must stay inside).
     pub fn parse(text: &str, file: &Path, base: &Path) -> Result<Task, InputError> {
+        Task::parse_with(text, file, base, Containment::Inside)
+    }
+
+    /// [`Task::parse`] with the containment of the files the task names.
+    pub fn parse_with(
+        text: &str,
+        file: &Path,
+        base: &Path,
+        containment: Containment,
+    ) -> Result<Task, InputError> {
         let at = Locator { file, text };
         let de = toml::Deserializer::parse(text).map_err(|e| at.toml(&e, String::new()))?;
         let raw: RawTask = serde_path_to_error::deserialize(de).map_err(|e| {
@@ -169,7 +200,7 @@ impl Task {
             let field = field.join(".").replace(".[", "[");
             at.toml(e.inner(), field)
         })?;
-        raw.check(&at, base)
+        raw.check(&at, base, containment)
     }
 
     /// The goal: the task's `goal`, or else the mean of the demonstrations' last points.
@@ -250,14 +281,38 @@ impl Locator<'_> {
     }
 
     fn toml(&self, e: &toml::de::Error, field: String) -> InputError {
+        let mut field = field;
+        let mut message = e.message().trim().to_string();
+        // The parser's "duplicate key" names no key: its span does.
+        if field.is_empty()
+            && message == "duplicate key"
+            && let Some(key) = e.span().and_then(|s| self.text.get(s.clone()).map(|k| (s, k)))
+        {
+            let (span, key) = key;
+            let key = fileio::excerpt(key.trim().trim_matches('"'));
+            field = match self.table_at(span.start) {
+                Some(t) => format!("{t}.{key}"),
+                None => key,
+            };
+            message = "duplicate key: given twice in its table".to_string();
+        }
         InputError {
             file: self.file.to_path_buf(),
             line: e.span().map_or(1, |s| self.line(s.start)),
             field,
-            problem: Box::new(Problem::Syntax {
-                message: e.message().trim().to_string(),
-            }),
+            problem: Box::new(Problem::Syntax { message }),
         }
+    }
+
+    /// The `[table]` (or `[[array]]`) header last opened before `offset`.
+    fn table_at(&self, offset: usize) -> Option<String> {
+        let before = self.text.get(..offset)?;
+        before.lines().rev().find_map(|l| {
+            let l = l.trim();
+            l.starts_with('[').then(|| {
+                fileio::excerpt(l.trim_start_matches('[').split(']').next().unwrap_or("").trim())
+            })
+        })
     }
 
     fn positive(&self, v: &Spanned<Num>, field: &str) -> Result<f64, InputError> {
@@ -499,7 +554,13 @@ struct RawPath {
 pub const DEFAULT_LEARNING_SAT: f64 = 0.5;
 
 impl RawTask {
-    fn check(self, at: &Locator<'_>, base: &Path) -> Result<Task, InputError> {
+    fn check(
+        self,
+        at: &Locator<'_>,
+        base: &Path,
+        containment: Containment,
+    ) -> Result<Task, InputError> {
+        let mut inputs = Vec::new();
         let s = self.space.get_ref();
         let columns = s.columns.get_ref().clone();
         let lower: Vec<f64> = s.lower.get_ref().iter().map(|n| n.0).collect();
@@ -589,9 +650,12 @@ impl RawTask {
                 }
                 None => crate::occupancy::DEFAULT_THRESHOLD,
             };
-            let path = base.join(im.file.get_ref());
-            let image = crate::occupancy::OccupancyImage::read(&path, threshold)
+            let path = fileio::input::resolve(base, im.file.get_ref(), containment)
+                .map_err(|e| at.err(im.file.span(), &field, Problem::File(e)))?;
+            let budget = crate::occupancy::pixel_budget(&space);
+            let (image, id) = crate::occupancy::OccupancyImage::read_input(&path, threshold, budget)
                 .map_err(|p| at.err(im.file.span(), &field, p))?;
+            inputs.push(id);
             obstacles.push(Obstacle::Image(image));
         }
 
@@ -624,7 +688,24 @@ impl RawTask {
                     None => DEFAULT_LEARNING_SAT,
                 };
                 let smoothing = match &l.smoothing {
-                    Some(v) => at.non_negative(v, "learning.smoothing")?,
+                    Some(v) => {
+                        let sigma = at.non_negative(v, "learning.smoothing")?;
+                        // A Gaussian wider than the space flattens the whole map; its
+                        // kernel is cut at the grid anyway, so refuse it with the reason.
+                        let extent = space.max_extent();
+                        if sigma > extent {
+                            return Err(at.err(
+                                v.span(),
+                                "learning.smoothing",
+                                Problem::AboveMax {
+                                    value: sigma,
+                                    max: extent,
+                                    why: "the space's largest extent",
+                                },
+                            ));
+                        }
+                        sigma
+                    }
                     None => 0.0,
                 };
                 let across = match &l.across {
@@ -634,18 +715,17 @@ impl RawTask {
                 if let Some(list) = &l.demonstrations {
                     demos_line = at.line(list.span().start);
                     for (i, name) in list.get_ref().iter().enumerate() {
-                        let path = base.join(name.get_ref());
-                        let demo = Demonstration::read(&path, &space).map_err(|mut e| {
+                        let entry = format!("learning.demonstrations[{i}]");
+                        let path = fileio::input::resolve(base, name.get_ref(), containment)
+                            .map_err(|e| at.err(name.span(), &entry, Problem::File(e)))?;
+                        let (demo, id) = Demonstration::read_input(&path, &space).map_err(|mut e| {
                             if e.line == 0 {
                                 // The CSV itself cannot be read: point at the task's entry.
-                                e = at.err(
-                                    name.span(),
-                                    &format!("learning.demonstrations[{i}]"),
-                                    *e.problem,
-                                );
+                                e = at.err(name.span(), &entry, *e.problem);
                             }
                             e
                         })?;
+                        inputs.push(id);
                         demonstrations.push(demo);
                     }
                 }
@@ -682,6 +762,7 @@ impl RawTask {
             learning,
             path,
             demonstrations,
+            inputs,
             goal_line,
             demos_line,
             learning_line,

@@ -247,7 +247,7 @@ fn broken_configs_name_file_line_and_field() {
         "urdf = \"nope.urdf\"",
         "urdf = \"nope.urdf\"",
         "urdf",
-        "nope.urdf: cannot read the URDF",
+        "nope.urdf: No such file",
     );
     check(
         "tool_frame = \"tool0\"",
@@ -313,7 +313,7 @@ fn missing_and_syntax_errors_are_located_too() {
         .unwrap_err()
         .to_string();
     assert!(
-        err.starts_with("/nonexistent/arm.toml: cannot read: "),
+        err.starts_with("cannot read /nonexistent/arm.toml: No such file"),
         "{err}"
     );
 }

@@ -5,7 +5,10 @@ use std::path::PathBuf;
 
 use planner::output::{Outputs, STREAMLINES_PER_AXIS, path_file_name, write_outputs};
 
-use super::plan::{Progress, ms, parse_point, print_path, print_task, print_written, timed};
+use super::plan::{
+    Progress, containment, ms, parse_point, print_escape, print_path, print_task, print_written,
+    timed,
+};
 
 /// FM Learning: learn a velocity map from the task's demonstrations and plan from it.
 ///
@@ -25,9 +28,15 @@ pub struct Args {
     /// Default: the first demonstration's first point.
     #[arg(long, value_name = "A,B[,C...]", allow_hyphen_values = true)]
     pub start: Vec<String>,
-    /// Folder for the paths, maps and pictures (created if missing).
+    /// Folder for the paths, maps and pictures (created if missing). Its files appear
+    /// together or not at all; an input of the run (a demonstration called `path.csv`, say)
+    /// or anything but a regular file there is never replaced.
     #[arg(long, value_name = "DIR", default_value = "out")]
     pub out: PathBuf,
+    /// Read the demonstrations and images the task names even where they lie outside the
+    /// task file's folder tree (by `..`, an absolute path or a symbolic link).
+    #[arg(long)]
+    pub allow_outside_task: bool,
 }
 
 /// Loads the task (and its demonstrations), learns, plans from each `--start` (or from the
@@ -35,7 +44,7 @@ pub struct Args {
 /// every error names its file or argument, and `main` prints it.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let progress = Progress::new();
-    let task = planner::Task::load(&args.task)?;
+    let task = planner::Task::load_with(&args.task, containment(args.allow_outside_task))?;
     let mut starts = args
         .start
         .iter()
@@ -66,9 +75,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (plan, t_second) = timed(|| planner::Plan::learned(&task.space, &learned, &goal))?;
     let mut paths = Vec::with_capacity(starts.len());
     let mut times = Vec::with_capacity(starts.len());
+    let mut escapes = Vec::with_capacity(starts.len());
     for (k, s) in starts.iter().enumerate() {
         progress.stage(&format!("gradient descent {}/{}", k + 1, starts.len()));
-        let (p, t) = timed(|| plan.path_from(s, &task.path))?;
+        let ((p, escape), t) = timed(|| planner::margin::path_from(&task, &plan, s))?;
+        escapes.push(escape);
         paths.push(p);
         times.push(t);
     }
@@ -82,6 +93,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             demos: &task.demonstrations,
             paths: &paths,
             streamlines: &streamlines,
+            inputs: &task.inputs,
         },
     )?;
     progress.finish();
@@ -103,6 +115,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!("first wave    {}", ms(t_first));
     println!("second wave   {}", ms(t_second));
     for (k, (p, t)) in paths.iter().zip(&times).enumerate() {
+        if let Some(Some(e)) = escapes.get(k) {
+            print_escape(e, &task);
+        }
         let name = path_file_name(k, paths.len());
         print_path(name.trim_end_matches(".csv"), p, &task, *t);
     }
@@ -122,6 +137,7 @@ mod tests {
             task,
             start: vec!["0.10,0.30".to_string(), "0.05,0.45".to_string()],
             out: dir.path().to_path_buf(),
+            allow_outside_task: false,
         })
         .unwrap();
         for f in [

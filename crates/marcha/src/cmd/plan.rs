@@ -23,16 +23,32 @@ pub struct Args {
     /// in metres (x, y, z) or radians (q1..q9): `0.3,0.4`.
     #[arg(long, value_name = "A,B[,C...]", allow_hyphen_values = true)]
     pub start: String,
-    /// Folder for the path, maps and pictures (created if missing).
+    /// Folder for the path, maps and pictures (created if missing). Its files appear
+    /// together or not at all; an input of the run or anything but a regular file there is
+    /// never replaced.
     #[arg(long, value_name = "DIR", default_value = "out")]
     pub out: PathBuf,
+    /// Read the demonstrations and images the task names even where they lie outside the
+    /// task file's folder tree (by `..`, an absolute path or a symbolic link). Without it
+    /// such a path is an error, so a task file from someone else cannot read other files.
+    #[arg(long)]
+    pub allow_outside_task: bool,
+}
+
+/// The containment `--allow-outside-task` asks for.
+pub(crate) fn containment(allow_outside_task: bool) -> planner::task::Containment {
+    if allow_outside_task {
+        planner::task::Containment::Anywhere
+    } else {
+        planner::task::Containment::Inside
+    }
 }
 
 /// Loads the task, runs saturated FM² from `--start` to the goal and writes the output
 /// folder, printing the time of each stage.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let progress = Progress::new();
-    let task = planner::Task::load(&args.task)?;
+    let task = planner::Task::load_with(&args.task, containment(args.allow_outside_task))?;
     let start = parse_point(&args.start, &task.space)?;
 
     progress.stage("first wave (obstacles and walls)");
@@ -40,7 +56,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     progress.stage("second wave (from the goal)");
     let (plan, t_second) = timed(|| planner::plan_task(&task, &env))?;
     progress.stage("gradient descent");
-    let (path, t_descent) = timed(|| plan.path_from(&start, &task.path))?;
+    let ((path, escape), t_descent) = timed(|| planner::margin::path_from(&task, &plan, &start))?;
     progress.stage("pictures");
     let streamlines = plan.streamlines(STREAMLINES_PER_AXIS, &task.path);
     let paths = [path];
@@ -52,6 +68,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             demos: &[],
             paths: &paths,
             streamlines: &streamlines,
+            inputs: &task.inputs,
         },
     )?;
     progress.finish();
@@ -59,6 +76,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     print_task(&task);
     println!("first wave    {}", ms(t_first));
     println!("second wave   {}", ms(t_second));
+    if let Some(e) = &escape {
+        print_escape(e, &task);
+    }
     print_path("path", &paths[0], &task, t_descent);
     print_written(&written);
     Ok(())
@@ -69,11 +89,15 @@ pub(crate) fn parse_point(text: &str, space: &planner::Space) -> anyhow::Result<
     let values: Vec<f64> = text
         .split(',')
         .map(|v| {
-            v.trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .with_context(|| format!("--start {text}: `{}` is not a number", v.trim()))
+            let v = fileio::excerpt(v.trim());
+            match v.parse::<f64>() {
+                Ok(x) if x.is_finite() => Ok(x),
+                Ok(_) => anyhow::bail!(
+                    "--start {}: `{v}` is not a finite number (beyond the range of f64, or inf or NaN)",
+                    fileio::excerpt(text)
+                ),
+                Err(_) => anyhow::bail!("--start {}: `{v}` is not a number", fileio::excerpt(text)),
+            }
         })
         .collect::<anyhow::Result<_>>()?;
     let names: Vec<&str> = space.axes().iter().map(|a| a.name.as_str()).collect();
@@ -129,6 +153,19 @@ pub(crate) fn print_path(name: &str, p: &planner::Path, task: &planner::Task, t:
         p.gradient_steps,
         p.neighbour_steps,
         ms(t).trim()
+    );
+}
+
+/// The line saying that a start in the robot-radius margin was left along the first wave's
+/// gradient before the descent.
+pub(crate) fn print_escape(e: &planner::margin::Escape, task: &planner::Task) {
+    println!(
+        "start         {} is {} {u} from the nearest obstacle or wall, inside robot.radius = {} {u}: left the margin along the first wave's gradient to {}",
+        fileio::text::point(&e.from),
+        fileio::Num(e.clearance),
+        fileio::Num(e.radius),
+        fileio::text::point(&e.to),
+        u = task.space.unit()
     );
 }
 
@@ -201,6 +238,7 @@ mod tests {
             task: task("default.toml"),
             start: "0.25,0.40".to_string(),
             out: dir.path().to_path_buf(),
+            allow_outside_task: false,
         })
         .unwrap();
         for f in ["path.csv", "W.npy", "D.npy", "W.png", "D.png"] {

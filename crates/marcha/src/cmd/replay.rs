@@ -40,6 +40,10 @@ pub struct Args {
     /// Speed override in (0, 1]: velocity limits times F, acceleration times F², jerk F³.
     #[arg(long, value_name = "F", default_value_t = 0.5)]
     pub speed: f64,
+    /// Read the demonstrations and images the task names even where they lie outside the
+    /// task file's folder tree (by `..`, an absolute path or a symbolic link).
+    #[arg(long)]
+    pub allow_outside_task: bool,
 }
 
 /// How long bring-up may take before the command gives up.
@@ -57,9 +61,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !(args.speed > 0.0 && args.speed <= 1.0) {
         anyhow::bail!("--speed {}: give a factor in (0, 1]", args.speed);
     }
-    let task = planner::Task::load(&args.task)?;
-    let config = ArmConfig::load(&args.arm)
-        .with_context(|| format!("cannot load the arm description {}", args.arm.display()))?;
+    let task = planner::Task::load_with(
+        &args.task,
+        super::plan::containment(args.allow_outside_task),
+    )?;
+    // The arm's errors name its file (and line): the context does not repeat it.
+    let config = ArmConfig::load(&args.arm).context("cannot load the arm description")?;
     let model = ArmModel::from_config(&config)
         .with_context(|| format!("cannot build the arm model of {}", args.arm.display()))?;
     let columns: Vec<String> = task.space.axes().iter().map(|a| a.name.clone()).collect();
@@ -101,7 +108,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let space = TaskSpace::new(&model, &columns, &q0)
         .context("the arm's pose has no point in the task's space")?;
     let start = space.to_space(&q0);
-    let (path, t_descent) = timed(|| plan.path_from(&start, &task.path))
+    let ((path, escape), t_descent) = timed(|| planner::margin::path_from(&task, &plan, &start))
         .context("no path from the arm's current pose")?;
     let limits = TimingLimits::from_config(&config)?;
     let period = config.cycle_period();
@@ -133,6 +140,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "start         {} (the arm's pose)",
         coordinates(&columns, &start)
     );
+    if let Some(e) = &escape {
+        super::plan::print_escape(e, &task);
+    }
     print_path("path", &path, &task, t_descent);
     println!(
         "trajectory    {points} setpoints every {} ms, {:.3} s at {:.0} % speed, timing {}",

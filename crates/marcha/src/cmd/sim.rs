@@ -68,7 +68,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         config.physics_period = Duration::from_secs_f64(1.0 / hz);
     }
     if let Some(dir) = &args.eds {
-        let files = sim::write_eds(dir, &config)?;
+        // The arm description and its URDF are this run's inputs: never written over.
+        let urdf = arm::ArmConfig::load(&args.arm).map(|c| c.urdf_path()).ok();
+        let inputs: Vec<fileio::FileId> = [Some(args.arm.as_path()), urdf.as_deref()]
+            .into_iter()
+            .flatten()
+            .filter_map(fileio::FileId::of_path)
+            .collect();
+        let files = sim::write_eds(dir, &config, &inputs)?;
         for f in &files {
             println!("{}", f.display());
         }

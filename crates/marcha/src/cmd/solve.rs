@@ -9,8 +9,10 @@ use fmm::{Options, Order, Solver, Source};
 
 /// Solve the eikonal equation `|grad T| F = 1` on a grid read from a NumPy file.
 ///
-/// Reads the speed F (f64, C order, any dimension 1 to 6; F = 0 is impassable), propagates
-/// from the sources and writes the arrival time T as a NumPy file. Prints `solve_ms <ms>` for
+/// Reads the speed F (f64, C order, any dimension 1 to 8; F = 0 is impassable), propagates
+/// from the sources and writes the arrival time T as a NumPy file. The file's length must
+/// be what its header says. T is written under a temporary name and renamed into place; it
+/// is never written over the speed map, nor over anything but a regular file. Prints `solve_ms <ms>` for
 /// the solve alone, for scripts and benchmarks.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -29,7 +31,7 @@ pub struct Args {
     /// Cell size, the same on every axis.
     #[arg(long, value_name = "H", default_value_t = 1.0)]
     pub cell: f64,
-    /// Where to write the arrival times T (`.npy`, f64).
+    /// Where to write the arrival times T (`.npy`, f64); its folder must exist.
     #[arg(long, value_name = "T.npy")]
     pub out: PathBuf,
 }
@@ -73,15 +75,47 @@ fn solve_files(args: &Args) -> anyhow::Result<f64> {
         .iter()
         .map(|s| parse_source(s))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let speed =
-        fmm::npy::read_npy_with_cell(&args.speed, &[args.cell]).context("reading the speed map")?;
+    let speed = fmm::npy::read_npy_with_cell(&args.speed, &[args.cell])?;
+    // Checked before the solve, so a bad --out costs nothing; checked again at the rename.
+    let mut out = fileio::OutputSet::new(fileio::FileId::of_path(&args.speed));
+    out.check(&args.out)?;
     let opts = Options { order, solver };
     let start = Instant::now();
     let times = fmm::solve(&speed, &sources, &opts)
         .with_context(|| format!("solving on {}", args.speed.display()))?;
     let ms = start.elapsed().as_secs_f64() * 1e3;
+    all_infinite(&speed, &times, sources.len())
+        .map_or(Ok(()), |smallest| {
+            Err(anyhow::anyhow!(
+                "{}: every cell but the sources has T = inf: the speeds (the smallest above 0 is {}) are too small for arrival times in f64",
+                args.speed.display(),
+                fileio::Num(smallest)
+            ))
+        })?;
     // The speed map is no longer needed: free it before the output buffers grow.
     drop(speed);
-    fmm::npy::write_npy(&args.out, &times).context("writing the arrival times")?;
+    out.write(&args.out, |w| fmm::npy::write_npy_to(w, &times))?;
+    out.commit()?;
     Ok(ms)
+}
+
+/// When every passable cell but the sources got T = inf (speeds so small that 1/F
+/// overflows, say), the smallest positive speed; `None` when some cell was reached or there
+/// is no cell to reach.
+fn all_infinite(speed: &fmm::Grid<f64>, times: &fmm::Grid<f64>, sources: usize) -> Option<f64> {
+    let passable = speed.data().iter().filter(|&&f| f > 0.0).count();
+    let reached = speed
+        .data()
+        .iter()
+        .zip(times.data())
+        .filter(|(f, t)| **f > 0.0 && t.is_finite())
+        .count();
+    (passable > sources && reached <= sources).then(|| {
+        speed
+            .data()
+            .iter()
+            .copied()
+            .filter(|&f| f > 0.0)
+            .fold(f64::INFINITY, f64::min)
+    })
 }
