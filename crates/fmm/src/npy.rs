@@ -284,7 +284,7 @@ fn grid_from<R: Read>(
             got: cell.len(),
         }));
     }
-    let data = read_vec::<f64>(path, npy)?;
+    let data = read_vec::<f64, _>(path, npy)?;
     Grid::from_vec(&shape, cell, data).map_err(|source| match source {
         GridError::CellCount { .. } | GridError::BadCell { .. } => cell_err(source),
         _ => NpyError::Shape {
@@ -309,7 +309,7 @@ pub fn read_npy_mask(path: impl AsRef<Path>) -> Result<Grid<bool>, NpyError> {
 
 fn mask_from<R: Read>(input: R, len: u64, path: &Path) -> Result<Grid<bool>, NpyError> {
     let (npy, shape) = open(input, len, path, &["|b1"], "bool (|b1)")?;
-    let data = read_vec::<bool>(path, npy)?;
+    let data = read_vec::<bool, _>(path, npy)?;
     Grid::from_vec(&shape, &[1.0], data).map_err(|source| NpyError::Shape {
         path: path.to_path_buf(),
         shape: shape.iter().map(|&n| n as u64).collect(),

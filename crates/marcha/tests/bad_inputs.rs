@@ -650,7 +650,8 @@ fn check(root: &Path, k: usize, case: &Case) -> Option<String> {
         return fail("panicked or aborted");
     }
     if case.want.is_empty() {
-        return (code != Some(0)).then(|| format!("{}: must succeed:\n{err}", case.name))?;
+        let _ = std::fs::remove_dir_all(&dir);
+        return (code != Some(0)).then(|| format!("{}: must succeed:\n{err}", case.name));
     }
     if code != Some(1) {
         return fail("must fail with exit 1");

@@ -77,6 +77,8 @@ pub fn write_outputs_with(
 ) -> Result<Vec<PathBuf>, OutputError> {
     fileio::output::prepare_folder(dir)?;
     let plan = out.plan;
+    // Declared before `files`, whose writers borrow them.
+    let mut pictures: Vec<(&str, Canvas)> = Vec::new();
     let mut files: Vec<(PathBuf, Writer<'_>)> = Vec::new();
     for (k, p) in out.paths.iter().enumerate() {
         let file = dir.join(path_file_name(k, out.paths.len()));
@@ -105,7 +107,6 @@ pub fn write_outputs_with(
         c.marker(plan.goal(), picture::GOAL, 5.0);
     };
 
-    let mut pictures = Vec::new();
     let mut w = Canvas::new(space, &slice);
     w.gray(plan.w(), 1.0);
     overlay(&mut w);
