@@ -69,8 +69,8 @@ impl Demonstration {
         };
         // The workspace's input policy: a regular file within the demonstration bound,
         // streamed row by row.
-        let input = fileio::input::open(path, fileio::ReadLimit::DEMONSTRATION)
-            .map_err(SimError::Input)?;
+        let input =
+            fileio::input::open(path, fileio::ReadLimit::DEMONSTRATION).map_err(SimError::Input)?;
         let mut reader = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
             .from_reader(input);

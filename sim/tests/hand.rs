@@ -121,6 +121,6 @@ fn bad_demonstrations_name_the_line() {
     check("t,x,y,z\n", 1, "no rows");
     assert!(matches!(
         Demonstration::from_csv(dir.path().join("missing.csv")),
-        Err(SimError::Script { line: 0, .. })
+        Err(SimError::Input(fileio::InputFileError::Io { .. }))
     ));
 }

@@ -241,12 +241,11 @@ impl ArmConfig {
     /// Reads and checks the config at `path`, and the URDF it names.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();
-        let text = fileio::input::read_to_string(path, ARM_LIMIT).map_err(|source| {
-            ConfigError::Read {
+        let text =
+            fileio::input::read_to_string(path, ARM_LIMIT).map_err(|source| ConfigError::Read {
                 path: path.to_owned(),
                 source,
-            }
-        })?;
+            })?;
         Self::from_toml_str(&text, path)
     }
 

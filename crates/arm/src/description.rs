@@ -325,12 +325,11 @@ impl ChainDescription {
     /// Reads the URDF at `path` and extracts the chain ending at `tool_link`.
     pub fn from_file(path: &Path, tool_link: &str) -> Result<Self, UrdfError> {
         let file = path.display().to_string();
-        let text = fileio::input::read_to_string(path, URDF_LIMIT).map_err(|source| {
-            UrdfError::Read {
+        let text =
+            fileio::input::read_to_string(path, URDF_LIMIT).map_err(|source| UrdfError::Read {
                 file: file.clone(),
                 source,
-            }
-        })?;
+            })?;
         Self::from_str(&text, &file, tool_link)
     }
 

@@ -196,7 +196,9 @@ impl Read for Input {
                 })),
             };
         }
-        let n = buf.len().min(usize::try_from(self.left).unwrap_or(usize::MAX));
+        let n = buf
+            .len()
+            .min(usize::try_from(self.left).unwrap_or(usize::MAX));
         let got = self.reader.read(&mut buf[..n])?;
         self.left -= got as u64;
         Ok(got)
@@ -255,7 +257,9 @@ fn check_meta(path: &Path, meta: &Metadata, limit: ReadLimit) -> Result<(), Inpu
 pub fn read_to_string(path: &Path, limit: ReadLimit) -> Result<String, InputFileError> {
     let mut input = open(path, limit)?;
     let mut text = String::new();
-    input.read_to_string(&mut text).map_err(|e| error_of(path, e))?;
+    input
+        .read_to_string(&mut text)
+        .map_err(|e| error_of(path, e))?;
     Ok(text)
 }
 
@@ -263,7 +267,9 @@ pub fn read_to_string(path: &Path, limit: ReadLimit) -> Result<String, InputFile
 pub fn read_bytes(path: &Path, limit: ReadLimit) -> Result<Vec<u8>, InputFileError> {
     let mut input = open(path, limit)?;
     let mut bytes = Vec::new();
-    input.read_to_end(&mut bytes).map_err(|e| error_of(path, e))?;
+    input
+        .read_to_end(&mut bytes)
+        .map_err(|e| error_of(path, e))?;
     Ok(bytes)
 }
 
@@ -292,7 +298,11 @@ pub enum Containment {
 /// `name` (as written in a file whose folder is `base`) resolved against `base`: the path to
 /// show in messages and to open. With [`Containment::Inside`], the canonical path (links
 /// resolved) must lie inside `base`'s canonical folder tree.
-pub fn resolve(base: &Path, name: &str, containment: Containment) -> Result<PathBuf, InputFileError> {
+pub fn resolve(
+    base: &Path,
+    name: &str,
+    containment: Containment,
+) -> Result<PathBuf, InputFileError> {
     let joined = base.join(name);
     if containment == Containment::Anywhere {
         return Ok(joined);
@@ -371,7 +381,10 @@ mod tests {
         let abs = dir.path().join("out.csv").display().to_string();
         for name in ["../out.csv", "link.csv", abs.as_str()] {
             let err = resolve(&base, name, Containment::Inside).unwrap_err();
-            assert!(matches!(err, InputFileError::Outside { .. }), "{name}: {err}");
+            assert!(
+                matches!(err, InputFileError::Outside { .. }),
+                "{name}: {err}"
+            );
             assert!(resolve(&base, name, Containment::Anywhere).is_ok());
         }
     }

@@ -256,7 +256,10 @@ mod tests {
         let err = set
             .write(&b, |_| Err(io::Error::other("disk full")))
             .unwrap_err();
-        assert_eq!(err.to_string(), format!("cannot write {}: disk full", b.display()));
+        assert_eq!(
+            err.to_string(),
+            format!("cannot write {}: disk full", b.display())
+        );
         drop(set);
         assert_eq!(std::fs::read_to_string(&a).unwrap(), "old a");
         assert_eq!(names(dir.path()), ["a", "b"]);

@@ -8,7 +8,6 @@
 
 use std::fmt;
 
-
 /// Most characters of a file's text a message quotes.
 pub const EXCERPT_CHARS: usize = 40;
 
@@ -145,11 +144,17 @@ mod tests {
     fn each_cause_is_said_once() {
         let check = |chain: &[&str], want: &str| assert_eq!(join_causes(chain), want);
         check(
-            &["cannot write x.npy: File exists (os error 17)", "File exists (os error 17)"],
+            &[
+                "cannot write x.npy: File exists (os error 17)",
+                "File exists (os error 17)",
+            ],
             "cannot write x.npy: File exists (os error 17)",
         );
         check(
-            &["t.toml:3: space.cell: axis 1 has no cells", "axis 1 has no cells"],
+            &[
+                "t.toml:3: space.cell: axis 1 has no cells",
+                "axis 1 has no cells",
+            ],
             "t.toml:3: space.cell: axis 1 has no cells",
         );
         check(

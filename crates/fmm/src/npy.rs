@@ -140,7 +140,9 @@ fn open<R: Read>(
     read_exact(&mut input, &mut head, path)
         .map_err(|_| format("shorter than a .npy header".to_string()))?;
     if &head[..6] != b"\x93NUMPY" {
-        return Err(format("bad magic: it does not start with \\x93NUMPY".to_string()));
+        return Err(format(
+            "bad magic: it does not start with \\x93NUMPY".to_string(),
+        ));
     }
     let header_len = if head[6] == 1 {
         usize::from(u16::from_le_bytes([head[8], head[9]]))
@@ -160,12 +162,26 @@ fn open<R: Read>(
     let mut header = vec![0u8; header_len];
     read_exact(&mut input, &mut header, path)
         .map_err(|_| format("data ends early (inside the header)".to_string()))?;
+    // npyz multiplies the shape out unchecked: a shape whose cell count overflows is refused
+    // here first.
+    if let Some(dims) = shape_literal(&header)
+        && dims
+            .iter()
+            .try_fold(1u64, |n, &d| n.checked_mul(d))
+            .is_none()
+    {
+        return Err(format(format!(
+            "the shape {dims:?} has more cells than any grid can hold"
+        )));
+    }
     head.extend_from_slice(&header);
     let npy = npyz::NpyFile::new(Cursor::new(head).chain(input)).map_err(|e| {
         if e.kind() == std::io::ErrorKind::InvalidData
             || e.kind() == std::io::ErrorKind::UnexpectedEof
         {
-            format(e.to_string())
+            // npyz's parse errors draw the header over several lines: the first says it.
+            let message = e.to_string();
+            format(message.lines().next().unwrap_or("").trim().to_string())
         } else {
             io(path)(e)
         }
@@ -223,6 +239,20 @@ fn open<R: Read>(
         }
     }
     Ok((npy, shape))
+}
+
+/// The numbers of the header's `'shape': (...)` tuple, when it can be read as such.
+fn shape_literal(header: &[u8]) -> Option<Vec<u64>> {
+    let text = std::str::from_utf8(header).ok()?;
+    let rest = &text[text.find("'shape'")?..];
+    let open = rest.find('(')?;
+    let close = rest[open..].find(')')? + open;
+    rest[open + 1..close]
+        .split(',')
+        .map(str::trim)
+        .filter(|d| !d.is_empty())
+        .map(|d| d.trim_end_matches('L').parse::<u64>().ok())
+        .collect()
 }
 
 fn read_exact(input: &mut impl Read, buf: &mut [u8], path: &Path) -> Result<(), NpyError> {
@@ -413,7 +443,10 @@ mod tests {
         };
         let missing = dir.path().join("missing.npy");
         let err = read_npy(&missing).unwrap_err();
-        assert!(matches!(err, NpyError::Io { .. }), "{err}");
+        assert!(
+            matches!(err, NpyError::Input(InputFileError::Io { .. })),
+            "{err}"
+        );
         assert!(err.to_string().contains("missing.npy"), "{err}");
 
         let p = write(
@@ -531,7 +564,10 @@ mod tests {
         std::fs::write(&p, npy_bytes(dict, &f64_payload(&[1.0, 2.0, 3.0]))).unwrap();
         let err = read_npy(&p).unwrap_err();
         assert!(matches!(err, NpyError::Format { .. }), "{err}");
-        assert!(err.to_string().contains("longer than the header says"), "{err}");
+        assert!(
+            err.to_string().contains("longer than the header says"),
+            "{err}"
+        );
         let p = dir.path().join("mask.npy");
         let dict = "{'descr': '|b1', 'fortran_order': False, 'shape': (2,), }";
         std::fs::write(&p, npy_bytes(dict, &[1, 0, 1])).unwrap();
@@ -551,7 +587,10 @@ mod tests {
         bytes.extend_from_slice(b"{'descr': '<f8'");
         std::fs::write(&p, bytes).unwrap();
         let err = read_npy(&p).unwrap_err();
-        assert!(err.to_string().contains("a header of 50000000 bytes"), "{err}");
+        assert!(
+            err.to_string().contains("a header of 50000000 bytes"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -579,9 +618,11 @@ mod tests {
         let missing = dir.path().join("no/such/t.npy");
         let err = write_npy(&missing, &g).unwrap_err();
         assert!(
-            err.to_string().starts_with(&format!("cannot write {}", missing.display())),
+            err.to_string()
+                .starts_with(&format!("cannot write {}", missing.display())),
             "{err}"
         );
-        assert!(!err.to_string().contains(".tmp"), "{err}");
+        let tmp = format!(".{}.tmp", std::process::id());
+        assert!(!err.to_string().contains(&tmp), "{err}");
     }
 }

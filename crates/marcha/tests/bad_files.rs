@@ -25,7 +25,10 @@ fn fails(dir: &Path, args: &[&str], want: &str) -> String {
     let out = marcha(dir, args);
     let err = String::from_utf8_lossy(&out.stderr).to_string();
     assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
-    assert!(err.contains(want), "{args:?}: stderr lacks `{want}`:\n{err}");
+    assert!(
+        err.contains(want),
+        "{args:?}: stderr lacks `{want}`:\n{err}"
+    );
     assert!(!err.contains("panicked"), "{args:?} panicked:\n{err}");
     said_once(&err);
     err
@@ -42,8 +45,7 @@ fn said_once(err: &str) {
 
 /// A v1.0 `.npy` of f64 with the given shape literal and values.
 fn npy(path: &Path, shape: &str, values: &[f64]) {
-    let mut header =
-        format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
     while !(10 + header.len() + 1).is_multiple_of(64) {
         header.push(' ');
     }
@@ -81,7 +83,12 @@ fn solve_never_writes_over_its_input_or_a_special_file() {
         &solve_args("F.npy", "link.npy"),
         "link.npy is a symbolic link: only a regular file is replaced by an output",
     );
-    assert!(std::fs::symlink_metadata(d.join("link.npy")).unwrap().file_type().is_symlink());
+    assert!(
+        std::fs::symlink_metadata(d.join("link.npy"))
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
     for dev in ["/dev/null", "/dev/full"] {
         fails(
             d,
@@ -122,7 +129,13 @@ fn solve_refuses_files_that_are_not_what_they_say() {
         "/dev/zero is a character device, not a regular file",
     );
     let fifo = d.join("pipe.npy");
-    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    assert!(
+        Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
     fails(
         d,
         &solve_args("pipe.npy", "T.npy"),
@@ -194,11 +207,7 @@ fn task_files_read_only_inside_their_folder_unless_allowed() {
         assert!(!err.contains("root:"), "{err}");
     }
     // Allowed: read, and only a short excerpt of its header is shown.
-    std::fs::write(
-        d.join("bad.toml"),
-        text.replace("path.csv", "/etc/passwd"),
-    )
-    .unwrap();
+    std::fs::write(d.join("bad.toml"), text.replace("path.csv", "/etc/passwd")).unwrap();
     let err = fails(
         d,
         &["learn", "bad.toml", "--out", "out", "--allow-outside-task"],
@@ -224,13 +233,21 @@ fn numbers_in_messages_mean_something() {
         "--start 0.3,zero: `zero` is not a number",
     );
     let text = std::fs::read_to_string(d.join("task.toml")).unwrap();
-    std::fs::write(d.join("tiny.toml"), text.replace("cell = 0.001", "cell = 1e-300")).unwrap();
+    std::fs::write(
+        d.join("tiny.toml"),
+        text.replace("cell = 0.001", "cell = 1e-300"),
+    )
+    .unwrap();
     let err = fails(
         d,
         &["learn", "tiny.toml"],
         "tiny.toml:16: space.cell: the grid would have inf cells (shape [5e299, 5e299])",
     );
     assert!(err.len() < 300, "{err}");
-    std::fs::write(d.join("dup.toml"), text.replace("sat = 0.5", "sat = 0.5\nsat = 0.6")).unwrap();
+    std::fs::write(
+        d.join("dup.toml"),
+        text.replace("\nsat = 0.5\n", "\nsat = 0.5\nsat = 0.6\n"),
+    )
+    .unwrap();
     fails(d, &["learn", "dup.toml"], "dup.toml:28: learning.sat");
 }

@@ -155,11 +155,6 @@ fn bad_input_is_named_and_fails() {
         "{stderr}"
     );
     // Each part of the message once (issue 18).
-    assert_eq!(
-        stderr.matches("missing.toml").count(),
-        1,
-        "{stderr}"
-    );
-    assert_eq!(stderr.matches("No such file").count(), 1, "{stderr}"
-    );
+    assert_eq!(stderr.matches("missing.toml").count(), 1, "{stderr}");
+    assert_eq!(stderr.matches("No such file").count(), 1, "{stderr}");
 }

@@ -36,13 +36,14 @@ impl Demonstration {
         path: &Path,
         space: &Space,
     ) -> Result<(Demonstration, fileio::FileId), InputError> {
-        let input =
-            fileio::input::open(path, fileio::ReadLimit::DEMONSTRATION).map_err(|e| InputError {
+        let input = fileio::input::open(path, fileio::ReadLimit::DEMONSTRATION).map_err(|e| {
+            InputError {
                 file: path.to_path_buf(),
                 line: 0,
                 field: String::new(),
                 problem: Box::new(Problem::File(e)),
-            })?;
+            }
+        })?;
         let id = input.id;
         Ok((Demonstration::parse_reader(input, path, space)?, id))
     }

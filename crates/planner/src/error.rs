@@ -292,7 +292,10 @@ pub enum PlanError {
         point: Vec<f64>,
     },
     /// The start's cell is blocked (an obstacle enlarged by `robot.radius`, or a wall).
-    #[error("start {} lies inside an obstacle (enlarged by the robot radius)", pt(point))]
+    #[error(
+        "start {} lies inside an obstacle (enlarged by the robot radius)",
+        pt(point)
+    )]
     StartBlocked {
         /// The start, space's unit.
         point: Vec<f64>,

@@ -55,12 +55,27 @@ pub fn path_from(
         .sum::<f64>()
         + crate::path::distance(cells.last().map_or(start, |c| c), &escape.to);
     let mut previous: &[f64] = start;
+    let climb: Vec<&[f64]> = std::iter::once(start)
+        .chain(cells.iter().map(|c| c.as_slice()))
+        .collect();
+    let mut values: Vec<f64> = climb
+        .iter()
+        .map(|c| {
+            left -= crate::path::distance(previous, c);
+            previous = c;
+            d0 + left.max(0.0)
+        })
+        .collect();
+    // Strictly above the next value, whatever the rounding: at least one step of f64 up.
+    let mut floor = d0;
+    for v in values.iter_mut().rev() {
+        *v = v.max(floor.next_up());
+        floor = *v;
+    }
     let mut x: Pt = [0.0; MAX_DIM];
-    for c in std::iter::once(start).chain(cells.iter().map(|c| c.as_slice())) {
-        left -= crate::path::distance(previous, c);
-        previous = c;
+    for (c, v) in climb.iter().zip(values) {
         x[..c.len()].copy_from_slice(c);
-        path.push(&x, d0 + left.max(0.0) + f64::EPSILON * d0.max(1.0));
+        path.push(&x, v);
     }
     for (i, p) in rest.points().enumerate() {
         x[..p.len()].copy_from_slice(p);
@@ -170,8 +185,16 @@ fn obstacle_at(task: &Task, x: &[f64]) -> Option<String> {
                     let v = (s.upper()[1] - x[1]) / (s.upper()[1] - s.lower()[1]);
                     let c = ((u * img.width as f64) as usize).min(img.width - 1);
                     let r = ((v * img.height as f64) as usize).min(img.height - 1);
-                    if img.occupied.get(r * img.width + c).copied().unwrap_or(false) {
-                        return Some(format!("obstacles.image[{images}] ({})", img.file.display()));
+                    if img
+                        .occupied
+                        .get(r * img.width + c)
+                        .copied()
+                        .unwrap_or(false)
+                    {
+                        return Some(format!(
+                            "obstacles.image[{images}] ({})",
+                            img.file.display()
+                        ));
                     }
                 }
                 images += 1;

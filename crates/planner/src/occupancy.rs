@@ -53,7 +53,10 @@ impl OccupancyImage {
         let mut bytes = Vec::new();
         std::io::Read::read_to_end(&mut input, &mut bytes)
             .map_err(|e| Problem::File(fileio::input::error_of(path, e)))?;
-        Ok((OccupancyImage::decode(bytes, path, threshold, max_pixels)?, id))
+        Ok((
+            OccupancyImage::decode(bytes, path, threshold, max_pixels)?,
+            id,
+        ))
     }
 
     /// Decodes the bytes of a PNG held in memory (`path` names it) under the same pixel

@@ -85,7 +85,10 @@ pub fn write_outputs_with(
         files.push((file, Box::new(move |w: &mut dyn Write| p.write_csv(w))));
     }
     for (name, g) in [("W.npy", plan.w()), ("D.npy", plan.d())] {
-        files.push((dir.join(name), Box::new(move |mut w: &mut dyn Write| write_npy_to(&mut w, g))));
+        files.push((
+            dir.join(name),
+            Box::new(move |mut w: &mut dyn Write| write_npy_to(&mut w, g)),
+        ));
     }
 
     let space = plan.space();
@@ -135,7 +138,10 @@ pub fn write_outputs_with(
         pictures.push(("Wp-dilated.png", dil));
     }
     for (name, canvas) in &pictures {
-        files.push((dir.join(name), Box::new(move |mut w: &mut dyn Write| canvas.encode(&mut w))));
+        files.push((
+            dir.join(name),
+            Box::new(move |mut w: &mut dyn Write| canvas.encode(&mut w)),
+        ));
     }
 
     let mut set = OutputSet::new(out.inputs.iter().copied());

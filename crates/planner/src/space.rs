@@ -126,7 +126,11 @@ pub enum SpaceError {
         got: usize,
     },
     /// `lower >= upper` on an axis.
-    #[error("axis {axis}: lower bound {lower} must be below upper bound {upper}")]
+    #[error(
+        "axis {axis}: lower bound {} must be below upper bound {}",
+        fileio::Num(*lower),
+        fileio::Num(*upper)
+    )]
     EmptyBounds {
         /// 0-based axis.
         axis: usize,
@@ -136,7 +140,7 @@ pub enum SpaceError {
         upper: f64,
     },
     /// A NaN or infinite bound.
-    #[error("axis {axis}: {what} bound {value} is not finite")]
+    #[error("axis {axis}: {what} bound {} is not finite", fileio::Num(*value))]
     NotFinite {
         /// Which list holds it: `lower` or `upper`.
         what: &'static str,
@@ -146,7 +150,7 @@ pub enum SpaceError {
         value: f64,
     },
     /// A cell size that is zero, negative or not finite.
-    #[error("axis {axis}: cell size must be > 0, got {value}")]
+    #[error("axis {axis}: cell size must be > 0, got {}", fileio::Num(*value))]
     BadCell {
         /// 0-based axis.
         axis: usize,

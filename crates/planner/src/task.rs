@@ -286,7 +286,9 @@ impl Locator<'_> {
         // The parser's "duplicate key" names no key: its span does.
         if field.is_empty()
             && message == "duplicate key"
-            && let Some(key) = e.span().and_then(|s| self.text.get(s.clone()).map(|k| (s, k)))
+            && let Some(key) = e
+                .span()
+                .and_then(|s| self.text.get(s.clone()).map(|k| (s, k)))
         {
             let (span, key) = key;
             let key = fileio::excerpt(key.trim().trim_matches('"'));
@@ -310,7 +312,13 @@ impl Locator<'_> {
         before.lines().rev().find_map(|l| {
             let l = l.trim();
             l.starts_with('[').then(|| {
-                fileio::excerpt(l.trim_start_matches('[').split(']').next().unwrap_or("").trim())
+                fileio::excerpt(
+                    l.trim_start_matches('[')
+                        .split(']')
+                        .next()
+                        .unwrap_or("")
+                        .trim(),
+                )
             })
         })
     }
@@ -653,8 +661,9 @@ impl RawTask {
             let path = fileio::input::resolve(base, im.file.get_ref(), containment)
                 .map_err(|e| at.err(im.file.span(), &field, Problem::File(e)))?;
             let budget = crate::occupancy::pixel_budget(&space);
-            let (image, id) = crate::occupancy::OccupancyImage::read_input(&path, threshold, budget)
-                .map_err(|p| at.err(im.file.span(), &field, p))?;
+            let (image, id) =
+                crate::occupancy::OccupancyImage::read_input(&path, threshold, budget)
+                    .map_err(|p| at.err(im.file.span(), &field, p))?;
             inputs.push(id);
             obstacles.push(Obstacle::Image(image));
         }
@@ -718,13 +727,14 @@ impl RawTask {
                         let entry = format!("learning.demonstrations[{i}]");
                         let path = fileio::input::resolve(base, name.get_ref(), containment)
                             .map_err(|e| at.err(name.span(), &entry, Problem::File(e)))?;
-                        let (demo, id) = Demonstration::read_input(&path, &space).map_err(|mut e| {
-                            if e.line == 0 {
-                                // The CSV itself cannot be read: point at the task's entry.
-                                e = at.err(name.span(), &entry, *e.problem);
-                            }
-                            e
-                        })?;
+                        let (demo, id) =
+                            Demonstration::read_input(&path, &space).map_err(|mut e| {
+                                if e.line == 0 {
+                                    // The CSV itself cannot be read: point at the task's entry.
+                                    e = at.err(name.span(), &entry, *e.problem);
+                                }
+                                e
+                            })?;
                         inputs.push(id);
                         demonstrations.push(demo);
                     }

@@ -151,7 +151,10 @@ fn fifos_and_devices_are_refused_without_reading() {
     );
     assert_eq!(
         load(&f.path("task"), Containment::Inside),
-        format!("{} is a directory, not a regular file", f.path("task").display())
+        format!(
+            "{} is a directory, not a regular file",
+            f.path("task").display()
+        )
     );
 }
 
@@ -204,7 +207,10 @@ fn task_paths_stay_inside_the_task_folder() {
     f.write("secret", &secret);
     let task = f.learning("../secret", "");
     let got = load(&task, Containment::Anywhere);
-    contains(&got, "the header has no column `t` (it has: root:$6$secret\\u{1b}[2J");
+    contains(
+        &got,
+        "the header has no column `t` (it has: root:$6$secret\\u{1b}[2J",
+    );
     assert!(got.len() < 300, "{got}");
     assert!(!got.contains('\x1b'), "{got}");
 }
@@ -254,7 +260,10 @@ fn outputs_never_replace_inputs_or_special_files() {
             f.path("task/path.csv").display()
         )
     );
-    assert_eq!(std::fs::read_to_string(f.path("task/path.csv")).unwrap(), demo);
+    assert_eq!(
+        std::fs::read_to_string(f.path("task/path.csv")).unwrap(),
+        demo
+    );
     assert_eq!(listing(&f.path("task")), before);
 
     // A symbolic link, a folder, a FIFO where an output goes: refused, by kind.
@@ -262,11 +271,17 @@ fn outputs_never_replace_inputs_or_special_files() {
     std::fs::create_dir(&out).unwrap();
     std::os::unix::fs::symlink(f.path("task/demo.csv"), out.join("W.npy")).unwrap();
     let err = write_outputs(&out, &outputs(&[])).unwrap_err();
-    contains(&err.to_string(), "W.npy is a symbolic link: only a regular file is replaced");
+    contains(
+        &err.to_string(),
+        "W.npy is a symbolic link: only a regular file is replaced",
+    );
     std::fs::remove_file(out.join("W.npy")).unwrap();
     std::fs::create_dir(out.join("D.png")).unwrap();
     let err = write_outputs(&out, &outputs(&[])).unwrap_err();
-    contains(&err.to_string(), "D.png is a directory: only a regular file is replaced");
+    contains(
+        &err.to_string(),
+        "D.png is a directory: only a regular file is replaced",
+    );
     assert_eq!(listing(&out), ["D.png"]);
     // An output folder that is a file.
     let err = write_outputs(&f.path("task/demo.csv"), &outputs(&[])).unwrap_err();
@@ -310,7 +325,10 @@ fn a_failed_write_leaves_the_previous_outputs_whole() {
         )
     );
     assert_eq!(listing(&out), names, "a temporary file was left behind");
-    assert_eq!(std::fs::read_to_string(out.join("path.csv")).unwrap(), "old run\n");
+    assert_eq!(
+        std::fs::read_to_string(out.join("path.csv")).unwrap(),
+        "old run\n"
+    );
     for (p, bytes) in written.iter().zip(&old).skip(1) {
         assert_eq!(&std::fs::read(p).unwrap(), bytes, "{} changed", p.display());
     }
@@ -338,14 +356,21 @@ fn a_start_in_the_margin_leaves_it_and_one_in_an_obstacle_is_named() {
         assert!(escape.clearance < 0.05, "{escape:?}");
         assert_eq!(path.first().unwrap(), &start[..]);
         let end = path.last().unwrap();
-        assert!(planner::path::distance(end, &[0.8, 0.8]) <= 0.011, "{end:?}");
+        assert!(
+            planner::path::distance(end, &[0.8, 0.8]) <= 0.011,
+            "{end:?}"
+        );
         assert!(
             path.values().windows(2).all(|w| w[1] < w[0]),
-            "D must decrease along the path"
+            "D must decrease along the path from {start:?}: {:?}",
+            &path.values()[..path.values().len().min(12)]
         );
     }
     let err = planner::margin::path_from(&task, &plan, &[0.5, 0.45]).unwrap_err();
-    assert_eq!(err.to_string(), "start [0.5, 0.45] lies inside obstacles.box[0]");
+    assert_eq!(
+        err.to_string(),
+        "start [0.5, 0.45] lies inside obstacles.box[0]"
+    );
     // A free start is untouched.
     let (_, escape) = planner::margin::path_from(&task, &plan, &[0.2, 0.2]).unwrap();
     assert!(escape.is_none());

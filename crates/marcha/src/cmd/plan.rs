@@ -5,7 +5,6 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use planner::output::{Outputs, STREAMLINES_PER_AXIS, write_outputs};
 
 /// Plain (saturated) FM²: plan from START to the task's goal around its obstacles, ignoring
