@@ -785,7 +785,7 @@ fn solve_cases(cases: &mut Vec<Case>) {
         let mut args: Vec<String> = ["solve", "--speed", "F.npy", "--out", "T.npy"]
             .map(String::from)
             .to_vec();
-        if !extra.iter().any(|a| *a == "--source") {
+        if !extra.contains(&"--source") {
             args.extend(["--source".to_string(), "0,0".to_string()]);
         }
         args.extend(extra.iter().map(|s| s.to_string()));
