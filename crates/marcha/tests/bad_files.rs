@@ -200,7 +200,7 @@ fn task_files_read_only_inside_their_folder_unless_allowed() {
         let err = fails(
             d,
             &["learn", "bad.toml", "--out", "out"],
-            "bad.toml:28: learning.demonstrations[0]: ",
+            "bad.toml:30: learning.demonstrations[0]: ",
         );
         assert!(err.contains("lies outside the task's folder"), "{err}");
         assert!(err.contains("--allow-outside-task"), "{err}");
@@ -249,5 +249,5 @@ fn numbers_in_messages_mean_something() {
         text.replace("\nsat = 0.5\n", "\nsat = 0.5\nsat = 0.6\n"),
     )
     .unwrap();
-    fails(d, &["learn", "dup.toml"], "dup.toml:28: learning.sat");
+    fails(d, &["learn", "dup.toml"], "dup.toml:30: learning.sat");
 }
