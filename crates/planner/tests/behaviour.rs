@@ -353,3 +353,80 @@ fn lower_sat_follows_the_demonstration_more_tightly() {
     assert!(m2 < m5 && m5 < m9, "{m2} {m5} {m9}");
     assert!(m2 < 0.01, "sat 0.2 strays {m2} m from the demonstration");
 }
+
+/// A loop whose start is close to its goal, as LASA's BendedLine: from `start` left along
+/// the bottom, up, and right along the top to the goal, shifted by `dy`.
+fn loop_demo(k: usize, dy: f64) -> Demonstration {
+    let mut pts = Vec::new();
+    let corners = [
+        [0.40, 0.40],
+        [0.10, 0.40],
+        [0.10, 0.70],
+        [0.46, 0.70],
+        [0.46, 0.47],
+    ];
+    for w in corners.windows(2) {
+        for s in 0..40 {
+            let f = s as f64 / 40.0;
+            pts.push(w[0][0] + f * (w[1][0] - w[0][0]));
+            pts.push(w[0][1] + f * (w[1][1] - w[0][1]) + dy);
+        }
+    }
+    pts.extend([0.46, 0.46]);
+    Demonstration::from_points(&PathBuf::from(format!("loop-{k}.csv")), 2, pts).unwrap()
+}
+
+#[test]
+fn flow_follows_the_demonstrated_way_round_a_loop_whose_ends_are_close() {
+    // Learned from two loops 2 cm either side of a held-out middle one; the start is the
+    // held-out loop's, 8.5 cm from the goal, with a 1.2 m way round demonstrated. Going
+    // straight (or back along the first stroke) is what an isotropic map is tempted by.
+    let space = Space::new(
+        &["x".to_string(), "y".to_string()],
+        &[0.0, 0.0],
+        &[0.8, 0.9],
+        &[0.005],
+    )
+    .unwrap();
+    let env = Environment::new(&space, &[], false, 0.0).unwrap();
+    let demos = [loop_demo(0, -0.02), loop_demo(1, 0.02)];
+    let held_out = loop_demo(2, 0.0);
+    let goal = [0.46, 0.46];
+    let params = LearningParams {
+        aoi: 0.03,
+        sat: 0.02,
+        smoothing: 0.0,
+        connect: Connect::Straight,
+        method: Method::Flow,
+        across: planner::task::DEFAULT_ACROSS,
+    };
+    let learned = learn(&env, &demos, &params, &mut |_| {}).unwrap();
+    let plan = Plan::learned(&space, &learned, &goal).unwrap();
+    let path_params = PathParams {
+        step: 0.0025,
+        tolerance: 0.005,
+    };
+    let p = plan.path_from(held_out.first(), &path_params).unwrap();
+    let length: f64 = p
+        .points()
+        .zip(p.points().skip(1))
+        .map(|(a, b)| planner::path::distance(a, b))
+        .sum();
+    let d = mean_distance(&p, &held_out);
+    assert!(length > 1.0 && length < 1.3, "length {length}");
+    assert!(d < 0.02, "mean distance to the held-out loop {d}");
+    // It goes round the demonstrated way: through the far corner, not near the start.
+    assert!(p.points().any(|q| q[0] < 0.15 && q[1] > 0.65));
+    // And D falls along it, the guarantee.
+    assert!(path_faults(&plan, &p, held_out.first()).is_none());
+    // The paper's isotropic map, from the same demonstrations, takes the 9 cm shortcut
+    // through the merged areas of influence (the reason for the flow method).
+    let paper = LearningParams {
+        method: Method::Paper,
+        ..params
+    };
+    let learned = learn(&env, &demos, &paper, &mut |_| {}).unwrap();
+    let plan = Plan::learned(&space, &learned, &goal).unwrap();
+    let p = plan.path_from(held_out.first(), &path_params).unwrap();
+    assert!(p.points().all(|q| q[0] > 0.3), "the paper map went round");
+}
