@@ -1,6 +1,6 @@
 //! FM Learning's `flow` method: a learner that follows the demonstrated direction.
 //!
-//! The paper's map (`method = "paper"`, [`crate::learn`]) is isotropic and, where the areas of
+//! The paper's map (`method = "paper"`, [`mod@crate::learn`]) is isotropic and, where the areas of
 //! influence of several demonstrations merge, fastest along the middle of the union: the
 //! path takes the fastest lane through the union, hopping between strokes and cutting
 //! corners. This learner changes two things:

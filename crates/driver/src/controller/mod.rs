@@ -115,7 +115,7 @@ pub const MIN_WAIT_CYCLES: u32 = 40;
 
 impl ControllerOptions {
     /// These options with the first-data, enable and fault-reset time-outs raised to at least
-    /// [`MIN_WAIT_CYCLES`] control cycles of `period`.
+    /// `MIN_WAIT_CYCLES` (40) control cycles of `period`.
     pub fn at_least_cycles(&self, period: Duration) -> ControllerOptions {
         let floor = period.saturating_mul(MIN_WAIT_CYCLES);
         ControllerOptions {
