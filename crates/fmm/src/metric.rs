@@ -61,7 +61,7 @@ impl Metric {
     pub fn identity(shape: &[usize], cell: &[f64]) -> Result<Metric, GridError> {
         let layout = Grid::new(shape, cell, ())?;
         let n = layout.ndim();
-        let k = n * (n + 1) / 2;
+        let k = packed_len(n);
         let mut unit = vec![0.0; k];
         for a in 0..n {
             unit[packed(n, a, a)] = 1.0;
@@ -247,8 +247,14 @@ impl Metric {
     }
 }
 
-/// Index of entry `(i, j)`, `i <= j`, in the packed upper triangle of an `n x n` matrix.
-fn packed(n: usize, i: usize, j: usize) -> usize {
+/// Entries of the packed upper triangle of an `n x n` symmetric matrix: `n (n + 1) / 2`.
+pub fn packed_len(n: usize) -> usize {
+    n * (n + 1) / 2
+}
+
+/// Index of entry `(i, j)` (either order) in the packed upper triangle of an `n x n`
+/// symmetric matrix, as [`Metric::set`] takes it.
+pub fn packed(n: usize, i: usize, j: usize) -> usize {
     let (i, j) = if i <= j { (i, j) } else { (j, i) };
     i * n - i * (i + 1) / 2 + j
 }

@@ -27,26 +27,16 @@
 
 use std::collections::HashMap;
 
+use fmm::metric::{packed, packed_len};
 use fmm::{Grid, Metric};
 
 use crate::demo::Demonstration;
 use crate::error::PlanError;
 use crate::filter::{gaussian, paste, sub_box};
 use crate::fm2::Environment;
-use crate::learn::{Learned, Stage};
+use crate::learn::{Learned, Stage, marked_box};
 use crate::space::{MAX_DIM, Space};
 use crate::task::LearningParams;
-
-/// Entries of a packed symmetric `n x n` matrix.
-fn packed_len(n: usize) -> usize {
-    n * (n + 1) / 2
-}
-
-/// Index of `(i, j)`, `i <= j`, in the packed upper triangle (as [`fmm::Metric`] lays it).
-fn packed(n: usize, i: usize, j: usize) -> usize {
-    let (i, j) = if i <= j { (i, j) } else { (j, i) };
-    i * n - i * (i + 1) / 2 + j
-}
 
 /// The tube profile: 1 up to `aoi`, half a cosine down to 0 at `2 aoi`.
 fn profile(d: f64, aoi: f64) -> f64 {
@@ -184,23 +174,7 @@ pub(crate) fn learn(
     // The box the tubes can reach: demonstrated cells grown by 2 aoi and one cell.
     let shape = space.shape();
     let strides = space.strides();
-    let (mut lo, mut hi) = ([usize::MAX; MAX_DIM], [0usize; MAX_DIM]);
-    for &f in directions.cells.keys() {
-        for a in 0..n {
-            let i = (f / strides[a]) % shape[a];
-            lo[a] = lo[a].min(i);
-            hi[a] = hi[a].max(i + 1);
-        }
-    }
-    if lo[0] == usize::MAX {
-        lo = [0; MAX_DIM];
-        hi[..n].copy_from_slice(shape);
-    }
-    for a in 0..n {
-        let margin = (2.0 * aoi / space.cell()[a]).ceil() as usize + 1;
-        lo[a] = lo[a].saturating_sub(margin);
-        hi[a] = (hi[a] + margin).min(shape[a]);
-    }
+    let (lo, hi) = marked_box(space, directions.cells.keys().copied(), 2.0 * aoi);
     let (lo, hi) = (&lo[..n], &hi[..n]);
 
     progress(Stage::Distance);

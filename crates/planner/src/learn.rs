@@ -179,17 +179,18 @@ pub fn learn(
 /// does not touch the grid's border) is outside the dilated region, so for any cell of the
 /// box an outside cell beyond the box has a cell of that layer at least as close (clamp its
 /// out-of-box coordinates to the box). On the paper's maps the box is a fraction of the grid.
-fn influence(
+/// The index box `[lo, hi)` of the `marked` cells (flat indices), grown on every side by
+/// `reach` and one cell, clamped to the grid; the whole grid when nothing is marked.
+pub(crate) fn marked_box(
     space: &Space,
-    wp: &Grid<bool>,
-    params: &LearningParams,
-    progress: &mut dyn FnMut(Stage),
-) -> Result<(Grid<bool>, Grid<f64>), PlanError> {
+    marked: impl Iterator<Item = usize>,
+    reach: f64,
+) -> ([usize; MAX_DIM], [usize; MAX_DIM]) {
     let n = space.ndim();
     let shape = space.shape();
-    let (mut lo, mut hi) = ([usize::MAX; MAX_DIM], [0usize; MAX_DIM]);
     let strides = space.strides();
-    for (f, _) in wp.data().iter().enumerate().filter(|(_, b)| **b) {
+    let (mut lo, mut hi) = ([usize::MAX; MAX_DIM], [0usize; MAX_DIM]);
+    for f in marked {
         for a in 0..n {
             let i = (f / strides[a]) % shape[a];
             lo[a] = lo[a].min(i);
@@ -201,13 +202,30 @@ fn influence(
         lo = [0; MAX_DIM];
         hi[..n].copy_from_slice(shape);
     }
-    let mut whole = true;
     for a in 0..n {
-        let margin = (params.aoi / space.cell()[a]).ceil() as usize + 1;
+        let margin = (reach / space.cell()[a]).ceil() as usize + 1;
         lo[a] = lo[a].saturating_sub(margin);
         hi[a] = (hi[a] + margin).min(shape[a]);
-        whole &= lo[a] == 0 && hi[a] == shape[a];
     }
+    (lo, hi)
+}
+
+fn influence(
+    space: &Space,
+    wp: &Grid<bool>,
+    params: &LearningParams,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<(Grid<bool>, Grid<f64>), PlanError> {
+    let n = space.ndim();
+    let shape = space.shape();
+    let marked = wp
+        .data()
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| **b)
+        .map(|(f, _)| f);
+    let (lo, hi) = marked_box(space, marked, params.aoi);
+    let whole = (0..n).all(|a| lo[a] == 0 && hi[a] == shape[a]);
     let (lo, hi) = (&lo[..n], &hi[..n]);
     let local = sub_box(wp, lo, hi)?;
 
