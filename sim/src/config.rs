@@ -5,7 +5,7 @@
 
 use std::time::Duration;
 
-use arm::{ArmConfig, ArmModel, Joints};
+use arm_model::{ArmConfig, ArmModel, Joints};
 use canopen::NodeId;
 
 use crate::error::SimError;
@@ -181,23 +181,23 @@ impl SimConfig {
     /// response on its inertia at the home pose (M_ii + armature), as a commissioning
     /// engineer would tune a drive on the assembled arm.
     pub fn from_arm(config: &ArmConfig, model: &ArmModel) -> Result<SimConfig, SimError> {
-        if config.joints.len() != arm::MANFRED_DOF {
+        if config.joints.len() != arm_model::MANFRED_DOF {
             return Err(SimError::Config {
                 field: "joints".into(),
                 message: format!(
                     "{} joints, the simulator models {}",
                     config.joints.len(),
-                    arm::MANFRED_DOF
+                    arm_model::MANFRED_DOF
                 ),
             });
         }
-        if config.home.len() != arm::MANFRED_DOF {
+        if config.home.len() != arm_model::MANFRED_DOF {
             return Err(SimError::Config {
                 field: "home".into(),
                 message: format!(
                     "{} values for {} joints",
                     config.home.len(),
-                    arm::MANFRED_DOF
+                    arm_model::MANFRED_DOF
                 ),
             });
         }
@@ -279,7 +279,7 @@ impl SimConfig {
     /// Checks what the simulator relies on (a bad value would make it panic or blow up).
     pub fn validate(&self) -> Result<(), SimError> {
         let bad = |field: String, message: String| Err(SimError::Config { field, message });
-        if self.joints.len() != arm::MANFRED_DOF {
+        if self.joints.len() != arm_model::MANFRED_DOF {
             return bad("joints".into(), format!("{} joints", self.joints.len()));
         }
         let dt = self.physics_period.as_secs_f64();

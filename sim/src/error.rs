@@ -8,10 +8,10 @@ use std::path::PathBuf;
 pub enum SimError {
     /// The arm's TOML could not be used.
     #[error(transparent)]
-    ArmConfig(#[from] arm::ConfigError),
+    ArmConfig(#[from] arm_model::ConfigError),
     /// The arm's URDF could not be used.
     #[error(transparent)]
-    Urdf(#[from] arm::UrdfError),
+    Urdf(#[from] arm_model::UrdfError),
     /// A simulator setting is out of range.
     #[error("simulator setting {field}: {message}")]
     Config {
@@ -27,11 +27,11 @@ pub enum SimError {
         t_s: f64,
         /// From the arm model.
         #[source]
-        source: arm::DynamicsError,
+        source: arm_model::DynamicsError,
     },
     /// A payload was refused by the arm model.
     #[error("payload: {0}")]
-    Payload(#[source] arm::DynamicsError),
+    Payload(#[source] arm_model::DynamicsError),
     /// The bus failed in a way a drive cannot ride out (bus-off is ridden out).
     #[error("bus: {0}")]
     Bus(#[from] canopen::BusError),

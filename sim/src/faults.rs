@@ -5,7 +5,7 @@
 
 use std::time::Duration;
 
-use arm::Payload;
+use arm_model::Payload;
 use canopen::NodeId;
 
 /// One fault to switch on (see [`crate::SimArm::inject`]).

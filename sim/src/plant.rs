@@ -17,7 +17,7 @@
 //! gains stays below one. Locked joints (brakes) keep qd = 0: their rows of the system are
 //! replaced by `qd' = 0`, which is exact for a locked joint.
 
-use arm::{Dynamics, Joints};
+use arm_model::{Dynamics, Joints};
 use nalgebra::{Cholesky, SMatrix};
 
 use crate::config::SimConfig;
@@ -133,7 +133,7 @@ impl Plant {
         h: f64,
         tau: &Joints,
         locked: &[bool; 6],
-    ) -> Result<(), arm::DynamicsError> {
+    ) -> Result<(), arm_model::DynamicsError> {
         // Every brake on (a drive that is not enabled): the implicit step's system is the
         // identity on the velocities with a zero right-hand side, so it ends at rest whatever
         // M(q), the bias and the torques are; nothing to compute.
@@ -152,7 +152,7 @@ impl Plant {
         h: f64,
         tau: &Joints,
         locked: &[bool; 6],
-    ) -> Result<Joints, arm::DynamicsError> {
+    ) -> Result<Joints, arm_model::DynamicsError> {
         let mut qd = self.qd;
         for (i, &l) in locked.iter().enumerate() {
             if l {
@@ -185,7 +185,7 @@ impl Plant {
                     r[i] = x[i];
                 }
             }
-            let chol = Cholesky::new(jac).ok_or(arm::DynamicsError::NotPositiveDefinite)?;
+            let chol = Cholesky::new(jac).ok_or(arm_model::DynamicsError::NotPositiveDefinite)?;
             let dx = chol.solve(&r);
             x -= dx;
             if dx.amax() < NEWTON_TOL {
@@ -193,7 +193,7 @@ impl Plant {
             }
         }
         if !x.iter().all(|v| v.is_finite()) {
-            return Err(arm::DynamicsError::NotPositiveDefinite);
+            return Err(arm_model::DynamicsError::NotPositiveDefinite);
         }
         Ok(x)
     }
@@ -228,7 +228,7 @@ pub(crate) fn kinetic_energy(
 }
 
 /// Checks a plant step's error into the simulator's error with the time.
-pub(crate) fn dynamics_error(t_s: f64, source: arm::DynamicsError) -> SimError {
+pub(crate) fn dynamics_error(t_s: f64, source: arm_model::DynamicsError) -> SimError {
     SimError::Dynamics { t_s, source }
 }
 

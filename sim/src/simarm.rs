@@ -9,7 +9,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use arm::{ArmModel, Dynamics, Joints};
+use arm_model::{ArmModel, Dynamics, Joints};
 use canopen::{BusError, CanBus, CanFrame, CobId, NmtState, NodeId};
 use nalgebra::Vector3;
 

@@ -9,7 +9,7 @@ mod common;
 
 use std::time::Duration;
 
-use arm::Payload;
+use arm_model::Payload;
 use canopen::nmt::{NmtCommand, NmtTarget};
 use canopen::{ObjectAddr, cia402::obj};
 use common::{CYCLE, Rig, TICK, hold};

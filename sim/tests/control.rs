@@ -9,11 +9,11 @@ mod common;
 
 use std::time::Duration;
 
-use arm::Joints;
+use arm_model::Joints;
 use common::{CYCLE, Cmd, Rig};
 use nalgebra::SMatrix;
 
-fn csp(q_set: &Joints, model: &arm::ArmModel) -> Vec<Cmd> {
+fn csp(q_set: &Joints, model: &arm_model::ArmModel) -> Vec<Cmd> {
     let g = model.dynamics().gravity_torques(q_set);
     (0..6)
         .map(|i| Cmd {

@@ -7,7 +7,7 @@ mod common;
 
 use std::time::Duration;
 
-use arm::Payload;
+use arm_model::Payload;
 use canopen::{ObjectAddr, SdoError};
 use common::{CYCLE, Rig, frames_of};
 use nalgebra::Vector3;

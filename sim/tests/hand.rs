@@ -13,7 +13,7 @@ use common::{Feedback, Rig};
 use sim::{Demonstration, HandTarget, SimError};
 
 /// Teach mode as the driver runs it: CST with g(q) of the model and the config's damping.
-fn teach(_: Duration, fb: &[Feedback], m: &arm::ArmModel) -> Vec<common::Cmd> {
+fn teach(_: Duration, fb: &[Feedback], m: &arm_model::ArmModel) -> Vec<common::Cmd> {
     let damping = [2.0, 2.0, 1.5, 0.3, 0.3, 0.2];
     let mut c = common::hold(fb, m, 0x0F, 10);
     for (i, c) in c.iter_mut().enumerate() {

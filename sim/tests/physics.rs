@@ -9,7 +9,7 @@ mod common;
 
 use std::time::Duration;
 
-use arm::Joints;
+use arm_model::Joints;
 use common::{Cmd, Rig};
 use nalgebra::{Cholesky, SMatrix};
 use sim::SimConfig;
@@ -34,7 +34,7 @@ fn cst(cw: u16) -> [Cmd; 6] {
     }; 6]
 }
 
-fn zero_torque(cw: u16) -> impl FnMut(Duration, &[common::Feedback], &arm::ArmModel) -> Vec<Cmd> {
+fn zero_torque(cw: u16) -> impl FnMut(Duration, &[common::Feedback], &arm_model::ArmModel) -> Vec<Cmd> {
     move |_, _, _| cst(cw).to_vec()
 }
 
@@ -188,7 +188,7 @@ fn one_free_joint_swings_with_its_pendulum_period() {
     let mut rig = Rig::with(|c| *c = cfg.clone());
     rig.start_all();
     let only_2 = |cw: u16| {
-        move |_: Duration, _: &[common::Feedback], _: &arm::ArmModel| {
+        move |_: Duration, _: &[common::Feedback], _: &arm_model::ArmModel| {
             (0..6)
                 .map(|i| Cmd {
                     cw: if i == 1 { cw } else { 0 },
@@ -262,7 +262,7 @@ fn gravity_torque_holds_the_tool_within_a_millimetre_for_ten_seconds() {
 /// after it is taken off again, and also when it is completed later, after the arm moved on.
 #[test]
 fn raw_snapshots_complete_to_the_snapshot_of_their_time() {
-    use arm::Payload;
+    use arm_model::Payload;
     use nalgebra::Vector3;
     use sim::Fault;
 

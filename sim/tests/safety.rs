@@ -8,11 +8,11 @@ mod common;
 
 use std::time::Duration;
 
-use arm::Joints;
+use arm_model::Joints;
 use canopen::ObjectAddr;
 use common::{CYCLE, Cmd, Rig, frames_of};
 
-fn csp(q_set: &Joints, model: &arm::ArmModel, cw: u16) -> Vec<Cmd> {
+fn csp(q_set: &Joints, model: &arm_model::ArmModel, cw: u16) -> Vec<Cmd> {
     let g = model.dynamics().gravity_torques(q_set);
     (0..6)
         .map(|i| Cmd {

@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use arm::{ArmConfig, ArmModel, Joints};
+use arm_model::{ArmConfig, ArmModel, Joints};
 use canopen::SystemClock;
 use driver::{
     Arm, ArmState, CanopenArm, ControllerOptions, Phase, Trajectory, TrajectoryPoint, wait_until,

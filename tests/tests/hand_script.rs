@@ -10,7 +10,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use arm::{ArmConfig, ArmModel, Joints};
+use arm_model::{ArmConfig, ArmModel, Joints};
 use canopen::{Clock, InProcessBus, SystemClock};
 use driver::{Arm, CanopenArm, ControllerOptions, Phase, wait_until};
 use nalgebra::Vector3;

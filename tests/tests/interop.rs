@@ -13,7 +13,7 @@
 
 use std::time::{Duration, Instant};
 
-use arm::ArmConfig;
+use arm_model::ArmConfig;
 use canopen::sdo::SdoBlockClient;
 use canopen::{NodeId, ObjectAddr, SystemClock};
 use driver::{Arm, DriveState, Phase};

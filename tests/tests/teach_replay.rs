@@ -16,7 +16,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use arm::{Joints, TaskSpace};
+use arm_model::{Joints, TaskSpace};
 use driver::{Arm, Phase, Recorder, Recording};
 use e2e::master::{Master, StateLog, joint_move};
 use e2e::process::SimProcess;
@@ -47,8 +47,8 @@ fn teach_learn_and_replay_through_real_frames() {
 
     // The scripted demonstration: from the tool at home, over the table's box, to the goal,
     // in the XZ plane at home's y (a quadratic Bezier, DEMO_SECONDS long, 50 points/s).
-    let config = arm::ArmConfig::load(e2e::arm_config_path()).unwrap();
-    let model = arm::ArmModel::from_config(&config).unwrap();
+    let config = arm_model::ArmConfig::load(e2e::arm_config_path()).unwrap();
+    let model = arm_model::ArmModel::from_config(&config).unwrap();
     let home = Joints::from_row_slice(&config.home);
     let p0 = model.tool_position(&home);
     let p2 = nalgebra::Vector3::new(goal[0], p0.y, goal[1]);

@@ -13,7 +13,7 @@
 
 use std::time::{Duration, Instant};
 
-use arm::{ArmConfig, ArmModel, Joints};
+use arm_model::{ArmConfig, ArmModel, Joints};
 use canopen::{Clock, InProcessBus, InProcessEndpoint, SimClock};
 use criterion::{Criterion, criterion_group, criterion_main};
 use driver::{ArmCommand, Controller, ControllerOptions, Phase, Trajectory, TrajectoryPoint};

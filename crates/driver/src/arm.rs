@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-use arm::Joints;
+use arm_model::Joints;
 use canopen::clock::Clock;
 
 use crate::{ArmError, ArmState, Trajectory};

@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use arm::{ArmConfig, ArmModel};
+use arm_model::{ArmConfig, ArmModel};
 use canopen::{CanBus, Clock};
 
 use crate::controller::{check_bus_for_enable, check_teach_params, request_name};

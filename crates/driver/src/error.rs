@@ -71,12 +71,12 @@ pub enum ArmError {
 #[derive(Debug, thiserror::Error)]
 pub enum DriverError {
     /// The config does not list exactly the six joints the backend is built for
-    /// ([`arm::MANFRED_DOF`]).
+    /// ([`arm_model::MANFRED_DOF`]).
     #[error("{file}: the CANopen backend drives {expected} joints, the config lists {found}")]
     JointCount {
-        /// The arm config file ([`arm::ArmConfig::source`]).
+        /// The arm config file ([`arm_model::ArmConfig::source`]).
         file: String,
-        /// [`arm::MANFRED_DOF`].
+        /// [`arm_model::MANFRED_DOF`].
         expected: usize,
         /// Entries in `joints`.
         found: usize,

@@ -7,7 +7,7 @@
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
-use arm::{ArmModel, Joints, MANFRED_DOF};
+use arm_model::{ArmModel, Joints, MANFRED_DOF};
 
 use crate::controller::{check_bus_for_enable, check_teach_params};
 use crate::limits::first_jump;

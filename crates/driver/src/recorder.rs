@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use arm::{MANFRED_DOF, recorded_columns};
+use arm_model::{MANFRED_DOF, recorded_columns};
 use canopen::Clock;
 
 use crate::{Arm, ArmState};
@@ -90,7 +90,7 @@ fn io<'p>(path: &'p Path, op: &'static str) -> impl FnOnce(std::io::Error) -> Re
 }
 
 /// The header line, without its newline: `t,q1,q2,q3,q4,q5,q6,x,y,z`, the columns
-/// [`arm::recorded_columns`] names for six joints; [`recover`] requires it verbatim.
+/// [`arm_model::recorded_columns`] names for six joints; [`recover`] requires it verbatim.
 pub fn header() -> String {
     recorded_columns(MANFRED_DOF).join(",")
 }
@@ -444,7 +444,7 @@ impl Drop for Recording {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use arm::{Isometry3, Joints};
+    use arm_model::{Isometry3, Joints};
 
     fn state(ms: u64, q: f64) -> ArmState {
         ArmState {
@@ -498,7 +498,7 @@ mod tests {
     #[test]
     fn a_recording_thread_samples_a_live_arm() {
         let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arm/manfred.urdf");
-        let model = arm::ArmModel::from_urdf_file(urdf, "tool0").unwrap();
+        let model = arm_model::ArmModel::from_urdf_file(urdf, "tool0").unwrap();
         let fake = Arc::new(crate::FakeArm::new(model, Joints::from_element(0.1)));
         let dir = tempfile::tempdir().unwrap();
         let recorder = Recorder::create(dir.path(), "live", Duration::from_millis(20)).unwrap();

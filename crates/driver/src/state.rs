@@ -3,7 +3,7 @@
 use std::fmt;
 use std::time::Duration;
 
-use arm::{Isometry3, Joints, MANFRED_DOF};
+use arm_model::{Isometry3, Joints, MANFRED_DOF};
 use canopen::BusState;
 
 /// A joint, by its position in the chain (0 = the base joint). Printed as `q1`..`q6`, the

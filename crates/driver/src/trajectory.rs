@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use arm::Joints;
+use arm_model::Joints;
 
 use crate::JointIndex;
 

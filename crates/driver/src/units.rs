@@ -7,7 +7,7 @@
 //! uses. Conversions to the drive round to the nearest unit and saturate at the field's range,
 //! so an absurd SI value can never wrap around into a plausible one.
 
-use arm::JointConfig;
+use arm_model::JointConfig;
 
 /// How one joint's drive counts.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -14,7 +14,7 @@
 
 use std::time::Duration;
 
-use arm::{Joints, MANFRED_DOF};
+use arm_model::{Joints, MANFRED_DOF};
 
 use crate::state::{JointIndex, StopReason};
 

@@ -8,7 +8,7 @@ use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use arm::{Isometry3, Joints};
+use arm_model::{Isometry3, Joints};
 use driver::{ArmState, Recorder, recover};
 
 const CHILD: &str = "MARCHA_RECORDER_CHILD";

@@ -13,7 +13,7 @@ use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use arm::{ArmModel, Joints};
+use arm_model::{ArmModel, Joints};
 use canopen::Clock;
 use canopen::cia402::State;
 use canopen::id::ObjectAddr;

@@ -7,7 +7,7 @@ mod support;
 
 use std::time::Duration;
 
-use arm::{ArmConfig, Joints};
+use arm_model::{ArmConfig, Joints};
 use canopen::NodeId;
 use canopen::{CanBus, CanFrame, Clock};
 use driver::{

@@ -9,7 +9,7 @@ mod support;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use arm::{ArmModel, Joints};
+use arm_model::{ArmModel, Joints};
 use canopen::cia402::State;
 use canopen::{Clock, InProcessBus, InProcessEndpoint, SimClock, SystemClock};
 use driver::{

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
-use arm::{ArmConfig, ArmModel};
+use arm_model::{ArmConfig, ArmModel};
 use canopen::{CanBus, Clock, InProcessBus, SocketCanBus, SystemClock};
 use driver::{CanopenArm, ControllerOptions};
 use sim::{SimArm, SimConfig};

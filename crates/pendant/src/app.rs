@@ -134,7 +134,7 @@ pub enum SessionError {
     Task(#[from] planner::InputError),
     /// The arm config cannot be used (the error names the file, line and field).
     #[error(transparent)]
-    Arm(#[from] arm::ConfigError),
+    Arm(#[from] arm_model::ConfigError),
     /// The URDF the arm config names cannot be made into a model.
     #[error("{path}: {source}")]
     Urdf {
@@ -142,7 +142,7 @@ pub enum SessionError {
         path: PathBuf,
         /// What is wrong with it.
         #[source]
-        source: Box<arm::UrdfError>,
+        source: Box<arm_model::UrdfError>,
     },
     /// The arm config does not give timing limits for every joint.
     #[error(transparent)]
@@ -170,14 +170,14 @@ pub enum SessionError {
 #[derive(Debug, Clone)]
 pub struct Config {
     /// The arm description (bus, drives, teach and recorder settings).
-    pub arm: arm::ArmConfig,
+    pub arm: arm_model::ArmConfig,
     /// The task: planning space, obstacles, demonstrations listed in the file, learning
     /// parameters.
     pub task: Task,
     /// The task file's text, rewritten by Save.
     pub task_text: String,
     /// The kinematic and dynamic model built from the arm config's URDF.
-    pub model: arm::ArmModel,
+    pub model: arm_model::ArmModel,
     /// Teach mode settings from the config's `[teach]` (damping, friction compensation,
     /// enabling timeout), sent with every `t`.
     pub teach: TeachParams,
@@ -194,9 +194,9 @@ pub struct Config {
 impl Config {
     /// Reads the task and the arm description (and its URDF).
     pub fn load(task: &FsPath, arm: &FsPath, session: &FsPath) -> Result<Config, SessionError> {
-        let arm_config = arm::ArmConfig::load(arm)?;
+        let arm_config = arm_model::ArmConfig::load(arm)?;
         let model =
-            arm::ArmModel::from_config(&arm_config).map_err(|source| SessionError::Urdf {
+            arm_model::ArmModel::from_config(&arm_config).map_err(|source| SessionError::Urdf {
                 path: arm_config.urdf_path(),
                 source: Box::new(source),
             })?;
@@ -208,7 +208,7 @@ impl Config {
             source,
         })?;
         let task = loaded;
-        let mut damping = arm::Joints::zeros();
+        let mut damping = arm_model::Joints::zeros();
         for (d, v) in damping.iter_mut().zip(&arm_config.teach.damping) {
             *d = *v;
         }

@@ -117,7 +117,7 @@ impl App {
     fn render_joints(&self, area: Rect, buf: &mut Buffer) {
         let s = &self.state;
         let limits = self.config.model.limits();
-        let rows = (0..arm::MANFRED_DOF).map(|i| {
+        let rows = (0..arm_model::MANFRED_DOF).map(|i| {
             let q = s.position[i];
             let l = limits[i];
             let margin = (q - l.lower).min(l.upper - q);

@@ -8,7 +8,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, TryRecvError, channel}
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use arm::{ArmModel, Joints};
+use arm_model::{ArmModel, Joints};
 use driver::Trajectory;
 use planner::{Demonstration, Environment, LearningParams, Path, Plan, Task};
 
@@ -292,7 +292,7 @@ fn preview(
         .map(|a| a.name.clone())
         .collect();
     let space =
-        arm::TaskSpace::new(&setup.model, &columns[..], start).map_err(|e| fail(e.to_string()))?;
+        arm_model::TaskSpace::new(&setup.model, &columns[..], start).map_err(|e| fail(e.to_string()))?;
     let x = space.to_space(start);
     let path = plan
         .path_from(&x, &setup.task.path)

@@ -33,7 +33,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use arm::{ArmModel, Joints, MANFRED_DOF, TaskSpace, TaskSpaceError};
+use arm_model::{ArmModel, Joints, MANFRED_DOF, TaskSpace, TaskSpaceError};
 use driver::{Trajectory, TrajectoryError, TrajectoryPoint};
 
 use crate::path::Path;
@@ -58,7 +58,7 @@ pub enum ReplayError {
     StartOutsideLimits {
         /// The first joint outside, with its value and limits.
         #[source]
-        source: arm::LimitViolation,
+        source: arm_model::LimitViolation,
     },
     /// The task's columns make no task space of the arm (an unknown, repeated or mixed
     /// column).
@@ -158,9 +158,9 @@ pub const DEFAULT_JERK_TIME: Duration = Duration::from_millis(100);
 
 impl TimingLimits {
     /// The limits of an arm's drives; the jerk limit from [`DEFAULT_JERK_TIME`]. The config
-    /// must list exactly the arm's [`MANFRED_DOF`] joints ([`arm::ArmConfig::load`] checks its
+    /// must list exactly the arm's [`MANFRED_DOF`] joints ([`arm_model::ArmConfig::load`] checks its
     /// list against the URDF, which may have another count).
-    pub fn from_config(config: &arm::ArmConfig) -> Result<TimingLimits, ReplayError> {
+    pub fn from_config(config: &arm_model::ArmConfig) -> Result<TimingLimits, ReplayError> {
         let listed = config.joints.len();
         if listed < MANFRED_DOF {
             return Err(ReplayError::MissingJoint {
@@ -706,8 +706,8 @@ mod tests {
         );
     }
 
-    fn manfred() -> (arm::ArmConfig, ArmModel) {
-        let config = arm::ArmConfig::load(concat!(
+    fn manfred() -> (arm_model::ArmConfig, ArmModel) {
+        let config = arm_model::ArmConfig::load(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../../config/arm/manfred.toml"
         ))

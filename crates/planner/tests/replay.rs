@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use arm::{ArmConfig, ArmModel, Joints, TaskSpace};
+use arm_model::{ArmConfig, ArmModel, Joints, TaskSpace};
 use canopen::{Clock, InProcessBus, SystemClock};
 use driver::{
     Arm, ArmCommand, ArmError, ArmState, CanopenArm, ControllerOptions, FakeArm, Phase, StopReason,

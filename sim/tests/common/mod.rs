@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-use arm::{ArmModel, Joints};
+use arm_model::{ArmModel, Joints};
 use canopen::nmt::{HeartbeatProducer, NmtCommand, NmtFrame, NmtState, NmtTarget};
 use canopen::sdo::SdoStep;
 use canopen::{

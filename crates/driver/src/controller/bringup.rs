@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use arm::{ArmConfig, JointConfig, MANFRED_DOF};
+use arm_model::{ArmConfig, JointConfig, MANFRED_DOF};
 use canopen::CanFrame;
 use canopen::id::{NodeId, ObjectAddr};
 use canopen::nmt::{NmtCommand, NmtFrame, NmtTarget};

@@ -38,7 +38,7 @@ mod bringup;
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use arm::{ArmConfig, ArmModel, Joints, MANFRED_DOF};
+use arm_model::{ArmConfig, ArmModel, Joints, MANFRED_DOF};
 use canopen::emcy::Emergency;
 use canopen::id::{CobId, NodeId};
 use canopen::nmt::{HeartbeatProducer, NmtState};

@@ -8,7 +8,7 @@ pub mod scripted;
 
 use std::time::Duration;
 
-use arm::{ArmConfig, ArmModel};
+use arm_model::{ArmConfig, ArmModel};
 use canopen::{CanBus, Clock, InProcessBus, InProcessEndpoint, SimClock};
 use driver::{ArmCommand, ArmError, BusState, Controller, ControllerOptions, Phase, StopReason};
 use sim::{PowerState, SimArm};

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
-use arm::{ArmConfig, ArmModel, TaskSpace};
+use arm_model::{ArmConfig, ArmModel, TaskSpace};
 use canopen::Clock;
 use driver::{Arm, ArmState, Phase, wait_until};
 use planner::{Pacer, TimingLimits, joint_path, stream, time_scale};

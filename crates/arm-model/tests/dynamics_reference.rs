@@ -11,12 +11,12 @@
 
 use std::f64::consts::PI;
 
-use arm::{ChainDescription, Dynamics, Inertial, JointVector, Payload};
+use arm_model::{ChainDescription, Dynamics, Inertial, JointVector, Payload};
 use nalgebra::{Matrix3, Vector3};
 
-/// The previous implementation of `arm::Dynamics`, dense spatial algebra, test-only.
+/// The previous implementation of `arm_model::Dynamics`, dense spatial algebra, test-only.
 mod reference {
-    use arm::{ChainDescription, Inertial, JointVector, Payload};
+    use arm_model::{ChainDescription, Inertial, JointVector, Payload};
     use nalgebra::{Isometry3, Matrix3, Matrix6, SMatrix, Translation3, UnitQuaternion};
     use nalgebra::{Rotation3, Vector3, Vector6};
 
@@ -29,7 +29,7 @@ mod reference {
         spatial: Matrix6<f64>,
     }
 
-    /// The reference model; same meaning as `arm::Dynamics`.
+    /// The reference model; same meaning as `arm_model::Dynamics`.
     #[derive(Debug, Clone)]
     pub struct Reference<const N: usize> {
         bodies: Vec<Body>,
@@ -57,7 +57,7 @@ mod reference {
                 bodies,
                 last_bare,
                 tool: desc.tool,
-                gravity: Vector3::new(0.0, 0.0, -arm::dynamics::GRAVITY),
+                gravity: Vector3::new(0.0, 0.0, -arm_model::dynamics::GRAVITY),
             }
         }
 

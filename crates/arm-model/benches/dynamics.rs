@@ -15,7 +15,7 @@ mod common;
 
 use std::hint::black_box;
 
-use arm::{ArmModel, Joints};
+use arm_model::{ArmModel, Joints};
 use common::model;
 use criterion::Criterion;
 

@@ -1,6 +1,6 @@
 //! What the arm's benchmarks share: the shipped Manfred model.
 
-use arm::ArmModel;
+use arm_model::ArmModel;
 
 /// config/arm/manfred.urdf with its tool frame; a benchmark without it has nothing to measure.
 pub fn model() -> ArmModel {

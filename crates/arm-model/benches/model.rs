@@ -12,7 +12,7 @@ mod common;
 
 use std::hint::black_box;
 
-use arm::{IkOptions, IkTarget, Joints};
+use arm_model::{IkOptions, IkTarget, Joints};
 use common::model;
 use criterion::{Criterion, criterion_group, criterion_main};
 
