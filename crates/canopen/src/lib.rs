@@ -6,7 +6,7 @@
 //! [`SimClock`]. Blocking wrappers over `&mut dyn CanBus` + `&dyn Clock` sit on top for
 //! callers that own a thread and a real bus.
 //!
-//! Map: [`bus`] (transports), [`clock`], [`frame`] and [`id`] (types), [`message`]
+//! Map: [`bus`] (transports), [`Clock`] (re-exported), [`frame`] and [`id`] (types), [`message`]
 //! (classifying frames), [`nmt`] (NMT + heartbeat), [`sync`], [`emcy`], [`sdo`], [`od`]
 //! (dictionary, communication area, EDS), [`pdo`], [`node`] (a whole device), [`cia402`]
 //! (drive profile, device and master side). Every decoder returns a `Result`; no frame can
@@ -16,7 +16,6 @@
 
 pub mod bus;
 pub mod cia402;
-pub mod clock;
 pub mod emcy;
 pub mod frame;
 pub mod id;
@@ -29,6 +28,8 @@ pub mod sdo;
 pub mod sync;
 
 pub use bus::{BusError, BusState, CanBus, Filter, InProcessBus, InProcessEndpoint, SocketCanBus};
+/// Time passed in, from the `clock` crate: re-exported so protocol code and its users name one
+/// clock.
 pub use clock::{Clock, SimClock, SystemClock};
 pub use frame::{CanFrame, FrameError};
 pub use id::{CobId, FunctionCode, Index, NodeId, ObjectAddr, SubIndex};

@@ -487,7 +487,7 @@ mod tests {
     use super::*;
     use crate::bus::{CanBus, InProcessBus, InProcessEndpoint};
     use crate::cia402::{Mode, device as drive};
-    use crate::clock::{Clock, SimClock};
+    use crate::{Clock, SimClock};
     use crate::nmt::{NmtCommand, NmtTarget};
     use crate::od::comm::CommProfile;
     use crate::pdo::config::{SdoBatch, remap_writes};

@@ -7,7 +7,7 @@
 use std::time::Duration;
 
 use arm_model::Joints;
-use canopen::clock::Clock;
+use canopen::Clock;
 
 use crate::{ArmError, ArmState, Trajectory};
 

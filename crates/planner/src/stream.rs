@@ -8,7 +8,7 @@
 
 use std::time::Duration;
 
-use canopen::clock::Clock;
+use canopen::Clock;
 use driver::{Arm, ArmError, ArmState, Phase, StopReason, TrackProgress, Trajectory};
 
 /// How streaming waits: the time on the arm's clock and a way to let time pass.

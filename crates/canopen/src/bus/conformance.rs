@@ -222,7 +222,7 @@ fn polls_and_times_out(
 mod tests {
     use super::*;
     use crate::bus::InProcessBus;
-    use crate::clock::{SimClock, SystemClock};
+    use crate::{SimClock, SystemClock};
 
     #[test]
     fn in_process_bus_passes_on_simulated_time() {

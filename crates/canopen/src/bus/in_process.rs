@@ -8,7 +8,7 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
 use super::{BusError, BusState, CanBus, Filter, accepts};
-use crate::clock::Clock;
+use crate::Clock;
 use crate::frame::CanFrame;
 
 /// A virtual bus shared by its endpoints. Cloning gives another handle on the same bus
@@ -315,7 +315,7 @@ impl CanBus for InProcessEndpoint {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::clock::{SimClock, SystemClock};
+    use crate::{SimClock, SystemClock};
     use crate::id::CobId;
 
     fn frame(id: u16, b: u8) -> CanFrame {

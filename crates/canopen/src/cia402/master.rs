@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use super::{State, cw, obj};
 use crate::bus::CanBus;
-use crate::clock::Clock;
+use crate::Clock;
 use crate::id::NodeId;
 use crate::sdo::{SdoClient, SdoError};
 

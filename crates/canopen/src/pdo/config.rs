@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use super::{MappingEntry, Pdo, PdoCobId, PdoDirection, TransmissionType};
 use crate::bus::CanBus;
-use crate::clock::Clock;
+use crate::Clock;
 use crate::frame::CanFrame;
 use crate::id::{CobId, NodeId, ObjectAddr};
 use crate::sdo::{SdoClient, SdoError, SdoStep};

@@ -10,7 +10,7 @@ use std::time::Duration;
 use super::codec::{InitPayload, SdoRequest, SdoResponse, Segment};
 use super::{AbortCode, SdoError};
 use crate::bus::CanBus;
-use crate::clock::Clock;
+use crate::Clock;
 use crate::frame::CanFrame;
 use crate::id::{CobId, NodeId, ObjectAddr};
 use crate::od::Primitive;

@@ -8,7 +8,7 @@ use proptest::prelude::*;
 
 use super::*;
 use crate::bus::{CanBus, InProcessBus, InProcessEndpoint};
-use crate::clock::{Clock, SimClock, SystemClock};
+use crate::{Clock, SimClock, SystemClock};
 use crate::frame::CanFrame;
 use crate::id::{CobId, NodeId, ObjectAddr};
 use crate::od::{Entry, Object, ObjectDictionary, Value};

@@ -1,5 +1,8 @@
-//! Time as protocol code sees it: a [`Clock`] passed in, so the same state machines run on
-//! the wall clock against real drives and on simulated time in deterministic tests.
+//! Time passed in: a [`Clock`] given to every control loop and protocol state machine, so the
+//! same code runs on the wall clock against real drives and on simulated time in
+//! deterministic tests. No library of the workspace reads `Instant::now()` itself.
+
+#![warn(missing_docs)]
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -12,7 +15,7 @@ pub trait Clock: Send + Sync {
 
     /// True for a clock that moves only when someone advances it. Waiting in the current
     /// thread for such a clock to reach a deadline would never end, so transports return at
-    /// once instead of blocking (see [`crate::bus::InProcessBus`]).
+    /// once instead of blocking (as `canopen`'s in-process bus does).
     fn is_simulated(&self) -> bool {
         false
     }
