@@ -34,7 +34,9 @@ fn cst(cw: u16) -> [Cmd; 6] {
     }; 6]
 }
 
-fn zero_torque(cw: u16) -> impl FnMut(Duration, &[common::Feedback], &arm_model::ArmModel) -> Vec<Cmd> {
+fn zero_torque(
+    cw: u16,
+) -> impl FnMut(Duration, &[common::Feedback], &arm_model::ArmModel) -> Vec<Cmd> {
     move |_, _, _| cst(cw).to_vec()
 }
 

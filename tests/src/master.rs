@@ -256,18 +256,18 @@ impl Master {
 
     /// Streams `trajectory` and waits for its end (back to holding), failing on a stop.
     pub fn track(&self, trajectory: Trajectory, timeout: Duration) -> Result<ArmState, E2eError> {
-        let len = trajectory.len();
-        self.arm.track(trajectory).map_err(arm_err)?;
+        let id = self.arm.track(trajectory).map_err(arm_err)?;
         let s = self.wait("the trajectory's end", timeout, |s| {
             matches!(s.phase, Phase::QuickStopped { .. })
-                || (s.phase != Phase::Tracking && s.track.is_some_and(|t| t.len == len && t.done()))
-                || s.last_refusal.is_some_and(|r| r.request == "track")
+                || (s.phase != Phase::Tracking
+                    && s.track.is_some_and(|t| t.request == id && t.done()))
+                || s.last_refusal.is_some_and(|r| r.request == id)
         })?;
         match s.phase {
             Phase::QuickStopped { reason } => {
                 Err(arm_err(format!("stopped while tracking: {reason}")))
             }
-            _ if s.track.is_none_or(|t| t.len != len) => Err(arm_err(format!(
+            _ if s.track.is_none_or(|t| t.request != id) => Err(arm_err(format!(
                 "the trajectory was not taken: {:?}",
                 s.last_refusal.map(|r| r.to_string())
             ))),

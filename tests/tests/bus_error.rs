@@ -18,8 +18,8 @@
 
 use std::time::Duration;
 
-use canopen::{BusState, Clock};
-use driver::{Arm, ArmError, ArmState, Phase, StopReason};
+use canopen::Clock;
+use driver::{Arm, ArmError, ArmState, BusState, Phase, StopReason};
 use e2e::buslog::{LoggedFrame, SYNC};
 use e2e::candump::Candump;
 use e2e::errframe::{ControllerEvent, ErrorInjector, INJECTION_MARKER_ID};
@@ -307,10 +307,11 @@ fn error_passive_on_vcan_stops_the_tracking_arm_and_enable_waits_for_error_activ
     // state). Whether the drives then reach Operation Enabled is bring-up's business, tested
     // by the other e2e tests; on a loaded guest it can time out.
     let accepted = master.arm.enable();
+    let id = accepted.as_ref().ok().copied();
     let taken = ok(master.wait(
         "the enable taken (the phase leaves disabled)",
         Duration::from_secs(10),
-        |s| s.phase != Phase::Disabled || s.last_refusal.is_some_and(|r| r.request == "enable"),
+        |s| s.phase != Phase::Disabled || s.last_refusal.is_some_and(|r| Some(r.request) == id),
     ));
 
     let frames = ok(dump.stop());

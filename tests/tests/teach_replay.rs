@@ -17,12 +17,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use arm_model::{Joints, TaskSpace};
-use driver::{Arm, Phase, Recorder, Recording};
+use driver::{Arm, Phase};
 use e2e::master::{Master, StateLog, joint_move};
 use e2e::process::SimProcess;
 use e2e::stats::Summary;
 use e2e::{vcan, workspace_root};
 use planner::path::distance_to_polyline;
+use planner::recorder::{Recorder, Recording};
 use planner::{Environment, Plan, TimingLimits, joint_path, time_scale};
 
 fn ok<T>(r: Result<T, e2e::E2eError>) -> T {

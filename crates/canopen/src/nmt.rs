@@ -153,14 +153,21 @@ impl NmtState {
     }
 }
 
-impl fmt::Display for NmtState {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
+impl NmtState {
+    /// The state's name as CiA 301 writes it (`"pre-operational"`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
             NmtState::BootUp => "boot-up",
             NmtState::Stopped => "stopped",
             NmtState::Operational => "operational",
             NmtState::PreOperational => "pre-operational",
-        })
+        }
+    }
+}
+
+impl fmt::Display for NmtState {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
     }
 }
 

@@ -487,11 +487,11 @@ mod tests {
     use super::*;
     use crate::bus::{CanBus, InProcessBus, InProcessEndpoint};
     use crate::cia402::{Mode, device as drive};
-    use crate::{Clock, SimClock};
     use crate::nmt::{NmtCommand, NmtTarget};
     use crate::od::comm::CommProfile;
     use crate::pdo::config::{SdoBatch, remap_writes};
     use crate::sdo::{SdoClient, SdoError, SdoStep};
+    use crate::{Clock, SimClock};
 
     const ID: NodeId = match NodeId::new(5) {
         Some(n) => n,

@@ -2,10 +2,11 @@
 //! thread, one cycle per period of the clock it is given, and talks to it through a bounded
 //! request queue and a state snapshot, so no caller ever waits on the bus.
 //!
-//! Requests take effect in the order they were made. A quick stop never waits behind the
-//! queue (it is a counter the thread reads every cycle, so a full queue cannot hold it back),
-//! and every queued request carries the count of quick stops made before it: the thread hands
-//! the controller each stop at its place among the queued requests. A `FaultReset` made before
+//! Requests are numbered as they are made and take effect in that order. A quick stop never
+//! waits behind the queue (the id of the latest one is a number the thread reads every cycle,
+//! so a full queue cannot hold it back), and every queued request carries the id of the latest
+//! quick stop made before it: the thread hands the controller each stop at its place among the
+//! queued requests. A `FaultReset` made before
 //! a `QuickStop` is therefore superseded by it (the controller drops what was queued before a
 //! stop), and one made after it clears it.
 //!
@@ -24,9 +25,10 @@ use std::time::Duration;
 use arm_model::{ArmConfig, ArmModel};
 use canopen::{CanBus, Clock};
 
-use crate::controller::{check_bus_for_enable, check_teach_params, request_name};
+use crate::admission;
 use crate::{
     Arm, ArmCommand, ArmError, ArmState, Controller, ControllerOptions, DriveState, DriverError,
+    RequestId,
 };
 
 /// Requests that may wait in the queue between the API and the control thread.
@@ -51,7 +53,9 @@ const SIMULATED_POLL: Duration = Duration::from_micros(100);
 #[derive(Debug)]
 pub struct CanopenArm {
     requests: SyncSender<Queued>,
-    /// Quick stops requested so far.
+    /// The id given to the last request.
+    last_id: AtomicU64,
+    /// The id of the latest quick stop requested (0: none yet).
     quick_stops: Arc<AtomicU64>,
     stop: Arc<AtomicBool>,
     state: Arc<Mutex<ArmState>>,
@@ -101,6 +105,7 @@ impl CanopenArm {
             .map_err(DriverError::Thread)?;
         Ok(CanopenArm {
             requests,
+            last_id: AtomicU64::new(0),
             quick_stops,
             stop,
             state,
@@ -120,33 +125,34 @@ impl Arm for CanopenArm {
         *self.state.lock().unwrap_or_else(PoisonError::into_inner)
     }
 
-    fn request(&self, command: ArmCommand) -> Result<(), ArmError> {
+    fn request(&self, command: ArmCommand) -> Result<RequestId, ArmError> {
         if !self.is_running() {
             return Err(ArmError::Disconnected);
         }
-        match &command {
-            // Never queued behind anything: a counter the thread reads every cycle.
-            ArmCommand::QuickStop => {
-                self.quick_stops.fetch_add(1, Ordering::AcqRel);
-                return Ok(());
-            }
-            ArmCommand::Teach(params) => check_teach_params(params)?,
-            // On the state last published; the controller checks again in its cycle.
-            ArmCommand::Enable => check_bus_for_enable(self.state().bus)?,
-            _ => {}
+        if command == ArmCommand::QuickStop {
+            // Never queued behind anything, nor behind the state's lock: a number the thread
+            // reads every cycle.
+            let id = self.last_id.fetch_add(1, Ordering::AcqRel) + 1;
+            self.quick_stops.fetch_max(id, Ordering::AcqRel);
+            return Ok(RequestId(id));
         }
-        // Read before the send: a stop counted here was made before this request.
-        let after_stops = self.quick_stops.load(Ordering::Acquire);
+        // On the state last published; the controller checks again when it takes it.
+        admission::check(&command, self.state().bus)?;
+        let id = self.last_id.fetch_add(1, Ordering::AcqRel) + 1;
+        // Read before the send: a stop seen here was made before this request.
+        let after_stop = self.quick_stops.load(Ordering::Acquire);
         let queued = Queued {
-            after_stops,
+            id: RequestId(id),
+            after_stop,
             command,
         };
-        self.requests.try_send(queued).map_err(|e| match e {
-            TrySendError::Full(_) => ArmError::QueueFull {
+        match self.requests.try_send(queued) {
+            Ok(()) => Ok(RequestId(id)),
+            Err(TrySendError::Full(_)) => Err(ArmError::QueueFull {
                 capacity: QUEUE_CAPACITY,
-            },
-            TrySendError::Disconnected(_) => ArmError::Disconnected,
-        })
+            }),
+            Err(TrySendError::Disconnected(_)) => Err(ArmError::Disconnected),
+        }
     }
 }
 
@@ -160,10 +166,11 @@ impl Drop for CanopenArm {
     }
 }
 
-/// A request in the queue, with the number of quick stops made before it.
+/// A request in the queue, with the id of the latest quick stop made before it.
 #[derive(Debug)]
 struct Queued {
-    after_stops: u64,
+    id: RequestId,
+    after_stop: u64,
     command: ArmCommand,
 }
 
@@ -174,7 +181,7 @@ struct Worker {
     clock: Arc<dyn Clock>,
     queue: Receiver<Queued>,
     quick_stops: Arc<AtomicU64>,
-    /// Quick stops handed to the controller so far.
+    /// The id of the latest quick stop handed to the controller (0: none yet).
     stops_forwarded: u64,
     stop: Arc<AtomicBool>,
     state: Arc<Mutex<ArmState>>,
@@ -204,27 +211,29 @@ impl Worker {
         // The controller's own queue is larger than ours; it refuses only when more requests
         // arrived in one cycle than both hold together.
         while let Ok(queued) = self.queue.try_recv() {
-            if queued.after_stops > self.stops_forwarded {
-                self.forward_quick_stop(queued.after_stops);
+            if queued.after_stop > self.stops_forwarded {
+                self.forward_quick_stop(queued.after_stop);
             }
-            let request = request_name(&queued.command);
-            if let Err(e) = self.controller.request(queued.command) {
-                self.controller.refuse_queued(request, &e, now);
+            let name = admission::name(&queued.command);
+            if let Err(e) = self.controller.request_as(queued.id, queued.command) {
+                self.controller.refuse_queued(queued.id, name, &e, now);
             }
         }
         // Stops made after the last queued request (or with nothing queued).
-        let stops = self.quick_stops.load(Ordering::Acquire);
-        if stops > self.stops_forwarded {
-            self.forward_quick_stop(stops);
+        let latest = self.quick_stops.load(Ordering::Acquire);
+        if latest > self.stops_forwarded {
+            self.forward_quick_stop(latest);
         }
     }
 
-    /// One quick stop stands for every stop counted up to `count`: stopping twice in a row
-    /// is stopping once.
-    fn forward_quick_stop(&mut self, count: u64) {
+    /// The quick stop `id` stands for every stop made since the last one forwarded: stopping
+    /// twice in a row is stopping once.
+    fn forward_quick_stop(&mut self, id: u64) {
         // A quick stop always finds room: it replaces whatever is queued before it.
-        let _ = self.controller.request(ArmCommand::QuickStop);
-        self.stops_forwarded = count;
+        let _ = self
+            .controller
+            .request_as(RequestId(id), ArmCommand::QuickStop);
+        self.stops_forwarded = id;
     }
 
     fn cycle(&mut self, now: Duration) {
@@ -320,7 +329,7 @@ mod tests {
             state: Arc::clone(&state),
             overruns: 0,
         };
-        bus.set_state(BusState::ErrorPassive);
+        bus.set_state(canopen::BusState::ErrorPassive);
         let seen = clock.now();
         worker.take_requests(seen);
         worker.cycle(seen);
@@ -329,7 +338,8 @@ mod tests {
 
         requests
             .send(Queued {
-                after_stops: 0,
+                id: RequestId(7),
+                after_stop: 0,
                 command: ArmCommand::Enable,
             })
             .unwrap();
@@ -342,7 +352,8 @@ mod tests {
             s.last_refusal,
             Some(Refusal {
                 at: now,
-                request: "enable",
+                request: RequestId(7),
+                command: "enable",
                 why: "the CAN bus is error-passive: wait for it to return to error-active",
                 bus: Some(BusState::ErrorPassive),
             })

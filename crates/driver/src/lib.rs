@@ -1,37 +1,28 @@
-//! The `Arm` trait, the hardware abstraction the pendant and the planner see, and what sits
-//! behind it: the CANopen backend over any `CanBus`, the safety wrappers and watchdogs, teach
-//! mode and the recorder.
+//! The CANopen backend of the arm's interface (`arm_interface::Arm`): a [`Controller`] that
+//! brings up and drives CiA 402 drives over any `canopen::CanBus`, with its safety wrappers
+//! and watchdogs and teach mode, and [`CanopenArm`], the handle that runs it on its own thread.
 //!
 //! Users of an arm see SI units only (radians, rad/s, newton-metres, seconds). Encoder
-//! increments and per-mille torques never leave the CANopen backend ([`units`] and
-//! [`process_data`] are the only modules that know them).
+//! increments and per-mille torques never leave this backend ([`units`] and [`process_data`]
+//! are the only modules that know them). The interface's types are re-exported so a user of
+//! this backend names one crate.
 
 #![warn(missing_docs)]
 
-mod arm;
 mod canopen_arm;
 mod controller;
 mod error;
-pub mod fake;
 pub mod limits;
 pub mod process_data;
-pub mod recorder;
-mod state;
-mod trajectory;
 pub mod units;
 pub mod watchdog;
 
-pub use arm::{Arm, ArmCommand, TeachParams, wait_until};
 pub use canopen_arm::{CanopenArm, QUEUE_CAPACITY, SHUTDOWN_TIMEOUT};
 pub use controller::{Controller, ControllerOptions, REQUEST_CAPACITY, teach_params};
-pub use error::{ArmError, DriverError};
-pub use fake::FakeArm;
-pub use recorder::{Recorder, RecorderError, Recording, recover};
-pub use state::{
-    ArmState, DriveState, JointIndex, Phase, Refusal, SdoFailure, StopReason, TrackProgress,
-};
-pub use trajectory::{Trajectory, TrajectoryError, TrajectoryPoint};
+pub use error::DriverError;
 
-/// The CAN controller state the driver publishes in [`ArmState::bus`] and reacts to: canopen's
-/// own type, re-exported so users of an arm need not depend on the CANopen crate.
-pub use canopen::BusState;
+pub use arm_interface::{
+    Arm, ArmCommand, ArmError, ArmState, BusState, DriveState, FakeArm, JointIndex, Phase, Refusal,
+    RequestId, SdoFailure, StopReason, TeachParams, TrackProgress, Trajectory, TrajectoryError,
+    TrajectoryPoint, admission, wait_until,
+};

@@ -20,7 +20,7 @@ use std::time::Duration;
 
 use arm_model::{Joints, MANFRED_DOF};
 
-use crate::state::JointIndex;
+use crate::JointIndex;
 
 /// How the drives are asked to move in one cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -337,14 +337,6 @@ impl<G: SetpointGuard> SetpointGuard for TorqueClamp<G> {
         self.clamped = [false; MANFRED_DOF];
         self.inner.restart();
     }
-}
-
-/// The first joint whose move from `from` to `to` is longer than its `max_step` (rad), if
-/// any: a position stream (a trajectory) must start within one cycle's step of the position
-/// in force, or its first setpoint would be a jump [`StepLimit`] rejects mid-stream. The
-/// controller and [`crate::FakeArm`] both refuse a track with it.
-pub(crate) fn first_jump(from: &Joints, to: &Joints, max_step: &Joints) -> Option<JointIndex> {
-    (0..MANFRED_DOF).find(|&j| (to[j] - from[j]).abs() > max_step[j])
 }
 
 /// The chain the CANopen backend applies to every demand, outermost first.

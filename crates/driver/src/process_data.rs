@@ -5,7 +5,7 @@
 //! driver writes [`canopen::cia402::typical_pdos`] at bring-up and the simulated drives power
 //! up with the same.
 
-use crate::state::DriveState;
+use crate::DriveState;
 
 use canopen::cia402::{State, sw};
 

@@ -16,7 +16,7 @@ use std::time::Duration;
 
 use arm_model::{Joints, MANFRED_DOF};
 
-use crate::state::{JointIndex, StopReason};
+use crate::{JointIndex, StopReason};
 
 /// Per-drive heartbeat deadlines.
 #[derive(Debug, Clone)]

@@ -178,7 +178,10 @@ fn bring_up_failures_name_the_joint_and_the_object() {
             node: 3,
             index: 0x6072,
             sub: 0,
-            failure: SdoFailure::Abort(0x0609_0031),
+            failure: SdoFailure::Abort {
+                code: 0x0609_0031,
+                meaning: "value of parameter written too high (download only)",
+            },
         },
         "q3 (node 3): configuration of object 0x6072:00 refused: abort 0x06090031 (value of \
          parameter written too high (download only))",
@@ -194,7 +197,10 @@ fn bring_up_failures_name_the_joint_and_the_object() {
             node: 2,
             index: 0x6065,
             sub: 0,
-            failure: SdoFailure::Garbled(0x0504_0001)
+            failure: SdoFailure::Garbled {
+                code: 0x0504_0001,
+                meaning: "client/server command specifier not valid or unknown",
+            },
         },
         "q2 (node 2): configuration of object 0x6065:00: the drive's answer broke the SDO \
          protocol; the master aborted with 0x05040001 (client/server command specifier not valid or unknown)",
@@ -496,7 +502,7 @@ fn requests_that_cannot_be_carried_out_are_refused_with_a_reason() {
     });
     r.request(ArmCommand::Teach(TeachParams::default()));
     r.step();
-    assert_eq!(r.ctrl.state().last_refusal.unwrap().request, "teach");
+    assert_eq!(r.ctrl.state().last_refusal.unwrap().command, "teach");
     r.arm.fault(1, 0x2310);
     r.step();
     r.step();
@@ -521,7 +527,8 @@ fn an_emergency_stops_every_joint_in_the_next_cycle() {
         r.stop_reason(),
         Some(StopReason::Emergency {
             joint: 4,
-            code: 0x4210
+            code: 0x4210,
+            meaning: canopen::emcy::meaning(0x4210),
         })
     );
     r.assert_quick_stop_within_two_cycles();
@@ -654,7 +661,7 @@ impl canopen::CanBus for Refusing<'_> {
     fn set_filters(&mut self, filters: &[canopen::Filter]) -> Result<(), canopen::BusError> {
         self.inner.set_filters(filters)
     }
-    fn state(&self) -> BusState {
+    fn state(&self) -> canopen::BusState {
         self.inner.state()
     }
     fn name(&self) -> &str {
@@ -703,7 +710,7 @@ fn error_passive_stops_a_powered_arm_in_the_cycle_it_is_seen_and_the_stop_goes_o
     for mode in MOVING {
         let mut r = Rig::moving(mode);
         let track_before = r.ctrl.state().track;
-        r.bus.set_state(BusState::ErrorPassive);
+        r.bus.set_state(canopen::BusState::ErrorPassive);
         r.step();
         let s = *r.ctrl.state();
         assert_eq!(s.phase, PASSIVE_STOP, "{mode:?}");
@@ -752,7 +759,7 @@ fn error_passive_while_enabling_stops_and_while_disabled_refuses_enable_with_the
             ..
         }
     ));
-    r.bus.set_state(BusState::ErrorPassive);
+    r.bus.set_state(canopen::BusState::ErrorPassive);
     r.step();
     assert_eq!(r.phase(), PASSIVE_STOP);
     // Quick stop reaches drives that are not enabled yet: they fall back to Switch On
@@ -772,14 +779,14 @@ fn error_passive_while_enabling_stops_and_while_disabled_refuses_enable_with_the
     // Enable is refused at once, with the state...
     assert_enable_refused_on(r.ctrl.request(ArmCommand::Enable), BusState::ErrorPassive);
     // ... and in the cycle, when the bus degraded after the request was queued.
-    r.bus.set_state(BusState::ErrorActive);
+    r.bus.set_state(canopen::BusState::ErrorActive);
     r.step();
     r.request(ArmCommand::Enable);
-    r.bus.set_state(BusState::ErrorPassive);
+    r.bus.set_state(canopen::BusState::ErrorPassive);
     r.steps(5);
     assert_eq!(r.phase(), Phase::Disabled);
     let refusal = r.ctrl.state().last_refusal.unwrap();
-    assert_eq!(refusal.request, "enable");
+    assert_eq!(refusal.command, "enable");
     assert_eq!(refusal.bus, Some(BusState::ErrorPassive));
     for d in &r.arm.drives {
         assert_eq!(d.state(), State::SwitchOnDisabled, "never powered");
@@ -790,11 +797,11 @@ fn error_passive_while_enabling_stops_and_while_disabled_refuses_enable_with_the
 fn once_the_bus_is_error_active_again_reset_and_enable_work_as_after_any_stop() {
     let mut r = Rig::new();
     r.holding();
-    r.bus.set_state(BusState::ErrorPassive);
+    r.bus.set_state(canopen::BusState::ErrorPassive);
     r.step();
     assert_eq!(r.phase(), PASSIVE_STOP);
     // Back to active: the stop stays latched (nothing is undone by itself).
-    r.bus.set_state(BusState::ErrorActive);
+    r.bus.set_state(canopen::BusState::ErrorActive);
     r.steps(10);
     assert_eq!(r.phase(), PASSIVE_STOP);
     assert_eq!(r.ctrl.state().bus, BusState::ErrorActive);
@@ -818,21 +825,21 @@ fn once_the_bus_is_error_active_again_reset_and_enable_work_as_after_any_stop() 
 fn error_warning_is_published_and_stops_nothing() {
     for mode in MOVING {
         let mut r = Rig::moving(mode);
-        r.bus.set_state(BusState::ErrorWarning);
+        r.bus.set_state(canopen::BusState::ErrorWarning);
         r.steps(20);
         assert_eq!(r.ctrl.state().bus, BusState::ErrorWarning, "{mode:?}");
         assert_eq!(r.phase(), r.expected_phase(mode), "{mode:?}");
         for d in &r.arm.drives {
             assert_eq!(d.state(), State::OperationEnabled, "{mode:?}");
         }
-        r.bus.set_state(BusState::ErrorActive);
+        r.bus.set_state(canopen::BusState::ErrorActive);
         r.step();
         assert_eq!(r.ctrl.state().bus, BusState::ErrorActive);
     }
     // Enabling on a warning bus works.
     let mut r = Rig::new();
     r.up();
-    r.bus.set_state(BusState::ErrorWarning);
+    r.bus.set_state(canopen::BusState::ErrorWarning);
     r.step();
     r.request(ArmCommand::Enable);
     r.run_until(20, "enabled on a warning bus", |r| {
@@ -851,7 +858,8 @@ fn a_drive_fault_stops_every_other_joint() {
         r.stop_reason(),
         Some(StopReason::DriveFault {
             joint: 1,
-            code: 0x2310
+            code: 0x2310,
+            meaning: canopen::emcy::meaning(0x2310),
         })
     );
     let n = r.run_until(2, "others stopped", |r| {
@@ -1099,7 +1107,10 @@ fn a_heartbeat_out_of_operational_stops_the_arm_and_an_undefined_one_is_not_a_be
             r.step();
             assert_eq!(
                 r.stop_reason(),
-                Some(StopReason::LeftOperational { joint: 3, state }),
+                Some(StopReason::LeftOperational {
+                    joint: 3,
+                    state: state.name()
+                }),
                 "{mode:?}"
             );
             r.assert_quick_stop_within_two_cycles();
@@ -1145,6 +1156,7 @@ fn an_emergency_during_bring_up_fails_it_with_the_code() {
         StopReason::Emergency {
             joint: 5,
             code: 0x3210,
+            meaning: canopen::emcy::meaning(0x3210),
         },
         "q6: emergency message, error code 0x3210 (DC link over-voltage)",
     );
@@ -1213,7 +1225,8 @@ fn an_emergency_stops_the_arm_in_every_mode_and_names_the_code() {
             r.stop_reason(),
             Some(StopReason::Emergency {
                 joint: 1,
-                code: 0x2310
+                code: 0x2310,
+                meaning: canopen::emcy::meaning(0x2310),
             }),
             "{mode:?}"
         );

@@ -282,7 +282,8 @@ fn an_emergency_on_the_bus_stops_the_arm_in_the_next_cycle() {
         r.stop_reason(),
         Some(StopReason::Emergency {
             joint: 4,
-            code: 0x4210
+            code: 0x4210,
+            meaning: canopen::emcy::meaning(0x4210),
         })
     );
     r.assert_quick_stop_within_two_cycles();
@@ -355,7 +356,7 @@ fn error_passive_mid_track_stops_the_arm_and_it_is_enabled_again_once_active() {
     assert_eq!(r.phase(), Phase::Tracking);
     let speed = max_abs(r.arm.plant().qd());
     let at_stop = r.q();
-    r.bus.set_state(BusState::ErrorPassive);
+    r.bus.set_state(canopen::BusState::ErrorPassive);
     r.step();
     assert_eq!(r.stop_reason(), Some(StopReason::BusErrorPassive));
     assert_eq!(r.ctrl.state().bus, BusState::ErrorPassive);
@@ -376,7 +377,7 @@ fn error_passive_mid_track_stops_the_arm_and_it_is_enabled_again_once_active() {
     );
 
     // Back to error-active: reset and enable as after any stop, holding where it stopped.
-    r.bus.set_state(BusState::ErrorActive);
+    r.bus.set_state(canopen::BusState::ErrorActive);
     r.step();
     assert_eq!(
         r.stop_reason(),

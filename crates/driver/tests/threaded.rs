@@ -136,7 +136,7 @@ fn the_queue_is_bounded_a_quick_stop_always_passes_and_drop_never_hangs() {
     let mut accepted = 0;
     let err = loop {
         match arm.hold() {
-            Ok(()) => accepted += 1,
+            Ok(_) => accepted += 1,
             Err(e) => break e,
         }
         assert!(accepted <= QUEUE_CAPACITY);
@@ -297,11 +297,11 @@ fn enable_on_an_error_passive_bus_is_refused_at_the_call_with_the_state() {
     let mut l = Lockstep::new();
     l.arm.bring_up().unwrap();
     l.run_until(200, "bring-up", |s| s.phase == Phase::Disabled);
-    l.bus.set_state(BusState::ErrorPassive);
+    l.bus.set_state(canopen::BusState::ErrorPassive);
     l.step();
     assert_eq!(l.arm.state().bus, BusState::ErrorPassive);
     assert_enable_refused_on(l.arm.enable(), BusState::ErrorPassive);
-    l.bus.set_state(BusState::ErrorActive);
+    l.bus.set_state(canopen::BusState::ErrorActive);
     l.step();
     l.arm.enable().unwrap();
     l.run_until(100, "enable", |s| s.phase == Phase::Holding);

@@ -6,9 +6,9 @@ use std::path::{Path as FsPath, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
-use canopen::Clock;
+use arm_interface::Clock;
+use arm_interface::{Arm, ArmCommand, ArmState, BusState, Phase, Refusal, TeachParams};
 use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
-use driver::{Arm, ArmCommand, ArmState, BusState, Phase, Refusal, TeachParams};
 use planner::trajectory::TimingLimits;
 use planner::{Demonstration, LearningParams, Path, Plan, Task};
 
@@ -851,7 +851,7 @@ impl App {
     /// Queue a request; a refusal to queue it is logged. True when it was queued.
     fn request(&mut self, command: ArmCommand, what: &str) -> bool {
         match self.arm.request(command) {
-            Ok(()) => true,
+            Ok(_) => true,
             Err(e) => {
                 self.log(Level::Fault, format!("{what}: {e}"));
                 false

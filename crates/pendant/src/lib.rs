@@ -1,6 +1,6 @@
 //! The terminal teach pendant: teach, record, learn, preview and replay, on ratatui.
 //!
-//! The pendant sees the arm only through [`driver::Arm`] (non-blocking requests and a state
+//! The pendant sees the arm only through [`arm_interface::Arm`] (non-blocking requests and a state
 //! snapshot) and, in simulation, a hand to push it with ([`SimControls`]). Planning runs on
 //! a worker thread; the UI thread only samples, draws and queues.
 //!

@@ -1,4 +1,4 @@
-//! The demonstration being recorded, through the driver's recorder (`driver::recorder`): the
+//! The demonstration being recorded, through the planner's recorder (`planner::recorder`): the
 //! file format, durability, the atomic rename and the recovery of a killed session's leftovers
 //! all live there; this module only chooses who samples and finds the leftovers.
 
@@ -6,9 +6,10 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
-use canopen::Clock;
-use driver::recorder::Recovered;
-use driver::{Arm, ArmState, Recorder, RecorderError, Recording, recover};
+use arm_interface::Clock;
+use arm_interface::{Arm, ArmState};
+use planner::recorder::Recovered;
+use planner::recorder::{Recorder, RecorderError, Recording, recover};
 
 /// Who takes the samples.
 #[derive(Debug)]

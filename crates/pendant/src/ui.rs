@@ -4,7 +4,7 @@
 
 use std::f64::consts::PI;
 
-use driver::{BusState, DriveState, Phase};
+use arm_interface::{BusState, DriveState, Phase};
 use planner::Path;
 use ratatui::buffer::Buffer;
 use ratatui::layout::{Constraint, Layout, Rect};

@@ -8,8 +8,8 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, TryRecvError, channel}
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use arm_interface::Trajectory;
 use arm_model::{ArmModel, Joints};
-use driver::Trajectory;
 use planner::{Demonstration, Environment, LearningParams, Path, Plan, Task};
 
 use planner::trajectory::{TimingLimits, joint_path, time_scale};
@@ -291,8 +291,8 @@ fn preview(
         .iter()
         .map(|a| a.name.clone())
         .collect();
-    let space =
-        arm_model::TaskSpace::new(&setup.model, &columns[..], start).map_err(|e| fail(e.to_string()))?;
+    let space = arm_model::TaskSpace::new(&setup.model, &columns[..], start)
+        .map_err(|e| fail(e.to_string()))?;
     let x = space.to_space(start);
     let path = plan
         .path_from(&x, &setup.task.path)

@@ -9,9 +9,9 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use arm_interface::{Arm, ArmCommand, BusState, FakeArm, Phase, StopReason};
 use arm_model::{ArmModel, IkOptions, IkTarget, Joints};
 use crossterm::event::{Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
-use driver::{Arm, ArmCommand, BusState, FakeArm, Phase, StopReason};
 use pendant::{Action, App, Config, JogError, SimControls};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;

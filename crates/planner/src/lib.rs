@@ -7,7 +7,7 @@
 //! [`Environment::saturated`] (plain FM²) → [`Plan::new`] (second wave D) →
 //! [`Plan::path_from`] (gradient descent) → [`joint_path`] (inverse kinematics from the arm's
 //! configuration) → [`time_scale`] (jerk-limited timing under the joint limits) → [`stream()`]
-//! (one setpoint per control cycle into any `driver::Arm`).
+//! (one setpoint per control cycle into any `arm_interface::Arm`).
 
 #![warn(missing_docs)]
 
@@ -24,6 +24,7 @@ pub mod output;
 pub mod path;
 pub mod picture;
 pub mod plan;
+pub mod recorder;
 pub mod space;
 pub mod stream;
 pub mod task;

@@ -4,12 +4,11 @@
 //!
 //! Waiting goes through a [`Pacer`] passed in, never the wall clock directly, so the same code
 //! runs against a real arm ([`WallPacer`]) and in tests on simulated time (a pacer that steps
-//! a [`driver::FakeArm`]).
+//! a [`arm_interface::FakeArm`]).
 
 use std::time::Duration;
 
-use canopen::Clock;
-use driver::{Arm, ArmError, ArmState, Phase, StopReason, TrackProgress, Trajectory};
+use arm_interface::{Arm, ArmError, ArmState, Clock, Phase, StopReason, TrackProgress, Trajectory};
 
 /// How streaming waits: the time on the arm's clock and a way to let time pass.
 pub trait Pacer {
@@ -121,47 +120,24 @@ pub fn stream(
     }
     let len = trajectory.len();
     let duration = trajectory.duration();
-    // The controller refuses a trajectory whose period is not its cycle, so this is the cycle.
-    let cycle = trajectory.period();
     let started = pacer.now();
     let deadline = duration + GRACE + duration / 4;
-    arm.track(trajectory).map_err(StreamError::Request)?;
-    // Until the control loop has taken the request, `state.track` is the previous
-    // trajectory's: with the same `len` and done, it would pass for this one's end.
-    let taken_by = started.saturating_add(cycle.saturating_mul(2));
-    let mut taken = false;
-    let mut tracking = false;
+    let id = arm.track(trajectory).map_err(StreamError::Request)?;
     let mut last_progress: Option<TrackProgress> = None;
     let mut max_error: f64 = 0.0;
     loop {
         let state = arm.state();
-        let index = state.track.map_or(0, |p| p.index);
         if let Some(r) = state.last_refusal
-            && r.request == "track"
-            && before.last_refusal != Some(r)
+            && r.request == id
         {
             return Err(StreamError::Refused { why: r.why });
         }
-        // Evidence that the loop took the request: it tracks, its progress moved (only
-        // tracking moves it, and the arm was holding), or the state is stamped two cycles
-        // after the request (requests are taken at the start of the next cycle, so a
-        // trajectory that ran between two looks, or a refusal, shows by then).
-        taken = taken
-            || state.phase == Phase::Tracking
-            || state.track != before.track
-            || state.time >= taken_by;
-        // Progress of this trajectory: seen while tracking, or done once its time has passed
-        // (a trajectory shorter than one poll may finish between two looks).
-        let ours = state.track.filter(|p| {
-            taken
-                && p.len == len
-                && (tracking
-                    || state.phase == Phase::Tracking
-                    || state.time.saturating_sub(before.time) >= duration)
-        });
+        // This trajectory's progress, once the loop has taken the request: the state names
+        // the request each progress report belongs to.
+        let ours = state.track.filter(|p| p.request == id);
+        let index = ours.map_or(0, |p| p.index);
         match state.phase {
             Phase::Tracking => {
-                tracking = true;
                 max_error = max_error.max((state.setpoint - state.position).amax());
             }
             Phase::QuickStopped { reason } => {
@@ -177,16 +153,16 @@ pub fn stream(
             last_progress = Some(p);
         }
         if let Some(p) = ours
-            && p.done()
             && state.phase == Phase::Holding
         {
-            return Ok(StreamReport {
-                duration: pacer.now().saturating_sub(started),
-                max_following_error: max_error,
-                last: state,
-            });
-        }
-        if tracking && state.phase == Phase::Holding && ours.is_none_or(|p| !p.done()) {
+            if p.done() {
+                return Ok(StreamReport {
+                    duration: pacer.now().saturating_sub(started),
+                    max_following_error: max_error,
+                    last: state,
+                });
+            }
+            // Taken, and holding before its last setpoint: something else took over.
             return Err(StreamError::Left {
                 phase: state.phase,
                 index,

@@ -33,8 +33,8 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
+use arm_interface::{Trajectory, TrajectoryError, TrajectoryPoint};
 use arm_model::{ArmModel, Joints, MANFRED_DOF, TaskSpace, TaskSpaceError};
-use driver::{Trajectory, TrajectoryError, TrajectoryPoint};
 
 use crate::path::Path;
 

@@ -10,8 +10,8 @@ use std::time::Duration;
 use arm_model::{ArmConfig, ArmModel, Joints, TaskSpace};
 use canopen::{Clock, InProcessBus, SystemClock};
 use driver::{
-    Arm, ArmCommand, ArmError, ArmState, CanopenArm, ControllerOptions, FakeArm, Phase, StopReason,
-    TrackProgress, Trajectory, TrajectoryPoint, wait_until,
+    Arm, ArmCommand, ArmError, ArmState, CanopenArm, ControllerOptions, FakeArm, Phase, RequestId,
+    StopReason, TrackProgress, Trajectory, TrajectoryPoint, wait_until,
 };
 use planner::{
     Environment, Pacer, StreamError, TimingLimits, WallPacer, joint_path, plan_task, stream,
@@ -165,9 +165,14 @@ impl Arm for NextCycleArm {
     fn state(&self) -> ArmState {
         self.inner.state()
     }
-    fn request(&self, command: ArmCommand) -> Result<(), ArmError> {
-        self.queued.lock().unwrap().push(command);
-        Ok(())
+    /// The id the fake will give the request when the next cycle hands it over (it numbers
+    /// requests from 1 in the order it gets them).
+    fn request(&self, command: ArmCommand) -> Result<RequestId, ArmError> {
+        let mut queued = self.queued.lock().unwrap();
+        queued.push(command);
+        Ok(RequestId(
+            (self.inner.requests().len() + queued.len()) as u64,
+        ))
     }
 }
 
@@ -207,7 +212,14 @@ fn the_previous_trajectorys_end_does_not_pass_for_this_ones_before_the_loop_take
         &mut |_, _| {},
     )
     .unwrap();
-    assert_eq!(report.last.track, Some(TrackProgress { index: 0, len: 1 }));
+    assert_eq!(
+        report.last.track,
+        Some(TrackProgress {
+            request: RequestId(3),
+            index: 0,
+            len: 1
+        })
+    );
     assert_eq!(arm.inner.requests().len(), 3, "bring-up, enable, track");
 
     // The same length, away from the arm: the loop will refuse it at its next cycle. Until

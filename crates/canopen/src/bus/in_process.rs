@@ -315,8 +315,8 @@ impl CanBus for InProcessEndpoint {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{SimClock, SystemClock};
     use crate::id::CobId;
+    use crate::{SimClock, SystemClock};
 
     fn frame(id: u16, b: u8) -> CanFrame {
         CanFrame::new(CobId::new(id).unwrap(), &[b]).unwrap()

@@ -6,8 +6,8 @@
 use std::time::Duration;
 
 use super::{State, cw, obj};
-use crate::bus::CanBus;
 use crate::Clock;
+use crate::bus::CanBus;
 use crate::id::NodeId;
 use crate::sdo::{SdoClient, SdoError};
 

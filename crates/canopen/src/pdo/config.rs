@@ -6,8 +6,8 @@ use std::collections::VecDeque;
 use std::time::Duration;
 
 use super::{MappingEntry, Pdo, PdoCobId, PdoDirection, TransmissionType};
-use crate::bus::CanBus;
 use crate::Clock;
+use crate::bus::CanBus;
 use crate::frame::CanFrame;
 use crate::id::{CobId, NodeId, ObjectAddr};
 use crate::sdo::{SdoClient, SdoError, SdoStep};

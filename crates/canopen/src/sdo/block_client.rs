@@ -12,8 +12,8 @@ use std::time::Duration;
 use super::client::MAX_UPLOAD;
 use super::codec::{BlockSegment, MAX_BLKSIZE, SdoRequest, SdoResponse, crc16, is_abort};
 use super::{AbortCode, SdoClient, SdoError, SdoStep};
-use crate::bus::CanBus;
 use crate::Clock;
+use crate::bus::CanBus;
 use crate::frame::CanFrame;
 use crate::id::{CobId, NodeId, ObjectAddr};
 

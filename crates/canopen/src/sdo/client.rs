@@ -9,8 +9,8 @@ use std::time::Duration;
 
 use super::codec::{InitPayload, SdoRequest, SdoResponse, Segment};
 use super::{AbortCode, SdoError};
-use crate::bus::CanBus;
 use crate::Clock;
+use crate::bus::CanBus;
 use crate::frame::CanFrame;
 use crate::id::{CobId, NodeId, ObjectAddr};
 use crate::od::Primitive;

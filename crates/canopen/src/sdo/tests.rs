@@ -8,10 +8,10 @@ use proptest::prelude::*;
 
 use super::*;
 use crate::bus::{CanBus, InProcessBus, InProcessEndpoint};
-use crate::{Clock, SimClock, SystemClock};
 use crate::frame::CanFrame;
 use crate::id::{CobId, NodeId, ObjectAddr};
 use crate::od::{Entry, Object, ObjectDictionary, Value};
+use crate::{Clock, SimClock, SystemClock};
 
 const NODE: NodeId = match NodeId::new(5) {
     Some(n) => n,

@@ -16,8 +16,8 @@ use canopen::sdo::{AbortCode, SdoClient, SdoError, SdoStep};
 
 use super::ControllerOptions;
 use crate::process_data::mode;
-use crate::state::{DriveState, JointIndex, Phase, SdoFailure, StopReason};
 use crate::units::JointScale;
+use crate::{DriveState, JointIndex, Phase, SdoFailure, StopReason};
 
 /// 0x1000 device type: the low 16 bits name the device profile; 402 = drives.
 const DEVICE_TYPE: ObjectAddr = ObjectAddr::new(0x1000, 0);
@@ -266,8 +266,17 @@ fn step_addr(step: &ConfigStep) -> ObjectAddr {
 fn sdo_failure(joint: JointIndex, node: NodeId, addr: ObjectAddr, error: &SdoError) -> StopReason {
     let failure = match error {
         SdoError::Timeout { .. } => SdoFailure::NoAnswer,
-        SdoError::ServerAbort { code, .. } => SdoFailure::Abort(code.code()),
-        other => SdoFailure::Garbled(other.abort_code().unwrap_or(AbortCode::General).code()),
+        SdoError::ServerAbort { code, .. } => SdoFailure::Abort {
+            code: code.code(),
+            meaning: code.message(),
+        },
+        other => {
+            let code = other.abort_code().unwrap_or(AbortCode::General);
+            SdoFailure::Garbled {
+                code: code.code(),
+                meaning: code.message(),
+            }
+        }
     };
     StopReason::Configuration {
         joint,

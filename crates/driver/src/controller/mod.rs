@@ -43,19 +43,20 @@ use canopen::emcy::Emergency;
 use canopen::id::{CobId, NodeId};
 use canopen::nmt::{HeartbeatProducer, NmtState};
 use canopen::sync::Sync;
-use canopen::{BusError, BusState, CanBus, CanFrame};
+use canopen::{BusError, CanBus, CanFrame};
 
 use self::bringup::{BringUp, ConfigStep, Ready};
 use crate::limits::{self, Demand, DemandMode, Limits, SetpointGuard};
 use canopen::cia402::cw;
 use canopen::cia402::master::{EnableError, EnableStep, Enabler};
 
+use crate::admission::{self, Situation, Standing, Verdict};
 use crate::process_data::{self, Rpdo1, Rpdo2, SW_FOLLOWING_ERROR, Tpdo1, Tpdo2, mode};
 use crate::units::JointScale;
 use crate::watchdog::{FollowingErrorWatch, HeartbeatWatch, MotionWatch, ProcessDataWatch};
 use crate::{
-    ArmCommand, ArmError, ArmState, DriveState, DriverError, Phase, Refusal, StopReason,
-    TeachParams, TrackProgress, Trajectory,
+    ArmCommand, ArmError, ArmState, BusState, DriveState, DriverError, Phase, Refusal, RequestId,
+    StopReason, TeachParams, TrackProgress, Trajectory,
 };
 
 /// Tuning of the control loop that is not in the arm's config. The defaults suit EPOS-class
@@ -183,8 +184,6 @@ const MAX_FRAMES_PER_CYCLE: usize = 512;
 const TX_CAPACITY: usize = 64;
 /// Requests that may wait for the next cycle.
 pub const REQUEST_CAPACITY: usize = 32;
-/// Slack when comparing a trajectory's period with the cycle.
-const PERIOD_TOLERANCE: Duration = Duration::from_micros(1);
 
 /// Where the arm's life cycle stands, inside the controller.
 #[derive(Debug)]
@@ -288,7 +287,11 @@ pub struct Controller {
     motion: MotionWatch,
 
     life: Life,
-    requests: VecDeque<ArmCommand>,
+    requests: VecDeque<(RequestId, ArmCommand)>,
+    /// The id given to the last request made through [`Controller::request`].
+    last_id: RequestId,
+    /// Each joint's velocity limit (rad/s), for where a trajectory may start.
+    velocity_max: Joints,
     master_heartbeat: Option<HeartbeatProducer>,
     tx: Vec<CanFrame>,
     measured: Measurements,
@@ -415,6 +418,8 @@ impl Controller {
             config_steps,
             life: Life::Offline,
             requests: VecDeque::with_capacity(REQUEST_CAPACITY),
+            last_id: RequestId::default(),
+            velocity_max: vmax,
             master_heartbeat: None,
             tx: Vec::with_capacity(TX_CAPACITY),
             measured: Measurements {
@@ -480,15 +485,20 @@ impl Controller {
         self.state.overruns = overruns;
     }
 
-    /// Queues `command` for the next cycle. Fails only when the request is malformed, the
-    /// queue is full, or it is an `Enable` while the bus state seen last cycle forbids power
-    /// ([`ArmError::BusDegraded`]); a quick stop always finds room (it replaces the queue).
-    pub fn request(&mut self, command: ArmCommand) -> Result<(), ArmError> {
-        match &command {
-            ArmCommand::Teach(params) => check_teach_params(params)?,
-            ArmCommand::Enable => check_bus_for_enable(self.bus_state)?,
-            _ => {}
-        }
+    /// Queues `command` for the next cycle under the next id. Fails only when
+    /// [`admission::check`] does (with the bus state seen last cycle) or the queue is full; a
+    /// quick stop always finds room (it replaces the queue).
+    pub fn request(&mut self, command: ArmCommand) -> Result<RequestId, ArmError> {
+        let id = self.last_id.next();
+        self.request_as(id, command)?;
+        self.last_id = id;
+        Ok(id)
+    }
+
+    /// As [`Controller::request`], under an id the caller gave (the [`crate::CanopenArm`]
+    /// handle numbers requests as they are made, before its thread hands them over).
+    pub fn request_as(&mut self, id: RequestId, command: ArmCommand) -> Result<(), ArmError> {
+        admission::check(&command, self.bus_state)?;
         if matches!(command, ArmCommand::QuickStop) {
             self.requests.clear();
         } else if self.requests.len() >= REQUEST_CAPACITY {
@@ -496,7 +506,7 @@ impl Controller {
                 capacity: REQUEST_CAPACITY,
             });
         }
-        self.requests.push_back(command);
+        self.requests.push_back((id, command));
         Ok(())
     }
 
@@ -514,14 +524,14 @@ impl Controller {
                 self.process_data.received(joint);
             }
         }
-        self.bus_state = bus.state();
+        self.bus_state = published(bus.state());
         if std::mem::take(&mut self.bus_off_pending) || self.bus_state == BusState::BusOff {
             self.raise(StopReason::BusOff);
         } else if self.bus_state == BusState::ErrorPassive && self.under_power() {
             self.raise(StopReason::BusErrorPassive);
         }
-        while let Some(command) = self.requests.pop_front() {
-            self.apply(command, now);
+        while let Some((id, command)) = self.requests.pop_front() {
+            self.apply(id, command, now);
         }
 
         match &mut self.life {
@@ -550,49 +560,63 @@ impl Controller {
         matches!(&self.life, Life::Running(m) if m.powered() || matches!(m, Mode::Enabling { .. }))
     }
 
-    fn refuse(&mut self, now: Duration, request: &'static str, why: &'static str) {
+    /// Records, as [`ArmState::last_refusal`], request `id` that [`Controller::request_as`]
+    /// rejected with `error` after the caller of an [`crate::Arm`] had already been given its
+    /// id ([`crate::CanopenArm`] checks on the last published state, its thread hands the
+    /// request over a cycle later): the published state is then the only place it can show.
+    pub(crate) fn refuse_queued(
+        &mut self,
+        id: RequestId,
+        command: &'static str,
+        error: &ArmError,
+        now: Duration,
+    ) {
+        let refused = match error {
+            ArmError::BusDegraded { state, .. } => admission::bus_refusal(*state),
+            _ => None,
+        };
+        let (why, bus) = match (refused, error) {
+            (Some(r), _) => (r.why, r.bus),
+            (None, ArmError::QueueFull { .. }) => (
+                "more requests arrived in one cycle than the control loop queues",
+                None,
+            ),
+            (None, ArmError::TeachParams { .. }) => ("the teach parameters are out of range", None),
+            (None, _) => ("the control loop could not take it", None),
+        };
         self.state.last_refusal = Some(Refusal {
             at: now,
-            request,
+            request: id,
+            command,
             why,
-            bus: None,
+            bus,
         });
     }
 
-    /// A refusal because of the bus state (the request was queued before it was seen).
-    fn refuse_on_bus(&mut self, now: Duration, request: &'static str) {
-        self.state.last_refusal = Some(bus_refusal(now, request, self.bus_state));
-    }
-
-    /// Records, as [`ArmState::last_refusal`], a request that [`Controller::request`]
-    /// rejected with `error` after the caller of an [`crate::Arm`] had already been told it
-    /// was queued ([`crate::CanopenArm`] checks on the last published state, its thread hands
-    /// the request over a cycle later): the published state is then the only place it can show.
-    /// `request` is the request's name ([`request_name`]).
-    pub(crate) fn refuse_queued(&mut self, request: &'static str, error: &ArmError, now: Duration) {
-        self.state.last_refusal = Some(match error {
-            ArmError::BusDegraded { state, .. } => bus_refusal(now, request, *state),
-            ArmError::QueueFull { .. } => Refusal {
-                at: now,
-                request,
-                why: "more requests arrived in one cycle than the control loop queues",
-                bus: None,
+    /// Where the controller stands, for the admission policy.
+    fn situation(&self) -> Situation {
+        let standing = match &self.life {
+            Life::Offline => Standing::Offline,
+            Life::BringingUp(_) => Standing::BringingUp,
+            Life::Failed(_) => Standing::Failed,
+            Life::Running(mode) => match mode {
+                Mode::Disabled => Standing::Disabled,
+                Mode::Enabling { .. } => Standing::Enabling,
+                Mode::Holding { .. } => Standing::Holding,
+                Mode::Teaching { .. } => Standing::Teaching,
+                Mode::Tracking { .. } => Standing::Tracking,
+                Mode::QuickStopped { .. } => Standing::QuickStopped,
+                Mode::Resetting { .. } => Standing::Resetting,
             },
-            ArmError::TeachParams { .. } => Refusal {
-                at: now,
-                request,
-                why: "the teach parameters are out of range",
-                bus: None,
-            },
-            ArmError::Disconnected | ArmError::Timeout { .. } | ArmError::SimulatedClock { .. } => {
-                Refusal {
-                    at: now,
-                    request,
-                    why: "the control loop could not take it",
-                    bus: None,
-                }
-            }
-        });
+        };
+        Situation {
+            standing,
+            bus: self.bus_state,
+            drive_fault: self.measured.drives.contains(&DriveState::Fault),
+            cycle: Some(self.period),
+            position: self.position_reference(),
+            velocity_max: self.velocity_max,
+        }
     }
 
     // ---- receiving -------------------------------------------------------------------
@@ -670,7 +694,10 @@ impl Controller {
                     // Its PDOs have stopped (its own consumer of the master's heartbeat, or
                     // another master): stop now rather than after the stale-data limit.
                     (Life::Running(_), NmtState::Stopped | NmtState::PreOperational) => {
-                        self.raise(StopReason::LeftOperational { joint, state })
+                        self.raise(StopReason::LeftOperational {
+                            joint,
+                            state: state.name(),
+                        })
                     }
                     _ => {}
                 }
@@ -684,6 +711,7 @@ impl Controller {
                     self.raise(StopReason::Emergency {
                         joint,
                         code: emcy.error_code,
+                        meaning: canopen::emcy::meaning(emcy.error_code),
                     });
                 }
                 Ok(_) => {}
@@ -722,74 +750,52 @@ impl Controller {
 
     // ---- requests ----------------------------------------------------------------------
 
-    fn apply(&mut self, command: ArmCommand, now: Duration) {
-        let powered = matches!(&self.life, Life::Running(m) if m.powered());
+    fn apply(&mut self, id: RequestId, command: ArmCommand, now: Duration) {
+        match admission::admit(&command, &self.situation()) {
+            Verdict::Moot => return,
+            Verdict::Refuse(refused) => {
+                self.state.last_refusal = Some(Refusal {
+                    at: now,
+                    request: id,
+                    command: admission::name(&command),
+                    why: refused.why,
+                    bus: refused.bus,
+                });
+                return;
+            }
+            Verdict::Admit => {}
+        }
+        if command != ArmCommand::RefreshEnabling {
+            self.state.request = Some(id);
+        }
         match command {
-            ArmCommand::QuickStop => match &mut self.life {
-                Life::Running(Mode::QuickStopped { .. }) => {}
+            ArmCommand::QuickStop => match &self.life {
                 Life::Running(_) => self.raise(StopReason::Requested),
                 Life::Offline | Life::BringingUp(_) | Life::Failed(_) => {
                     self.life = Life::Failed(StopReason::Requested)
                 }
             },
-            ArmCommand::BringUp => {
-                let may = match &self.life {
-                    Life::Offline | Life::Failed(_) => true,
-                    Life::Running(m) => !m.powered() && !matches!(m, Mode::Enabling { .. }),
-                    Life::BringingUp(_) => false,
-                };
-                if may {
-                    self.start_bring_up(now);
-                } else if !matches!(self.life, Life::BringingUp(_)) {
-                    self.refuse(now, "bring-up", "disable the arm first");
-                }
+            ArmCommand::BringUp => self.start_bring_up(now),
+            ArmCommand::Enable => {
+                let timeout = self.options.enable_timeout;
+                let enablers = self.nodes.map(|n| Enabler::new(n, timeout));
+                self.set_mode(Mode::Enabling {
+                    target: self.measured.position,
+                    enablers,
+                });
             }
-            ArmCommand::Enable => match &self.life {
-                Life::Running(Mode::Disabled) => {
-                    if check_bus_for_enable(self.bus_state).is_err() {
-                        self.refuse_on_bus(now, "enable");
-                    } else if self.measured.drives.contains(&DriveState::Fault) {
-                        self.refuse(now, "enable", "a drive is in fault: reset it first");
-                    } else {
-                        let timeout = self.options.enable_timeout;
-                        let enablers = self.nodes.map(|n| Enabler::new(n, timeout));
-                        self.set_mode(Mode::Enabling {
-                            target: self.measured.position,
-                            enablers,
-                        });
-                    }
-                }
-                Life::Running(m) if m.powered() || matches!(m, Mode::Enabling { .. }) => {}
-                Life::Running(Mode::QuickStopped { .. } | Mode::Resetting { .. })
-                | Life::Failed(_) => self.refuse(now, "enable", "reset the quick stop first"),
-                _ => self.refuse(now, "enable", "the arm is not brought up"),
-            },
-            ArmCommand::Disable => match &self.life {
-                Life::Running(Mode::QuickStopped { .. } | Mode::Resetting { .. }) => {
-                    self.refuse(now, "disable", "reset the quick stop first")
-                }
-                Life::Running(_) => self.set_mode(Mode::Disabled),
-                _ => {}
-            },
+            ArmCommand::Disable => self.set_mode(Mode::Disabled),
             ArmCommand::Hold => {
-                if powered {
-                    let hold = self.position_reference();
-                    self.set_mode(Mode::Holding { hold });
-                } else {
-                    self.refuse(now, "hold", "the drives are not enabled");
-                }
+                let hold = self.position_reference();
+                self.set_mode(Mode::Holding { hold });
             }
             ArmCommand::Teach(params) => {
-                if powered {
-                    let hold = Some(self.position_reference());
-                    self.set_mode(Mode::Teaching {
-                        params,
-                        enabled_until: None,
-                        hold,
-                    });
-                } else {
-                    self.refuse(now, "teach", "the drives are not enabled");
-                }
+                let hold = Some(self.position_reference());
+                self.set_mode(Mode::Teaching {
+                    params,
+                    enabled_until: None,
+                    hold,
+                });
             }
             ArmCommand::RefreshEnabling => {
                 if let Life::Running(Mode::Teaching {
@@ -802,41 +808,19 @@ impl Controller {
                 }
             }
             ArmCommand::Track(trajectory) => {
-                if !powered {
-                    self.refuse(now, "track", "the drives are not enabled");
-                } else if trajectory.period().abs_diff(self.period) > PERIOD_TOLERANCE {
-                    self.refuse(
-                        now,
-                        "track",
-                        "the trajectory's period is not the control cycle",
-                    );
-                } else {
-                    let from = self.position_reference();
-                    let max_step = self.limits.inner().max_step();
-                    if limits::first_jump(&from, &trajectory.first().position, max_step).is_some() {
-                        self.refuse(
-                            now,
-                            "track",
-                            "the trajectory does not start at the current pose",
-                        );
-                    } else {
-                        self.state.track = Some(TrackProgress {
-                            index: 0,
-                            len: trajectory.len(),
-                        });
-                        self.set_mode(Mode::Tracking {
-                            trajectory,
-                            index: 0,
-                        });
-                    }
-                }
+                self.state.track = Some(TrackProgress {
+                    request: id,
+                    index: 0,
+                    len: trajectory.len(),
+                });
+                self.set_mode(Mode::Tracking {
+                    trajectory,
+                    index: 0,
+                });
             }
             ArmCommand::FaultReset => match &self.life {
-                Life::Running(Mode::QuickStopped { .. }) => {
-                    self.set_mode(Mode::Resetting { since: now })
-                }
                 Life::Failed(_) => self.life = Life::Offline,
-                _ => {}
+                _ => self.set_mode(Mode::Resetting { since: now }),
             },
         }
     }
@@ -948,6 +932,7 @@ impl Controller {
                         self.raise(StopReason::DriveFault {
                             joint,
                             code: m.error_code[joint],
+                            meaning: canopen::emcy::meaning(m.error_code[joint]),
                         })
                     }
                     drive => self.raise(StopReason::DriveDisabled { joint, drive }),
@@ -1082,6 +1067,7 @@ impl Controller {
                         reason: StopReason::DriveFault {
                             joint,
                             code: m.error_code[joint],
+                            meaning: canopen::emcy::meaning(m.error_code[joint]),
                         },
                     });
                     word = [cw::QUICK_STOP; MANFRED_DOF];
@@ -1141,10 +1127,9 @@ impl Controller {
                 let points = trajectory.points();
                 let i = (*index).min(points.len().saturating_sub(1));
                 let point = points.get(i).copied();
-                self.state.track = Some(TrackProgress {
-                    index: i,
-                    len: points.len(),
-                });
+                if let Some(track) = &mut self.state.track {
+                    track.index = i;
+                }
                 *index = i + 1;
                 match point {
                     Some(p) => {
@@ -1285,75 +1270,14 @@ impl Controller {
     }
 }
 
-/// The refusal of `request` because the bus is in `bus` (error-passive or bus-off).
-fn bus_refusal(at: Duration, request: &'static str, bus: BusState) -> Refusal {
-    let why = match bus {
-        BusState::BusOff => "the CAN bus is bus-off: wait for it to return to error-active",
-        _ => "the CAN bus is error-passive: wait for it to return to error-active",
-    };
-    Refusal {
-        at,
-        request,
-        why,
-        bus: Some(bus),
-    }
-}
-
-/// A request's name as refusals give it.
-pub(crate) fn request_name(command: &ArmCommand) -> &'static str {
-    match command {
-        ArmCommand::BringUp => "bring-up",
-        ArmCommand::Enable => "enable",
-        ArmCommand::Disable => "disable",
-        ArmCommand::Hold => "hold",
-        ArmCommand::Teach(_) => "teach",
-        ArmCommand::RefreshEnabling => "refresh enabling",
-        ArmCommand::Track(_) => "track",
-        ArmCommand::QuickStop => "quick stop",
-        ArmCommand::FaultReset => "fault reset",
-    }
-}
-
-/// `Enable` needs a bus that still signals errors and delivers frames: error-active or
-/// error-warning (see the module documentation).
-pub(crate) fn check_bus_for_enable(state: BusState) -> Result<(), ArmError> {
+/// The transport's CAN controller state as the arm publishes it.
+fn published(state: canopen::BusState) -> BusState {
     match state {
-        BusState::ErrorActive | BusState::ErrorWarning => Ok(()),
-        BusState::ErrorPassive | BusState::BusOff => Err(ArmError::BusDegraded {
-            request: "enable",
-            state,
-        }),
+        canopen::BusState::ErrorActive => BusState::ErrorActive,
+        canopen::BusState::ErrorWarning => BusState::ErrorWarning,
+        canopen::BusState::ErrorPassive => BusState::ErrorPassive,
+        canopen::BusState::BusOff => BusState::BusOff,
     }
-}
-
-pub(crate) fn check_teach_params(params: &TeachParams) -> Result<(), ArmError> {
-    if !(0.0..=1.0).contains(&params.friction_compensation) {
-        return Err(ArmError::TeachParams {
-            field: "friction_compensation",
-            problem: format!("must lie in 0..=1, got {}", params.friction_compensation),
-        });
-    }
-    if let Some(j) = params
-        .damping
-        .iter()
-        .position(|d| !(d.is_finite() && *d >= 0.0))
-    {
-        return Err(ArmError::TeachParams {
-            field: "damping",
-            problem: format!(
-                "q{}: {} is not a non-negative damping in N m s/rad",
-                j + 1,
-                params.damping[j]
-            ),
-        });
-    }
-    if params.enabling_timeout.is_zero() {
-        return Err(ArmError::TeachParams {
-            field: "enabling_timeout",
-            problem: "must be positive".to_owned(),
-        });
-    }
-    Ok(())
 }
 
 /// Teach parameters from the arm's config (`[teach]`), for callers that have no others.

@@ -10,7 +10,9 @@ use std::time::Duration;
 
 use arm_model::{ArmConfig, ArmModel};
 use canopen::{CanBus, Clock, InProcessBus, InProcessEndpoint, SimClock};
-use driver::{ArmCommand, ArmError, BusState, Controller, ControllerOptions, Phase, StopReason};
+use driver::{
+    ArmCommand, ArmError, BusState, Controller, ControllerOptions, Phase, RequestId, StopReason,
+};
 use sim::{PowerState, SimArm};
 
 /// config/arm/manfred.toml, the arm every test drives.
@@ -170,7 +172,7 @@ impl<D: Drives> Rig<D> {
 
 /// Asserts that `result` is `Enable` refused at the call because the bus is in `state`, with a
 /// message that names the state (the controller, `CanopenArm` and `FakeArm` all refuse so).
-pub fn assert_enable_refused_on(result: Result<(), ArmError>, state: BusState) {
+pub fn assert_enable_refused_on(result: Result<RequestId, ArmError>, state: BusState) {
     let err = result.unwrap_err();
     assert!(
         matches!(err, ArmError::BusDegraded { request: "enable", state: got } if got == state),

@@ -69,7 +69,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if let Some(dir) = &args.eds {
         // The arm description and its URDF are this run's inputs: never written over.
-        let urdf = arm_model::ArmConfig::load(&args.arm).map(|c| c.urdf_path()).ok();
+        let urdf = arm_model::ArmConfig::load(&args.arm)
+            .map(|c| c.urdf_path())
+            .ok();
         let inputs: Vec<fileio::FileId> = [Some(args.arm.as_path()), urdf.as_deref()]
             .into_iter()
             .flatten()

@@ -7,7 +7,7 @@
 use std::time::Duration;
 
 use arm_model::Joints;
-use canopen::Clock;
+use clock::Clock;
 
 use crate::{ArmError, ArmState, Trajectory};
 
@@ -32,6 +32,25 @@ impl Default for TeachParams {
             friction_compensation: 0.0,
             enabling_timeout: Duration::from_millis(300),
         }
+    }
+}
+
+/// A request's identity: ids increase in the order the requests were made on one arm, from 1.
+/// The published state names the request in effect, each refusal and each trajectory's
+/// progress by it, so a caller knows the outcome of its own request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+pub struct RequestId(pub u64);
+
+impl RequestId {
+    /// The id after this one.
+    pub fn next(self) -> RequestId {
+        RequestId(self.0.saturating_add(1))
+    }
+}
+
+impl std::fmt::Display for RequestId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "#{}", self.0)
     }
 }
 
@@ -67,50 +86,51 @@ pub trait Arm: Send + Sync {
     /// The latest state the control loop published.
     fn state(&self) -> ArmState;
 
-    /// Queue a request for the control loop's next cycle. Fails only when the request cannot
-    /// even be queued (the control loop is gone, the queue is full, the request is malformed,
-    /// an `Enable` on a bus the last published state shows degraded). Requests take effect in
-    /// the order they were made.
-    fn request(&self, command: ArmCommand) -> Result<(), ArmError>;
+    /// Queue a request for the control loop's next cycle and return its id. Fails only when
+    /// the request cannot even be queued (the control loop is gone, the queue is full,
+    /// [`crate::admission::check`] fails on it). Requests take effect in the order they were
+    /// made; whether the loop admits one is [`crate::admission::admit`]'s to say.
+    fn request(&self, command: ArmCommand) -> Result<RequestId, ArmError>;
 
     // Shorthands for `request`: each queues the command of the same name (see
     // [`ArmCommand`] for what it does and when it is refused); the outcome shows in
-    // `state().phase` or `state().last_refusal`, never in the return value.
+    // `state()`, by the returned id: `request` once admitted, `last_refusal` if refused,
+    // `track` for a trajectory's progress.
 
     /// [`ArmCommand::BringUp`].
-    fn bring_up(&self) -> Result<(), ArmError> {
+    fn bring_up(&self) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::BringUp)
     }
     /// [`ArmCommand::Enable`].
-    fn enable(&self) -> Result<(), ArmError> {
+    fn enable(&self) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::Enable)
     }
     /// [`ArmCommand::Disable`].
-    fn disable(&self) -> Result<(), ArmError> {
+    fn disable(&self) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::Disable)
     }
     /// [`ArmCommand::Hold`].
-    fn hold(&self) -> Result<(), ArmError> {
+    fn hold(&self) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::Hold)
     }
     /// [`ArmCommand::Teach`].
-    fn teach(&self, params: TeachParams) -> Result<(), ArmError> {
+    fn teach(&self, params: TeachParams) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::Teach(params))
     }
     /// [`ArmCommand::RefreshEnabling`].
-    fn refresh_enabling(&self) -> Result<(), ArmError> {
+    fn refresh_enabling(&self) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::RefreshEnabling)
     }
     /// [`ArmCommand::Track`].
-    fn track(&self, trajectory: Trajectory) -> Result<(), ArmError> {
+    fn track(&self, trajectory: Trajectory) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::Track(trajectory))
     }
     /// [`ArmCommand::QuickStop`].
-    fn quick_stop(&self) -> Result<(), ArmError> {
+    fn quick_stop(&self) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::QuickStop)
     }
     /// [`ArmCommand::FaultReset`].
-    fn fault_reset(&self) -> Result<(), ArmError> {
+    fn fault_reset(&self) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::FaultReset)
     }
 }

@@ -4,7 +4,8 @@ use std::fmt;
 use std::time::Duration;
 
 use arm_model::{Isometry3, Joints, MANFRED_DOF};
-use canopen::BusState;
+
+use crate::{BusState, RequestId};
 
 /// A joint, by its position in the chain (0 = the base joint). Printed as `q1`..`q6`, the
 /// names the recorder and the task files use.
@@ -85,16 +86,17 @@ pub enum StopReason {
         /// The drive (the first one found).
         joint: JointIndex,
         /// Consecutive cycles without both TPDO1 and TPDO2 from it: the
-        /// [`crate::ControllerOptions::stale_cycles`] limit when it is raised.
+        /// backend's limit (the CANopen driver's `stale_cycles` option) when it is raised.
         cycles: u32,
     },
     /// A drive sent an emergency message.
     Emergency {
         /// The drive that sent it.
         joint: JointIndex,
-        /// The EMCY error code (CiA 301 / 402 code, e.g. 0x8611 following error); the message
-        /// says what it means.
+        /// The EMCY error code (CiA 301 / 402 code, e.g. 0x8611 following error).
         code: u16,
+        /// What the code means, from the backend's table of codes (the message says it).
+        meaning: &'static str,
     },
     /// A drive reported a fault (CiA 402 Fault or Fault Reaction Active) while powered or
     /// being enabled, with its error code 0x603F.
@@ -103,6 +105,8 @@ pub enum StopReason {
         joint: JointIndex,
         /// Its error code (0x603F, as mapped in TPDO2).
         code: u16,
+        /// What the code means, from the backend's table of codes (the message says it).
+        meaning: &'static str,
     },
     /// The joint lagged its setpoint by more than the following-error window, rad.
     FollowingError {
@@ -119,8 +123,8 @@ pub enum StopReason {
     LimitViolation {
         /// The joint (the lowest index at fault).
         joint: JointIndex,
-        /// `"position"` or `"position step per cycle"` (a rejected setpoint, see
-        /// [`crate::limits`]), `"measured velocity"` or `"measured position"` (the watchdog).
+        /// `"position"` or `"position step per cycle"` (a rejected setpoint, the CANopen
+        /// driver's `limits`), `"measured velocity"` or `"measured position"` (the watchdog).
         what: &'static str,
         /// The offending value: rad for positions and steps, rad/s for velocity.
         value: f64,
@@ -163,8 +167,9 @@ pub enum StopReason {
     LeftOperational {
         /// The drive.
         joint: JointIndex,
-        /// The NMT state its heartbeat reports: stopped or pre-operational.
-        state: canopen::nmt::NmtState,
+        /// The NMT state its heartbeat reports, as CiA 301 names it: `"stopped"` or
+        /// `"pre-operational"`.
+        state: &'static str,
     },
     /// The CAN controller went bus-off.
     BusOff,
@@ -228,22 +233,24 @@ impl fmt::Display for StopReason {
                 "q{}: no process data from the drive for {cycles} cycles",
                 joint + 1
             ),
-            StopReason::Emergency { joint, code } => {
-                write!(
-                    f,
-                    "q{}: emergency message, error code {code:#06x} ({})",
-                    joint + 1,
-                    canopen::emcy::meaning(*code)
-                )
-            }
-            StopReason::DriveFault { joint, code } => {
-                write!(
-                    f,
-                    "q{}: drive fault, error code {code:#06x} ({})",
-                    joint + 1,
-                    canopen::emcy::meaning(*code)
-                )
-            }
+            StopReason::Emergency {
+                joint,
+                code,
+                meaning,
+            } => write!(
+                f,
+                "q{}: emergency message, error code {code:#06x} ({meaning})",
+                joint + 1
+            ),
+            StopReason::DriveFault {
+                joint,
+                code,
+                meaning,
+            } => write!(
+                f,
+                "q{}: drive fault, error code {code:#06x} ({meaning})",
+                joint + 1
+            ),
             StopReason::FollowingError { joint, error } => write!(
                 f,
                 "q{}: following error {:.2} deg",
@@ -315,15 +322,13 @@ impl fmt::Display for StopReason {
                         f,
                         "no answer to the configuration of object {index:#06X}:{sub:02X}"
                     ),
-                    SdoFailure::Abort(code) => write!(
+                    SdoFailure::Abort { code, meaning } => write!(
                         f,
-                        "configuration of object {index:#06X}:{sub:02X} refused: abort {code:#010X} ({})",
-                        canopen::AbortCode::from_code(*code).message()
+                        "configuration of object {index:#06X}:{sub:02X} refused: abort {code:#010X} ({meaning})"
                     ),
-                    SdoFailure::Garbled(code) => write!(
+                    SdoFailure::Garbled { code, meaning } => write!(
                         f,
-                        "configuration of object {index:#06X}:{sub:02X}: the drive's answer broke the SDO protocol; the master aborted with {code:#010X} ({})",
-                        canopen::AbortCode::from_code(*code).message()
+                        "configuration of object {index:#06X}:{sub:02X}: the drive's answer broke the SDO protocol; the master aborted with {code:#010X} ({meaning})"
                     ),
                 }
             }
@@ -345,11 +350,21 @@ impl fmt::Display for StopReason {
 pub enum SdoFailure {
     /// No response within the SDO timeout (the drive is silent or not at that node id).
     NoAnswer,
-    /// The drive refused with this CiA 301 abort code (its object or value is not ours).
-    Abort(u32),
+    /// The drive refused with a CiA 301 abort code (its object or value is not ours).
+    Abort {
+        /// The abort code.
+        code: u32,
+        /// What it means (CiA 301's text).
+        meaning: &'static str,
+    },
     /// The drive answered something that is not a valid answer to the transfer; the master
     /// aborted it with this code.
-    Garbled(u32),
+    Garbled {
+        /// The master's abort code.
+        code: u32,
+        /// What it means (CiA 301's text).
+        meaning: &'static str,
+    },
 }
 
 /// A drive's CiA 402 power state as the master last saw it, or `Offline` when it is not heard.
@@ -399,6 +414,8 @@ impl fmt::Display for DriveState {
 /// How far a streamed trajectory has got.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackProgress {
+    /// The `track` request whose trajectory this is.
+    pub request: RequestId,
     /// Index of the setpoint sent last.
     pub index: usize,
     /// Number of setpoints in the trajectory.
@@ -457,6 +474,9 @@ pub struct ArmState {
     pub bus_errors: u64,
     /// The last request the control loop refused, if any, for the operator's log.
     pub last_refusal: Option<Refusal>,
+    /// The request in effect: the last one the control loop admitted (enabling refreshes
+    /// aside), whose effect `phase` shows or followed from. `None` before any.
+    pub request: Option<RequestId>,
 }
 
 /// A request the control loop refused, and why; shown to the operator.
@@ -464,8 +484,10 @@ pub struct ArmState {
 pub struct Refusal {
     /// When it was refused, on the arm's clock.
     pub at: Duration,
-    /// The request, by name (`"track"`, `"teach"`, ...).
-    pub request: &'static str,
+    /// The refused request.
+    pub request: RequestId,
+    /// The request, by name (`"track"`, `"teach"`, ...: [`crate::admission::name`]).
+    pub command: &'static str,
     /// Why, in words an operator can act on.
     pub why: &'static str,
     /// The bus state the request was refused in, when that state is the reason (an enable
@@ -475,7 +497,7 @@ pub struct Refusal {
 
 impl fmt::Display for Refusal {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} refused: {}", self.request, self.why)
+        write!(f, "{} refused: {}", self.command, self.why)
     }
 }
 
@@ -495,6 +517,7 @@ impl Default for ArmState {
             overruns: 0,
             bus_errors: 0,
             last_refusal: None,
+            request: None,
         }
     }
 }

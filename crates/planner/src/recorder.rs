@@ -18,10 +18,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use arm_interface::{Arm, ArmState, Clock};
 use arm_model::{MANFRED_DOF, recorded_columns};
-use canopen::Clock;
-
-use crate::{Arm, ArmState};
 
 /// How often the data are forced to the disk, in recorded time.
 pub const DEFAULT_SYNC_INTERVAL: Duration = Duration::from_secs(1);
@@ -499,10 +497,13 @@ mod tests {
     fn a_recording_thread_samples_a_live_arm() {
         let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arm/manfred.urdf");
         let model = arm_model::ArmModel::from_urdf_file(urdf, "tool0").unwrap();
-        let fake = Arc::new(crate::FakeArm::new(model, Joints::from_element(0.1)));
+        let fake = Arc::new(arm_interface::FakeArm::new(
+            model,
+            Joints::from_element(0.1),
+        ));
         let dir = tempfile::tempdir().unwrap();
         let recorder = Recorder::create(dir.path(), "live", Duration::from_millis(20)).unwrap();
-        let clock: Arc<dyn Clock> = Arc::new(canopen::SystemClock::new());
+        let clock: Arc<dyn Clock> = Arc::new(arm_interface::SystemClock::new());
         let arm: Arc<dyn Arm> = fake.clone();
         let recording = Recording::start(arm, clock, recorder).unwrap();
         // The arm's clock: 4 ms per step, stepped on the wall clock.
@@ -553,8 +554,11 @@ mod tests {
         fn state(&self) -> ArmState {
             panic!("state() of a broken arm")
         }
-        fn request(&self, _: crate::ArmCommand) -> Result<(), crate::ArmError> {
-            Ok(())
+        fn request(
+            &self,
+            _: arm_interface::ArmCommand,
+        ) -> Result<arm_interface::RequestId, arm_interface::ArmError> {
+            Ok(arm_interface::RequestId(1))
         }
     }
 
@@ -562,7 +566,7 @@ mod tests {
     fn a_panicked_recording_thread_is_reported_with_the_part_path() {
         let dir = tempfile::tempdir().unwrap();
         let recorder = Recorder::create(dir.path(), "broken", Duration::from_millis(20)).unwrap();
-        let clock: Arc<dyn Clock> = Arc::new(canopen::SystemClock::new());
+        let clock: Arc<dyn Clock> = Arc::new(arm_interface::SystemClock::new());
         let recording = Recording::start(Arc::new(PanickingArm), clock, recorder).unwrap();
         let part = recording.part_path().to_owned();
         while recording.is_running() {

@@ -8,8 +8,9 @@ use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use arm_interface::ArmState;
 use arm_model::{Isometry3, Joints};
-use driver::{ArmState, Recorder, recover};
+use planner::recorder::{Recorder, recover};
 
 const CHILD: &str = "MARCHA_RECORDER_CHILD";
 const PERIOD: Duration = Duration::from_millis(20);

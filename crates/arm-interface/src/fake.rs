@@ -9,12 +9,11 @@ use std::time::Duration;
 
 use arm_model::{ArmModel, Joints, MANFRED_DOF};
 
-use crate::controller::{check_bus_for_enable, check_teach_params};
-use crate::limits::first_jump;
+use crate::admission::{self, Situation, Standing, Verdict};
 use crate::{
-    Arm, ArmCommand, ArmError, ArmState, BusState, DriveState, Phase, Refusal, StopReason,
+    Arm, ArmCommand, ArmError, ArmState, BusState, DriveState, Phase, Refusal, RequestId,
+    StopReason, TeachParams, TrackProgress, Trajectory,
 };
-use crate::{TeachParams, TrackProgress, Trajectory};
 
 #[derive(Debug)]
 struct Inner {
@@ -25,18 +24,18 @@ struct Inner {
     track_started: Duration,
     hand_velocity: Joints,
     requests: Vec<ArmCommand>,
+    /// The id given to the last request.
+    last_id: RequestId,
     /// Quick-stopped before being brought up (the controller's failed bring-up): a reset
     /// returns to offline, not to disabled.
     failed: bool,
 }
 
 /// An ideal, bus-less [`Arm`] for unit tests: requests act at once, inside
-/// [`Arm::request`], and time moves only in [`FakeArm::step`]. Its refusals use the
-/// controller's texts and its checks (the same functions: teach parameters, a trajectory's
-/// start within each joint's `velocity_max * period` of the pose), `Enable` on a degraded bus
-/// fails with [`ArmError::BusDegraded`] as it does, and a quick stop before bring-up is reset
-/// to offline as the controller's is. It does not check a trajectory's period against a
-/// control cycle: it has none.
+/// [`Arm::request`], and time moves only in [`FakeArm::step`]. It admits and refuses by
+/// [`admission`], as the CANopen controller does (a trajectory's start within each joint's
+/// `velocity_max * period` of the pose, `Enable` on a degraded bus, a quick stop before
+/// bring-up reset to offline). It has no control cycle, so no trajectory period is wrong.
 #[derive(Debug)]
 pub struct FakeArm {
     model: ArmModel,
@@ -62,6 +61,7 @@ impl FakeArm {
                 track_started: Duration::ZERO,
                 hand_velocity: Joints::zeros(),
                 requests: Vec::new(),
+                last_id: RequestId::default(),
                 failed: false,
             }),
         }
@@ -133,6 +133,7 @@ impl FakeArm {
                     inner.state.velocity = point.velocity;
                     inner.state.setpoint = point.position;
                     let progress = TrackProgress {
+                        request: inner.state.track.map(|p| p.request).unwrap_or_default(),
                         index,
                         len: trajectory.len(),
                     };
@@ -149,13 +150,86 @@ impl FakeArm {
     }
 }
 
-fn refuse(state: &mut ArmState, request: &'static str, why: &'static str) {
-    state.last_refusal = Some(Refusal {
-        at: state.time,
-        request,
-        why,
-        bus: None,
-    });
+impl Inner {
+    /// The fake's standing for the admission policy: it is never bringing up, enabling or
+    /// resetting (each happens at once), and a stop before bring-up is a failed bring-up.
+    fn standing(&self) -> Standing {
+        match self.state.phase {
+            Phase::Offline => Standing::Offline,
+            Phase::BringingUp { .. } => Standing::BringingUp,
+            Phase::Disabled => Standing::Disabled,
+            Phase::Holding => Standing::Holding,
+            Phase::Teaching { .. } => Standing::Teaching,
+            Phase::Tracking => Standing::Tracking,
+            Phase::QuickStopped { .. } if self.failed => Standing::Failed,
+            Phase::QuickStopped { .. } => Standing::QuickStopped,
+        }
+    }
+
+    /// Carries out an admitted request at once.
+    fn carry_out(&mut self, command: ArmCommand, id: RequestId) {
+        let state = &mut self.state;
+        match command {
+            ArmCommand::BringUp => {
+                self.failed = false;
+                state.phase = Phase::Disabled;
+                state.drives = [DriveState::SwitchOnDisabled; MANFRED_DOF];
+            }
+            ArmCommand::Enable => {
+                state.phase = Phase::Holding;
+                state.setpoint = state.position;
+                state.drives = [DriveState::OperationEnabled; MANFRED_DOF];
+            }
+            ArmCommand::Disable => {
+                state.phase = Phase::Disabled;
+                state.drives = [DriveState::SwitchOnDisabled; MANFRED_DOF];
+            }
+            ArmCommand::Hold => {
+                state.phase = Phase::Holding;
+                state.setpoint = state.position;
+            }
+            ArmCommand::Teach(params) => {
+                state.phase = Phase::Teaching { floating: false };
+                self.teach = Some(params);
+            }
+            ArmCommand::RefreshEnabling => {
+                if let Some(params) = &self.teach {
+                    self.enabled_until = state.time.saturating_add(params.enabling_timeout);
+                }
+            }
+            ArmCommand::Track(trajectory) => {
+                state.phase = Phase::Tracking;
+                state.track = Some(TrackProgress {
+                    request: id,
+                    index: 0,
+                    len: trajectory.len(),
+                });
+                self.track_started = state.time;
+                self.trajectory = Some(trajectory);
+            }
+            ArmCommand::QuickStop => {
+                // As the controller: a stop before bring-up is a failed bring-up, whose
+                // drives were never heard.
+                if state.phase == Phase::Offline {
+                    self.failed = true;
+                } else {
+                    state.drives = [DriveState::QuickStopActive; MANFRED_DOF];
+                }
+                state.phase = Phase::QuickStopped {
+                    reason: StopReason::Requested,
+                };
+            }
+            ArmCommand::FaultReset => {
+                if self.failed {
+                    self.failed = false;
+                    state.phase = Phase::Offline;
+                } else {
+                    state.phase = Phase::Disabled;
+                    state.drives = [DriveState::SwitchOnDisabled; MANFRED_DOF];
+                }
+            }
+        }
+    }
 }
 
 fn powered(state: &ArmState) -> bool {
@@ -170,118 +244,41 @@ impl Arm for FakeArm {
         self.lock().state
     }
 
-    fn request(&self, command: ArmCommand) -> Result<(), ArmError> {
-        if let ArmCommand::Teach(params) = &command {
-            check_teach_params(params)?;
-        }
+    fn request(&self, command: ArmCommand) -> Result<RequestId, ArmError> {
         let mut guard = self.lock();
-        if command == ArmCommand::Enable {
-            check_bus_for_enable(guard.state.bus)?;
-        }
+        admission::check(&command, guard.state.bus)?;
         let inner = &mut *guard;
+        inner.last_id = inner.last_id.next();
+        let id = inner.last_id;
         inner.requests.push(command.clone());
-        let stopped = matches!(inner.state.phase, Phase::QuickStopped { .. });
-        let state = &mut inner.state;
-        match command {
-            // As the controller: from offline, a failed bring-up or any unpowered mode.
-            ArmCommand::BringUp => {
-                if powered(state) {
-                    refuse(state, "bring-up", "disable the arm first");
-                } else {
-                    inner.failed = false;
-                    state.phase = Phase::Disabled;
-                    state.drives = [DriveState::SwitchOnDisabled; MANFRED_DOF];
-                }
+        let limits = self.model.limits();
+        let situation = Situation {
+            standing: inner.standing(),
+            bus: inner.state.bus,
+            drive_fault: false,
+            cycle: None,
+            position: inner.state.position,
+            velocity_max: Joints::from_fn(|j, _| limits[j].velocity),
+        };
+        match admission::admit(&command, &situation) {
+            Verdict::Moot => {}
+            Verdict::Refuse(refused) => {
+                inner.state.last_refusal = Some(Refusal {
+                    at: inner.state.time,
+                    request: id,
+                    command: admission::name(&command),
+                    why: refused.why,
+                    bus: refused.bus,
+                });
             }
-            ArmCommand::Enable => match state.phase {
-                Phase::Offline => refuse(state, "enable", "the arm is not brought up"),
-                Phase::QuickStopped { .. } => refuse(state, "enable", "reset the quick stop first"),
-                Phase::Disabled => {
-                    state.phase = Phase::Holding;
-                    state.setpoint = state.position;
-                    state.drives = [DriveState::OperationEnabled; MANFRED_DOF];
+            Verdict::Admit => {
+                if command != ArmCommand::RefreshEnabling {
+                    inner.state.request = Some(id);
                 }
-                _ => {}
-            },
-            ArmCommand::Disable => {
-                if stopped && !inner.failed {
-                    refuse(state, "disable", "reset the quick stop first");
-                } else if !stopped && state.phase != Phase::Offline {
-                    state.phase = Phase::Disabled;
-                    state.drives = [DriveState::SwitchOnDisabled; MANFRED_DOF];
-                }
-            }
-            ArmCommand::Hold => {
-                if powered(state) {
-                    state.phase = Phase::Holding;
-                    state.setpoint = state.position;
-                } else {
-                    refuse(state, "hold", "the drives are not enabled");
-                }
-            }
-            ArmCommand::Teach(params) => {
-                if powered(state) {
-                    state.phase = Phase::Teaching { floating: false };
-                    inner.teach = Some(params);
-                } else {
-                    refuse(state, "teach", "the drives are not enabled");
-                }
-            }
-            ArmCommand::RefreshEnabling => {
-                if let (Phase::Teaching { .. }, Some(params)) = (state.phase, &inner.teach) {
-                    inner.enabled_until = state.time.saturating_add(params.enabling_timeout);
-                }
-            }
-            ArmCommand::Track(trajectory) => {
-                if !powered(state) {
-                    refuse(state, "track", "the drives are not enabled");
-                } else {
-                    let dt = trajectory.period().as_secs_f64();
-                    let limits = self.model.limits();
-                    let max_step = Joints::from_fn(|j, _| limits[j].velocity * dt);
-                    if first_jump(&state.position, &trajectory.first().position, &max_step)
-                        .is_some()
-                    {
-                        refuse(
-                            state,
-                            "track",
-                            "the trajectory does not start at the current pose",
-                        );
-                    } else {
-                        state.phase = Phase::Tracking;
-                        state.track = Some(TrackProgress {
-                            index: 0,
-                            len: trajectory.len(),
-                        });
-                        inner.track_started = state.time;
-                        inner.trajectory = Some(trajectory);
-                    }
-                }
-            }
-            ArmCommand::QuickStop => {
-                if state.phase == Phase::Offline {
-                    inner.failed = true;
-                }
-                if !stopped {
-                    state.phase = Phase::QuickStopped {
-                        reason: StopReason::Requested,
-                    };
-                }
-                if !inner.failed {
-                    state.drives = [DriveState::QuickStopActive; MANFRED_DOF];
-                }
-            }
-            ArmCommand::FaultReset => {
-                if inner.failed {
-                    inner.failed = false;
-                    state.phase = Phase::Offline;
-                } else if stopped {
-                    state.phase = Phase::Disabled;
-                    state.drives = [DriveState::SwitchOnDisabled; MANFRED_DOF];
-                }
+                inner.carry_out(command, id);
             }
         }
-        Ok(())
+        Ok(id)
     }
 }
 
@@ -349,7 +346,7 @@ mod tests {
         .unwrap();
         arm.track(far).unwrap();
         assert_eq!(arm.state().phase, Phase::Holding);
-        assert_eq!(arm.state().last_refusal.map(|r| r.request), Some("track"));
+        assert_eq!(arm.state().last_refusal.map(|r| r.command), Some("track"));
 
         let points = (0..=50)
             .map(|i| TrajectoryPoint {
@@ -417,7 +414,7 @@ mod tests {
         assert_eq!(arm.state().phase, STOPPED);
         let refusal = arm.state().last_refusal.unwrap();
         assert_eq!(
-            (refusal.request, refusal.why),
+            (refusal.command, refusal.why),
             ("enable", "reset the quick stop first")
         );
         arm.fault_reset().unwrap();
@@ -427,9 +424,28 @@ mod tests {
         arm.quick_stop().unwrap();
         assert_eq!(arm.state().phase, STOPPED);
         arm.disable().unwrap();
-        assert_eq!(arm.state().last_refusal.unwrap().request, "disable");
+        assert_eq!(arm.state().last_refusal.unwrap().command, "disable");
         arm.fault_reset().unwrap();
         assert_eq!(arm.state().phase, Phase::Disabled);
+    }
+
+    struct FakeRig(FakeArm);
+
+    impl crate::conformance::Rig for FakeRig {
+        fn arm(&self) -> &dyn Arm {
+            &self.0
+        }
+        fn cycle(&mut self) {
+            self.0.step(DT);
+        }
+        fn period(&self) -> Duration {
+            DT
+        }
+    }
+
+    #[test]
+    fn the_fake_passes_the_arm_suite() {
+        crate::conformance::run_all(&mut || Box::new(FakeRig(fake()))).unwrap();
     }
 
     const STOPPED: Phase = Phase::QuickStopped {
@@ -477,7 +493,7 @@ mod tests {
         };
         arm.track(start(0, 0.008)).unwrap();
         assert_eq!(arm.state().phase, Phase::Holding);
-        assert_eq!(arm.state().last_refusal.unwrap().request, "track");
+        assert_eq!(arm.state().last_refusal.unwrap().command, "track");
         // 0.008 rad on q2 is within its own step (the slowest joint's would refuse it).
         arm.track(start(1, 0.008)).unwrap();
         assert_eq!(arm.state().phase, Phase::Tracking);
