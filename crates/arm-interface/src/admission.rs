@@ -3,11 +3,8 @@
 //! handle, [`crate::FakeArm`]) calls [`check`] when a request is made and [`admit`] when its
 //! loop takes it, so refusals have one wording and one set of rules.
 //!
-//! The bus-state rule lives here: a request that powers the drives ([`ArmCommand::Enable`])
-//! needs a bus that still signals errors and delivers frames, error-active or error-warning.
-//! How a running arm reacts to a degraded bus (error-passive stops a powered arm, bus-off any
-//! running arm) is the backend's to carry out, as [`crate::StopReason::BusErrorPassive`] and
-//! [`crate::StopReason::BusOff`] say.
+//! Of the bus-state policy ([`BusState`]) this module carries out the refusal of
+//! [`ArmCommand::Enable`] on an error-passive or bus-off bus; the stops are the backend's.
 
 use std::time::Duration;
 

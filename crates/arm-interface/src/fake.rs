@@ -83,11 +83,8 @@ impl FakeArm {
         self.lock().hand_velocity = velocity;
     }
 
-    /// Sets the bus state the fake publishes, with the controller's reaction: error-passive
-    /// quick-stops a powered arm ([`StopReason::BusErrorPassive`]), bus-off any arm brought up
-    /// ([`StopReason::BusOff`]), an arm already stopped keeps its first reason, and `Enable`
-    /// is refused while either lasts. A warning, or a return to error-active, changes nothing
-    /// but the published state.
+    /// Sets the bus state the fake publishes, with the reaction [`BusState`]'s policy asks
+    /// for; an arm already stopped keeps its first reason.
     pub fn set_bus_state(&self, bus: BusState) {
         let mut guard = self.lock();
         let state = &mut guard.state;

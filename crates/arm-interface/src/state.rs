@@ -460,10 +460,8 @@ pub struct ArmState {
     pub tool: Isometry3<f64>,
     /// Progress of the trajectory being tracked, or of the last one.
     pub track: Option<TrackProgress>,
-    /// The master's CAN controller state (ISO 11898-1 fault confinement) seen in this cycle.
-    /// Error-warning is only reported; error-passive stops a powered arm and keeps it from
-    /// being enabled; bus-off stops it (see [`StopReason::BusErrorPassive`],
-    /// [`StopReason::BusOff`] and [`crate::ArmError::BusDegraded`]).
+    /// The master's CAN controller state seen in this cycle; what each allows is
+    /// [`BusState`]'s policy.
     pub bus: BusState,
     /// Control cycles that started later than their period allowed, since start.
     pub overruns: u64,

@@ -10,25 +10,9 @@
 //! drives sample at SYNC k arrive before cycle k+1. A stop decided in a cycle is on the bus in
 //! that same cycle and in force at the next SYNC.
 //!
-//! Bus state (ISO 11898-1 fault confinement of the master's CAN controller, read from
-//! [`CanBus::state`] after each cycle's drain and published as [`ArmState::bus`]):
-//! - error-warning (an error counter above 96): published only; the pendant warns. Nothing is
-//!   lost yet, and stopping on a warning would stop arms on every noisy but working bus.
-//! - error-passive (a counter above 127): while the drives are powered (holding, teaching,
-//!   tracking) or being enabled, a quick stop with [`StopReason::BusErrorPassive`] in that same
-//!   cycle. A passive node cannot destroy the frames it sees as corrupt and waits before each of
-//!   its own, so setpoints may be lost or late and the next step is bus-off: the master stops
-//!   commanding while it still can. Holding is stopped too: with 0x605A = 6 the drives hold in
-//!   Quick Stop Active on their own, which no longer depends on the master's stream. `Enable`
-//!   is refused while passive: at once with [`ArmError::BusDegraded`] when the last published
-//!   state already says so, else in the cycle (a refusal with `bus` set). A disabled,
-//!   resetting or stopped arm is only published: a fault reset powers nothing, so it is allowed
-//!   on a passive bus and leaves the arm disabled.
-//! - back to error-active (or error-warning): nothing is undone by itself. The stop stays
-//!   latched like every other stop until `FaultReset`, after which `Enable` works again; a
-//!   passive-active flip while stopped or disabled therefore needs no handling of its own.
-//! - bus-off: a quick stop with [`StopReason::BusOff`] in any running mode, sent when the bus
-//!   returns; `Enable` is refused as on a passive bus.
+//! Bus state: read from [`CanBus::state`] after each cycle's drain, published as
+//! [`ArmState::bus`], and acted on as [`BusState`] states the policy (a stop in the cycle it is
+//! seen; `Enable` refused at the call on the published state, else in the cycle).
 //!
 //! Once running, a cycle allocates nothing (the transmit buffer and request queue are reserved
 //! up front; a test counts allocations).
