@@ -71,13 +71,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let mut r1 = [0u8; 7];
                 r1[..2].copy_from_slice(&cw.to_le_bytes());
                 r1[2] = 10;
-                r1[3..].copy_from_slice(&scales[i].to_increments(q[i]).to_le_bytes());
+                r1[3..].copy_from_slice(&scales[i].position_to_drive(q[i]).to_le_bytes());
                 master.send(&CanFrame::with_data(
                     CobId::new(0x200 + nodes[i]).ok_or("id")?,
                     r1,
                 ))?;
                 let mut r2 = [0u8; 8];
-                r2[..2].copy_from_slice(&scales[i].to_per_mille(g[i]).to_le_bytes());
+                r2[..2].copy_from_slice(&scales[i].torque_to_drive(g[i]).to_le_bytes());
                 master.send(&CanFrame::with_data(
                     CobId::new(0x300 + nodes[i]).ok_or("id")?,
                     r2,
@@ -102,7 +102,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             if (0x181..=0x186).contains(&id) {
                 let i = usize::from(id - 0x181);
                 let d = f.data();
-                q[i] = scales[i].to_rad(f64::from(i32::from_le_bytes([d[3], d[4], d[5], d[6]])));
+                q[i] = scales[i].position_from_drive(i32::from_le_bytes([d[3], d[4], d[5], d[6]]));
             }
         }
         clock.advance(Duration::from_millis(1));

@@ -1,56 +1,14 @@
 //! What the simulator needs to know about each drive and the plant, derived from the arm's
-//! TOML and URDF: scale factors (the one place where radians become increments and newton
-//! metres per mille), the drives' position-loop gains, the motors' reflected inertia,
+//! TOML and URDF: scale factors (`arm_model::JointScale`, the conversions the driver uses
+//! too), the drives' position-loop gains, the motors' reflected inertia,
 //! friction, hard stops and the power-on values of the drive objects.
 
 use std::time::Duration;
 
-use arm_model::{ArmConfig, ArmModel, Joints};
+use arm_model::{ArmConfig, ArmModel, JointScale, Joints};
 use canopen::NodeId;
 
 use crate::error::SimError;
-
-/// How a drive converts between SI at the joint and the units on the bus.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Scale {
-    /// Encoder increments per radian at the joint (after the gear): 0x6064, 0x607A, 0x607D,
-    /// 0x6065; velocities 0x606C / 0x60FF are increments per second.
-    pub increments_per_rad: f64,
-    /// Joint torque, N m, that torque objects (0x6071, 0x6077, 0x60B2, 0x6072) call 1000.
-    pub rated_torque: f64,
-}
-
-impl Scale {
-    /// Radians to the nearest increment, saturating at the i32 range.
-    pub fn to_increments(&self, rad: f64) -> i32 {
-        saturate_i32((rad * self.increments_per_rad).round())
-    }
-    /// Increments to radians.
-    pub fn to_rad(&self, increments: f64) -> f64 {
-        increments / self.increments_per_rad
-    }
-    /// N m to the nearest per mille of rated torque, saturating at the i16 range.
-    pub fn to_per_mille(&self, torque: f64) -> i16 {
-        let pm = (torque / self.rated_torque * 1000.0).round();
-        if pm.is_nan() {
-            0
-        } else {
-            pm.clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16
-        }
-    }
-    /// Per mille of rated torque to N m.
-    pub fn to_torque(&self, per_mille: f64) -> f64 {
-        per_mille * self.rated_torque / 1000.0
-    }
-}
-
-fn saturate_i32(x: f64) -> i32 {
-    if x.is_nan() {
-        0
-    } else {
-        x.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
-    }
-}
 
 /// Gains of a drive's internal position loop (CSP, CSV, holding during quick stop):
 /// `tau = kp e + ki integral(e) + kd (qd_demand - qd) + torque offset`, with
@@ -74,7 +32,7 @@ pub struct JointSim {
     /// The drive's node id.
     pub node_id: NodeId,
     /// Bus units.
-    pub scale: Scale,
+    pub scale: JointScale,
     /// Peak torque the motor and gear can give, N m (saturates whatever 0x6072 says).
     pub torque_max: f64,
     /// Power-on software position limits 0x607D, rad.
@@ -224,10 +182,10 @@ impl SimConfig {
             joints.push(JointSim {
                 name: j.name.clone(),
                 node_id,
-                scale: Scale {
-                    increments_per_rad: j.increments_per_rad,
-                    rated_torque: j.rated_torque,
-                },
+                scale: JointScale::of(j).map_err(|e| SimError::Config {
+                    field: format!("joints[{i}].{}", e.field),
+                    message: e.to_string(),
+                })?,
                 torque_max: j.torque_max,
                 position_min: j.position_min,
                 position_max: j.position_max,
@@ -304,8 +262,6 @@ impl SimConfig {
         }
         for (i, j) in self.joints.iter().enumerate() {
             let positive = [
-                ("increments_per_rad", j.scale.increments_per_rad),
-                ("rated_torque", j.scale.rated_torque),
                 ("torque_max", j.torque_max),
                 ("quick_stop_deceleration", j.quick_stop_deceleration),
                 ("velocity_max", j.velocity_max),

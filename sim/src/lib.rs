@@ -26,7 +26,7 @@ mod runner;
 mod simarm;
 
 pub use crate::simarm::{DriveSnapshot, RawSnapshot, SimArm, SimSnapshot, SimStats};
-pub use config::{HandParams, JointSim, PositionGains, Scale, SimConfig};
+pub use config::{HandParams, JointSim, PositionGains, SimConfig};
 pub use drive::PowerState;
 pub use eds::{eds_text, write_eds};
 pub use error::SimError;

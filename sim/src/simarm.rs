@@ -329,13 +329,13 @@ impl SimArm {
             } else {
                 0.0
             };
-            let inc = j.scale.to_increments(q[i] + noise);
-            let vel = j.scale.to_increments(qd[i]);
+            let inc = j.scale.position_to_drive(q[i] + noise);
+            let vel = j.scale.position_to_drive(qd[i]);
             self.meas.push(Measured {
                 increments: inc,
-                q: j.scale.to_rad(f64::from(inc)),
+                q: j.scale.position_from_drive(inc),
                 velocity_increments: vel,
-                qd: j.scale.to_rad(f64::from(vel)),
+                qd: j.scale.velocity_from_drive(vel),
             });
         }
     }

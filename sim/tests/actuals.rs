@@ -25,10 +25,14 @@ fn check(rig: &Rig, when: &str) {
         let s = sim.config().joints[i].scale;
         let at = format!("{when}, t = {:?}, joint {i}", rig.now());
         let i32_at = |a: ObjectAddr| od.get::<i32>(a).unwrap();
-        let position = s.to_increments(q[i]);
-        let demand = s.to_increments(d.demand());
+        let position = s.position_to_drive(q[i]);
+        let demand = s.position_to_drive(d.demand());
         assert_eq!(i32_at(obj::POSITION_ACTUAL), position, "{at}");
-        assert_eq!(i32_at(obj::VELOCITY_ACTUAL), s.to_increments(qd[i]), "{at}");
+        assert_eq!(
+            i32_at(obj::VELOCITY_ACTUAL),
+            s.position_to_drive(qd[i]),
+            "{at}"
+        );
         assert_eq!(i32_at(obj::POSITION_DEMAND), demand, "{at}");
         assert_eq!(
             i32_at(obj::FOLLOWING_ERROR_ACTUAL),
@@ -37,7 +41,7 @@ fn check(rig: &Rig, when: &str) {
         );
         assert_eq!(
             od.get::<i16>(obj::TORQUE_ACTUAL),
-            Ok(s.to_per_mille(d.torque())),
+            Ok(s.torque_to_drive(d.torque())),
             "{at}"
         );
         assert_eq!(od.get::<u16>(obj::ERROR_CODE), Ok(d.error_code()), "{at}");

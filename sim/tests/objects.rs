@@ -38,10 +38,10 @@ fn sdo_reads_of_the_listed_objects() {
             (a(0x1600, 2), 0x6060_0008),
             (a(0x1600, 3), 0x607A_0020),
             (a(0x1A01, 3), 0x603F_0010),
-            (a(0x6076, 0), (s.rated_torque * 1000.0) as u32),
+            (a(0x6076, 0), (s.rated_torque() * 1000.0) as u32),
             (
                 a(0x6065, 0),
-                (j.following_error_window * s.increments_per_rad).round() as u32,
+                (j.following_error_window * s.increments_per_rad()).round() as u32,
             ),
         ];
         for (addr, v) in checks_u32 {
@@ -61,7 +61,7 @@ fn sdo_reads_of_the_listed_objects() {
         assert_eq!(rig.read_u16(n, a(0x6041, 0)), 0x0740, "{n}");
         assert_eq!(rig.upload(n, a(0x6060, 0)).unwrap(), vec![0], "{n}");
         assert_eq!(rig.upload(n, a(0x6061, 0)).unwrap(), vec![0], "{n}");
-        let home = s.to_increments(config.start[i]);
+        let home = s.position_to_drive(config.start[i]);
         assert_eq!(rig.read_i32(n, a(0x6064, 0)), home, "{n} position actual");
         assert_eq!(rig.read_i32(n, a(0x607A, 0)), home, "{n} target position");
         assert_eq!(rig.read_i32(n, a(0x606C, 0)), 0, "{n}");
@@ -72,16 +72,16 @@ fn sdo_reads_of_the_listed_objects() {
         assert_eq!(rig.read_u16(n, a(0x6066, 0)), 20, "{n}");
         assert_eq!(
             rig.read_u16(n, a(0x6072, 0)),
-            (j.torque_max / s.rated_torque * 1000.0) as u16
+            (j.torque_max / s.rated_torque() * 1000.0) as u16
         );
         assert_eq!(
             rig.read_i32(n, a(0x607D, 1)),
-            s.to_increments(j.position_min),
+            s.position_to_drive(j.position_min),
             "{n}"
         );
         assert_eq!(
             rig.read_i32(n, a(0x607D, 2)),
-            s.to_increments(j.position_max),
+            s.position_to_drive(j.position_max),
             "{n}"
         );
         assert_eq!(rig.read_u16(n, a(0x603F, 0)), 0, "{n}");

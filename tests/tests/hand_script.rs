@@ -7,37 +7,21 @@
 // A test file: failing loudly is the point.
 #![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]
 
-use std::sync::Arc;
 use std::time::Duration;
 
 use arm_model::{ArmConfig, ArmModel, Joints};
-use canopen::{Clock, InProcessBus, SystemClock};
-use driver::{Arm, CanopenArm, ControllerOptions, Phase, wait_until};
+use arm_stack::ArmStack;
+use canopen::Clock;
+use driver::{Arm, Phase, wait_until};
 use nalgebra::Vector3;
-use sim::{Demonstration, HandScript, HandStart, ScriptPhase, SimArm, SimConfig};
+use sim::{Demonstration, HandScript, HandStart, ScriptPhase};
 
 #[test]
 fn the_hand_takes_hold_in_teach_mode_pulls_and_lets_go_on_hold() {
-    let mut config = ArmConfig::load(e2e::arm_config_path()).unwrap();
-    config.heartbeat.drive_timeout = Duration::from_millis(500);
-    config.heartbeat.master_timeout = Duration::from_millis(500);
+    let config = ArmConfig::load(e2e::arm_config_path()).unwrap();
     let model = ArmModel::from_config(&config).unwrap();
-    let clock = Arc::new(SystemClock::new());
-    let bus = InProcessBus::new(Arc::clone(&clock));
-    let sim_arm = SimArm::new(SimConfig::from_arm(&config, &model).unwrap(), &model).unwrap();
-    let handle = sim::spawn(bus.endpoint(), Arc::clone(&clock), sim_arm).unwrap();
-    let options = ControllerOptions {
-        stale_cycles: 100,
-        ..ControllerOptions::default()
-    };
-    let arm = CanopenArm::spawn_with(
-        Box::new(bus.endpoint()),
-        clock.clone(),
-        &config,
-        model.clone(),
-        options,
-    )
-    .unwrap();
+    let ArmStack { arm, sim, clock } = ArmStack::embedded(&config, &model).unwrap();
+    let handle = sim.unwrap();
     let wait = |what: &str, done: &dyn Fn(&driver::ArmState) -> bool| {
         wait_until(
             &arm,

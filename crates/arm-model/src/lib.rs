@@ -9,7 +9,9 @@
 //!
 //! Who calls what: the driver loads an [`ArmConfig`] and calls [`Dynamics::gravity_torques`]
 //! every cycle in teach mode; the simulator calls [`Dynamics::forward_dynamics`]; the planner
-//! maps demonstrations and paths through [`TaskSpace`] and [`ArmModel::inverse_kinematics`].
+//! maps demonstrations and paths through [`TaskSpace`] and [`ArmModel::inverse_kinematics`]; the
+//! CANopen backend and the simulated drives convert to and from the drives' units with
+//! [`JointScale`].
 
 #![warn(missing_docs)]
 
@@ -19,6 +21,7 @@ pub mod dynamics;
 pub mod ik;
 pub mod kin;
 mod model;
+pub mod scale;
 pub mod task;
 
 pub use config::{ArmConfig, ConfigError, JointConfig};
@@ -28,6 +31,7 @@ pub use ik::{AxisMask, IkError, IkOptions, IkTarget};
 pub use kin::Kinematics;
 pub use model::{ArmModel, InvalidLimits, LimitViolation};
 pub use nalgebra::Isometry3;
+pub use scale::{BadScale, JointScale};
 pub use task::{Orientation, TaskSpace, TaskSpaceError, recorded_columns};
 
 /// Manfred's joint count.

@@ -3,9 +3,9 @@
 //! and watchdogs and teach mode, and [`CanopenArm`], the handle that runs it on its own thread.
 //!
 //! Users of an arm see SI units only (radians, rad/s, newton-metres, seconds). Encoder
-//! increments and per-mille torques never leave this backend ([`units`] and [`process_data`]
-//! are the only modules that know them). The interface's types are re-exported so a user of
-//! this backend names one crate.
+//! increments and per-mille torques never leave this backend: it converts with
+//! `arm_model::JointScale` (shared with the simulated drives) and packs [`process_data`]. The
+//! interface's types are re-exported so a user of this backend names one crate.
 
 #![warn(missing_docs)]
 
@@ -14,7 +14,6 @@ mod controller;
 mod error;
 pub mod limits;
 pub mod process_data;
-pub mod units;
 pub mod watchdog;
 
 pub use canopen_arm::{CanopenArm, QUEUE_CAPACITY, SHUTDOWN_TIMEOUT};

@@ -10,13 +10,14 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use arm_model::{ArmModel, Joints};
+use arm_stack::ArmStack;
 use canopen::cia402::State;
-use canopen::{Clock, InProcessBus, InProcessEndpoint, SimClock, SystemClock};
+use canopen::{Clock, InProcessBus, InProcessEndpoint, SimClock};
 use driver::{
-    Arm, ArmError, ArmState, BusState, CanopenArm, ControllerOptions, Phase, QUEUE_CAPACITY,
-    StopReason, TeachParams, wait_until,
+    Arm, ArmError, ArmState, BusState, CanopenArm, Phase, QUEUE_CAPACITY, StopReason, TeachParams,
+    wait_until,
 };
-use sim::{PowerState, SimArm, SimConfig};
+use sim::PowerState;
 use support::scripted::ScriptedArm;
 use support::{assert_enable_refused_on, config};
 
@@ -24,34 +25,12 @@ const POLL: Duration = Duration::from_millis(2);
 
 #[test]
 fn the_embedded_stack_runs_on_the_wall_clock_and_drop_quick_stops_the_arm() {
-    let mut config = config();
-    // This machine is shared: give the watchdogs room for a descheduled thread. The timing of
-    // each watchdog is the simulated-time tests' business.
-    config.heartbeat.drive_timeout = Duration::from_millis(500);
-    let options = ControllerOptions {
-        stale_cycles: 100,
-        ..ControllerOptions::default()
-    };
+    // The stack `marcha pendant` runs, with its watchdog bounds for a shared machine; the timing
+    // of each watchdog is the simulated-time tests' business.
+    let config = config();
     let model = ArmModel::from_config(&config).unwrap();
-    let clock = Arc::new(SystemClock::new());
-    let bus = InProcessBus::new(Arc::clone(&clock));
-    let mut sim_config = SimConfig::from_arm(&config, &model).unwrap();
-    sim_config.master_timeout = Duration::from_secs(2);
-    let sim = sim::spawn(
-        bus.endpoint(),
-        Arc::clone(&clock),
-        SimArm::new(sim_config, &model).unwrap(),
-    )
-    .unwrap();
-    let dyn_clock: Arc<dyn Clock> = clock.clone();
-    let arm = CanopenArm::spawn_with(
-        Box::new(bus.endpoint()),
-        Arc::clone(&dyn_clock),
-        &config,
-        model,
-        options,
-    )
-    .unwrap();
+    let ArmStack { arm, sim, clock } = ArmStack::embedded(&config, &model).unwrap();
+    let sim = sim.unwrap();
     let wait = |what: &str, secs: u64, done: &dyn Fn(&driver::ArmState) -> bool| {
         wait_until(&arm, &*clock, Duration::from_secs(secs), POLL, what, done)
             .unwrap_or_else(|e| panic!("{e}"))

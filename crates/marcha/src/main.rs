@@ -4,7 +4,6 @@
 #![warn(missing_docs)]
 
 mod cmd;
-mod embedded;
 
 use clap::{Parser, Subcommand};
 

@@ -4,20 +4,18 @@
 #![allow(clippy::unwrap_used, clippy::panic)] // test helpers outside #[test] fns
 
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::time::Duration;
 
 use arm_model::{ArmConfig, ArmModel, Joints, TaskSpace};
-use canopen::{Clock, InProcessBus, SystemClock};
+use arm_stack::ArmStack;
 use driver::{
-    Arm, ArmCommand, ArmError, ArmState, CanopenArm, ControllerOptions, FakeArm, Phase, RequestId,
-    StopReason, TrackProgress, Trajectory, TrajectoryPoint, wait_until,
+    Arm, ArmCommand, ArmError, ArmState, FakeArm, Phase, RequestId, StopReason, TrackProgress,
+    Trajectory, TrajectoryPoint, wait_until,
 };
 use planner::{
     Environment, Pacer, StreamError, TimingLimits, WallPacer, joint_path, plan_task, stream,
     time_scale,
 };
-use sim::{SimArm, SimConfig};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -253,33 +251,14 @@ fn the_previous_trajectorys_end_does_not_pass_for_this_ones_before_the_loop_take
 
 #[test]
 fn the_simulated_arm_over_the_in_process_bus_reaches_the_goal() {
-    let mut config = config();
-    // This machine is shared: give the watchdogs room for a descheduled thread.
-    config.heartbeat.drive_timeout = Duration::from_millis(500);
-    let options = ControllerOptions {
-        stale_cycles: 100,
-        ..ControllerOptions::default()
-    };
+    // The stack `marcha replay` runs, with its watchdog bounds for a shared machine.
+    let config = config();
     let model = ArmModel::from_config(&config).unwrap();
-    let clock = Arc::new(SystemClock::new());
-    let bus = InProcessBus::new(Arc::clone(&clock));
-    let mut sim_config = SimConfig::from_arm(&config, &model).unwrap();
-    sim_config.master_timeout = Duration::from_secs(2);
-    let _sim = sim::spawn(
-        bus.endpoint(),
-        Arc::clone(&clock),
-        SimArm::new(sim_config, &model).unwrap(),
-    )
-    .unwrap();
-    let dyn_clock: Arc<dyn Clock> = clock.clone();
-    let arm = CanopenArm::spawn_with(
-        Box::new(bus.endpoint()),
-        dyn_clock,
-        &config,
-        model.clone(),
-        options,
-    )
-    .unwrap();
+    let ArmStack {
+        arm,
+        sim: _sim,
+        clock,
+    } = ArmStack::embedded(&config, &model).unwrap();
     let wait = |what: &str, done: &dyn Fn(&ArmState) -> bool| {
         wait_until(&arm, &*clock, Duration::from_secs(5), PERIOD, what, done)
             .unwrap_or_else(|e| panic!("{e}"))

@@ -88,7 +88,7 @@ pub fn build(config: &SimConfig, joint: &JointSim, serial: u32) -> ObjectDiction
         tpdos: 4,
     };
     let s = &joint.scale;
-    let mut od = device::dictionary(node, &profile, &MODES, u32_sat(s.rated_torque * 1000.0));
+    let mut od = device::dictionary(node, &profile, &MODES, u32_sat(s.rated_torque() * 1000.0));
     // The master's heartbeat is consumed from power-on (monitoring starts with its first
     // beat, so a bus without a master is not an error).
     let master_ms = u16_sat(config.master_timeout.as_secs_f64() * 1000.0);
@@ -116,12 +116,14 @@ pub fn build(config: &SimConfig, joint: &JointSim, serial: u32) -> ObjectDiction
 
     // The CiA 402 objects are the canopen crate's set; these are this drive's power-on values
     // (from the joint's config, in drive units).
-    let speed = u32_sat(joint.velocity_max * s.increments_per_rad);
+    let speed = u32_sat(joint.velocity_max * s.increments_per_rad());
     let (period, index) = interpolation(config.interpolation_period);
     for (addr, value) in [
         (
             obj::FOLLOWING_ERROR_WINDOW,
-            Value::U32(u32_sat(joint.following_error_window * s.increments_per_rad)),
+            Value::U32(u32_sat(
+                joint.following_error_window * s.increments_per_rad(),
+            )),
         ),
         (
             obj::FOLLOWING_ERROR_TIMEOUT,
@@ -131,26 +133,26 @@ pub fn build(config: &SimConfig, joint: &JointSim, serial: u32) -> ObjectDiction
         ),
         (
             obj::MAX_TORQUE,
-            Value::U16(u16_sat(joint.torque_max / s.rated_torque * 1000.0)),
+            Value::U16(u16_sat(joint.torque_max / s.rated_torque() * 1000.0)),
         ),
         (
             obj::TARGET_POSITION,
-            Value::I32(s.to_increments(config.start_of(joint))),
+            Value::I32(s.position_to_drive(config.start_of(joint))),
         ),
         (
             obj::SOFTWARE_LIMIT_MIN,
-            Value::I32(s.to_increments(joint.position_min)),
+            Value::I32(s.position_to_drive(joint.position_min)),
         ),
         (
             obj::SOFTWARE_LIMIT_MAX,
-            Value::I32(s.to_increments(joint.position_max)),
+            Value::I32(s.position_to_drive(joint.position_max)),
         ),
         (obj::MAX_PROFILE_VELOCITY, Value::U32(speed)),
         (obj::MAX_MOTOR_SPEED, Value::U32(speed)),
         (
             obj::QUICK_STOP_DECELERATION,
             Value::U32(u32_sat(
-                joint.quick_stop_deceleration * s.increments_per_rad,
+                joint.quick_stop_deceleration * s.increments_per_rad(),
             )),
         ),
         (obj::INTERPOLATION_PERIOD, Value::U8(period)),

@@ -542,9 +542,9 @@ impl Drive {
     fn feed_forward(&self) -> f64 {
         let s = &self.params.scale;
         let e = self.entries();
-        let offset = s.to_torque(f64::from(e.torque_offset));
+        let offset = s.torque_from_drive(e.torque_offset);
         match self.mode {
-            mode::CST => offset + s.to_torque(f64::from(e.target_torque)),
+            mode::CST => offset + s.torque_from_drive(e.target_torque),
             _ => offset,
         }
     }
@@ -553,7 +553,7 @@ impl Drive {
         let decel = self
             .params
             .scale
-            .to_rad(f64::from(self.od_u32(obj::QUICK_STOP_DECELERATION).max(1)));
+            .distance_from_drive(self.od_u32(obj::QUICK_STOP_DECELERATION).max(1));
         self.ramp = Some(Ramp {
             q0: m.q,
             v0: m.qd,
@@ -597,7 +597,7 @@ impl Drive {
         let (p, _) = self.segment.eval(now);
         self.segment = Segment {
             start: p,
-            end: self.params.scale.to_rad(f64::from(target)),
+            end: self.params.scale.position_from_drive(target),
             t0: now,
             period: self.interpolation_period(),
         };
@@ -673,9 +673,9 @@ impl Drive {
         self.last_control = Some(now);
         let s = self.params.scale;
         let entries = self.entries();
-        let offset = s.to_torque(f64::from(entries.torque_offset));
+        let offset = s.torque_from_drive(entries.torque_offset);
         let limit = s
-            .to_torque(f64::from(entries.max_torque))
+            .torque_limit_from_drive(entries.max_torque)
             .min(self.params.torque_max);
         // What the loop does this substep: a torque straight through (CST), or a position
         // demand (p, v) followed by the PID with a torque bias.
@@ -687,11 +687,11 @@ impl Drive {
         let law = match state {
             PowerState::OperationEnabled => match self.mode {
                 mode::CST => {
-                    let target = s.to_torque(f64::from(entries.target_torque));
+                    let target = s.torque_from_drive(entries.target_torque);
                     Law::Torque(target + offset)
                 }
                 mode::CSV => {
-                    let v = s.to_rad(f64::from(entries.target_velocity));
+                    let v = s.velocity_from_drive(entries.target_velocity);
                     self.csv_position += v * dt;
                     Law::Position {
                         p: self.csv_position,
@@ -773,7 +773,7 @@ impl Drive {
         let s = self.params.scale;
         let entries = self.entries();
         let window_inc = entries.following_window;
-        let window = s.to_rad(f64::from(window_inc));
+        let window = s.distance_from_drive(window_inc);
         if self.mode == mode::CSP && window_inc != u32::MAX {
             if (demand - m.q).abs() > window {
                 let since = *self.following_since.get_or_insert(now);
@@ -854,7 +854,7 @@ impl Drive {
     fn last_q(&self) -> f64 {
         self.params
             .scale
-            .to_rad(f64::from(self.od_i32(obj::POSITION_ACTUAL)))
+            .position_from_drive(self.od_i32(obj::POSITION_ACTUAL))
     }
 
     /// Writes the actual values into the dictionary (TPDOs sample them at SYNC, SDO reads
@@ -868,17 +868,17 @@ impl Drive {
             return;
         }
         let s = self.params.scale;
-        let demand = s.to_increments(self.demand);
+        let demand = s.position_to_drive(self.demand);
         let new = Actuals {
             position: m.increments,
             velocity: m.velocity_increments,
-            torque: s.to_per_mille(self.torque),
+            torque: s.torque_to_drive(self.torque),
             demand,
             following_error: demand.saturating_sub(m.increments),
             error_code: self.psm.error_code(),
             mode: self.mode,
             // The statusword reports against the position written with it.
-            statusword: self.statusword_at(s.to_rad(f64::from(m.increments))),
+            statusword: self.statusword_at(s.position_from_drive(m.increments)),
         };
         self.fresh = Some(*m);
         let old = self.written.replace(new);

@@ -280,7 +280,7 @@ fn the_loop_follows_every_write_to_its_entries() {
     }
     assert_eq!(acks, 8, "every download taken");
     // The SDO limit held the torque to 20 per mille from its write to the end of CST.
-    let limit = p.fast.params.scale.to_torque(20.0);
+    let limit = p.fast.params.scale.torque_from_drive(20);
     let between = |a, b| torques.iter().filter(move |(ms, _)| (a..b).contains(ms));
     assert!(between(101, 150).all(|(_, t)| t.abs() <= limit + 1e-12));
     assert!(between(101, 150).any(|(_, t)| (t.abs() - limit).abs() < 1e-12));

@@ -6,6 +6,7 @@
 
 use std::time::Duration;
 
+use arm_model::JointScale;
 use arm_model::{ArmModel, Joints};
 use canopen::nmt::{HeartbeatProducer, NmtCommand, NmtFrame, NmtState, NmtTarget};
 use canopen::sdo::SdoStep;
@@ -13,7 +14,7 @@ use canopen::{
     CanBus, CanFrame, Clock, CobId, InProcessBus, InProcessEndpoint, NodeId, ObjectAddr, SdoClient,
     SdoError, SimClock,
 };
-use sim::{Scale, SimArm, SimConfig};
+use sim::{SimArm, SimConfig};
 
 pub const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/arm/manfred.toml");
 pub const TICK: Duration = Duration::from_millis(1);
@@ -59,7 +60,7 @@ pub struct Rig {
     sim_ep: InProcessEndpoint,
     ep: InProcessEndpoint,
     pub nodes: Vec<NodeId>,
-    pub scales: Vec<Scale>,
+    pub scales: Vec<JointScale>,
     pub feedback: Vec<Feedback>,
     /// Every frame the master received, with the time.
     pub trace: Vec<(Duration, CanFrame)>,
@@ -144,12 +145,12 @@ impl Rig {
                 let fb = &mut self.feedback[i];
                 fb.statusword = u16::from_le_bytes([d[0], d[1]]);
                 fb.mode = d[2] as i8;
-                fb.position = s.to_rad(f64::from(i32::from_le_bytes([d[3], d[4], d[5], d[6]])));
+                fb.position = s.position_from_drive(i32::from_le_bytes([d[3], d[4], d[5], d[6]]));
                 fb.tpdo1_seen += 1;
             } else if id == 0x280 + n && d.len() == 8 {
                 let fb = &mut self.feedback[i];
-                fb.velocity = s.to_rad(f64::from(i32::from_le_bytes([d[0], d[1], d[2], d[3]])));
-                fb.torque = s.to_torque(f64::from(i16::from_le_bytes([d[4], d[5]])));
+                fb.velocity = s.velocity_from_drive(i32::from_le_bytes([d[0], d[1], d[2], d[3]]));
+                fb.torque = s.torque_from_drive(i16::from_le_bytes([d[4], d[5]]));
                 fb.error = u16::from_le_bytes([d[6], d[7]]);
                 fb.tpdo2_seen += 1;
             }
@@ -258,12 +259,12 @@ impl Rig {
             let mut r1 = Vec::with_capacity(7);
             r1.extend_from_slice(&c.cw.to_le_bytes());
             r1.push(c.mode as u8);
-            r1.extend_from_slice(&s.to_increments(c.position).to_le_bytes());
+            r1.extend_from_slice(&s.position_to_drive(c.position).to_le_bytes());
             self.send(CanFrame::new(CobId::new(0x200 + n).unwrap(), &r1).unwrap());
             let mut r2 = Vec::with_capacity(8);
-            r2.extend_from_slice(&s.to_per_mille(c.torque).to_le_bytes());
-            r2.extend_from_slice(&s.to_per_mille(c.offset).to_le_bytes());
-            r2.extend_from_slice(&s.to_increments(c.velocity).to_le_bytes());
+            r2.extend_from_slice(&s.torque_to_drive(c.torque).to_le_bytes());
+            r2.extend_from_slice(&s.torque_to_drive(c.offset).to_le_bytes());
+            r2.extend_from_slice(&s.position_to_drive(c.velocity).to_le_bytes());
             self.send(CanFrame::new(CobId::new(0x300 + n).unwrap(), &r2).unwrap());
         }
     }

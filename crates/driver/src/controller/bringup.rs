@@ -16,8 +16,8 @@ use canopen::sdo::{AbortCode, SdoClient, SdoError, SdoStep};
 
 use super::ControllerOptions;
 use crate::process_data::mode;
-use crate::units::JointScale;
 use crate::{DriveState, JointIndex, Phase, SdoFailure, StopReason};
+use arm_model::JointScale;
 
 /// 0x1000 device type: the low 16 bits name the device profile; 402 = drives.
 const DEVICE_TYPE: ObjectAddr = ObjectAddr::new(0x1000, 0);

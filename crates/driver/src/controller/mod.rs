@@ -36,12 +36,12 @@ use canopen::cia402::master::{EnableError, EnableStep, Enabler};
 
 use crate::admission::{self, Situation, Standing, Verdict};
 use crate::process_data::{self, Rpdo1, Rpdo2, SW_FOLLOWING_ERROR, Tpdo1, Tpdo2, mode};
-use crate::units::JointScale;
 use crate::watchdog::{FollowingErrorWatch, HeartbeatWatch, MotionWatch, ProcessDataWatch};
 use crate::{
     ArmCommand, ArmError, ArmState, BusState, DriveState, DriverError, Phase, Refusal, RequestId,
     StopReason, TeachParams, TrackProgress, Trajectory,
 };
+use arm_model::JointScale;
 
 /// Tuning of the control loop that is not in the arm's config. The defaults suit EPOS-class
 /// drives at 250 Hz.

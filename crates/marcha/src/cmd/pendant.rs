@@ -8,7 +8,7 @@ use anyhow::Context;
 use canopen::Clock;
 use sim::HandTarget;
 
-use crate::embedded::ArmStack;
+use arm_stack::ArmStack;
 
 /// The terminal teach pendant: teach the arm by hand, record, learn, preview and replay.
 ///

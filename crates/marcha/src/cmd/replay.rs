@@ -14,7 +14,7 @@ use driver::{Arm, ArmState, Phase, wait_until};
 use planner::{Pacer, TimingLimits, joint_path, stream, time_scale};
 
 use super::plan::{Progress, ms, print_path, print_task, timed};
-use crate::embedded::ArmStack;
+use arm_stack::ArmStack;
 
 /// Learn from the task, then stream the reproduced path into the arm in cyclic synchronous
 /// position mode, from the arm's current pose, timed under its velocity, acceleration and

@@ -2,12 +2,13 @@
 //! (0x6064 / 0x607A / 0x607D / 0x6065), increments per second for velocities (0x606C / 0x60FF)
 //! and per mille of the rated torque for torques (0x6071 / 0x6077 / 0x60B2 / 0x6072).
 //!
-//! The scale factors come from the arm's config (`increments_per_rad` at the joint, after the
-//! gear, and `rated_torque` at the joint = 1000 per mille), the same numbers the simulator
-//! uses. Conversions to the drive round to the nearest unit and saturate at the field's range,
-//! so an absurd SI value can never wrap around into a plausible one.
+//! The scale factors are the arm config's (`increments_per_rad` at the joint, after the gear,
+//! and `rated_torque` at the joint = 1000 per mille). Only the two ends of the bus call these:
+//! the CANopen backend (`driver`) and the simulated drives (`sim`). Conversions to the drive
+//! round to the nearest unit and saturate at the field's range, so an absurd SI value can
+//! never wrap around into a plausible one.
 
-use arm_model::JointConfig;
+use crate::JointConfig;
 
 /// How one joint's drive counts.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -75,6 +76,12 @@ impl JointScale {
         (d * self.increments_per_rad).round() as u32
     }
 
+    /// A non-negative quantity in increments (a window, a deceleration in increments/s²) ->
+    /// the same in rad.
+    pub fn distance_from_drive(&self, increments: u32) -> f64 {
+        f64::from(increments) / self.increments_per_rad
+    }
+
     /// rad/s -> increments/s (0x60FF).
     pub fn velocity_to_drive(&self, qd: f64) -> i32 {
         round_i32(qd * self.increments_per_rad)
@@ -95,9 +102,24 @@ impl JointScale {
         (tau / self.rated_torque * 1000.0).round() as u16
     }
 
+    /// A torque limit in per mille (0x6072) -> N m.
+    pub fn torque_limit_from_drive(&self, per_mille: u16) -> f64 {
+        f64::from(per_mille) * self.rated_torque / 1000.0
+    }
+
     /// per mille (0x6077) -> N m.
     pub fn torque_from_drive(&self, per_mille: i16) -> f64 {
         f64::from(per_mille) * self.rated_torque / 1000.0
+    }
+
+    /// Encoder increments per radian at the joint.
+    pub fn increments_per_rad(&self) -> f64 {
+        self.increments_per_rad
+    }
+
+    /// N m at the joint that the drive calls 1000 per mille.
+    pub fn rated_torque(&self) -> f64 {
+        self.rated_torque
     }
 
     /// One increment, rad: the resolution of every position the drive reports.
