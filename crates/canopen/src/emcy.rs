@@ -1,9 +1,9 @@
 //! EMCY (emergency, CiA 301 7.2.7): the 8-byte frame a device sends when an error appears or
 //! goes, its error codes and error register bits.
 
+use crate::decode::DecodeError;
 use crate::frame::CanFrame;
 use crate::id::{CobId, FunctionCode, NodeId};
-use crate::message::DecodeError;
 
 /// Emergency error codes (CiA 301 table 21, CiA 402 additions) used on this bus.
 pub mod code {

@@ -7,7 +7,8 @@
 //! callers that own a thread and a real bus.
 //!
 //! Map: [`bus`] (transports), [`Clock`] (re-exported), [`frame`] and [`id`] (types), [`message`]
-//! (classifying frames), [`nmt`] (NMT + heartbeat), [`sync`], [`emcy`], [`sdo`], [`od`]
+//! (classifying frames), [`decode`] (the decoders' one error), [`nmt`] (NMT + heartbeat),
+//! [`sync`], [`emcy`], [`sdo`], [`od`]
 //! (dictionary, communication area, EDS), [`pdo`], [`node`] (a whole device), [`cia402`]
 //! (drive profile, device and master side). Every decoder returns a `Result`; no frame can
 //! make this crate panic.
@@ -16,6 +17,7 @@
 
 pub mod bus;
 pub mod cia402;
+pub mod decode;
 pub mod emcy;
 pub mod frame;
 pub mod id;
@@ -31,9 +33,10 @@ pub use bus::{BusError, BusState, CanBus, Filter, InProcessBus, InProcessEndpoin
 /// Time passed in, from the `clock` crate: re-exported so protocol code and its users name one
 /// clock.
 pub use clock::{Clock, SimClock, SystemClock};
+pub use decode::DecodeError;
 pub use frame::{CanFrame, FrameError};
 pub use id::{CobId, FunctionCode, Index, NodeId, ObjectAddr, SubIndex};
-pub use message::{DecodeError, Message, PdoDirection};
+pub use message::{Message, PdoDirection};
 pub use nmt::{NmtCommand, NmtFrame, NmtState, NmtTarget};
 pub use node::{DeviceNode, NodeEvent, Outbox, WriteSource};
 pub use od::{Access, DataType, Entry, Object, ObjectAccess, ObjectDictionary, ObjectKind, Value};

@@ -1,53 +1,14 @@
-//! Classifying any received frame by the predefined connection set (CiA 301 7.3.5), and the
-//! decode error every frame decoder of this crate returns.
+//! Classifying any received frame by the predefined connection set (CiA 301 7.3.5).
 
 use crate::emcy::Emergency;
 use crate::frame::CanFrame;
 use crate::id::{CobId, FunctionCode, NodeId};
 use crate::nmt::{Heartbeat, NmtFrame};
-use crate::sdo::{SdoFrameError, SdoRequest, SdoResponse};
+use crate::sdo::{SdoRequest, SdoResponse};
 use crate::sync::Sync;
 
-/// A frame could not be decoded as what its identifier says. Names the frame.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum DecodeError {
-    /// Wrong number of data bytes.
-    #[error("frame {frame}: expected {expected} data bytes, got {}", frame.len())]
-    Length {
-        /// The offending frame as received (its display shows identifier and data).
-        frame: CanFrame,
-        /// Allowed lengths, e.g. `"8"` or `"0 or 1"`.
-        expected: &'static str,
-    },
-    /// A field holds a value the protocol does not define.
-    #[error("frame {frame}: {what} 0x{value:02X} is not valid")]
-    Value {
-        /// The offending frame as received.
-        frame: CanFrame,
-        /// The field in CiA 301's words: `NMT command specifier`, `NMT node id`, `NMT
-        /// state`, `SYNC counter`.
-        what: &'static str,
-        /// The undefined value found in that field.
-        value: u32,
-    },
-    /// The identifier does not belong to this kind of frame.
-    #[error("frame {frame} is not a {what} frame")]
-    WrongId {
-        /// The frame as received.
-        frame: CanFrame,
-        /// The kind the decoder was asked for: `NMT command`, `heartbeat`, `EMCY`, ...
-        what: &'static str,
-    },
-    /// The SDO layer rejected the bytes.
-    #[error("frame {frame}: {source}")]
-    Sdo {
-        /// The SDO frame as received.
-        frame: CanFrame,
-        /// What is wrong with its 8 bytes (command specifier, length, toggle).
-        #[source]
-        source: SdoFrameError,
-    },
-}
+// Its old home: `canopen::message::DecodeError` keeps working.
+pub use crate::decode::DecodeError;
 
 /// Direction of a PDO seen from the device.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -4,9 +4,9 @@
 use std::fmt;
 use std::time::Duration;
 
+use crate::decode::DecodeError;
 use crate::frame::CanFrame;
 use crate::id::{CobId, FunctionCode, NodeId};
-use crate::message::DecodeError;
 
 /// An NMT module control command (byte 0 of a frame on COB-ID 0x000).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -3,9 +3,9 @@
 
 use std::time::Duration;
 
+use crate::decode::DecodeError;
 use crate::frame::CanFrame;
 use crate::id::CobId;
-use crate::message::DecodeError;
 
 /// A SYNC frame: no data, or one counter byte 1..=240.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
