@@ -394,7 +394,7 @@ impl<'a> Field<'a> {
 mod tests {
     use super::*;
     use crate::fm2::{Environment, second_wave};
-    use crate::task::Obstacle;
+    use crate::occupancy::Obstacle;
 
     fn setup(obstacles: &[Obstacle]) -> (Space, Grid<f64>, Grid<f64>) {
         let s = Space::new(

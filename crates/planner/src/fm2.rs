@@ -24,8 +24,9 @@
 use fmm::{DistanceMethod, Grid, Source};
 
 use crate::error::{PlanError, Problem};
+use crate::occupancy::Obstacle;
 use crate::space::{MAX_DIM, Space};
-use crate::task::{Obstacle, Task};
+use crate::task::Task;
 
 /// The environment of a task: its space, which cells the robot cannot occupy, and the
 /// normalised (unsaturated) FM² velocity map W.

@@ -8,10 +8,11 @@
 use fmm::DistanceMethod;
 
 use crate::error::PlanError;
+use crate::occupancy::Obstacle;
 use crate::path::Path;
 use crate::plan::Plan;
 use crate::space::{MAX_DIM, Pt};
-use crate::task::{Obstacle, Task};
+use crate::task::Task;
 
 /// How a start in the margin was left.
 #[derive(Debug, Clone, PartialEq)]

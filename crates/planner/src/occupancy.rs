@@ -1,5 +1,5 @@
-//! Occupancy: the task's obstacles (boxes, spheres, occupancy images) rasterised onto the
-//! grid (the paper's FM² step 1, "modeling").
+//! Occupancy: the task's obstacles (boxes, spheres, occupancy images), as written and
+//! rasterised onto the grid (the paper's FM² step 1, "modeling").
 //!
 //! A cell is occupied when an obstacle covers any part of it (not only its centre), so thin
 //! obstacles are never lost between cell centres. Images are stretched over the space's
@@ -15,10 +15,30 @@ use fmm::Grid;
 
 use crate::error::Problem;
 use crate::space::{Idx, MAX_DIM, Space};
-use crate::task::Obstacle;
 
 /// Luminance below which a pixel is an obstacle, unless the task says otherwise.
 pub const DEFAULT_THRESHOLD: u8 = 128;
+
+/// An obstacle as written in the task (before rasterisation).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Obstacle {
+    /// Axis-aligned box `[lower, upper]`.
+    Box {
+        /// Lowest corner, one value per axis, space's unit.
+        lower: Vec<f64>,
+        /// Highest corner; above `lower` on every axis.
+        upper: Vec<f64>,
+    },
+    /// Ball (a circle in 2-D, a sphere in 3-D).
+    Sphere {
+        /// Centre, one value per axis, space's unit (it may lie outside the bounds).
+        centre: Vec<f64>,
+        /// Radius, space's unit, > 0; `robot.radius` is added when the map is built.
+        radius: f64,
+    },
+    /// Occupancy picture stretched over the space's bounds (2-D spaces only).
+    Image(OccupancyImage),
+}
 
 /// A black-and-white occupancy picture.
 #[derive(Debug, Clone, PartialEq)]

@@ -15,6 +15,8 @@ use crate::error::{InputError, Problem};
 use crate::space::Space;
 
 pub use fileio::input::Containment;
+// Obstacles are occupancy's (it rasterises them); `planner::task::Obstacle` keeps working.
+pub use crate::occupancy::Obstacle;
 
 /// The size bound of a task file.
 const TASK_LIMIT: fileio::ReadLimit = fileio::ReadLimit {
@@ -83,27 +85,6 @@ pub struct PathParams {
     pub step: f64,
     /// The path ends when it comes this close to the goal.
     pub tolerance: f64,
-}
-
-/// An obstacle as written in the task (before rasterisation).
-#[derive(Debug, Clone, PartialEq)]
-pub enum Obstacle {
-    /// Axis-aligned box `[lower, upper]`.
-    Box {
-        /// Lowest corner, one value per axis, space's unit.
-        lower: Vec<f64>,
-        /// Highest corner; above `lower` on every axis.
-        upper: Vec<f64>,
-    },
-    /// Ball (a circle in 2-D, a sphere in 3-D).
-    Sphere {
-        /// Centre, one value per axis, space's unit (it may lie outside the bounds).
-        centre: Vec<f64>,
-        /// Radius, space's unit, > 0; `robot.radius` is added when the map is built.
-        radius: f64,
-    },
-    /// Occupancy picture stretched over the space's bounds (2-D spaces only).
-    Image(crate::occupancy::OccupancyImage),
 }
 
 /// A validated task. Demonstrations are read with it, so a bad CSV is reported when the task
