@@ -577,15 +577,6 @@ impl<'t> Locator<'t> {
         }
     }
 
-    fn line_at(&self, offset: usize) -> usize {
-        let end = offset.min(self.text.len());
-        self.text.as_bytes()[..end]
-            .iter()
-            .filter(|&&b| b == b'\n')
-            .count()
-            + 1
-    }
-
     /// The line of the value at `path`, or of the deepest part of it that exists (a missing
     /// field is reported at its table).
     fn line(&self, path: &[Key]) -> usize {
@@ -607,7 +598,7 @@ impl<'t> Locator<'t> {
                 _ => (None, None),
             };
         }
-        self.line_at(span.start)
+        fileio::line_at(self.text, span.start)
     }
 
     fn invalid(&self, path: &[Key], message: impl Into<String>) -> ConfigError {
@@ -637,7 +628,7 @@ impl<'t> Locator<'t> {
         }
         ConfigError::Invalid {
             path: self.path.to_owned(),
-            line: self.line_at(start),
+            line: fileio::line_at(self.text, start),
             field: if field.is_empty() {
                 "(document)".to_owned()
             } else {

@@ -13,4 +13,4 @@ pub mod text;
 
 pub use input::{FileId, InputFileError, Kind, ReadLimit};
 pub use output::{OutputError, OutputSet};
-pub use text::{Count, Num, excerpt, join_causes};
+pub use text::{Count, Num, excerpt, join_causes, line_at};

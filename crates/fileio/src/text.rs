@@ -29,6 +29,17 @@ pub fn excerpt(text: &str) -> String {
     out
 }
 
+/// The 1-based line of `text` that byte `offset` lies on (the last line when `offset` is past
+/// the end): parsers give spans in bytes, and messages name lines.
+pub fn line_at(text: &str, offset: usize) -> usize {
+    let end = offset.min(text.len());
+    text.as_bytes()[..end]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
 /// A measured or computed value for a message: up to four significant digits, trailing
 /// zeros dropped; exponent form from 1e6 up and below 1e-4; `inf`, `-inf`, `NaN` as such.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -138,6 +149,23 @@ mod tests {
         check(9.99996, "10");
         assert_eq!(Count(1e10).to_string(), "10000000000");
         assert_eq!(Count(5e299).to_string(), "5e299");
+    }
+
+    #[test]
+    fn a_byte_offset_is_on_its_line() {
+        let check = |text: &str, offset: usize, want: usize| {
+            assert_eq!(line_at(text, offset), want, "{text:?} at {offset}");
+        };
+        let text = "a = 1\nb = 2\n\nc = [\n  3,\n]";
+        check(text, 0, 1);
+        check(text, 5, 1); // the newline ends its line
+        check(text, 6, 2);
+        check(text, 12, 3);
+        check(text, 13, 4);
+        check(text, 21, 5);
+        check(text, text.len(), 6);
+        check(text, usize::MAX, 6);
+        check("", 3, 1);
     }
 
     #[test]

@@ -244,12 +244,7 @@ struct Locator<'a> {
 
 impl Locator<'_> {
     fn line(&self, offset: usize) -> usize {
-        let end = offset.min(self.text.len());
-        self.text.as_bytes()[..end]
-            .iter()
-            .filter(|&&b| b == b'\n')
-            .count()
-            + 1
+        fileio::line_at(self.text, offset)
     }
 
     fn err(&self, span: std::ops::Range<usize>, field: &str, problem: Problem) -> InputError {
