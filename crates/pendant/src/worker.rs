@@ -12,7 +12,7 @@ use arm_interface::Trajectory;
 use arm_model::{ArmModel, Joints};
 use planner::{Demonstration, Environment, LearningParams, Path, Plan, Task};
 
-use planner::trajectory::{TimingLimits, joint_path, time_scale};
+use planner::trajectory::{TimingLimits, trajectory_from_path};
 
 /// What the worker is asked to do.
 #[derive(Debug, Clone)]
@@ -283,24 +283,23 @@ fn preview(
     speed: f64,
     replay: bool,
 ) -> Result<Outcome, String> {
-    let fail = |message: String| message;
-    let columns: Vec<String> = setup
-        .task
-        .space
-        .axes()
-        .iter()
-        .map(|a| a.name.clone())
-        .collect();
-    let space = arm_model::TaskSpace::new(&setup.model, &columns[..], start)
-        .map_err(|e| fail(e.to_string()))?;
+    let columns = setup.task.space.columns();
+    let space =
+        arm_model::TaskSpace::new(&setup.model, &columns, start).map_err(|e| e.to_string())?;
     let x = space.to_space(start);
     let path = plan
         .path_from(&x, &setup.task.path)
-        .map_err(|e| fail(e.to_string()))?;
-    let waypoints =
-        joint_path(&setup.model, &columns, &path, start).map_err(|e| fail(e.to_string()))?;
-    let trajectory = time_scale(&waypoints, &setup.limits, setup.period, speed)
-        .map_err(|e| fail(e.to_string()))?;
+        .map_err(|e| e.to_string())?;
+    let trajectory = trajectory_from_path(
+        &setup.model,
+        &setup.task.space,
+        &path,
+        start,
+        &setup.limits,
+        setup.period,
+        speed,
+    )
+    .map_err(|e| e.to_string())?;
     Ok(Outcome::Previewed {
         path,
         trajectory,

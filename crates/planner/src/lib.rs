@@ -6,8 +6,9 @@
 //! enlargement, first wave W) → [`learn()`] (FM Learning, steps 1-6) or
 //! [`Environment::saturated`] (plain FM²) → [`Plan::new`] (second wave D) →
 //! [`Plan::path_from`] (gradient descent) → [`joint_path`] (inverse kinematics from the arm's
-//! configuration) → [`time_scale`] (jerk-limited timing under the joint limits) → [`stream()`]
-//! (one setpoint per control cycle into any `arm_interface::Arm`).
+//! configuration) → [`time_scale`] (jerk-limited timing under the joint limits), the two
+//! together [`trajectory_from_path`] → [`stream()`] (one setpoint per control cycle into any
+//! `arm_interface::Arm`).
 
 #![warn(missing_docs)]
 
@@ -40,4 +41,4 @@ pub use plan::{Plan, learn_only, learn_task, plan_task, task_goal};
 pub use space::{Axis, Space, Unit};
 pub use stream::{Pacer, StreamError, StreamReport, WallPacer, stream};
 pub use task::{Connect, LearningParams, Method, PathParams, Task};
-pub use trajectory::{ReplayError, TimingLimits, joint_path, time_scale};
+pub use trajectory::{ReplayError, TimingLimits, joint_path, time_scale, trajectory_from_path};

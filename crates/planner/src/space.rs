@@ -293,6 +293,11 @@ impl Space {
     pub fn axes(&self) -> &[Axis] {
         &self.axes
     }
+    /// The axes' names in order, as the task's `space.columns` gave them: the coordinates the
+    /// arm's task-space mapping takes.
+    pub fn columns(&self) -> Vec<String> {
+        self.axes.iter().map(|a| a.name.clone()).collect()
+    }
     /// Lower bound per axis, in the axes' unit.
     pub fn lower(&self) -> &[f64] {
         &self.lower

@@ -37,6 +37,7 @@ use arm_interface::{Trajectory, TrajectoryError, TrajectoryPoint};
 use arm_model::{ArmModel, Joints, MANFRED_DOF, TaskSpace, TaskSpaceError};
 
 use crate::path::Path;
+use crate::space::Space;
 
 /// Why a path cannot be turned into a trajectory.
 #[derive(Debug, thiserror::Error)]
@@ -234,6 +235,22 @@ const MAX_KNOT_SPACING: f64 = 0.002;
 
 /// Times [`time_scale`] slows a profile down that broke a limit at the polyline's corners.
 const RETRIES: usize = 4;
+
+/// The trajectory a replay streams: the joint path of `path` from the arm's pose `start`
+/// ([`joint_path`], on the task's `space` columns) timed at `speed` ([`time_scale`]). The one
+/// way from a planned path to the arm, so `marcha replay` and the pendant move alike.
+pub fn trajectory_from_path(
+    model: &ArmModel,
+    space: &Space,
+    path: &Path,
+    start: &Joints,
+    limits: &TimingLimits,
+    period: Duration,
+    speed: f64,
+) -> Result<Trajectory, ReplayError> {
+    let waypoints = joint_path(model, &space.columns(), path, start)?;
+    time_scale(&waypoints, limits, period, speed)
+}
 
 /// Joint configurations along `path`, starting exactly at `start` (the arm's current pose),
 /// each solved from the previous one so the joint path stays on one branch.
@@ -797,6 +814,40 @@ mod tests {
             worst * 1e3
         );
         assert!(worst < 1e-3, "the tool strays {worst} m from the path");
+    }
+
+    #[test]
+    fn a_path_becomes_the_trajectory_of_its_joint_path_on_the_spaces_columns() {
+        let (config, model) = manfred();
+        let start = config.home_position().unwrap();
+        let path = arc_from(&model, &start);
+        let limits = TimingLimits::from_config(&config).unwrap();
+        let columns = ["x".to_owned(), "z".to_owned()];
+        let space = Space::new(&columns, &[-1.0, -1.0], &[1.0, 1.0], &[0.01]).unwrap();
+        let traj = trajectory_from_path(&model, &space, &path, &start, &limits, T, 0.5).unwrap();
+        let waypoints = joint_path(&model, &columns, &path, &start).unwrap();
+        let want = time_scale(&waypoints, &limits, T, 0.5).unwrap();
+        assert_eq!(traj.len(), want.len());
+        assert_eq!(traj.points(), want.points());
+        assert_eq!(traj.first().position, start);
+
+        // Its errors are those of the stage that failed: IK, the speed, the path.
+        let mut far = Path::new(path.axes().to_vec());
+        far.push(&[5.0, 0.1], 1.0);
+        far.push(&[5.1, 0.1], 0.0);
+        let out = trajectory_from_path(&model, &space, &far, &start, &limits, T, 0.5);
+        assert!(
+            matches!(out, Err(ReplayError::Ik { index: 0, .. })),
+            "{out:?}"
+        );
+        let fast = trajectory_from_path(&model, &space, &path, &start, &limits, T, 1.5);
+        assert!(
+            matches!(fast, Err(ReplayError::BadSpeed(s)) if s == 1.5),
+            "{fast:?}"
+        );
+        let empty = Path::new(path.axes().to_vec());
+        let none = trajectory_from_path(&model, &space, &empty, &start, &limits, T, 0.5);
+        assert!(matches!(none, Err(ReplayError::EmptyPath)), "{none:?}");
     }
 
     #[test]

@@ -11,7 +11,7 @@ use anyhow::Context;
 use arm_model::{ArmConfig, ArmModel, TaskSpace};
 use canopen::Clock;
 use driver::{Arm, ArmState, Phase, wait_until};
-use planner::{Pacer, TimingLimits, joint_path, stream, time_scale};
+use planner::{Pacer, TimingLimits, stream};
 
 use super::plan::{Progress, ms, print_path, print_task, timed};
 use arm_stack::ArmStack;
@@ -69,7 +69,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let config = ArmConfig::load(&args.arm).context("cannot load the arm description")?;
     let model = ArmModel::from_config(&config)
         .with_context(|| format!("cannot build the arm model of {}", args.arm.display()))?;
-    let columns: Vec<String> = task.space.axes().iter().map(|a| a.name.clone()).collect();
+    let columns = task.space.columns();
 
     let progress = Progress::new();
     progress.stage("first wave (obstacles and walls)");
@@ -113,8 +113,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let limits = TimingLimits::from_config(&config)?;
     let period = config.cycle_period();
     let (trajectory, t_timing) = timed(|| {
-        let waypoints = joint_path(&model, &columns, &path, &q0)?;
-        time_scale(&waypoints, &limits, period, args.speed)
+        planner::trajectory_from_path(&model, &task.space, &path, &q0, &limits, period, args.speed)
     })?;
     let points = trajectory.len();
     let duration = trajectory.duration();
