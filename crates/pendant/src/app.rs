@@ -7,11 +7,11 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use arm_interface::Clock;
-use arm_interface::{Arm, ArmCommand, ArmState, BusState, Phase, Refusal, TeachParams};
+use arm_interface::{Arm, ArmCommand, ArmState, BusState, Phase, Refusal};
 use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
-use planner::trajectory::TimingLimits;
-use planner::{Demonstration, LearningParams, Path, Plan, Task};
+use planner::{Demonstration, LearningParams, Path, Plan};
 
+use crate::session::{Config, SessionError};
 use crate::sim::{JogDirection, SimControls};
 use crate::take::{self, Take};
 use crate::worker::{Job, Outcome, Setup, Worker};
@@ -124,110 +124,6 @@ pub fn action_for(key: &KeyEvent) -> Option<Action> {
         KeyCode::Char('q') => Action::Quit,
         _ => return None,
     })
-}
-
-/// A session that cannot start: [`Config::load`] or [`App::new`] failed.
-#[derive(Debug, thiserror::Error)]
-pub enum SessionError {
-    /// The task file cannot be used (the planner's error names the file, line and key).
-    #[error(transparent)]
-    Task(#[from] planner::InputError),
-    /// The arm config cannot be used (the error names the file, line and field).
-    #[error(transparent)]
-    Arm(#[from] arm_model::ConfigError),
-    /// The URDF the arm config names cannot be made into a model.
-    #[error("{path}: {source}")]
-    Urdf {
-        /// The URDF file, resolved against the arm config's folder.
-        path: PathBuf,
-        /// What is wrong with it.
-        #[source]
-        source: Box<arm_model::UrdfError>,
-    },
-    /// The arm config does not give timing limits for every joint.
-    #[error(transparent)]
-    Timing(#[from] planner::ReplayError),
-    /// The task has no `[learning]` table, so relearning with `[` `]` `{` `}` would have no
-    /// starting values.
-    #[error("task {task}: learning parameters are missing ([learning] with aoi and sat)")]
-    NoLearning {
-        /// The task file.
-        task: PathBuf,
-    },
-    /// Reading the task file's text, creating the session folder or starting the planning
-    /// thread failed.
-    #[error("{path}: {source}")]
-    Io {
-        /// The task file, the session folder, or `<planning thread>`.
-        path: PathBuf,
-        /// What the OS said.
-        #[source]
-        source: std::io::Error,
-    },
-}
-
-/// Everything a session is set up from.
-#[derive(Debug, Clone)]
-pub struct Config {
-    /// The arm description (bus, drives, teach and recorder settings).
-    pub arm: arm_model::ArmConfig,
-    /// The task: planning space, obstacles, demonstrations listed in the file, learning
-    /// parameters.
-    pub task: Task,
-    /// The task file's text, rewritten by Save.
-    pub task_text: String,
-    /// The kinematic and dynamic model built from the arm config's URDF.
-    pub model: arm_model::ArmModel,
-    /// Teach mode settings from the config's `[teach]` (damping, friction compensation,
-    /// enabling timeout), sent with every `t`.
-    pub teach: TeachParams,
-    /// The recorder's sample period, from `[recorder]`.
-    pub sample_period: Duration,
-    /// Joint limits for timing previews and replays, from the config's joints.
-    pub limits: TimingLimits,
-    /// The arm's control cycle: replayed trajectories have one setpoint per cycle.
-    pub period: Duration,
-    /// Where recordings and the saved task go.
-    pub session: PathBuf,
-}
-
-impl Config {
-    /// Reads the task and the arm description (and its URDF).
-    pub fn load(task: &FsPath, arm: &FsPath, session: &FsPath) -> Result<Config, SessionError> {
-        let arm_config = arm_model::ArmConfig::load(arm)?;
-        let model =
-            arm_model::ArmModel::from_config(&arm_config).map_err(|source| SessionError::Urdf {
-                path: arm_config.urdf_path(),
-                source: Box::new(source),
-            })?;
-        // Loaded first: the task's input policy (a regular file within its bound) holds
-        // before its text is read again for the session.
-        let loaded = Task::load(task)?;
-        let task_text = std::fs::read_to_string(task).map_err(|source| SessionError::Io {
-            path: task.to_path_buf(),
-            source,
-        })?;
-        let task = loaded;
-        let mut damping = arm_model::Joints::zeros();
-        for (d, v) in damping.iter_mut().zip(&arm_config.teach.damping) {
-            *d = *v;
-        }
-        Ok(Config {
-            arm: arm_config.clone(),
-            task,
-            task_text,
-            model,
-            teach: TeachParams {
-                damping,
-                friction_compensation: arm_config.teach.friction_compensation,
-                enabling_timeout: arm_config.teach.enable_timeout,
-            },
-            sample_period: arm_config.recorder.sample_period,
-            limits: TimingLimits::from_config(&arm_config)?,
-            period: arm_config.cycle_period(),
-            session: session.to_path_buf(),
-        })
-    }
 }
 
 /// One line of the event log.
@@ -550,12 +446,12 @@ impl App {
                 let secs = trajectory.duration().as_secs_f64();
                 let len = path.length();
                 let file = self.config.session.join("path.csv");
-                let mut text = Vec::new();
-                let written = path
-                    .write_csv(&mut text)
-                    .and_then(|()| write_atomic(&file, &String::from_utf8_lossy(&text)));
+                let mut out = fileio::OutputSet::new([]);
+                let written = out
+                    .write(&file, |w| path.write_csv(w))
+                    .and_then(|()| out.commit());
                 if let Err(e) = written {
-                    self.log(Level::Warn, format!("cannot write {}: {e}", file.display()));
+                    self.log(Level::Warn, e.to_string());
                 }
                 self.preview = Some(path);
                 if replay {
@@ -780,18 +676,14 @@ impl App {
 
     fn save(&mut self) {
         let path = self.config.session.join("task.toml");
-        let text = session_task(
-            &self.config.task_text,
-            &self.config.session,
-            &self.demos,
-            &self.learning,
-        );
-        match write_atomic(&path, &text) {
+        match self.config.save_task(&path, &self.demos, &self.learning) {
             Ok(()) => self.info(format!(
                 "saved {} with {} demonstrations",
                 file_name(&path),
                 self.demos.len()
             )),
+            // An output error names the file already.
+            Err(planner::TaskEditError::Output(e)) => self.log(Level::Fault, e.to_string()),
             Err(e) => self.log(Level::Fault, format!("cannot save {}: {e}", path.display())),
         }
     }
@@ -953,108 +845,4 @@ fn next_free_demo(dir: &FsPath) -> usize {
                 && !dir.join(format!("{name}.csv.part")).exists()
         })
         .unwrap_or(10_000)
-}
-
-fn write_atomic(path: &FsPath, text: &str) -> std::io::Result<()> {
-    // `.tmp`, not `.part`: a `.part` in the session folder is a recording to recover.
-    let mut part = path.as_os_str().to_os_string();
-    part.push(".tmp");
-    std::fs::write(&part, text)?;
-    std::fs::rename(&part, path)
-}
-
-/// The task text with `[learning]`'s `aoi`, `sat` and `demonstrations` set to the session's
-/// (demonstrations by file name: the saved task sits in the session folder beside them, or by
-/// their full path when they live elsewhere). Everything else, comments included, is kept.
-pub fn session_task(
-    text: &str,
-    session: &FsPath,
-    demos: &[Demonstration],
-    learning: &LearningParams,
-) -> String {
-    let list = demos
-        .iter()
-        .map(|d| {
-            let name = if d.file.parent() == Some(session) {
-                file_name(&d.file)
-            } else {
-                std::fs::canonicalize(&d.file)
-                    .unwrap_or_else(|_| d.file.clone())
-                    .display()
-                    .to_string()
-            };
-            format!("\"{}\"", name.replace('\\', "\\\\").replace('"', "\\\""))
-        })
-        .collect::<Vec<_>>()
-        .join(", ");
-    let mut out = String::with_capacity(text.len() + list.len());
-    let mut section = String::new();
-    let mut skipping_array = false;
-    let mut wrote = [false; 3];
-    for line in text.lines() {
-        let trimmed = line.trim_start();
-        if skipping_array {
-            if trimmed.contains(']') {
-                skipping_array = false;
-            }
-            continue;
-        }
-        if trimmed.starts_with('[') {
-            if section == "learning" {
-                finish_learning(&mut out, &mut wrote, &list, learning);
-            }
-            section = trimmed
-                .trim_start_matches('[')
-                .split(']')
-                .next()
-                .unwrap_or("")
-                .trim()
-                .to_owned();
-        }
-        if section == "learning" {
-            let key = trimmed.split('=').next().unwrap_or("").trim();
-            match key {
-                "aoi" => {
-                    out.push_str(&format!("aoi = {}\n", learning.aoi));
-                    wrote[0] = true;
-                    continue;
-                }
-                "sat" => {
-                    out.push_str(&format!("sat = {}\n", learning.sat));
-                    wrote[1] = true;
-                    continue;
-                }
-                "demonstrations" => {
-                    out.push_str(&format!("demonstrations = [{list}]\n"));
-                    wrote[2] = true;
-                    let value = trimmed.split_once('=').map(|(_, v)| v).unwrap_or("");
-                    skipping_array = value.contains('[') && !value.contains(']');
-                    continue;
-                }
-                _ => {}
-            }
-        }
-        out.push_str(line);
-        out.push('\n');
-    }
-    if section == "learning" {
-        finish_learning(&mut out, &mut wrote, &list, learning);
-    } else if !wrote.iter().all(|w| *w) && !text.contains("[learning]") {
-        out.push_str("\n[learning]\n");
-        finish_learning(&mut out, &mut wrote, &list, learning);
-    }
-    out
-}
-
-fn finish_learning(out: &mut String, wrote: &mut [bool; 3], list: &str, l: &LearningParams) {
-    if !wrote[0] {
-        out.push_str(&format!("aoi = {}\n", l.aoi));
-    }
-    if !wrote[1] {
-        out.push_str(&format!("sat = {}\n", l.sat));
-    }
-    if !wrote[2] {
-        out.push_str(&format!("demonstrations = [{list}]\n"));
-    }
-    *wrote = [true; 3];
 }

@@ -26,12 +26,14 @@
 
 mod app;
 mod plane;
+mod session;
 pub mod sim;
 mod take;
 mod ui;
 pub mod worker;
 
-pub use app::{Action, App, Config, KEYS, Level, LogLine, SessionError, action_for, session_task};
+pub use app::{Action, App, KEYS, Level, LogLine, action_for};
+pub use session::{Config, SessionError};
 pub use sim::{JogDirection, JogError, SimControls};
 
 /// Runs `app` in the terminal: raw mode and the alternate screen for the session, restored on

@@ -29,6 +29,7 @@ pub mod recorder;
 pub mod space;
 pub mod stream;
 pub mod task;
+pub mod task_edit;
 pub mod trajectory;
 
 pub use demo::Demonstration;
@@ -41,4 +42,5 @@ pub use plan::{Plan, learn_only, learn_task, plan_task, task_goal};
 pub use space::{Axis, Space, Unit};
 pub use stream::{Pacer, StreamError, StreamReport, WallPacer, stream};
 pub use task::{Connect, LearningParams, Method, PathParams, Task};
+pub use task_edit::{TaskEdit, TaskEditError};
 pub use trajectory::{ReplayError, TimingLimits, joint_path, time_scale, trajectory_from_path};
