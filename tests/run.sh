@@ -13,7 +13,7 @@ say() { printf '\n== %s\n' "$*"; }
 
 # Packages the tests use: tmux (the scripted pendant session), can-utils (peers on vcan),
 # python3-venv (the benchmark and peer scripts). The vcan harness installs its own (QEMU,
-# Debian's kernel, busybox) when the host kernel has no CAN: see sim/vcan/README.md.
+# Debian's kernel, busybox) when the host kernel has no CAN: see tests/vcan/README.md.
 packages=(tmux can-utils python3-venv)
 missing=()
 for p in "${packages[@]}"; do
@@ -31,7 +31,7 @@ say "cargo test --workspace"
 cargo test --workspace --locked
 
 # The tests that need a kernel vcan interface: on the host where its kernel has CAN, else in
-# a QEMU guest (sim/vcan/README.md). A missing vcan0 fails these tests; nothing is skipped.
+# a QEMU guest (tests/vcan/README.md). A missing vcan0 fails these tests; nothing is skipped.
 # In one boot: canopen's SocketCAN transport suite and can-utils interplay; `marcha sim` as its
 # own process checked with candump (boot-ups, heartbeats, SYNC every 4 ms with the contracted
 # PDOs, jitter printed); teach -> record -> learn -> replay through real frames; the simulator
@@ -46,7 +46,7 @@ bash tests/interop/venv.sh
 say "kernel vcan: transport suite, can-utils, marcha sim on the bus, teach-learn-replay, fault, bus errors, interop"
 # The e2e tests start target/debug/marcha (next to their own binaries; MARCHA_BIN overrides).
 cargo build -p marcha --locked
-MARCHA_E2E_PHYSICS_RATE=500 sim/vcan/run-tests.sh -p canopen -p e2e --features canopen/vcan,e2e/vcan \
+MARCHA_E2E_PHYSICS_RATE=500 tests/vcan/run-tests.sh -p canopen -p e2e --features canopen/vcan,e2e/vcan \
     --test vcan --test bus --test fault --test bus_error --test teach_replay --test interop --locked \
     -- --test-threads=1 --nocapture
 

@@ -1,6 +1,6 @@
 """python-can's cyclic sends on a SocketCAN interface: what python-canopen's SYNC producer,
 heartbeat and `PdoMap.start` use. On SocketCAN they go through the kernel's broadcast
-manager (can-bcm), which the QEMU guest must load (sim/vcan/run.sh's module list): without it
+manager (can-bcm), which the QEMU guest must load (tests/vcan/run.sh's module list): without it
 `send_periodic` fails with "Protocol not supported".
 
     python pycan_cyclic.py --iface vcan0

@@ -3,7 +3,7 @@
 # PyPI at pinned versions, under $CARGO_TARGET_DIR (or target/) as interop-venv/, and prints
 # its python. Built with Debian's /usr/bin/python3 where there is one: the interop tests run
 # it inside the QEMU vcan guest too (which sees the host's files), and a version manager's
-# shim there costs tens of seconds per start (sim/vcan/README.md).
+# shim there costs tens of seconds per start (tests/vcan/README.md).
 #
 #   tests/interop/venv.sh        # prints e.g. /work/target/interop-venv/bin/python
 #

@@ -85,7 +85,7 @@ pub enum E2eError {
     #[error(
         "the vcan tests need the CAN interface {iface:?} ({message}). Create it with `ip link \
          add dev {iface} type vcan && ip link set up {iface}` (a kernel with CAN), or run the \
-         tests through sim/vcan/run-tests.sh, which boots a QEMU guest where the host has no \
+         tests through tests/vcan/run-tests.sh, which boots a QEMU guest where the host has no \
          CAN. These tests never skip."
     )]
     NoInterface {

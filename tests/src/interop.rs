@@ -42,7 +42,7 @@ pub fn script(name: &str) -> PathBuf {
 }
 
 /// A peer script running: `python SCRIPT ARGS` on the master's CPU and priority when
-/// sim/vcan/run-each.sh set them (`MARCHA_E2E_MASTER_CPUS`, `MARCHA_E2E_LOOP_PRIO`: one CPU
+/// tests/vcan/run-each.sh set them (`MARCHA_E2E_MASTER_CPUS`, `MARCHA_E2E_LOOP_PRIO`: one CPU
 /// per sender keeps its frames in order), its output collected.
 pub fn spawn(python: &Path, script: &Path, args: &[String]) -> Result<Process, E2eError> {
     let mut argv: Vec<String> = Vec::new();

@@ -1,5 +1,5 @@
 //! Helpers shared by the end-to-end tests in `tests/tests/` (they run over a real kernel vcan
-//! interface, through `sim/vcan/run-tests.sh`): the simulated arm as its own `marcha sim`
+//! interface, through `tests/vcan/run-tests.sh`): the simulated arm as its own `marcha sim`
 //! process, a `candump` capture and its parsing, the driver on SocketCAN, controller error
 //! frames written onto the bus, state logging, the statistics the tests print and the
 //! scheduler times that say whether a slow run was starved.

@@ -95,7 +95,7 @@ impl std::fmt::Debug for Master {
 const CONTROL_THREAD: &str = "marcha-control";
 
 /// Puts the driver's control thread on the CPUs in `$MARCHA_E2E_MASTER_CPUS` (and at SCHED_FIFO
-/// `$MARCHA_E2E_LOOP_PRIO`) when that is set: sim/vcan/run-each.sh does (one CPU per sender
+/// `$MARCHA_E2E_LOOP_PRIO`) when that is set: tests/vcan/run-each.sh does (one CPU per sender
 /// keeps each sender's frames in order; the loop above candump and the tests' threads).
 fn pin_control_thread() -> Result<(), E2eError> {
     let Ok(cpus) = std::env::var("MARCHA_E2E_MASTER_CPUS") else {

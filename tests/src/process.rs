@@ -270,7 +270,7 @@ impl SimProcess {
     /// waits at most
     /// `timeout` for its [`READY`] line.
     pub fn start(extra: &[String], timeout: Duration) -> Result<SimProcess, E2eError> {
-        // On the CPUs and at the priority sim/vcan/run-each.sh gives it (see there), through
+        // On the CPUs and at the priority tests/vcan/run-each.sh gives it (see there), through
         // `chrt` and `taskset`, which exec it: the same process id.
         let mut prefix: Vec<String> = Vec::new();
         if let Ok(prio) = std::env::var("MARCHA_E2E_LOOP_PRIO") {

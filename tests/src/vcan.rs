@@ -1,4 +1,4 @@
-//! Which interface the tests use, where it is (host or QEMU guest, as sim/vcan/run.sh says),
+//! Which interface the tests use, where it is (host or QEMU guest, as tests/vcan/run.sh says),
 //! and the lock that keeps tests sharing it from running at once.
 
 use std::sync::{Mutex, MutexGuard, PoisonError};
@@ -21,14 +21,14 @@ pub fn iface() -> String {
 }
 
 /// Where the figures were measured, for the lines the tests print: `host kernel 6.8.0, vcan0`
-/// or `QEMU guest (TCG) kernel 6.1.0-58-amd64, vcan0`, from what sim/vcan/run.sh exports.
+/// or `QEMU guest (TCG) kernel 6.1.0-58-amd64, vcan0`, from what tests/vcan/run.sh exports.
 pub fn place() -> String {
     let kernel = std::env::var("MARCHA_VCAN_KERNEL").unwrap_or_else(|_| "?".to_owned());
     let iface = iface();
     match std::env::var("MARCHA_VCAN_WHERE").as_deref() {
         Ok("guest") => format!("QEMU guest (TCG) kernel {kernel}, {iface}"),
         Ok("host") => format!("host kernel {kernel}, {iface}"),
-        _ => format!("{iface} (not run through sim/vcan: host or guest unknown)"),
+        _ => format!("{iface} (not run through tests/vcan: host or guest unknown)"),
     }
 }
 

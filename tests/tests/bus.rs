@@ -5,7 +5,7 @@
 //! (ARCHITECTURE.md), every frame accounted for. Prints the SYNC period's jitter, how soon the
 //! drives answer, how much CPU the two processes got, and where it was measured.
 //!
-//! Needs a kernel vcan interface: run through sim/vcan/run-tests.sh (tests/run.sh does).
+//! Needs a kernel vcan interface: run through tests/vcan/run-tests.sh (tests/run.sh does).
 
 // A test file: failing loudly is the point.
 #![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]

@@ -11,7 +11,7 @@
 //! kernel delivered it up to 400 ms after the write). Prints the delivery delay, the time and
 //! the SYNC cycles from the delivery to the stop, and where they were measured.
 //!
-//! Needs a kernel vcan interface: run through sim/vcan/run-tests.sh (tests/run.sh does).
+//! Needs a kernel vcan interface: run through tests/vcan/run-tests.sh (tests/run.sh does).
 
 // A test file: failing loudly is the point.
 #![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]

@@ -4,7 +4,7 @@
 //! kill to the stop and where it was measured, and any attempt a stalled guest spoiled before
 //! the kill (see [`ATTEMPTS`]).
 //!
-//! Needs a kernel vcan interface: run through sim/vcan/run-tests.sh (tests/run.sh does).
+//! Needs a kernel vcan interface: run through tests/vcan/run-tests.sh (tests/run.sh does).
 
 // A test file: failing loudly is the point.
 #![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]

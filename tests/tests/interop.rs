@@ -6,7 +6,7 @@
 //! skips.
 //!
 //! Needs a kernel vcan interface and the venv: run through tests/run.sh (venv.sh, then
-//! sim/vcan/run-tests.sh).
+//! tests/vcan/run-tests.sh).
 
 // A test file: failing loudly is the point.
 #![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]

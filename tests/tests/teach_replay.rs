@@ -6,7 +6,7 @@
 //! the task's aoi of the demonstration. Prints the end error, the distance to the
 //! demonstration, the tracking error and where it was measured.
 //!
-//! Needs a kernel vcan interface: run through sim/vcan/run-tests.sh (tests/run.sh does).
+//! Needs a kernel vcan interface: run through tests/vcan/run-tests.sh (tests/run.sh does).
 
 // A test file: failing loudly is the point.
 #![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]

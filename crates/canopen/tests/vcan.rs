@@ -1,6 +1,6 @@
 //! The SocketCAN transport on a real kernel vcan interface, and interplay with can-utils.
 //!
-//! Runs only with `--features vcan`, on a machine (or the sim/vcan QEMU guest) where the
+//! Runs only with `--features vcan`, on a machine (or the tests/vcan QEMU guest) where the
 //! interface exists: `ip link add dev vcan0 type vcan && ip link set up vcan0`. The interface
 //! name comes from `MARCHA_VCAN_IFACE` (default `vcan0`). A missing interface or missing
 //! can-utils FAILS these tests with a message saying what to do; they never skip.
@@ -36,7 +36,7 @@ fn open() -> SocketCanBus {
             "the vcan tests need the CAN interface {name:?}, which does not exist ({e}).\n\
              Create it with `ip link add dev {name} type vcan && ip link set up {name}` \
              (needs a kernel with CAN; where the host has none, run these tests in the \
-             sim/vcan QEMU harness), or set MARCHA_VCAN_IFACE. These tests never skip."
+             tests/vcan QEMU harness), or set MARCHA_VCAN_IFACE. These tests never skip."
         ),
         Err(e) => panic!("opening {name:?} failed: {e}"),
     }

@@ -2,8 +2,8 @@
 # Builds cargo test binaries on the host and runs them all where vcan exists (run.sh: the host
 # if its kernel has CAN, else one QEMU guest boot), so nothing compiles inside the slow guest.
 #
-#   sim/vcan/run-tests.sh [--timeout SECS] CARGO_TEST_ARGS... [-- TEST_BINARY_ARGS...]
-#   e.g. sim/vcan/run-tests.sh -p canopen --features vcan --test vcan -- --test-threads=1
+#   tests/vcan/run-tests.sh [--timeout SECS] CARGO_TEST_ARGS... [-- TEST_BINARY_ARGS...]
+#   e.g. tests/vcan/run-tests.sh -p canopen --features vcan --test vcan -- --test-threads=1
 #
 # CARGO_TEST_ARGS go to `cargo test --no-run` (package, features, targets, profile); the
 # TEST_BINARY_ARGS go to every test binary. Fails if the build fails, if no test binary was

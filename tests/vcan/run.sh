@@ -2,7 +2,7 @@
 # Runs one command where a real kernel vcan interface exists and is up: on the host when its
 # kernel can create vcan, else in a QEMU (TCG) guest running Debian's kernel with the host's /
 # shared over 9p. The command's stdout, stderr and exit status come back to the caller.
-# See sim/vcan/README.md.
+# See tests/vcan/README.md.
 # The whole script is one { ... } block: bash parses it completely before running any of it,
 # so editing or updating this file while a run is going on cannot derail that run.
 {
@@ -15,7 +15,7 @@ start_s=$SECONDS
 
 usage() {
     cat <<'EOF'
-usage: sim/vcan/run.sh [--timeout SECS] [--mode auto|host|guest] -- CMD [ARGS...]
+usage: tests/vcan/run.sh [--timeout SECS] [--mode auto|host|guest] -- CMD [ARGS...]
 
 Runs CMD (in the caller's cwd, with the caller's environment) where the vcan interface
 $MARCHA_VCAN_IFACE (default vcan0) exists and is up, and exits with CMD's exit status.
@@ -31,7 +31,7 @@ Guest tuning: MARCHA_VCAN_MEM (MiB, default 2048), MARCHA_VCAN_SMP (default: all
 MARCHA_VCAN_GUEST_KERNEL (a version under /lib/modules), MARCHA_VCAN_APPEND (extra kernel
 arguments), MARCHA_VCAN_VERBOSE=1 (show the guest's console), MARCHA_VCAN_KEEP=1 (keep the
 run directory), MARCHA_VCAN_RUNS_DIR (where run directories go; default
-sim/vcan/.cache/runs); more in sim/vcan/README.md.
+tests/vcan/.cache/runs); more in tests/vcan/README.md.
 Exit status: CMD's; 124 on timeout; 125 when the harness or the guest failed before CMD's
 status was known (the message says why); 2 on bad usage.
 EOF

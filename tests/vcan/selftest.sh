@@ -5,7 +5,7 @@
 # apart, exit statuses 0, 3 and 127 passed back, the timeout, and (in a guest) a kernel
 # panic reported as a failure.
 #
-#   sim/vcan/selftest.sh            (MARCHA_VCAN_MODE=guest forces the guest path)
+#   tests/vcan/selftest.sh            (MARCHA_VCAN_MODE=guest forces the guest path)
 # The whole script is one { ... } block: bash parses it completely before running any of it,
 # so editing or updating this file while a run is going on cannot derail that run.
 {
