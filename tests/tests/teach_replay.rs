@@ -24,7 +24,7 @@ use e2e::stats::Summary;
 use e2e::{vcan, workspace_root};
 use planner::path::distance_to_polyline;
 use planner::recorder::{Recorder, Recording};
-use planner::{Environment, Plan, TimingLimits, joint_path, time_scale};
+use planner::{Environment, Plan, TimingLimits, trajectory_from_path};
 
 fn ok<T>(r: Result<T, e2e::E2eError>) -> T {
     r.unwrap_or_else(|e| panic!("{e}"))
@@ -194,9 +194,17 @@ fn teach_learn_and_replay_through_real_frames() {
     let space = TaskSpace::new(&model, &columns, &q0).unwrap();
     let start = space.to_space(&q0);
     let path = plan.path_from(&start, &task.path).unwrap();
-    let waypoints = joint_path(&model, &columns, &path, &q0).unwrap();
     let limits = TimingLimits::from_config(&config).unwrap();
-    let trajectory = time_scale(&waypoints, &limits, master.period(), SPEED).unwrap();
+    let trajectory = trajectory_from_path(
+        &model,
+        &task.space,
+        &path,
+        &q0,
+        &limits,
+        master.period(),
+        SPEED,
+    )
+    .unwrap();
     let duration = trajectory.duration();
     let log = StateLog::start(master.arm.clone());
     ok(master.track(trajectory, duration + Duration::from_secs(30)));

@@ -13,8 +13,8 @@ use driver::{
     Trajectory, TrajectoryPoint, wait_until,
 };
 use planner::{
-    Environment, Pacer, StreamError, TimingLimits, WallPacer, joint_path, plan_task, stream,
-    time_scale,
+    Environment, Pacer, StreamError, TimingLimits, WallPacer, plan_task, stream,
+    trajectory_from_path,
 };
 
 fn root() -> PathBuf {
@@ -58,9 +58,8 @@ fn default_task_trajectory(model: &ArmModel, q: &Joints, speed: f64) -> (Traject
     let space = TaskSpace::new(model, &columns, q).unwrap();
     let start = space.to_space(q);
     let path = plan.path_from(&start, &task.path).unwrap();
-    let waypoints = joint_path(model, &columns, &path, q).unwrap();
     let limits = TimingLimits::from_config(&config()).unwrap();
-    let traj = time_scale(&waypoints, &limits, PERIOD, speed).unwrap();
+    let traj = trajectory_from_path(model, &task.space, &path, q, &limits, PERIOD, speed).unwrap();
     (traj, plan.goal().to_vec())
 }
 
