@@ -2,9 +2,9 @@
 //! 250 Hz in CST teach mode (g(q) each cycle) on the in-process bus, physics at 1 kHz.
 //! `cargo run -p sim --example throughput [--release] [-- --per-frame]`.
 //!
-//! By default every frame is fed through [`SimArm::step`]. With `--per-frame` the sim is
-//! driven as the wall-clock runner drives it: [`SimArm::handle`] for each frame as it
-//! arrives, [`SimArm::step`] once per physics period, a raw snapshot (what the runner
+//! By default every frame is fed through [`Simulator::step`]. With `--per-frame` the sim is
+//! driven as the wall-clock runner drives it: [`Simulator::handle`] for each frame as it
+//! arrives, [`Simulator::step`] once per physics period, a raw snapshot (what the runner
 //! publishes) every 5 ms. `--noise` adds
 //! encoder noise and frame loss on every node (the paths that draw random numbers).
 //! `--idle` sends nothing: the drives stay pre-operational with their brakes on, as the sim
@@ -18,7 +18,7 @@ use std::hash::{DefaultHasher, Hash, Hasher};
 use std::time::{Duration, Instant};
 
 use canopen::{CanBus, CanFrame, Clock, CobId, InProcessBus, SimClock};
-use sim::{Fault, SimArm, SimConfig};
+use sim::{Fault, SimConfig, Simulator};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/arm/manfred.toml");
@@ -36,7 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let bus = InProcessBus::new(clock.clone());
     let mut sim_ep = bus.endpoint();
     let mut master = bus.endpoint();
-    let mut sim = SimArm::new(config, &model)?;
+    let mut sim = Simulator::new(config, &model)?;
     let per_frame = std::env::args().any(|a| a == "--per-frame");
     let idle = std::env::args().any(|a| a == "--idle");
     if !idle {

@@ -8,7 +8,7 @@ use std::time::Duration;
 use arm_model::Payload;
 use canopen::NodeId;
 
-/// One fault to switch on (see [`crate::SimArm::inject`]).
+/// One fault to switch on (see [`crate::Simulator::inject`]).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Fault {
     /// The node loses power: it stops answering and sending anything, its joint's brake

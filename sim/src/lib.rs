@@ -1,8 +1,8 @@
 //! The simulated Manfred-style arm: one CiA 402 drive node per joint on a `CanBus`, driving
 //! a rigid-body model of the arm. It sees only CAN frames, as real drives do.
 //!
-//! - [`SimArm`]: the drives ([`drive`]), the plant ([`plant`]), the hand ([`hand`]) and the
-//!   fault injector ([`faults`]); [`SimArm::step`] runs it up to a time on a bus endpoint
+//! - [`Simulator`]: the drives ([`drive`]), the plant ([`plant`]), the hand ([`hand`]) and the
+//!   fault injector ([`faults`]); [`Simulator::step`] runs it up to a time on a bus endpoint
 //!   (deterministic tests on `SimClock` + `InProcessBus`).
 //! - [`spawn`]: the same in a wall-clock thread, for `marcha sim --iface vcan0` and the
 //!   pendant's embedded mode; the [`SimHandle`] steers the hand and injects faults.
@@ -23,9 +23,9 @@ pub mod faults;
 pub mod hand;
 pub mod plant;
 mod runner;
-mod simarm;
+mod simulator;
 
-pub use crate::simarm::{DriveSnapshot, RawSnapshot, SimArm, SimSnapshot, SimStats};
+pub use crate::simulator::{DriveSnapshot, RawSnapshot, SimSnapshot, SimStats, Simulator};
 pub use config::{HandParams, JointSim, PositionGains, SimConfig};
 pub use drive::PowerState;
 pub use eds::{eds_text, write_eds};

@@ -1,4 +1,4 @@
-//! The wall-clock runner: a thread that owns a [`SimArm`] and its bus endpoint, steps it in
+//! The wall-clock runner: a thread that owns a [`Simulator`] and its bus endpoint, steps it in
 //! physics periods on a clock, and wakes as soon as a frame arrives so a SYNC is answered at
 //! once. Used by `marcha sim --iface vcan0` (on SocketCAN) and by the pendant's embedded mode
 //! (on an in-process bus endpoint). The handle sends it commands (hand, jog, faults, a
@@ -19,7 +19,7 @@ use crate::drive::PowerState;
 use crate::error::SimError;
 use crate::faults::Fault;
 use crate::hand::{HandScript, HandTarget, ScriptPhase};
-use crate::simarm::{RawSnapshot, SimArm, SimSnapshot, SimStats};
+use crate::simulator::{RawSnapshot, SimSnapshot, SimStats, Simulator};
 
 /// CiA 402 mode of operation: cyclic synchronous torque, the driver's teach mode.
 const MODE_CST: i8 = 10;
@@ -83,7 +83,7 @@ fn decode(code: u8) -> Option<ScriptPhase> {
 /// With the wall clock the thread sleeps in `bus.recv` until the next physics period or the
 /// next frame. With a simulated clock (advanced by someone else) it polls every 100 µs of
 /// wall time.
-pub fn spawn<B, C>(bus: B, clock: C, sim: SimArm) -> Result<SimHandle, SimError>
+pub fn spawn<B, C>(bus: B, clock: C, sim: Simulator) -> Result<SimHandle, SimError>
 where
     B: CanBus + 'static,
     C: Clock + 'static,
@@ -107,7 +107,7 @@ where
     })
 }
 
-fn publish(shared: &Mutex<RawSnapshot>, sim: &SimArm) {
+fn publish(shared: &Mutex<RawSnapshot>, sim: &Simulator) {
     let snap = sim.raw_snapshot();
     *shared.lock().unwrap_or_else(PoisonError::into_inner) = snap;
 }
@@ -115,7 +115,7 @@ fn publish(shared: &Mutex<RawSnapshot>, sim: &SimArm) {
 fn run<B: CanBus, C: Clock>(
     mut bus: B,
     clock: C,
-    mut sim: SimArm,
+    mut sim: Simulator,
     rx: Receiver<Control>,
     shared: Arc<Mutex<RawSnapshot>>,
     script_phase: Arc<AtomicU8>,
@@ -246,7 +246,7 @@ impl SimHandle {
         decode(self.script.load(Ordering::Acquire))
     }
 
-    /// Jogs the hand at `velocity` m/s (see [`SimArm::jog`]).
+    /// Jogs the hand at `velocity` m/s (see [`Simulator::jog`]).
     pub fn jog(&self, velocity: Vector3<f64>) -> Result<(), SimError> {
         self.set_hand_target(HandTarget::Jog(velocity))
     }

@@ -9,7 +9,7 @@ mod common;
 use std::time::{Duration, Instant};
 
 use canopen::{CanBus, InProcessBus, ObjectAddr, SdoClient, SystemClock};
-use sim::{Fault, SimArm};
+use sim::{Fault, Simulator};
 
 #[test]
 fn runner_serves_the_bus_in_real_time_and_stops() {
@@ -17,7 +17,7 @@ fn runner_serves_the_bus_in_real_time_and_stops() {
     let clock = SystemClock::new();
     let bus = InProcessBus::new(clock);
     let mut master = bus.endpoint().with_name("master");
-    let sim = SimArm::new(config, &model).unwrap();
+    let sim = Simulator::new(config, &model).unwrap();
     let nodes: Vec<_> = sim.config().joints.iter().map(|j| j.node_id).collect();
     let handle = sim::spawn(bus.endpoint().with_name("sim"), clock, sim).unwrap();
 

@@ -16,7 +16,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use arm_model::{Joints, TaskSpace};
+use arm_model::{ArmCoordinates, Joints};
 use driver::{Arm, Phase};
 use e2e::master::{Master, StateLog, joint_move};
 use e2e::process::SimProcess;
@@ -176,7 +176,7 @@ fn teach_learn_and_replay_through_real_frames() {
 
     // Another start: 2.5 cm off the demonstration's start (x + 2 cm, z - 1.5 cm).
     let held = master.arm.state();
-    let ik = TaskSpace::new(&model, &columns, &home).unwrap();
+    let ik = ArmCoordinates::new(&model, &columns, &home).unwrap();
     let first = demo.first().to_vec();
     let other = [first[0] + 0.02, first[1] - 0.015];
     let q_other = ik.from_space(&other, &home).unwrap();
@@ -191,7 +191,7 @@ fn teach_learn_and_replay_through_real_frames() {
 
     // Replay from there: plan, IK, time scaling, CSP.
     let q0 = master.arm.state().setpoint;
-    let space = TaskSpace::new(&model, &columns, &q0).unwrap();
+    let space = ArmCoordinates::new(&model, &columns, &q0).unwrap();
     let start = space.to_space(&q0);
     let path = plan.path_from(&start, &task.path).unwrap();
     let limits = TimingLimits::from_config(&config).unwrap();

@@ -9,22 +9,23 @@
 //!
 //! Who calls what: the driver loads an [`ArmConfig`] and calls [`Dynamics::gravity_torques`]
 //! every cycle in teach mode; the simulator calls [`Dynamics::forward_dynamics`]; the planner
-//! maps demonstrations and paths through [`TaskSpace`] and [`ArmModel::inverse_kinematics`]; the
+//! maps demonstrations and paths through [`ArmCoordinates`] and [`ArmModel::inverse_kinematics`]; the
 //! CANopen backend and the simulated drives convert to and from the drives' units with
 //! [`JointScale`].
 
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod coordinates;
 mod description;
 pub mod dynamics;
 pub mod ik;
 pub mod kin;
 mod model;
 pub mod scale;
-pub mod task;
 
 pub use config::{ArmConfig, ConfigError, JointConfig};
+pub use coordinates::{ArmCoordinates, ArmCoordinatesError, Orientation, recorded_columns};
 pub use description::{ChainDescription, Inertial, JointDescription, UrdfError};
 pub use dynamics::{Dynamics, DynamicsError, Payload};
 pub use ik::{AxisMask, IkError, IkOptions, IkTarget};
@@ -32,7 +33,6 @@ pub use kin::Kinematics;
 pub use model::{ArmModel, InvalidLimits, LimitViolation};
 pub use nalgebra::Isometry3;
 pub use scale::{BadScale, JointScale};
-pub use task::{Orientation, TaskSpace, TaskSpaceError, recorded_columns};
 
 /// Manfred's joint count.
 pub const MANFRED_DOF: usize = 6;

@@ -12,7 +12,7 @@ use std::time::Duration;
 use arm_model::{ArmConfig, ArmModel};
 use canopen::{BusError, CanBus, Clock, InProcessBus, SocketCanBus, SystemClock};
 use driver::{CanopenArm, ControllerOptions, DriverError};
-use sim::{SimArm, SimConfig, SimError, SimHandle};
+use sim::{SimConfig, SimError, SimHandle, Simulator};
 
 /// Cycles without fresh process data before the embedded simulator counts as lost (0.2 s at
 /// 250 Hz; 5 on a real bus). The simulator and the control loop are two ordinary threads
@@ -107,7 +107,7 @@ impl ArmStack {
         let clock = Arc::new(SystemClock::new());
         let bus = InProcessBus::new(Arc::clone(&clock));
         let sim_config = SimConfig::from_arm(&config, model).map_err(StackError::Sim)?;
-        let sim_arm = SimArm::new(sim_config, model).map_err(StackError::Sim)?;
+        let sim_arm = Simulator::new(sim_config, model).map_err(StackError::Sim)?;
         let handle =
             sim::spawn(bus.endpoint(), Arc::clone(&clock), sim_arm).map_err(StackError::Sim)?;
         let options = ControllerOptions {

@@ -17,14 +17,14 @@ use arm_model::{ArmConfig, ArmModel, Joints};
 use canopen::{Clock, InProcessBus, InProcessEndpoint, SimClock};
 use criterion::{Criterion, criterion_group, criterion_main};
 use driver::{ArmCommand, Controller, ControllerOptions, Phase, Trajectory, TrajectoryPoint};
-use sim::{SimArm, SimConfig};
+use sim::{SimConfig, Simulator};
 
 struct Rig {
     clock: SimClock,
     master: InProcessEndpoint,
     drives: InProcessEndpoint,
     ctrl: Controller,
-    sim: SimArm,
+    sim: Simulator,
     _bus: InProcessBus,
 }
 
@@ -36,7 +36,7 @@ impl Rig {
         ))
         .unwrap();
         let model = ArmModel::from_config(&config).unwrap();
-        let sim = SimArm::new(SimConfig::from_arm(&config, &model).unwrap(), &model).unwrap();
+        let sim = Simulator::new(SimConfig::from_arm(&config, &model).unwrap(), &model).unwrap();
         let ctrl = Controller::new(&config, model, ControllerOptions::default()).unwrap();
         let clock = SimClock::new();
         let bus = InProcessBus::new(clock.clone());

@@ -14,10 +14,10 @@ use driver::{
     ArmCommand, BusState, DriveState, Phase, StopReason, TeachParams, Trajectory, TrajectoryPoint,
 };
 use nalgebra::Vector3;
-use sim::{Fault, HandTarget, PowerState, SimArm, SimConfig};
+use sim::{Fault, HandTarget, PowerState, SimConfig, Simulator};
 use support::config;
 
-type Rig = support::Rig<SimArm>;
+type Rig = support::Rig<Simulator>;
 
 impl Rig {
     fn new() -> Rig {
@@ -31,7 +31,7 @@ impl Rig {
         Rig::build(config, |config, model, _| {
             let mut sim_config = SimConfig::from_arm(config, model).unwrap();
             edit_sim(&mut sim_config);
-            SimArm::new(sim_config, model).unwrap()
+            Simulator::new(sim_config, model).unwrap()
         })
     }
 

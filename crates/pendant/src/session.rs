@@ -6,7 +6,7 @@ use std::path::{Path as FsPath, PathBuf};
 use std::time::Duration;
 
 use arm_interface::TeachParams;
-use planner::trajectory::TimingLimits;
+use planner::timing::TimingLimits;
 use planner::{Demonstration, LearningParams, Task, TaskEdit, TaskEditError};
 
 /// A session that cannot start: [`Config::load`] or [`crate::App::new`] failed.

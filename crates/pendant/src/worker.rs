@@ -12,7 +12,7 @@ use arm_interface::Trajectory;
 use arm_model::{ArmModel, Joints};
 use planner::{Demonstration, Environment, LearningParams, Path, Plan, Task};
 
-use planner::trajectory::{TimingLimits, trajectory_from_path};
+use planner::timing::{TimingLimits, trajectory_from_path};
 
 /// What the worker is asked to do.
 #[derive(Debug, Clone)]
@@ -285,7 +285,7 @@ fn preview(
 ) -> Result<Outcome, String> {
     let columns = setup.task.space.columns();
     let space =
-        arm_model::TaskSpace::new(&setup.model, &columns, start).map_err(|e| e.to_string())?;
+        arm_model::ArmCoordinates::new(&setup.model, &columns, start).map_err(|e| e.to_string())?;
     let x = space.to_space(start);
     let path = plan
         .path_from(&x, &setup.task.path)

@@ -30,7 +30,7 @@ pub mod space;
 pub mod stream;
 pub mod task;
 pub mod task_edit;
-pub mod trajectory;
+pub mod timing;
 
 pub use demo::Demonstration;
 pub use descent::Field;
@@ -43,4 +43,4 @@ pub use space::{Axis, Space, Unit};
 pub use stream::{Pacer, StreamError, StreamReport, WallPacer, stream};
 pub use task::{Connect, LearningParams, Method, PathParams, Task};
 pub use task_edit::{TaskEdit, TaskEditError};
-pub use trajectory::{ReplayError, TimingLimits, joint_path, time_scale, trajectory_from_path};
+pub use timing::{ReplayError, TimingLimits, joint_path, time_scale, trajectory_from_path};

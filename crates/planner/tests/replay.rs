@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use arm_model::{ArmConfig, ArmModel, Joints, TaskSpace};
+use arm_model::{ArmConfig, ArmCoordinates, ArmModel, Joints};
 use arm_stack::ArmStack;
 use driver::{
     Arm, ArmCommand, ArmError, ArmState, FakeArm, Phase, RequestId, StopReason, TrackProgress,
@@ -55,7 +55,7 @@ fn default_task_trajectory(model: &ArmModel, q: &Joints, speed: f64) -> (Traject
     let env = Environment::from_task(&task).unwrap();
     let plan = plan_task(&task, &env).unwrap();
     let columns: Vec<String> = task.space.axes().iter().map(|a| a.name.clone()).collect();
-    let space = TaskSpace::new(model, &columns, q).unwrap();
+    let space = ArmCoordinates::new(model, &columns, q).unwrap();
     let start = space.to_space(q);
     let path = plan.path_from(&start, &task.path).unwrap();
     let limits = TimingLimits::from_config(&config()).unwrap();

@@ -14,7 +14,7 @@ use canopen::{
     CanBus, CanFrame, Clock, CobId, InProcessBus, InProcessEndpoint, NodeId, ObjectAddr, SdoClient,
     SdoError, SimClock,
 };
-use sim::{SimArm, SimConfig};
+use sim::{SimConfig, Simulator};
 
 pub const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/arm/manfred.toml");
 pub const TICK: Duration = Duration::from_millis(1);
@@ -55,7 +55,7 @@ pub struct Feedback {
 pub struct Rig {
     pub clock: SimClock,
     pub bus: InProcessBus,
-    pub sim: SimArm,
+    pub sim: Simulator,
     pub model: ArmModel,
     sim_ep: InProcessEndpoint,
     ep: InProcessEndpoint,
@@ -83,7 +83,7 @@ impl Rig {
         let bus = InProcessBus::new(clock.clone());
         let sim_ep = bus.endpoint().with_name("sim");
         let ep = bus.endpoint().with_name("master");
-        let sim = SimArm::new(config, &model).unwrap();
+        let sim = Simulator::new(config, &model).unwrap();
         let mut rig = Rig {
             feedback: vec![Feedback::default(); 6],
             clock,

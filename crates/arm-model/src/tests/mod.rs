@@ -2,12 +2,12 @@
 //! cross-check against `featherstone`, IK, task spaces and config errors.
 
 mod config;
+mod coordinates;
 mod description;
 mod dynamics;
 mod featherstone;
 mod ik;
 mod kinematics;
-mod task;
 mod two_link;
 
 use std::path::PathBuf;

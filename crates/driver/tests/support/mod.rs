@@ -13,7 +13,7 @@ use canopen::{CanBus, Clock, InProcessBus, InProcessEndpoint, SimClock};
 use driver::{
     ArmCommand, ArmError, BusState, Controller, ControllerOptions, Phase, RequestId, StopReason,
 };
-use sim::{PowerState, SimArm};
+use sim::{PowerState, Simulator};
 
 /// config/arm/manfred.toml, the arm every test drives.
 pub fn config() -> ArmConfig {
@@ -45,7 +45,7 @@ impl Drives for scripted::ScriptedArm {
     }
 }
 
-impl Drives for SimArm {
+impl Drives for Simulator {
     fn cycle(&mut self, bus: &mut dyn CanBus, now: Duration) {
         self.step(bus, now).unwrap();
     }

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
-use arm_model::{ArmConfig, ArmModel, TaskSpace};
+use arm_model::{ArmConfig, ArmCoordinates, ArmModel};
 use canopen::Clock;
 use driver::{Arm, ArmState, Phase, wait_until};
 use planner::{Pacer, TimingLimits, stream};
@@ -105,7 +105,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     // The start: where the arm holds now, in the task's space.
     let q0 = held.setpoint;
-    let space = TaskSpace::new(&model, &columns, &q0)
+    let space = ArmCoordinates::new(&model, &columns, &q0)
         .context("the arm's pose has no point in the task's space")?;
     let start = space.to_space(&q0);
     let ((path, escape), t_descent) = timed(|| planner::margin::path_from(&task, &plan, &start))

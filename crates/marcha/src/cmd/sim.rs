@@ -107,7 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .map(|j| j.node_id.get().to_string())
         .collect();
     let rate = 1.0 / config.physics_period.as_secs_f64();
-    let arm = sim::SimArm::new(config, &model)?;
+    let arm = sim::Simulator::new(config, &model)?;
     let handle = sim::spawn(bus, SystemClock::new(), arm)?;
     if let (Some(script), Some(path)) = (script, &args.hand) {
         let when = match script.start() {

@@ -34,7 +34,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use arm_interface::{Trajectory, TrajectoryError, TrajectoryPoint};
-use arm_model::{ArmModel, Joints, MANFRED_DOF, TaskSpace, TaskSpaceError};
+use arm_model::{ArmCoordinates, ArmCoordinatesError, ArmModel, Joints, MANFRED_DOF};
 
 use crate::path::Path;
 use crate::space::Space;
@@ -51,7 +51,7 @@ pub enum ReplayError {
         point: Vec<f64>,
         /// Why the arm model refused it.
         #[source]
-        source: TaskSpaceError,
+        source: ArmCoordinatesError,
     },
     /// The start configuration given to [`joint_path`] (the arm's current pose) puts a joint
     /// outside the model's limits, so no task space can be built around it.
@@ -69,7 +69,7 @@ pub enum ReplayError {
         columns: Vec<String>,
         /// Why the arm model refused them.
         #[source]
-        source: TaskSpaceError,
+        source: ArmCoordinatesError,
     },
     /// An arm config whose `joints` list has no entry for one of the arm's joints: its
     /// velocity and acceleration limits are unknown, and timing must not guess them.
@@ -264,8 +264,8 @@ pub fn joint_path(
         return Err(ReplayError::EmptyPath);
     }
     // The free coordinates (the other position axis, the orientation) stay where they are now.
-    let space = TaskSpace::new(model, columns, start).map_err(|e| match e {
-        TaskSpaceError::Reference(source) => ReplayError::StartOutsideLimits { source },
+    let space = ArmCoordinates::new(model, columns, start).map_err(|e| match e {
+        ArmCoordinatesError::Reference(source) => ReplayError::StartOutsideLimits { source },
         source => ReplayError::Columns {
             columns: columns.to_vec(),
             source,
@@ -898,7 +898,7 @@ mod tests {
         let start = config.home_position().unwrap();
         let err = joint_path(&model, &["x".to_owned(), "w".to_owned()], &path, &start).unwrap_err();
         assert!(
-            matches!(&err, ReplayError::Columns { columns, source: TaskSpaceError::UnknownColumn { column, .. } }
+            matches!(&err, ReplayError::Columns { columns, source: ArmCoordinatesError::UnknownColumn { column, .. } }
                 if columns == &["x", "w"] && column == "w"),
             "{err:?}"
         );

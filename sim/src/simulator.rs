@@ -1,7 +1,7 @@
-//! `SimArm`: the six drive nodes, the plant, the hand and the fault injector, stepped by
+//! `Simulator`: the six drive nodes, the plant, the hand and the fault injector, stepped by
 //! time. It sees the bus only through `CanBus`, as real drives do: frames in, frames out.
 //!
-//! Timing: [`SimArm::step`] first integrates the plant up to `now` in physics periods (the
+//! Timing: [`Simulator::step`] first integrates the plant up to `now` in physics periods (the
 //! drives' loops sampled at the start of each), then feeds every frame due at `now` to every
 //! node (a SYNC samples the TPDOs from the state at `now`), then lets the nodes do their
 //! time-driven work and sends what they produced.
@@ -117,7 +117,7 @@ impl EnergyModel {
 
 impl RawSnapshot {
     /// The whole snapshot: the tool position and the energies for the joints' state, on
-    /// the model in force when it was taken (the values [`SimArm::snapshot`] gives then).
+    /// the model in force when it was taken (the values [`Simulator::snapshot`] gives then).
     pub fn complete(&self) -> SimSnapshot {
         let mut snap = self.state.clone();
         derive(&mut snap, &self.model.dynamics, &self.model.armature);
@@ -140,7 +140,7 @@ fn derive(snap: &mut SimSnapshot, dynamics: &Dynamics<6>, armature: &Joints) {
 
 /// The simulated arm.
 #[derive(Debug)]
-pub struct SimArm {
+pub struct Simulator {
     config: SimConfig,
     plant: Plant,
     drives: Vec<Drive>,
@@ -164,10 +164,10 @@ pub struct SimArm {
     shared_model: Arc<EnergyModel>,
 }
 
-impl SimArm {
+impl Simulator {
     /// The arm of `config`, moving the bodies of `model`, at rest at `config.start` with its
-    /// brakes on. The nodes boot at the first [`SimArm::step`].
-    pub fn new(config: SimConfig, model: &ArmModel) -> Result<SimArm, SimError> {
+    /// brakes on. The nodes boot at the first [`Simulator::step`].
+    pub fn new(config: SimConfig, model: &ArmModel) -> Result<Simulator, SimError> {
         config.validate()?;
         let plant = Plant::new(model.dynamics().clone(), &config);
         let shared_model = Arc::new(EnergyModel::of(&plant));
@@ -179,7 +179,7 @@ impl SimArm {
             })
             .collect::<Result<Vec<_>, _>>()?;
         let n = drives.len();
-        let mut sim = SimArm {
+        let mut sim = Simulator {
             hand: Hand::new(config.hand),
             rng: Rng::new(config.seed),
             plant,
@@ -202,9 +202,9 @@ impl SimArm {
     }
 
     /// Loads `config/arm/*.toml`, its URDF, and builds the arm with default settings.
-    pub fn load(path: impl AsRef<std::path::Path>) -> Result<SimArm, SimError> {
+    pub fn load(path: impl AsRef<std::path::Path>) -> Result<Simulator, SimError> {
         let (config, model) = SimConfig::load(path)?;
-        SimArm::new(config, &model)
+        Simulator::new(config, &model)
     }
 
     /// The settings it runs on.

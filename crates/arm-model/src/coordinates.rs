@@ -22,8 +22,8 @@ pub fn recorded_columns(dof: usize) -> Vec<String> {
 
 /// A task space that cannot be built, or a point that has no configuration.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum TaskSpaceError {
-    /// [`TaskSpace::new`] was given no columns.
+pub enum ArmCoordinatesError {
+    /// [`ArmCoordinates::new`] was given no columns.
     #[error("a task space needs at least one column")]
     Empty,
     #[error(
@@ -52,15 +52,15 @@ pub enum TaskSpaceError {
         /// The first joint column met (`q<i>`).
         joint: String,
     },
-    /// [`TaskSpace::from_space`] was given a point with the wrong number of coordinates.
+    /// [`ArmCoordinates::from_space`] was given a point with the wrong number of coordinates.
     #[error("a point of this space has {expected} coordinates, got {found}")]
     Dimension {
-        /// The space's dimension, [`TaskSpace::dim`].
+        /// The space's dimension, [`ArmCoordinates::dim`].
         expected: usize,
         /// The point's length.
         found: usize,
     },
-    /// A coordinate of the point given to [`TaskSpace::from_space`] is NaN or infinite.
+    /// A coordinate of the point given to [`ArmCoordinates::from_space`] is NaN or infinite.
     #[error("coordinate `{column}` = {value} is not finite")]
     NonFinite {
         /// The column of the first non-finite coordinate.
@@ -68,7 +68,7 @@ pub enum TaskSpaceError {
         /// Its value.
         value: f64,
     },
-    /// The reference configuration given to [`TaskSpace::new`] lies outside the model's
+    /// The reference configuration given to [`ArmCoordinates::new`] lies outside the model's
     /// limits.
     #[error("reference configuration: {0}")]
     Reference(LimitViolation),
@@ -101,7 +101,7 @@ pub enum Orientation {
 
 /// A planning space over one arm model.
 #[derive(Debug, Clone)]
-pub struct TaskSpace<'m, const N: usize = 6> {
+pub struct ArmCoordinates<'m, const N: usize = 6> {
     model: &'m ArmModel<N>,
     columns: Vec<String>,
     coords: Vec<Coordinate>,
@@ -111,27 +111,27 @@ pub struct TaskSpace<'m, const N: usize = 6> {
     ik: IkOptions,
 }
 
-impl<'m, const N: usize> TaskSpace<'m, N> {
+impl<'m, const N: usize> ArmCoordinates<'m, N> {
     /// The space named by `columns` (e.g. `["x", "z"]`, `["q1", "q2"]`), holding what it leaves
     /// out at `reference` (within the model's limits).
     pub fn new<S: AsRef<str>>(
         model: &'m ArmModel<N>,
         columns: &[S],
         reference: &JointVector<N>,
-    ) -> Result<Self, TaskSpaceError> {
+    ) -> Result<Self, ArmCoordinatesError> {
         if columns.is_empty() {
-            return Err(TaskSpaceError::Empty);
+            return Err(ArmCoordinatesError::Empty);
         }
         let mut coords: Vec<Coordinate> = Vec::with_capacity(columns.len());
         let mut names: Vec<String> = Vec::with_capacity(columns.len());
         for column in columns {
             let name = column.as_ref();
-            let c = parse_column(name, N).ok_or_else(|| TaskSpaceError::UnknownColumn {
+            let c = parse_column(name, N).ok_or_else(|| ArmCoordinatesError::UnknownColumn {
                 column: name.to_owned(),
                 dof: N,
             })?;
             if coords.contains(&c) {
-                return Err(TaskSpaceError::Duplicate {
+                return Err(ArmCoordinatesError::Duplicate {
                     column: name.to_owned(),
                 });
             }
@@ -146,14 +146,14 @@ impl<'m, const N: usize> TaskSpace<'m, N> {
                     Coordinate::Position(_) => (name.to_owned(), names[k].clone()),
                     Coordinate::Joint(_) => (names[k].clone(), name.to_owned()),
                 };
-                return Err(TaskSpaceError::Mixed { cartesian, joint });
+                return Err(ArmCoordinatesError::Mixed { cartesian, joint });
             }
             coords.push(c);
             names.push(name.to_owned());
         }
         model
             .check_limits(reference)
-            .map_err(TaskSpaceError::Reference)?;
+            .map_err(ArmCoordinatesError::Reference)?;
         Ok(Self {
             model,
             columns: names,
@@ -226,15 +226,15 @@ impl<'m, const N: usize> TaskSpace<'m, N> {
         &self,
         point: &[f64],
         seed: &JointVector<N>,
-    ) -> Result<JointVector<N>, TaskSpaceError> {
+    ) -> Result<JointVector<N>, ArmCoordinatesError> {
         if point.len() != self.coords.len() {
-            return Err(TaskSpaceError::Dimension {
+            return Err(ArmCoordinatesError::Dimension {
                 expected: self.coords.len(),
                 found: point.len(),
             });
         }
         if let Some((k, &value)) = point.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(TaskSpaceError::NonFinite {
+            return Err(ArmCoordinatesError::NonFinite {
                 column: self.columns[k].clone(),
                 value,
             });
@@ -248,7 +248,7 @@ impl<'m, const N: usize> TaskSpace<'m, N> {
             }
             self.model
                 .check_limits(&q)
-                .map_err(TaskSpaceError::OutOfLimits)?;
+                .map_err(ArmCoordinatesError::OutOfLimits)?;
             return Ok(q);
         }
         let mut position = self.reference_pose.translation.vector;

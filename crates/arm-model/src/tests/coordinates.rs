@@ -1,13 +1,13 @@
 //! Task spaces chosen by demonstration column names.
 
 use super::{home, manfred};
-use crate::task::{Orientation, recorded_columns};
-use crate::{Joints, TaskSpace, TaskSpaceError};
+use crate::coordinates::{Orientation, recorded_columns};
+use crate::{ArmCoordinates, ArmCoordinatesError, Joints};
 
 #[test]
 fn the_xz_plane_holds_y_and_the_orientation() {
     let model = manfred();
-    let space = TaskSpace::new(&model, &["x", "z"], &home()).unwrap();
+    let space = ArmCoordinates::new(&model, &["x", "z"], &home()).unwrap();
     assert!(space.is_cartesian());
     assert_eq!(space.dim(), 2);
     let p0 = space.to_space(&home());
@@ -36,7 +36,7 @@ fn the_xz_plane_holds_y_and_the_orientation() {
 #[test]
 fn free_orientation_and_three_dimensions() {
     let model = manfred();
-    let space = TaskSpace::new(&model, &["x", "y", "z"], &home())
+    let space = ArmCoordinates::new(&model, &["x", "y", "z"], &home())
         .unwrap()
         .with_orientation(Orientation::Free);
     let p0 = space.to_space(&home());
@@ -51,7 +51,7 @@ fn free_orientation_and_three_dimensions() {
 #[test]
 fn joint_spaces_set_their_joints_and_hold_the_rest() {
     let model = manfred();
-    let space = TaskSpace::new(&model, &["q2", "q1"], &home()).unwrap();
+    let space = ArmCoordinates::new(&model, &["q2", "q1"], &home()).unwrap();
     assert!(!space.is_cartesian());
     let q = space.from_space(&[-1.0, 0.5], &Joints::zeros()).unwrap();
     let mut want = home();
@@ -60,11 +60,11 @@ fn joint_spaces_set_their_joints_and_hold_the_rest() {
     assert_eq!(q, want);
     assert_eq!(space.to_space(&q), vec![-1.0, 0.5]);
     let all: Vec<String> = (1..=6).map(|i| format!("q{i}")).collect();
-    let full = TaskSpace::new(&model, &all, &home()).unwrap();
+    let full = ArmCoordinates::new(&model, &all, &home()).unwrap();
     assert_eq!(full.to_space(&home()), home().as_slice().to_vec());
     assert!(matches!(
         space.from_space(&[7.0, 0.0], &home()),
-        Err(TaskSpaceError::OutOfLimits(v)) if v.joint == "shoulder_lift_joint"
+        Err(ArmCoordinatesError::OutOfLimits(v)) if v.joint == "shoulder_lift_joint"
     ));
 }
 
@@ -72,7 +72,7 @@ fn joint_spaces_set_their_joints_and_hold_the_rest() {
 fn bad_spaces_and_points_are_named() {
     let model = manfred();
     let check = |cols: &[&str], want: &str| {
-        let err = TaskSpace::new(&model, cols, &home())
+        let err = ArmCoordinates::new(&model, cols, &home())
             .unwrap_err()
             .to_string();
         assert_eq!(err, want);
@@ -95,7 +95,7 @@ fn bad_spaces_and_points_are_named() {
         &["q1", "x"],
         "columns `x` and `q1` mix Cartesian and joint coordinates; a space is one or the other",
     );
-    let space = TaskSpace::new(&model, &["x", "z"], &home()).unwrap();
+    let space = ArmCoordinates::new(&model, &["x", "z"], &home()).unwrap();
     assert_eq!(
         space.from_space(&[0.1], &home()).unwrap_err().to_string(),
         "a point of this space has 2 coordinates, got 1"
@@ -109,7 +109,7 @@ fn bad_spaces_and_points_are_named() {
     );
     assert!(matches!(
         space.from_space(&[2.5, 0.0], &home()),
-        Err(TaskSpaceError::Ik(_))
+        Err(ArmCoordinatesError::Ik(_))
     ));
 }
 
