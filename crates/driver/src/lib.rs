@@ -4,16 +4,16 @@
 //!
 //! Users of an arm see SI units only (radians, rad/s, newton-metres, seconds). Encoder
 //! increments and per-mille torques never leave this backend: it converts with
-//! `arm_model::JointScale` (shared with the simulated drives) and packs [`process_data`]. The
+//! `arm_model::JointScale` (shared with the simulated drives) and packs [`drive_words`]. The
 //! interface's types are re-exported so a user of this backend names one crate.
 
 #![warn(missing_docs)]
 
 mod canopen_arm;
 mod controller;
+pub mod drive_words;
 mod error;
 pub mod limits;
-pub mod process_data;
 pub mod watchdog;
 
 pub use canopen_arm::{CanopenArm, QUEUE_CAPACITY, SHUTDOWN_TIMEOUT};

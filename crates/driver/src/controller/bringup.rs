@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use arm_model::{ArmConfig, JointConfig, MANFRED_DOF};
+use arm_model::{ArmConfig, JointConfig, JointScale, MANFRED_DOF};
 use canopen::CanFrame;
 use canopen::id::{NodeId, ObjectAddr};
 use canopen::nmt::{NmtCommand, NmtFrame, NmtTarget};
@@ -15,9 +15,8 @@ use canopen::pdo::config::{SdoWrite, remap_writes};
 use canopen::sdo::{AbortCode, SdoClient, SdoError, SdoStep};
 
 use super::ControllerOptions;
-use crate::process_data::mode;
+use crate::drive_words::mode;
 use crate::{DriveState, JointIndex, Phase, SdoFailure, StopReason};
-use arm_model::JointScale;
 
 /// 0x1000 device type: the low 16 bits name the device profile; 402 = drives.
 const DEVICE_TYPE: ObjectAddr = ObjectAddr::new(0x1000, 0);

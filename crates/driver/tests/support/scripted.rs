@@ -17,7 +17,7 @@ use canopen::id::{CobId, NodeId, ObjectAddr};
 use canopen::nmt::{NmtCommand, NmtFrame, NmtTarget};
 use canopen::sdo::{AbortCode, InitPayload, SdoRequest, SdoResponse};
 use canopen::{CanBus, CanFrame};
-use driver::process_data::{Rpdo1, Rpdo2, Tpdo1, Tpdo2, mode};
+use driver::drive_words::{Rpdo1, Rpdo2, Tpdo1, Tpdo2, mode};
 
 /// The same scale as config/arm/manfred.toml.
 pub const INCREMENTS_PER_RAD: f64 = 1_638_400.0 / std::f64::consts::TAU;

@@ -1,9 +1,9 @@
-//! What this driver reads into and out of the process data of every drive: the CiA 402
-//! modes it runs, the power state a statusword reports, and the payload types of the bus
-//! contract's four PDOs in drive units. The mapping itself (objects, order, lengths, COB-IDs,
-//! transmission) and the codec are defined once, in [`canopen::cia402::process_data`]: the
-//! driver writes [`canopen::cia402::typical_pdos`] at bring-up and the simulated drives power
-//! up with the same.
+//! The CiA 402 words this driver reads and writes in every drive's process data: the modes
+//! it runs, the power state a statusword reports, and the payload types of the bus
+//! contract's four PDOs in drive units (re-exported). The mapping itself (objects, order,
+//! lengths, COB-IDs, transmission) and the codec are defined once, in
+//! [`canopen::cia402::process_data`]: the driver writes [`canopen::cia402::typical_pdos`] at
+//! bring-up and the simulated drives power up with the same.
 
 use crate::DriveState;
 

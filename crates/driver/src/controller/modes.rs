@@ -1,0 +1,385 @@
+//! The running phase: its modes, the watchdogs over them, and one cycle of each mode (the
+//! controlword to every drive, the motion demand if the mode has one, and the mode the next
+//! cycle runs), checked against the limits before it is sent.
+
+use std::time::Duration;
+
+use arm_model::{ArmModel, Joints, MANFRED_DOF};
+use canopen::cia402::cw;
+use canopen::cia402::master::{EnableError, EnableStep, Enabler};
+
+use super::receive::Measurements;
+use super::{Controller, ControllerOptions, Life, joints_from};
+use crate::drive_words::SW_FOLLOWING_ERROR;
+use crate::limits::{Demand, DemandMode, SetpointGuard};
+use crate::{DriveState, StopReason, TeachParams, TrackProgress, Trajectory};
+
+/// The running phase's modes. One lives inside the controller; the large variant is not
+/// boxed so that changing mode never allocates.
+#[derive(Debug)]
+#[allow(clippy::large_enum_variant)]
+pub(super) enum Mode {
+    Disabled,
+    /// The CiA 402 sequence to Operation Enabled, one canopen `Enabler` per drive; `target`
+    /// follows the measured pose of each drive until it is enabled, then stays.
+    Enabling {
+        target: Joints,
+        enablers: [Enabler; MANFRED_DOF],
+    },
+    Holding {
+        hold: Joints,
+    },
+    /// `hold` is the pose held while the enabling signal is stale; `None` while floating.
+    Teaching {
+        params: TeachParams,
+        enabled_until: Option<Duration>,
+        hold: Option<Joints>,
+    },
+    Tracking {
+        trajectory: Trajectory,
+        index: usize,
+    },
+    QuickStopped {
+        reason: StopReason,
+    },
+    /// After `FaultReset`: every drive to Switch On Disabled.
+    Resetting {
+        since: Duration,
+    },
+}
+
+impl Mode {
+    pub(super) fn powered(&self) -> bool {
+        matches!(
+            self,
+            Mode::Holding { .. } | Mode::Teaching { .. } | Mode::Tracking { .. }
+        )
+    }
+}
+
+/// What a mode decides in one cycle.
+struct Step {
+    /// Each drive's controlword.
+    word: [u16; MANFRED_DOF],
+    demand: Option<Demand>,
+    /// The mode of the next cycle, when it changes.
+    next: Option<Mode>,
+}
+
+impl Step {
+    /// `word` to every drive, the mode unchanged.
+    fn all(word: u16, demand: Option<Demand>) -> Step {
+        Step {
+            word: [word; MANFRED_DOF],
+            demand,
+            next: None,
+        }
+    }
+
+    /// A stop the mode itself decided: every drive quick-stops in this cycle.
+    fn stop(reason: StopReason) -> Step {
+        Step {
+            next: Some(Mode::QuickStopped { reason }),
+            ..Step::all(cw::QUICK_STOP, None)
+        }
+    }
+}
+
+/// What every mode reads in a cycle, taken before the mode itself is borrowed.
+struct Inputs<'a> {
+    now: Duration,
+    m: Measurements,
+    model: &'a ArmModel,
+    options: &'a ControllerOptions,
+    coulomb: &'a Joints,
+    /// Controlword sent last cycle, per drive.
+    controlword: [u16; MANFRED_DOF],
+    last_position_demand: Option<Joints>,
+}
+
+impl Inputs<'_> {
+    fn gravity(&self, q: &Joints) -> Joints {
+        self.model.dynamics().gravity_torques(q)
+    }
+
+    /// Position mode at `q` with gravity feed-forward.
+    fn position_demand(&self, q: Joints, velocity: Joints) -> Demand {
+        Demand {
+            mode: DemandMode::Position,
+            position: q,
+            velocity,
+            torque: self.gravity(&q),
+        }
+    }
+
+    fn disabled(&self) -> Step {
+        Step::all(cw::DISABLE_VOLTAGE, None)
+    }
+
+    fn quick_stopped(&self) -> Step {
+        Step::all(cw::QUICK_STOP, None)
+    }
+
+    fn resetting(&self, since: Duration) -> Step {
+        let m = &self.m;
+        let mut step = Step::all(cw::ENABLE_OPERATION, None);
+        for ((w, drive), last) in step.word.iter_mut().zip(m.drives).zip(self.controlword) {
+            // Fault reset acts on the rising edge of bit 7: alternate with 0.
+            *w = match drive {
+                DriveState::Fault if last & cw::FAULT_RESET == 0 => cw::FAULT_RESET,
+                _ => cw::DISABLE_VOLTAGE,
+            };
+        }
+        if m.drives.iter().all(|&d| d == DriveState::SwitchOnDisabled) {
+            step.next = Some(Mode::Disabled);
+        } else if self.now.saturating_sub(since) > self.options.reset_timeout {
+            let joint = m
+                .drives
+                .iter()
+                .position(|&d| d != DriveState::SwitchOnDisabled)
+                .unwrap_or(0);
+            step = Step::stop(StopReason::BringUp {
+                step: "fault reset",
+                joint: Some(joint),
+                drive: m.drives[joint],
+            });
+        }
+        step
+    }
+
+    fn enabling(&self, target: &mut Joints, enablers: &mut [Enabler; MANFRED_DOF]) -> Step {
+        let m = &self.m;
+        let mut word = [cw::ENABLE_OPERATION; MANFRED_DOF];
+        let mut stuck = None;
+        let mut all_enabled = true;
+        for (j, enabler) in enablers.iter_mut().enumerate() {
+            if m.drives[j] != DriveState::OperationEnabled {
+                target[j] = m.position[j];
+            }
+            let statusword = m.fresh[j].then_some(m.statusword[j]);
+            word[j] = match enabler.step(statusword, self.now) {
+                Ok(EnableStep::Send(w)) => {
+                    all_enabled = false;
+                    w
+                }
+                Ok(EnableStep::Wait) => {
+                    all_enabled = false;
+                    cw::DISABLE_VOLTAGE
+                }
+                Ok(EnableStep::Done) => cw::ENABLE_OPERATION,
+                Err(EnableError::Stuck { .. } | EnableError::Sdo { .. }) => {
+                    all_enabled = false;
+                    stuck.get_or_insert(j);
+                    cw::DISABLE_VOLTAGE
+                }
+            };
+        }
+        let target = *target;
+        let fault = m.drives.iter().position(|&d| d == DriveState::Fault);
+        if let Some(joint) = fault {
+            // A drive that faults while being enabled stops everything; the enabler would
+            // reset it, but a fault needs the operator's reset.
+            Step::stop(StopReason::DriveFault {
+                joint,
+                code: m.error_code[joint],
+                meaning: canopen::emcy::meaning(m.error_code[joint]),
+            })
+        } else if let Some(joint) = stuck {
+            Step::stop(StopReason::BringUp {
+                step: "enable (CiA 402 power state machine)",
+                joint: Some(joint),
+                drive: m.drives[joint],
+            })
+        } else {
+            Step {
+                word,
+                demand: Some(self.position_demand(target, Joints::zeros())),
+                next: all_enabled.then_some(Mode::Holding { hold: target }),
+            }
+        }
+    }
+
+    fn holding(&self, hold: Joints) -> Step {
+        let demand = self.position_demand(hold, Joints::zeros());
+        Step::all(cw::ENABLE_OPERATION, Some(demand))
+    }
+
+    fn teaching(
+        &self,
+        params: &TeachParams,
+        enabled_until: Option<Duration>,
+        hold: &mut Option<Joints>,
+    ) -> Step {
+        let m = &self.m;
+        let floating = enabled_until.is_some_and(|t| self.now < t);
+        let demand = match (floating, *hold) {
+            (true, _) => {
+                *hold = None;
+                let smoothing = self.options.friction_smoothing;
+                let qd = m.velocity;
+                let friction = joints_from(|i| {
+                    params.friction_compensation * self.coulomb[i] * (qd[i] / smoothing).tanh()
+                });
+                let tau = self.gravity(&m.position) - params.damping.component_mul(&qd) + friction;
+                Demand {
+                    mode: DemandMode::Torque,
+                    position: m.position,
+                    velocity: Joints::zeros(),
+                    torque: tau,
+                }
+            }
+            (false, Some(q)) => self.position_demand(q, Joints::zeros()),
+            (false, None) => {
+                // The enabling signal just went stale: hold where the arm is.
+                *hold = Some(m.position);
+                self.position_demand(m.position, Joints::zeros())
+            }
+        };
+        Step::all(cw::ENABLE_OPERATION, Some(demand))
+    }
+
+    fn tracking(
+        &self,
+        trajectory: &Trajectory,
+        index: &mut usize,
+        track: &mut Option<TrackProgress>,
+    ) -> Step {
+        let points = trajectory.points();
+        let i = (*index).min(points.len().saturating_sub(1));
+        let point = points.get(i).copied();
+        if let Some(track) = track {
+            track.index = i;
+        }
+        *index = i + 1;
+        match point {
+            Some(p) => Step {
+                next: (*index >= points.len()).then_some(Mode::Holding { hold: p.position }),
+                ..Step::all(
+                    cw::ENABLE_OPERATION,
+                    Some(self.position_demand(p.position, p.velocity)),
+                )
+            },
+            None => Step {
+                next: Some(Mode::Holding {
+                    hold: self.last_position_demand.unwrap_or(self.m.position),
+                }),
+                ..Step::all(cw::ENABLE_OPERATION, None)
+            },
+        }
+    }
+}
+
+impl Controller {
+    fn watchdogs(&mut self, now: Duration) {
+        let stale = self.process_data.end_cycle();
+        let Life::Running(mode) = &self.life else {
+            return;
+        };
+        if matches!(mode, Mode::QuickStopped { .. }) {
+            return;
+        }
+        let powered = mode.powered();
+        let moving = powered || matches!(mode, Mode::Enabling { .. });
+        let floating = matches!(mode, Mode::Teaching { hold: None, .. });
+        if let Some(r) = self.heartbeat.check(now) {
+            self.raise(r);
+        }
+        if let Some(r) = stale {
+            self.raise(r);
+        }
+        let m = self.measured;
+        if powered {
+            for joint in 0..MANFRED_DOF {
+                match m.drives[joint] {
+                    DriveState::OperationEnabled => {}
+                    DriveState::Fault | DriveState::FaultReactionActive => {
+                        self.raise(StopReason::DriveFault {
+                            joint,
+                            code: m.error_code[joint],
+                            meaning: canopen::emcy::meaning(m.error_code[joint]),
+                        })
+                    }
+                    drive => self.raise(StopReason::DriveDisabled { joint, drive }),
+                }
+            }
+        }
+        if moving && m.fresh.iter().all(|&f| f) {
+            let flags = m.statusword.map(|sw| sw & SW_FOLLOWING_ERROR != 0);
+            let following = self.following.check(&m.position, &flags);
+            let motion = self.motion.check(&m.position, &m.velocity, floating);
+            if let Some(r) = following.or(motion) {
+                self.raise(r);
+            }
+        }
+    }
+
+    /// One cycle of the running phase: watchdogs, the mode, the limits, then SYNC and RPDOs.
+    pub(super) fn run_cycle(&mut self, now: Duration) {
+        self.watchdogs(now);
+        if let Some(reason) = self.alarm.take() {
+            self.quick_stop(reason);
+        }
+        let demand = self.mode_step(now);
+        let checked = match demand {
+            Some(d) => match self.limits.check(d, &self.measured.position) {
+                Ok(d) => Some(d),
+                Err(v) => {
+                    self.quick_stop(StopReason::LimitViolation {
+                        joint: v.joint,
+                        what: v.what,
+                        value: v.value,
+                        limit: v.limit,
+                    });
+                    self.mode_step(now)
+                }
+            },
+            None => None,
+        };
+        self.send_cycle(checked);
+    }
+
+    fn quick_stop(&mut self, reason: StopReason) {
+        if let Life::Running(Mode::QuickStopped { .. }) = self.life {
+            return;
+        }
+        self.set_mode(Mode::QuickStopped { reason });
+        self.limits.restart();
+    }
+
+    /// Advances the mode by one cycle: sets each drive's controlword and returns the motion
+    /// demand, if the mode has one.
+    fn mode_step(&mut self, now: Duration) -> Option<Demand> {
+        let inputs = Inputs {
+            now,
+            m: self.measured,
+            model: &self.model,
+            options: &self.options,
+            coulomb: &self.coulomb,
+            controlword: self.controlword,
+            last_position_demand: self.last_position_demand,
+        };
+        let Life::Running(mode) = &mut self.life else {
+            return None;
+        };
+        let step = match mode {
+            Mode::Disabled => inputs.disabled(),
+            Mode::QuickStopped { .. } => inputs.quick_stopped(),
+            Mode::Resetting { since } => inputs.resetting(*since),
+            Mode::Enabling { target, enablers } => inputs.enabling(target, enablers),
+            Mode::Holding { hold } => inputs.holding(*hold),
+            Mode::Teaching {
+                params,
+                enabled_until,
+                hold,
+            } => inputs.teaching(params, *enabled_until, hold),
+            Mode::Tracking { trajectory, index } => {
+                inputs.tracking(trajectory, index, &mut self.state.track)
+            }
+        };
+        if let Some(n) = step.next {
+            *mode = n;
+        }
+        self.controlword_next = step.word;
+        step.demand
+    }
+}
