@@ -245,7 +245,7 @@ impl Controller {
     }
 
     /// The control cycle (the SYNC period): `1 / bus.cycle_rate` from the config. A
-    /// [`Trajectory`] to track must have this period.
+    /// [`Trajectory`](crate::Trajectory) to track must have this period.
     pub fn period(&self) -> Duration {
         self.period
     }
