@@ -16,6 +16,12 @@
 //!
 //! Once running, a cycle allocates nothing (the transmit buffer and request queue are reserved
 //! up front; a test counts allocations).
+//!
+//! One file per concern: `options` (what the loop runs with), `receive` (the drain and each
+//! frame by its function code), `modes` (the running modes, one function each, and the
+//! watchdogs), `transmit` (SYNC, RPDOs, heartbeat, flush), `publish` (the state a cycle ends
+//! with) and `bringup`; this file holds the controller, its construction, the cycle and the
+//! requests.
 
 mod bringup;
 mod modes;
