@@ -130,19 +130,16 @@ impl Inputs<'_> {
                 _ => cw::DISABLE_VOLTAGE,
             };
         }
-        if m.drives.iter().all(|&d| d == DriveState::SwitchOnDisabled) {
-            step.next = Some(Mode::Disabled);
-        } else if self.now.saturating_sub(since) > self.options.reset_timeout {
-            let joint = m
-                .drives
-                .iter()
-                .position(|&d| d != DriveState::SwitchOnDisabled)
-                .unwrap_or(0);
-            step = Step::stop(StopReason::BringUp {
-                step: "fault reset",
-                joint: Some(joint),
-                drive: m.drives[joint],
-            });
+        match m.first_not(DriveState::SwitchOnDisabled) {
+            None => step.next = Some(Mode::Disabled),
+            Some(joint) if self.now.saturating_sub(since) > self.options.reset_timeout => {
+                step = Step::stop(StopReason::BringUp {
+                    step: "fault reset",
+                    joint: Some(joint),
+                    drive: m.drives[joint],
+                });
+            }
+            Some(_) => {}
         }
         step
     }

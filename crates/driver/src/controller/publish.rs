@@ -24,10 +24,7 @@ impl Controller {
                 Mode::Disabled => Phase::Disabled,
                 Mode::Enabling { .. } => Phase::BringingUp {
                     step: "enabling",
-                    joint: m
-                        .drives
-                        .iter()
-                        .position(|&d| d != DriveState::OperationEnabled),
+                    joint: m.first_not(DriveState::OperationEnabled),
                 },
                 Mode::Holding { .. } => Phase::Holding,
                 Mode::Teaching { hold, .. } => Phase::Teaching {
@@ -37,10 +34,7 @@ impl Controller {
                 Mode::QuickStopped { reason } => Phase::QuickStopped { reason: *reason },
                 Mode::Resetting { .. } => Phase::BringingUp {
                     step: "fault reset",
-                    joint: m
-                        .drives
-                        .iter()
-                        .position(|&d| d != DriveState::SwitchOnDisabled),
+                    joint: m.first_not(DriveState::SwitchOnDisabled),
                 },
             },
         };

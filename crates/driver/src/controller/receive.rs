@@ -47,6 +47,11 @@ impl Measurements {
             fresh2: [false; MANFRED_DOF],
         }
     }
+
+    /// The first joint whose drive is not in `state`: the one a wait on every drive names.
+    pub(super) fn first_not(&self, state: DriveState) -> Option<usize> {
+        self.drives.iter().position(|&d| d != state)
+    }
 }
 
 impl Controller {
