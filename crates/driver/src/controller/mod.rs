@@ -419,6 +419,7 @@ impl Controller {
             velocity_max: self.velocity_max,
         }
     }
+
     // ---- requests ----------------------------------------------------------------------
 
     fn apply(&mut self, id: RequestId, command: ArmCommand, now: Duration) {
@@ -525,6 +526,7 @@ impl Controller {
         }
     }
 
+    /// One cycle of bring-up; the cycle it completes in already runs the disabled mode.
     fn bring_up_cycle(&mut self, now: Duration) {
         if let Some(reason) = self.alarm.take() {
             self.life = Life::Failed(reason);
