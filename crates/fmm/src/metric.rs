@@ -19,8 +19,9 @@
 //! the objective is convex.
 //!
 //! The anisotropic stencil is not causal (a cell can depend on a neighbour with a larger
-//! time), so the equations are solved by label correction: a binary heap ordered by time,
-//! a cell re-entered whenever a neighbour lowers it by more than a relative `1e-3`
+//! time), so the equations are solved by label correction: a queue of time buckets (half
+//! the cheapest axis step wide, each bucket's cells visited in memory order), a cell
+//! re-entered whenever a neighbour lowers it by more than a relative `1e-3`
 //! ([`RELATIVE_TOL`]). The result is the scheme's fixed point to that tolerance; a tighter
 //! one costs many more passes with a strong drift (on a learned LASA map with drift 0.6:
 //! 1.8 heap pops per cell at `1e-3`, 63 at `1e-6`, for paths within 0.1 % of each other).
@@ -30,8 +31,7 @@
 //! positive cost, and a neighbour is used only when every cell in the index box between the
 //! two is passable (no cutting across a blocked corner).
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
+use std::collections::BTreeMap;
 
 use crate::error::{GridError, SolveError};
 use crate::grid::Grid;
@@ -428,19 +428,147 @@ fn box_between(n: usize, s: &[i8; MAX_DIM]) -> Vec<[i8; MAX_DIM]> {
     out
 }
 
-#[derive(Clone, Copy, PartialEq)]
-struct Entry(f64, usize);
-impl Eq for Entry {}
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
+/// The label-correcting queue: cells grouped by time into buckets of a fixed width, the
+/// earliest bucket first and its cells in memory order (a 3-D front is far larger than the
+/// caches, and a time-ordered heap visits it at random). An entry whose time is no longer
+/// its cell's is stale and skipped.
+struct Buckets {
+    width: f64,
+    origin: f64,
+    map: BTreeMap<u64, Vec<(usize, f64)>>,
+    spare: Vec<Vec<(usize, f64)>>,
+}
+
+impl Buckets {
+    fn push(&mut self, cell: usize, time: f64) {
+        // Saturating: a time past the last bucket still lands in one, and stays correct.
+        let b = ((time - self.origin) / self.width).max(0.0) as u64;
+        let spare = &mut self.spare;
+        self.map
+            .entry(b)
+            .or_insert_with(|| spare.pop().unwrap_or_default())
+            .push((cell, time));
+    }
+
+    /// The earliest bucket's entries, sorted by cell.
+    fn pop(&mut self) -> Option<Vec<(usize, f64)>> {
+        let (_, mut cells) = self.map.pop_first()?;
+        cells.sort_unstable_by_key(|e| e.0);
+        Some(cells)
+    }
+
+    fn recycle(&mut self, mut cells: Vec<(usize, f64)>) {
+        cells.clear();
+        self.spare.push(cells);
     }
 }
-impl Ord for Entry {
-    // Reversed: the heap pops the smallest time first.
-    fn cmp(&self, other: &Self) -> Ordering {
-        other.0.total_cmp(&self.0).then(other.1.cmp(&self.1))
+
+/// Per-cell flags of [`solve_metric`]'s state byte.
+const FIXED: u8 = 1;
+/// The cell is blocked.
+const IMPASSABLE: u8 = 2;
+/// A blocked cell lies within the stencil's reach: the offsets' boxes must be checked.
+const NEAR_BLOCKED: u8 = 4;
+/// Every cell within the stencil's reach lies inside the grid: neighbours by flat offsets.
+const INTERIOR: u8 = 8;
+
+/// Entries of the packed upper triangle for [`MAX_DIM`] axes.
+const MAX_PACKED: usize = MAX_DIM * (MAX_DIM + 1) / 2;
+
+/// Coefficients `q` with `uᵀ M v = Σ q_p m_p` over the packed entries `m_p` of a symmetric
+/// `M`: the stencil's vectors are fixed, so each quadratic form of an update is one dot
+/// product with the cell's packed tensor.
+fn bilinear(n: usize, u: &[f64], v: &[f64]) -> [f64; MAX_PACKED] {
+    let mut q = [0.0; MAX_PACKED];
+    for i in 0..n {
+        for j in i..n {
+            q[packed(n, i, j)] = if i == j {
+                u[i] * v[i]
+            } else {
+                u[i] * v[j] + u[j] * v[i]
+            };
+        }
     }
+    q
+}
+
+/// `Σ q_p m_p`.
+fn dot(q: &[f64; MAX_PACKED], m: &[f64]) -> f64 {
+    q.iter().zip(m).map(|(a, b)| a * b).sum()
+}
+
+/// An update triangle's far side from offset `a` to offset `b`: `r = e_b - e_a` and the
+/// coefficients of `rᵀMr` and `e_aᵀMr`.
+struct Side {
+    b: usize,
+    rr: [f64; MAX_PACKED],
+    pr: [f64; MAX_PACKED],
+}
+
+/// An offset as [`solve_metric`] uses it: flat steps and the coefficients of its forms.
+struct Prepared {
+    /// Flat index step of the offset (on the unpadded grid).
+    delta: isize,
+    /// Flat index steps of the cells of its box.
+    box_deltas: Vec<isize>,
+    /// Coefficients of `e_aᵀ M e_a`.
+    aa: [f64; MAX_PACKED],
+    sides: Vec<Side>,
+}
+
+fn prepare(n: usize, strides: &[usize], offs: &[Offset]) -> Vec<Prepared> {
+    let flat = |s: &[i8; MAX_DIM]| -> isize {
+        (0..n)
+            .map(|a| isize::from(s[a]) * strides[a] as isize)
+            .sum()
+    };
+    offs.iter()
+        .map(|oa| {
+            let pa = &oa.vec[..n];
+            let sides = oa
+                .adjacent
+                .iter()
+                .map(|&b| {
+                    let mut r = [0.0; MAX_DIM];
+                    for (k, rk) in r.iter_mut().enumerate().take(n) {
+                        *rk = offs[b].vec[k] - pa[k];
+                    }
+                    Side {
+                        b,
+                        rr: bilinear(n, &r[..n], &r[..n]),
+                        pr: bilinear(n, pa, &r[..n]),
+                    }
+                })
+                .collect();
+            Prepared {
+                delta: flat(&oa.steps),
+                box_deltas: oa.box_steps.iter().map(flat).collect(),
+                aa: bilinear(n, pa, pa),
+                sides,
+            }
+        })
+        .collect()
+}
+
+/// Width of a queue bucket: half the cheapest axis step without drift over the passable
+/// cells (`min h_a sqrt(m_aa)`). Any width gives the same fixed point (label correction
+/// re-enters every cell that improves); a wider one visits more cells in memory order, a
+/// narrower one visits fewer before their final time.
+fn bucket_width(metric: &Metric) -> f64 {
+    let n = metric.ndim();
+    let cell = metric.cell();
+    let mut least = f64::INFINITY;
+    for f in 0..metric.len() {
+        if metric.blocked[f] {
+            continue;
+        }
+        let m = metric.tensor(f);
+        for (a, h) in cell.iter().enumerate().take(n) {
+            least = least.min(m[packed(n, a, a)] * h * h);
+        }
+    }
+    let w = 0.5 * least.sqrt();
+    if w.is_finite() && w > 0.0 { w } else { 1.0 }
 }
 
 /// Arrival times under `metric` from `sources` (each keeps its time exactly). Unreachable
@@ -449,22 +577,25 @@ pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, So
     let layout = &metric.layout;
     let starts = check_sources(layout, sources, |i| metric.is_blocked(i))?;
     let n = layout.ndim();
+    let k = metric.k;
     let shape = layout.shape();
     let strides = layout.strides();
     let offs = offsets(n, layout.cell());
+    let pre = prepare(n, strides, &offs);
+    let reach = metric.reach();
     let mut t = vec![f64::INFINITY; layout.len()];
-    let mut fixed = vec![false; layout.len()];
-    let mut heap = BinaryHeap::new();
-    for (_, i, time) in &starts {
-        if *time < t[*i] {
-            t[*i] = *time;
+    let mut state = vec![0u8; layout.len()];
+    let mut idx = [0usize; MAX_DIM];
+    for (f, s) in state.iter_mut().enumerate() {
+        layout.unravel(f, &mut idx[..n]);
+        if (0..n).all(|a| idx[a] >= reach && idx[a] + reach < shape[a]) {
+            *s |= INTERIOR;
         }
-        fixed[*i] = true;
+        if metric.blocked[f] {
+            *s |= IMPASSABLE;
+        }
     }
-    for (_, i, _) in &starts {
-        heap.push(Entry(t[*i], *i));
-    }
-    // Flat index of `cell + steps`, if inside the grid.
+    // Flat index of `cell + sign * steps`, if inside the grid.
     let shift = |idx: &[usize; MAX_DIM], steps: &[i8; MAX_DIM], sign: i64| -> Option<usize> {
         let mut f = 0usize;
         for a in 0..n {
@@ -478,84 +609,147 @@ pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, So
     };
     // Cells within the stencil's reach of a blocked cell: only there can an offset's box
     // hold a blocked cell, so only there are the boxes checked.
-    let reach = metric.reach() as i8;
-    let mut near_blocked = vec![false; layout.len()];
-    let mut idx = [0usize; MAX_DIM];
-    let around = box_between(n, &[2 * reach; MAX_DIM]);
-    for f in (0..layout.len()).filter(|&f| metric.is_blocked(f)) {
+    let r = reach as i8;
+    let around = box_between(n, &[2 * r; MAX_DIM]);
+    for f in (0..layout.len()).filter(|&f| metric.blocked[f]) {
         layout.unravel(f, &mut idx[..n]);
         let mut corner = [0i8; MAX_DIM];
-        corner[..n].fill(-reach);
+        corner[..n].fill(-r);
         for g in std::iter::once(corner).chain(around.iter().map(|s| {
             let mut u = *s;
             for v in u.iter_mut().take(n) {
-                *v -= reach;
+                *v -= r;
             }
             u
         })) {
             if let Some(h) = shift(&idx, &g, 1) {
-                near_blocked[h] = true;
+                state[h] |= NEAR_BLOCKED;
             }
         }
     }
+    let origin = starts
+        .iter()
+        .map(|(_, _, time)| *time)
+        .fold(f64::INFINITY, f64::min);
+    let mut queue = Buckets {
+        width: bucket_width(metric),
+        origin,
+        map: BTreeMap::new(),
+        spare: Vec::new(),
+    };
+    for (_, i, time) in &starts {
+        if *time < t[*i] {
+            t[*i] = *time;
+        }
+        state[*i] |= FIXED;
+    }
+    for (_, i, _) in &starts {
+        queue.push(*i, t[*i]);
+    }
+    let tensors = &metric.data;
+    let drift = &metric.drift;
     let mut cidx = [0usize; MAX_DIM];
     let mut xidx = [0usize; MAX_DIM];
-    let mut diff = [0.0; MAX_DIM];
-    while let Some(Entry(tc, c)) = heap.pop() {
-        if tc > t[c] {
-            continue; // stale
-        }
-        layout.unravel(c, &mut cidx[..n]);
-        // Every cell x that sees c as its neighbour `a` (x = c - e_a).
-        for oa in &offs {
-            let Some(x) = shift(&cidx, &oa.steps, -1) else {
-                continue;
-            };
-            if fixed[x] || metric.is_blocked(x) {
-                continue;
+    while let Some(batch) = queue.pop() {
+        for &(c, tc) in &batch {
+            if tc > t[c] {
+                continue; // stale
             }
-            layout.unravel(x, &mut xidx[..n]);
-            let check = near_blocked[x];
-            let usable = |o: &Offset| {
-                !check
-                    || o.box_steps
-                        .iter()
-                        .all(|b| shift(&xidx, b, 1).is_some_and(|f| !metric.is_blocked(f)))
-            };
-            if !usable(oa) {
-                continue;
+            let c_interior = state[c] & INTERIOR != 0;
+            if !c_interior {
+                layout.unravel(c, &mut cidx[..n]);
             }
-            let m = metric.tensor(x);
-            let pa = &oa.vec[..n];
-            let caa = quad(n, m, pa, pa);
-            // The wave steps from `x + e` to `x`, so `-e`: the drift's share `-<ω, e>` of the
-            // step is linear in λ and moves into the end times.
-            let omega = metric.drift(x);
-            let lean = |e: &[f64]| omega.map_or(0.0, |w| -(0..n).map(|a| w[a] * e[a]).sum::<f64>());
-            let ta = tc + lean(pa);
-            let mut best = ta + caa.sqrt();
-            for &bi in &oa.adjacent {
-                let ob = &offs[bi];
-                let Some(b) = shift(&xidx, &ob.steps, 1) else {
-                    continue;
+            // Every cell x that sees c as its neighbour `a` (x = c - e_a).
+            for (a, (oa, pa)) in offs.iter().zip(&pre).enumerate() {
+                let x = if c_interior {
+                    c.wrapping_sub(pa.delta as usize)
+                } else {
+                    match shift(&cidx, &oa.steps, -1) {
+                        Some(x) => x,
+                        None => continue,
+                    }
                 };
-                let tb = t[b];
-                if !tb.is_finite() || !usable(ob) {
+                let sx = state[x];
+                if sx & (FIXED | IMPASSABLE) != 0 {
                     continue;
                 }
-                let tb = tb + lean(&ob.vec[..n]);
-                for k in 0..n {
-                    diff[k] = ob.vec[k] - pa[k];
+                // Every update is above the lower of its two end times (each step costs
+                // `|v|_M - <ω, v> > 0`), so c alone, or c with a neighbour b, can lower x only
+                // when that end time is below x's: behind the front, most are skipped without
+                // reading x's tensor.
+                let tx = t[x];
+                let x_interior = sx & INTERIOR != 0;
+                if !x_interior {
+                    layout.unravel(x, &mut xidx[..n]);
                 }
-                let r = &diff[..n];
-                let v = segment_min(ta, tb, quad(n, m, r, r), quad(n, m, pa, r), caa);
-                best = best.min(v);
-            }
-            if best < t[x] - RELATIVE_TOL * best.abs() {
-                t[x] = best;
-                heap.push(Entry(best, x));
+                // The cell `x + e_o`, if inside the grid.
+                let at = |o: usize| -> Option<usize> {
+                    if x_interior {
+                        Some(x.wrapping_add(pre[o].delta as usize))
+                    } else {
+                        shift(&xidx, &offs[o].steps, 1)
+                    }
+                };
+                let check = sx & NEAR_BLOCKED != 0;
+                let usable = |o: usize| -> bool {
+                    !check
+                        || if x_interior {
+                            pre[o]
+                                .box_deltas
+                                .iter()
+                                .all(|&d| state[x.wrapping_add(d as usize)] & IMPASSABLE == 0)
+                        } else {
+                            offs[o].box_steps.iter().all(|b| {
+                                shift(&xidx, b, 1).is_some_and(|f| state[f] & IMPASSABLE == 0)
+                            })
+                        }
+                };
+                if !usable(a) {
+                    continue;
+                }
+                let behind = tc >= tx;
+                let mut ends = [(0usize, 0.0f64); 2 * MAX_DIM];
+                let mut count = 0;
+                for (si, side) in pa.sides.iter().enumerate() {
+                    let Some(b) = at(side.b) else {
+                        continue;
+                    };
+                    let tb = t[b];
+                    if !tb.is_finite() || (behind && tb >= tx) || !usable(side.b) {
+                        continue;
+                    }
+                    ends[count] = (si, tb);
+                    count += 1;
+                }
+                if behind && count == 0 {
+                    continue;
+                }
+                let m = &tensors[x * k..(x + 1) * k];
+                let caa = dot(&pa.aa, m);
+                // The wave steps from `x + e` to `x`, so `-e`: the drift's share `-<ω, e>` of the
+                // step is linear in λ and moves into the end times.
+                let omega = drift.get(x * n..(x + 1) * n);
+                let lean =
+                    |e: &[f64]| omega.map_or(0.0, |w| -(0..n).map(|i| w[i] * e[i]).sum::<f64>());
+                let ta = tc + lean(&oa.vec[..n]);
+                let mut best = if behind {
+                    f64::INFINITY
+                } else {
+                    ta + caa.sqrt()
+                };
+                for &(si, tb) in &ends[..count] {
+                    let side = &pa.sides[si];
+                    let tb = tb + lean(&offs[side.b].vec[..n]);
+                    let v = segment_min(ta, tb, dot(&side.rr, m), dot(&side.pr, m), caa);
+                    best = best.min(v);
+                }
+                if best < t[x] - RELATIVE_TOL * best.abs() {
+                    t[x] = best;
+                    queue.push(x, best);
+                }
             }
         }
+        queue.recycle(batch);
     }
     Ok(Grid::from_vec(shape, layout.cell(), t)?)
 }
@@ -819,6 +1013,168 @@ mod tests {
             }
         }
         assert!(reached > 1000, "{reached}");
+    }
+
+    /// The scheme's exact fixed point by brute force: every free cell relaxed from all its
+    /// stencil triangles, sweep after sweep, until nothing moves. It shares only the stencil
+    /// (`offsets`) and the triangle minimum (`segment_min`) with [`solve_metric`], not its
+    /// queue, flat-index steps, skips or border handling.
+    fn fixed_point(m: &Metric, source: &[usize]) -> Vec<f64> {
+        let n = m.ndim();
+        let layout = m.layout();
+        let offs = offsets(n, m.cell());
+        let mut t = vec![f64::INFINITY; m.len()];
+        let s = layout.flat_index(source).unwrap();
+        t[s] = 0.0;
+        let at = |idx: &[usize], steps: &[i8; MAX_DIM]| -> Option<usize> {
+            let mut f = 0;
+            for a in 0..n {
+                let c = idx[a] as i64 + i64::from(steps[a]);
+                if c < 0 || c >= m.shape()[a] as i64 {
+                    return None;
+                }
+                f += c as usize * layout.strides()[a];
+            }
+            Some(f)
+        };
+        let mut idx = vec![0; n];
+        loop {
+            let mut moved = false;
+            for x in 0..m.len() {
+                if x == s || m.is_blocked(x) {
+                    continue;
+                }
+                layout.unravel(x, &mut idx);
+                let usable = |o: &Offset| {
+                    o.box_steps
+                        .iter()
+                        .all(|b| at(&idx, b).is_some_and(|f| !m.is_blocked(f)))
+                };
+                let mt = m.tensor(x);
+                let lean = |e: &[f64]| {
+                    m.drift(x)
+                        .map_or(0.0, |w| -(0..n).map(|i| w[i] * e[i]).sum::<f64>())
+                };
+                let mut best = t[x];
+                for oa in &offs {
+                    let Some(a) = at(&idx, &oa.steps) else {
+                        continue;
+                    };
+                    if !t[a].is_finite() || !usable(oa) {
+                        continue;
+                    }
+                    let pa = &oa.vec[..n];
+                    let ta = t[a] + lean(pa);
+                    let caa = quad(n, mt, pa, pa);
+                    best = best.min(ta + caa.sqrt());
+                    for &bi in &oa.adjacent {
+                        let ob = &offs[bi];
+                        let Some(b) = at(&idx, &ob.steps) else {
+                            continue;
+                        };
+                        if !t[b].is_finite() || !usable(ob) {
+                            continue;
+                        }
+                        let r: Vec<f64> = (0..n).map(|k| ob.vec[k] - pa[k]).collect();
+                        let tb = t[b] + lean(&ob.vec[..n]);
+                        best = best.min(segment_min(
+                            ta,
+                            tb,
+                            quad(n, mt, &r, &r),
+                            quad(n, mt, pa, &r),
+                            caa,
+                        ));
+                    }
+                }
+                if best < t[x] - 1e-14 * best.abs() {
+                    t[x] = best;
+                    moved = true;
+                }
+            }
+            if !moved {
+                return t;
+            }
+        }
+    }
+
+    /// A metric turning across the grid, with speeds 0.1 to 1, 5:1 anisotropy, a drift of
+    /// dual norm `kappa` along the fast direction and about one blocked cell in nine.
+    fn varied(shape: &[usize], kappa: f64, seed: u64) -> Metric {
+        let n = shape.len();
+        let mut m = Metric::identity(shape, &[0.05]).unwrap();
+        let mut seed = seed;
+        let mut idx = vec![0; n];
+        for f in 0..m.len() {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            m.layout().unravel(f, &mut idx);
+            if (seed >> 33).is_multiple_of(9) && idx.iter().all(|&i| i != 3) {
+                m.block(f);
+                continue;
+            }
+            let angle = 0.1 * idx[0] as f64 + 0.05 * idx[1] as f64;
+            let tilt = if n == 3 { 0.08 * idx[2] as f64 } else { 0.0 };
+            let mut u = [
+                angle.cos() * tilt.cos(),
+                angle.sin() * tilt.cos(),
+                tilt.sin(),
+            ];
+            let norm = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
+            u.iter_mut().for_each(|v| *v /= norm);
+            let along = 0.1 + 0.9 * ((seed >> 40) % 100) as f64 / 100.0;
+            let (ia, ic) = (1.0 / (along * along), 25.0 / (along * along));
+            let mut upper = vec![0.0; packed_len(n)];
+            for i in 0..n {
+                for j in i..n {
+                    let delta = if i == j { 1.0 } else { 0.0 };
+                    upper[packed(n, i, j)] = ic * delta + (ia - ic) * u[i] * u[j];
+                }
+            }
+            m.set(f, &upper).unwrap();
+            // |ω|_M⁻¹ = kappa for ω along u: the fast speed is `along`.
+            let omega: Vec<f64> = u[..n].iter().map(|v| kappa * v / along).collect();
+            m.set_drift(f, &omega).unwrap();
+        }
+        m
+    }
+
+    #[test]
+    fn label_correction_reaches_the_schemes_fixed_point() {
+        // 2-D (16 directions) and 3-D (26-ring), with drift and walls, borders included:
+        // never below the exact fixed point (the update is monotone, so no order of
+        // updates can undershoot it), and above it by no more than the tolerance allows
+        // (measured: worst 1.03e-3 relative in 2-D, 1.04e-3 in 3-D, mean at most 5.6e-5).
+        for (shape, kappa) in [
+            (vec![37usize, 41], 0.6),
+            (vec![14, 15, 13], 0.6),
+            (vec![14, 15, 13], 0.0),
+        ] {
+            let m = varied(&shape, kappa, 99);
+            let t = solve_metric(&m, &[Source::at(&vec![3; shape.len()])]).unwrap();
+            let exact = fixed_point(&m, &vec![3; shape.len()]);
+            let (mut worst, mut sum, mut reached) = (0.0f64, 0.0, 0usize);
+            for (got, want) in t.data().iter().zip(&exact) {
+                assert_eq!(got.is_finite(), want.is_finite(), "{shape:?}");
+                if !want.is_finite() || *want == 0.0 {
+                    continue;
+                }
+                assert!(*got >= want - 1e-12 * want, "{shape:?}: {got} below {want}");
+                let e = (got - want) / want;
+                worst = worst.max(e);
+                sum += e;
+                reached += 1;
+            }
+            assert!(
+                reached > shape.iter().product::<usize>() / 2,
+                "{shape:?}: {reached}"
+            );
+            assert!(
+                worst < 3e-3 && sum / (reached as f64) < 2e-4,
+                "{shape:?} kappa {kappa}: worst {worst} mean {}",
+                sum / reached as f64
+            );
+        }
     }
 
     #[test]
