@@ -83,6 +83,55 @@ fn solves_a_grid_and_prints_the_time() {
 }
 
 #[test]
+fn the_default_solver_is_the_sweep_and_agrees_with_fast_marching() {
+    // A map with a wall and varying speed: the default must be the locked sweep (bit for
+    // bit) and within the documented bound of Fast Marching.
+    let dir = tempfile::tempdir().unwrap();
+    let speed = dir.path().join("speed.npy");
+    let (rows, cols) = (30, 41);
+    let values: Vec<f64> = (0..rows * cols)
+        .map(|f| {
+            let (r, c) = (f / cols, f % cols);
+            if c == 20 && r < rows - 3 {
+                0.0
+            } else {
+                0.2 + 0.8 * ((r as f64 * 0.3).sin() * (c as f64 * 0.2).cos()).abs()
+            }
+        })
+        .collect();
+    f64_npy(&speed, &format!("({rows}, {cols})"), &values, "<f8", false);
+    let run = |solver: Option<&str>| {
+        let out = dir
+            .path()
+            .join(format!("t-{}.npy", solver.unwrap_or("default")));
+        let mut args = vec![
+            "--speed",
+            speed.to_str().unwrap(),
+            "--source",
+            "2,3",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if let Some(s) = solver {
+            args.extend(["--solver", s]);
+        }
+        let o = solve(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        fmm::npy::read_npy(&out).unwrap()
+    };
+    let default = run(None);
+    assert_eq!(default.data(), run(Some("sweep")).data());
+    let reference = run(Some("fmm"));
+    for (a, b) in default.data().iter().zip(reference.data()) {
+        if b.is_infinite() {
+            assert!(a.is_infinite());
+        } else {
+            assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "{a} {b}");
+        }
+    }
+}
+
+#[test]
 fn every_bad_input_gets_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();

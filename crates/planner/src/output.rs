@@ -38,6 +38,10 @@ pub struct Outputs<'a> {
     /// The files the run read ([`crate::Task::inputs`]): an output that is one of them is
     /// refused rather than written over it.
     pub inputs: &'a [FileId],
+    /// Whether to write the maps (`W.npy`, `D.npy`) and the pictures; without them only the
+    /// paths are written (for scripts that want the path: at 2000 x 2000 the maps and
+    /// pictures cost more than the planning).
+    pub maps: bool,
 }
 
 /// Why the outputs could not be written: the output policy's error, naming the file or
@@ -76,14 +80,45 @@ pub fn write_outputs_with(
     before: &mut dyn FnMut(&FsPath) -> std::io::Result<()>,
 ) -> Result<Vec<PathBuf>, OutputError> {
     fileio::output::prepare_folder(dir)?;
-    let plan = out.plan;
     // Declared before `files`, whose writers borrow them.
-    let mut pictures: Vec<(&str, Canvas)> = Vec::new();
+    let mut pictures: Vec<(&'static str, Canvas)> = Vec::new();
     let mut files: Vec<(PathBuf, Writer<'_>)> = Vec::new();
     for (k, p) in out.paths.iter().enumerate() {
         let file = dir.join(path_file_name(k, out.paths.len()));
         files.push((file, Box::new(move |w: &mut dyn Write| p.write_csv(w))));
     }
+    if out.maps {
+        maps(dir, out, &mut pictures, &mut files);
+    }
+    for (name, canvas) in &pictures {
+        files.push((
+            dir.join(name),
+            Box::new(move |mut w: &mut dyn Write| canvas.encode(&mut w)),
+        ));
+    }
+
+    let mut set = OutputSet::new(out.inputs.iter().copied());
+    // Every destination checked before the first byte is written.
+    for (file, _) in &files {
+        set.check(file)?;
+    }
+    for (file, write) in &files {
+        set.write(file, |w| {
+            before(file)?;
+            write(w)
+        })?;
+    }
+    set.commit()
+}
+
+/// The maps' writers and the pictures (drawn here, encoded when written).
+fn maps<'a>(
+    dir: &FsPath,
+    out: &Outputs<'a>,
+    pictures: &mut Vec<(&'static str, Canvas)>,
+    files: &mut Vec<(PathBuf, Writer<'a>)>,
+) {
+    let plan = out.plan;
     for (name, g) in [("W.npy", plan.w()), ("D.npy", plan.d())] {
         files.push((
             dir.join(name),
@@ -137,23 +172,4 @@ pub fn write_outputs_with(
         }
         pictures.push(("Wp-dilated.png", dil));
     }
-    for (name, canvas) in &pictures {
-        files.push((
-            dir.join(name),
-            Box::new(move |mut w: &mut dyn Write| canvas.encode(&mut w)),
-        ));
-    }
-
-    let mut set = OutputSet::new(out.inputs.iter().copied());
-    // Every destination checked before the first byte is written.
-    for (file, _) in &files {
-        set.check(file)?;
-    }
-    for (file, write) in &files {
-        set.write(file, |w| {
-            before(file)?;
-            write(w)
-        })?;
-    }
-    set.commit()
 }

@@ -67,6 +67,20 @@ impl Plan {
         }
     }
 
+    /// [`Plan::learned`] without a copy of the metric, the largest map (9 f64 a cell in 3-D):
+    /// moves it out of `learned`, whose `metric` is `None` afterwards (on an error too); its
+    /// other maps stay for the pictures.
+    pub fn take_learned(
+        space: &Space,
+        learned: &mut Learned,
+        goal: &[f64],
+    ) -> Result<Plan, PlanError> {
+        match learned.metric.take() {
+            Some(m) => Plan::with_metric(space, learned.w.clone(), m, goal),
+            None => Plan::new(space, learned.w.clone(), goal),
+        }
+    }
+
     /// The space W and D are laid over.
     pub fn space(&self) -> &Space {
         &self.space
@@ -153,15 +167,17 @@ pub fn plan_task(task: &Task, env: &Environment) -> Result<Plan, PlanError> {
     Plan::new(&task.space, env.saturated(task.fm2.sat), &goal)
 }
 
-/// FM Learning for a task, then the second wave on the learned map.
+/// FM Learning for a task, then the second wave on the learned map. The metric (for the
+/// `flow` method) moves into the plan ([`Plan::take_learned`]): the returned `Learned` has
+/// none.
 pub fn learn_task(
     task: &Task,
     env: &Environment,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<(Learned, Plan), PlanError> {
-    let learned = learn_only(task, env, progress)?;
+    let mut learned = learn_only(task, env, progress)?;
     let goal = task_goal(task, env)?;
-    let plan = Plan::learned(&task.space, &learned, &goal)?;
+    let plan = Plan::take_learned(&task.space, &mut learned, &goal)?;
     Ok((learned, plan))
 }
 

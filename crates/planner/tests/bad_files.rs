@@ -250,6 +250,7 @@ fn outputs_never_replace_inputs_or_special_files() {
         paths: std::slice::from_ref(&path),
         streamlines: &[],
         inputs,
+        maps: true,
     };
     let before = listing(&f.path("task"));
     let err = write_outputs(&f.path("task"), &outputs(&task.inputs)).unwrap_err();
@@ -302,6 +303,7 @@ fn a_failed_write_leaves_the_previous_outputs_whole() {
         paths: std::slice::from_ref(&path),
         streamlines: &[],
         inputs: &task.inputs,
+        maps: true,
     };
     let written = write_outputs(&out, &outputs).unwrap();
     assert_eq!(written.len(), 7);

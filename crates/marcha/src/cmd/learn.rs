@@ -17,7 +17,8 @@ use super::plan::{
 /// obstacles, optional smoothing), then the second wave from the goal (the task's `goal`, or
 /// the mean of the demonstrations' last points), and descends it from each start. Writes
 /// `path.csv` (or `path-<k>.csv` for the k-th start), `W.npy`, `D.npy` and the pictures
-/// `W.png`, `D.png`, `Wp.png`, `Wp-dilated.png`, and prints a summary.
+/// `W.png`, `D.png`, `Wp.png`, `Wp-dilated.png` (with `--no-maps` only the paths), and prints
+/// a summary.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Task file (TOML); demonstration CSV paths in it are relative to the file.
@@ -37,6 +38,10 @@ pub struct Args {
     /// task file's folder tree (by `..`, an absolute path or a symbolic link).
     #[arg(long)]
     pub allow_outside_task: bool,
+    /// Write only the paths: no `W.npy`, `D.npy` nor pictures (for scripts that want the
+    /// path; at fine cells the maps and pictures cost more than planning).
+    #[arg(long)]
+    pub no_maps: bool,
 }
 
 /// Loads the task (and its demonstrations), learns, plans from each `--start` (or from the
@@ -58,7 +63,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     progress.stage("first wave (obstacles and walls)");
     let (env, t_first) = timed(|| planner::Environment::from_task(&task))?;
-    let (learned, t_learn) = timed(|| {
+    let (mut learned, t_learn) = timed(|| {
         planner::learn_only(&task, &env, &mut |stage| match stage {
             planner::Stage::Connect { done, total } => {
                 if done.is_multiple_of(16) || done == total {
@@ -72,7 +77,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     })?;
     progress.stage("second wave (from the goal)");
     let goal = planner::task_goal(&task, &env)?;
-    let (plan, t_second) = timed(|| planner::Plan::learned(&task.space, &learned, &goal))?;
+    let (plan, t_second) = timed(|| planner::Plan::take_learned(&task.space, &mut learned, &goal))?;
     let mut paths = Vec::with_capacity(starts.len());
     let mut times = Vec::with_capacity(starts.len());
     let mut escapes = Vec::with_capacity(starts.len());
@@ -83,8 +88,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         paths.push(p);
         times.push(t);
     }
-    progress.stage("pictures");
-    let streamlines = plan.streamlines(STREAMLINES_PER_AXIS, &task.path);
+    if !args.no_maps {
+        progress.stage("pictures");
+    }
+    let streamlines = if args.no_maps {
+        Vec::new()
+    } else {
+        plan.streamlines(STREAMLINES_PER_AXIS, &task.path)
+    };
     let written = write_outputs(
         &args.out,
         &Outputs {
@@ -94,6 +105,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             paths: &paths,
             streamlines: &streamlines,
             inputs: &task.inputs,
+            maps: !args.no_maps,
         },
     )?;
     progress.finish();
@@ -138,6 +150,7 @@ mod tests {
             start: vec!["0.10,0.30".to_string(), "0.05,0.45".to_string()],
             out: dir.path().to_path_buf(),
             allow_outside_task: false,
+            no_maps: false,
         })
         .unwrap();
         for f in [
@@ -153,5 +166,25 @@ mod tests {
             assert!(dir.path().join(f).is_file(), "{f} missing");
         }
         assert!(!dir.path().join("path.csv").exists());
+    }
+
+    #[test]
+    fn learn_with_no_maps_writes_the_paths_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        let task = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/tasks/fig10.toml");
+        run(Args {
+            task,
+            start: vec!["0.10,0.30".to_string(), "0.05,0.45".to_string()],
+            out: dir.path().to_path_buf(),
+            allow_outside_task: false,
+            no_maps: true,
+        })
+        .unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["path-1.csv", "path-2.csv"]);
     }
 }

@@ -32,6 +32,10 @@ pub struct Args {
     /// such a path is an error, so a task file from someone else cannot read other files.
     #[arg(long)]
     pub allow_outside_task: bool,
+    /// Write only the paths: no `W.npy`, `D.npy` nor pictures (for scripts that want the
+    /// path; at fine cells the maps and pictures cost more than planning).
+    #[arg(long)]
+    pub no_maps: bool,
 }
 
 /// The containment `--allow-outside-task` asks for.
@@ -56,8 +60,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (plan, t_second) = timed(|| planner::plan_task(&task, &env))?;
     progress.stage("gradient descent");
     let ((path, escape), t_descent) = timed(|| planner::margin::path_from(&task, &plan, &start))?;
-    progress.stage("pictures");
-    let streamlines = plan.streamlines(STREAMLINES_PER_AXIS, &task.path);
+    if !args.no_maps {
+        progress.stage("pictures");
+    }
+    let streamlines = if args.no_maps {
+        Vec::new()
+    } else {
+        plan.streamlines(STREAMLINES_PER_AXIS, &task.path)
+    };
     let paths = [path];
     let written = write_outputs(
         &args.out,
@@ -68,6 +78,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             paths: &paths,
             streamlines: &streamlines,
             inputs: &task.inputs,
+            maps: !args.no_maps,
         },
     )?;
     progress.finish();
@@ -238,6 +249,7 @@ mod tests {
             start: "0.25,0.40".to_string(),
             out: dir.path().to_path_buf(),
             allow_outside_task: false,
+            no_maps: false,
         })
         .unwrap();
         for f in ["path.csv", "W.npy", "D.npy", "W.png", "D.png"] {
@@ -250,5 +262,24 @@ mod tests {
             last.contains(",0.620000000,0.080000000,0.000000000"),
             "{last}"
         );
+    }
+
+    #[test]
+    fn plan_with_no_maps_writes_the_path_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        run(Args {
+            task: task("default.toml"),
+            start: "0.25,0.40".to_string(),
+            out: dir.path().to_path_buf(),
+            allow_outside_task: false,
+            no_maps: true,
+        })
+        .unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["path.csv"]);
     }
 }

@@ -25,8 +25,10 @@ pub struct Args {
     /// Order of the upwind finite differences.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
     pub order: u8,
-    /// Solver.
-    #[arg(long, value_name = "NAME", default_value = "fmm")]
+    /// Solver: `sweep` (the default), `untidy` or `fmm`. At first order all three give Fast
+    /// Marching's times within `1e-12 max(|T|, 1)` per cell (`fmm::Solver`); the locked sweep
+    /// is the fastest on the maps we measured (tests/bench/), Fast Marching the reference.
+    #[arg(long, value_name = "NAME", default_value = "sweep")]
     pub solver: String,
     /// Cell size, the same on every axis.
     #[arg(long, value_name = "H", default_value_t = 1.0)]
