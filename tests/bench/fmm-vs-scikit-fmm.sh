@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
 # Side-by-side benchmark of `marcha solve` (the fmm crate) against scikit-fmm, on the grids
 # of issue 3: 2-D 500x500 and 2000x2000 with speed 1 and the smooth field
-# F = 0.1 + 0.9 |sin(7 pi x) sin(5 pi y) + 0.3|, and 3-D 200^3 with speed 1; source at the
-# centre. Prints medians of several runs, the ratio and our peak memory per cell.
+# F = 0.1 + 0.9 |sin(7 pi x) sin(5 pi y) + 0.3|, and 3-D 200^3 with speed 1, source at the
+# centre; and those of issue 20: a 2000x2000 maze, and the learned W of fig10.toml and
+# box3d.toml at fine cells (2000x2000, 200^3, made by `marcha learn`), source at the goal.
+# Prints medians of several runs, the ratio and our peak memory per cell.
 #
-# Usage: tests/bench/fmm-vs-scikit-fmm.sh [--runs N] [--quick] [--no-skfmm]
+# Usage: tests/bench/fmm-vs-scikit-fmm.sh [--runs N] [--quick] [--no-skfmm] [--only TEXT]
 #   --quick     only the 500x500 grids (a smoke test of the script itself)
 #   --no-skfmm  our solver only (no virtual environment needed)
+#   --only TEXT only the grids whose name contains TEXT (`learned`, `maze`, `200^3`)
 # Environment: CARGO_TARGET_DIR (where the release binary is built, default target/).
 set -euo pipefail
 

@@ -1,5 +1,12 @@
 """Runs `marcha solve` and scikit-fmm on the same grids and prints a table of medians.
 
+The grids: speed 1 and a smooth field with the source at the centre; a 2-D maze (walls
+with alternating doors, source in a corner); and the maps users make: the learned W of the
+shipped tasks `fig10.toml` and `box3d.toml` at fine cells (2000 x 2000 and 200^3), made
+by our own learner (`marcha learn`, `method = "paper"`: an isotropic map, which scikit-fmm
+can solve; the default `flow` learner's metric is anisotropic), solved from the task's goal,
+as the planner's second wave is. Blocked cells (W = 0) are masked for scikit-fmm.
+
 Called by fmm-vs-scikit-fmm.sh (which builds the binary and the virtual environment).
 Our time is the `solve_ms` line `marcha solve` prints (the solve alone, input checks
 included); scikit-fmm's is `skfmm.travel_time` timed around the call. Our peak memory is
@@ -17,6 +24,7 @@ process would report Python's own memory.
 
 import argparse
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -33,14 +41,65 @@ def smooth_field(n):
     return 0.1 + 0.9 * np.abs(np.sin(7 * np.pi * xx) * np.sin(5 * np.pi * yy) + 0.3)
 
 
-def grids(quick):
-    yield "500x500 speed 1", np.ones((500, 500))
-    yield "500x500 smooth", smooth_field(500)
-    if quick:
-        return
-    yield "2000x2000 speed 1", np.ones((2000, 2000))
-    yield "2000x2000 smooth", smooth_field(2000)
-    yield "200^3 speed 1", np.ones((200, 200, 200))
+def maze(n, corridor=100, wall=4):
+    """Walls across the grid every `corridor` cells, each with a door of one corridor's
+    width at alternating ends: the wave winds through every corridor."""
+    speed = np.ones((n, n))
+    for k, row in enumerate(range(corridor, n - wall, corridor)):
+        speed[row:row + wall, :] = 0.0
+        if k % 2 == 0:
+            speed[row:row + wall, n - corridor:] = 1.0
+        else:
+            speed[row:row + wall, :corridor] = 1.0
+    return speed
+
+
+def learned(marcha, name, cell, tmp):
+    """The learned W (`method = "paper"`) of the shipped task `name` at `cell`, made by
+    `marcha learn`, and the goal cell (where its D is 0)."""
+    tasks = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "config", "tasks")
+    tasks = os.path.abspath(tasks)
+    with open(os.path.join(tasks, name)) as f:
+        text = f.read()
+    text = re.sub(r"(?m)^cell = .*$", f"cell = {cell}", text)
+    text = text.replace('"demos/', f'"{tasks}/demos/')
+    text = re.sub(r'(?m)^method = .*\n', "", text)
+    text = text.replace("[learning]\n", '[learning]\nmethod = "paper"\n')
+    task = os.path.join(tmp, name)
+    with open(task, "w") as f:
+        f.write(text)
+    out = os.path.join(tmp, "learned-" + name)
+    subprocess.run(
+        [marcha, "learn", task, "--allow-outside-task", "--out", out],
+        check=True, capture_output=True,
+    )
+    w = np.load(os.path.join(out, "W.npy"))
+    d = np.load(os.path.join(out, "D.npy"))
+    goal = tuple(int(i) for i in np.unravel_index(np.argmin(d), d.shape))
+    return w, goal
+
+
+def grids(quick, marcha, tmp, only=""):
+    """(name, speed, source cell, cell size) of every benchmark grid whose name contains
+    `only` (the others are not even made: a learned map costs a `marcha learn`)."""
+    cases = [
+        ("500x500 speed 1", lambda: (np.ones((500, 500)), (250, 250), 1.0)),
+        ("500x500 smooth", lambda: (smooth_field(500), (250, 250), 1.0)),
+    ]
+    if not quick:
+        cases += [
+            ("2000x2000 speed 1", lambda: (np.ones((2000, 2000)), (1000, 1000), 1.0)),
+            ("2000x2000 smooth", lambda: (smooth_field(2000), (1000, 1000), 1.0)),
+            ("2000x2000 maze", lambda: (maze(2000), (10, 10), 1.0)),
+            ("2000^2 learned fig10",
+             lambda: (*learned(marcha, "fig10.toml", 0.00025, tmp), 0.00025)),
+            ("200^3 speed 1", lambda: (np.ones((200, 200, 200)), (100, 100, 100), 1.0)),
+            ("200^3 learned box3d",
+             lambda: (*learned(marcha, "box3d.toml", 0.002, tmp), 0.002)),
+        ]
+    for name, make in cases:
+        if only in name:
+            yield (name, *make())
 
 
 # Forks, execs argv[1:], waits, and reports the child's peak resident set on stderr.
@@ -56,12 +115,12 @@ sys.exit(os.waitstatus_to_exitcode(status))
 """
 
 
-def run_ours(marcha, speed_path, out_path, centre, order, solver):
+def run_ours(marcha, speed_path, out_path, centre, order, solver, cell=1.0):
     """One `marcha solve`; returns (solve_ms, peak RSS in bytes, CPU ms of the whole
     process: reading, solving and writing)."""
     cmd = [
         marcha, "solve", "--speed", speed_path, "--source", ",".join(map(str, centre)),
-        "--order", str(order), "--solver", solver, "--out", out_path,
+        "--order", str(order), "--solver", solver, "--cell", repr(cell), "--out", out_path,
     ]
     proc = subprocess.run(
         [sys.executable, "-S", "-c", LAUNCHER, *cmd], capture_output=True, text=True
@@ -74,14 +133,21 @@ def run_ours(marcha, speed_path, out_path, centre, order, solver):
     return ms, kb * 1024, cpu
 
 
-def run_skfmm(speed, centre, order):
+def run_skfmm(speed, centre, order, cell=1.0):
     import skfmm
 
     phi = np.ones_like(speed)
-    phi[centre] = 0.0  # the zero contour is the centre cell: a point source at time 0
+    phi[centre] = 0.0  # the zero contour is the source cell: a point source at time 0
+    blocked = speed == 0.0
+    if blocked.any():
+        # scikit-fmm takes impassable cells as a mask (a zero speed is not allowed).
+        phi = np.ma.MaskedArray(phi, blocked)
+        speed = np.where(blocked, 1.0, speed)
     start, cpu0 = time.perf_counter(), time.process_time()
-    t = skfmm.travel_time(phi, speed, dx=1.0, order=order)
+    t = skfmm.travel_time(phi, speed, dx=cell, order=order)
     cpu = (time.process_time() - cpu0) * 1e3
+    if np.ma.isMaskedArray(t):
+        t = t.filled(np.inf)
     return (time.perf_counter() - start) * 1e3, np.asarray(t), cpu
 
 
@@ -91,6 +157,7 @@ def main():
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--no-skfmm", action="store_true")
+    ap.add_argument("--only", default="", help="only the grids whose name contains this")
     args = ap.parse_args()
 
     # Every solver `marcha solve --solver` knows, per order (untidy runs exact Fast Marching
@@ -101,9 +168,8 @@ def main():
         tiny = os.path.join(tmp, "tiny.npy")
         np.save(tiny, np.ones((1, 1)))
         _, base_rss, _ = run_ours(args.marcha, tiny, os.path.join(tmp, "tiny-t.npy"), (0, 0), 1, "fmm")
-        for name, speed in grids(args.quick):
+        for name, speed, centre, cell in grids(args.quick, args.marcha, tmp, args.only):
             speed = np.ascontiguousarray(speed, dtype=np.float64)
-            centre = tuple(n // 2 for n in speed.shape)
             speed_path = os.path.join(tmp, "speed.npy")
             np.save(speed_path, speed)
             # Runs go in rounds, each round running every configuration once, so that a
@@ -114,14 +180,16 @@ def main():
             out_paths = {cfg: os.path.join(tmp, f"t-{cfg[0]}-{cfg[1]}.npy") for cfg in configs}
             for r in range(args.runs):
                 for order in list(sk_runs):
-                    ms, t_sk, cpu = run_skfmm(speed, centre, order)
+                    ms, t_sk, cpu = run_skfmm(speed, centre, order, cell)
                     times, cpus, _ = sk_runs[order]
                     times.append(ms)
                     cpus.append(cpu)
                     sk_runs[order] = (times, cpus, t_sk)
                 for cfg in configs:
                     order, solver = cfg
-                    ms, peak, cpu = run_ours(args.marcha, speed_path, out_paths[cfg], centre, order, solver)
+                    ms, peak, cpu = run_ours(
+                        args.marcha, speed_path, out_paths[cfg], centre, order, solver, cell
+                    )
                     times, rss, cpus = our_runs[cfg]
                     times.append(ms)
                     rss.append(peak)
@@ -151,7 +219,8 @@ def main():
                     row["skfmm"] = sk_ms
                     row["ratio"] = sk_ms / ours
                     row["skfmm_cpu"] = sk_cpu
-                    row["diff"] = float(np.max(np.abs(t_ours - t_sk)))
+                    both = np.isfinite(t_ours) & np.isfinite(t_sk)
+                    row["diff"] = float(np.max(np.abs(t_ours[both] - t_sk[both])))
                 rows.append(row)
 
     print(f"\nmedians of {args.runs} runs; ratio = scikit-fmm / ours (higher is better for us)")

@@ -463,7 +463,8 @@ impl Buckets {
     }
 }
 
-/// Per-cell flags of [`solve_metric`]'s state byte.
+// Flags of [`solve_metric`]'s state byte, one per cell.
+/// A source: its time is given and never updated.
 const FIXED: u8 = 1;
 /// The cell is blocked.
 const IMPASSABLE: u8 = 2;

@@ -7,6 +7,11 @@
 //! - `fm2_2000x2000/both_waves_and_path`: plain FM² on 2000 x 2000 cells with walls and two
 //!   inner walls with doors: rasterising, the first wave, the second wave and the path.
 //!   Goal: at most 600 ms (the fast_methods library's FM² takes 5713 ms here).
+//! - `fine/*`: the maps users make (issue 20): `fig10.toml` at 2000 x 2000 cells and
+//!   `box3d.toml` at 200^3 (its cell overridden), each with both learning methods: learn +
+//!   D + path, the first wave done once. The flow learner's 3-D wave takes tens of seconds,
+//!   so its case runs at 100^3; heavy, so run it by name: `cargo bench -p planner --bench
+//!   planner -- fine`.
 //! - `paper_500x500_cpu/*`: the paper's learn+D+path again, timed by the benchmark thread's
 //!   CPU time (Linux `/proc/thread-self/schedstat`) instead of the wall clock: on a machine
 //!   shared with other work the wall time grows with the load, the CPU time much less, so
@@ -44,6 +49,51 @@ fn learn_d_path<M: Measurement>(
             black_box(plan.path_from(start, &task.path).unwrap().len())
         })
     });
+}
+
+/// A shipped task with its cell size and learning method overridden (demonstrations read
+/// from `config/tasks/demos/` as usual).
+fn fine_task(name: &str, cell: f64, method: &str) -> Task {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tasks");
+    let file = dir.join(name);
+    let text = std::fs::read_to_string(&file).unwrap();
+    let text: String = text
+        .lines()
+        .filter(|l| !l.starts_with("method = "))
+        .map(|l| {
+            if l.starts_with("cell = ") {
+                format!("cell = {cell}\n")
+            } else if l == "[learning]" {
+                format!("[learning]\nmethod = \"{method}\"\n")
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    Task::parse(&text, &file, &dir).unwrap()
+}
+
+fn fine(c: &mut Criterion) {
+    let mut g = c.benchmark_group("fine");
+    for (name, cell, method) in [
+        ("fig10.toml", 0.00025, "paper"),
+        ("fig10.toml", 0.00025, "flow"),
+        ("box3d.toml", 0.002, "paper"),
+        ("box3d.toml", 0.004, "flow"),
+    ] {
+        let task = fine_task(name, cell, method);
+        let env = Environment::from_task(&task).unwrap();
+        let start = task.demonstrations[0].first().to_vec();
+        let cells = task.space.len();
+        learn_d_path(
+            &mut g,
+            &format!("{name}-{cells}-{method}"),
+            &task,
+            &env,
+            &start,
+        );
+    }
+    g.finish();
 }
 
 fn paper(c: &mut Criterion) {
@@ -161,6 +211,14 @@ criterion_group! {
     targets = paper, big
 }
 criterion_group! {
+    name = fine_maps;
+    config = Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(1))
+        .measurement_time(Duration::from_secs(1));
+    targets = fine
+}
+criterion_group! {
     name = cpu;
     config = Criterion::default()
         .with_measurement(ThreadCpu)
@@ -169,4 +227,4 @@ criterion_group! {
         .measurement_time(Duration::from_secs(3));
     targets = paper_cpu
 }
-criterion_main!(benches, cpu);
+criterion_main!(benches, cpu, fine_maps);
