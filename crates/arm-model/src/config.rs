@@ -77,10 +77,43 @@ pub struct ArmConfig {
     pub teach: TeachConfig,
     /// The `[recorder]` table.
     pub recorder: RecorderConfig,
+    /// The `[safety]` table: limits a replay keeps to (absent: the reduced-speed defaults).
+    #[serde(default)]
+    pub safety: SafetyConfig,
     /// The drives, root to tool, in the URDF's joint order.
     pub joints: Vec<JointConfig>,
     #[serde(skip)]
     source: PathBuf,
+    /// The URDF's chain as checked at load, so the model is built from what was checked
+    /// (and from the text given to [`ArmConfig::from_texts`], with no file to read).
+    #[serde(skip)]
+    chain: Option<ChainDescription>,
+}
+
+/// The tool's Cartesian speed limit a replay keeps to by default, m/s: the reduced speed of
+/// ISO 10218-1 (250 mm/s), at which a person beside the arm can step aside.
+pub const REDUCED_TOOL_SPEED: f64 = 0.25;
+
+/// What a replay must keep to (`[safety]`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyConfig {
+    /// The tool's largest Cartesian speed in a replay, m/s; [`REDUCED_TOOL_SPEED`] unless the
+    /// file says otherwise, so a faster arm is always someone's explicit choice.
+    #[serde(default = "default_tool_speed")]
+    pub tool_speed_max: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        SafetyConfig {
+            tool_speed_max: REDUCED_TOOL_SPEED,
+        }
+    }
+}
+
+fn default_tool_speed() -> f64 {
+    REDUCED_TOOL_SPEED
 }
 
 /// The CAN bus the drives sit on (`[bus]`).
@@ -251,11 +284,30 @@ impl ArmConfig {
 
     /// As `load`, from text; `path` names it in errors and anchors the relative `urdf` path.
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        Self::parse(text, path, None)
+    }
+
+    /// As `load`, from the config's text and its URDF's text, reading no file: for an arm
+    /// description compiled into a binary. `path` names the config in errors (the URDF is
+    /// named by the config's `urdf` key resolved against it, as if it lay beside it).
+    pub fn from_texts(text: &str, path: &Path, urdf_text: &str) -> Result<Self, ConfigError> {
+        Self::parse(text, path, Some(urdf_text))
+    }
+
+    fn parse(text: &str, path: &Path, urdf_text: Option<&str>) -> Result<Self, ConfigError> {
         let doc = Locator::new(text, path);
         let mut config: Self = toml::from_str(text).map_err(|e| doc.toml_error(&e))?;
         config.source = path.to_owned();
-        config.validate(&doc)?;
+        config.chain = Some(config.validate(&doc, urdf_text)?);
         Ok(config)
+    }
+
+    /// The URDF's chain to the tool frame as checked at load; `None` for a config built in
+    /// code rather than loaded (then [`crate::ArmModel::from_config`] reads [`Self::urdf_path`]).
+    pub fn chain(&self) -> Option<&ChainDescription> {
+        self.chain
+            .as_ref()
+            .filter(|c| c.tool_link == self.tool_frame)
     }
 
     /// The file this config was read from.
@@ -295,14 +347,25 @@ impl ArmConfig {
         self.bus.cycle_rate * bits_per_cycle / f64::from(self.bus.bitrate)
     }
 
-    fn validate(&self, doc: &Locator<'_>) -> Result<(), ConfigError> {
+    fn validate(
+        &self,
+        doc: &Locator<'_>,
+        urdf_text: Option<&str>,
+    ) -> Result<ChainDescription, ConfigError> {
         use Key::{F, I};
         let positive = |v: f64| v.is_finite() && v > 0.0;
         let non_negative = |v: f64| v.is_finite() && v >= 0.0;
         let n = self.joints.len();
 
-        let urdf =
-            ChainDescription::from_file(&self.urdf_path(), &self.tool_frame).map_err(|source| {
+        let urdf = match urdf_text {
+            None => ChainDescription::from_file(&self.urdf_path(), &self.tool_frame),
+            Some(text) => ChainDescription::from_str(
+                text,
+                &self.urdf_path().display().to_string(),
+                &self.tool_frame,
+            ),
+        }
+        .map_err(|source| {
                 let field = match source {
                     UrdfError::UnknownTool { .. }
                     | UrdfError::NoJoints { .. }
@@ -315,7 +378,7 @@ impl ArmConfig {
                     field,
                     source: Box::new(source),
                 }
-            })?;
+        })?;
         let urdf_names: Vec<&str> = urdf.joint_names().collect();
         if n != urdf_names.len() {
             return Err(doc.invalid(
@@ -400,6 +463,16 @@ impl ArmConfig {
                     format!("must be longer than {producer}, or every heartbeat is late"),
                 ));
             }
+        }
+
+        if !positive(self.safety.tool_speed_max) {
+            return Err(doc.invalid(
+                &[F("safety"), F("tool_speed_max")],
+                format!(
+                    "{}: must be a positive speed in m/s",
+                    self.safety.tool_speed_max
+                ),
+            ));
         }
 
         // Teach and recorder.
@@ -550,7 +623,7 @@ impl ArmConfig {
                 ));
             }
         }
-        Ok(())
+        Ok(urdf)
     }
 }
 

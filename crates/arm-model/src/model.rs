@@ -71,7 +71,10 @@ impl<const N: usize> ArmModel<N> {
     /// The arm an [`ArmConfig`] describes: its URDF and tool frame, with the config's joint
     /// limits (which `ArmConfig::load` checked lie within the URDF's).
     pub fn from_config(config: &ArmConfig) -> Result<Self, UrdfError> {
-        let mut model = Self::from_urdf_file(config.urdf_path(), &config.tool_frame)?;
+        let mut model = match config.chain() {
+            Some(chain) => Self::from_description(chain.clone())?,
+            None => Self::from_urdf_file(config.urdf_path(), &config.tool_frame)?,
+        };
         let found = config.joints.len();
         if found != N {
             return Err(UrdfError::DofMismatch {

@@ -12,6 +12,7 @@
 
 #![warn(missing_docs)]
 
+pub mod approach;
 pub mod demo;
 pub mod descent;
 pub mod error;
@@ -32,6 +33,7 @@ pub mod task;
 pub mod task_edit;
 pub mod timing;
 
+pub use approach::{ApproachError, ApproachMove, approach};
 pub use demo::Demonstration;
 pub use descent::Field;
 pub use error::{InputError, PlanError, Problem};
@@ -41,6 +43,9 @@ pub use path::Path;
 pub use plan::{Plan, learn_only, learn_task, plan_task, task_goal};
 pub use space::{Axis, Space, Unit};
 pub use stream::{Pacer, StreamError, StreamReport, WallPacer, stream};
-pub use task::{Connect, LearningParams, Method, PathParams, Task};
+pub use task::{Approach, Connect, LearningParams, Method, PathParams, ReplayParams, Task};
 pub use task_edit::{TaskEdit, TaskEditError};
-pub use timing::{ReplayError, TimingLimits, joint_path, time_scale, trajectory_from_path};
+pub use timing::{
+    ReplayError, TimingLimits, ToolSpeed, joint_path, peak_tool_speed, time_scale, time_scale_on,
+    trajectory_from_path,
+};

@@ -35,6 +35,25 @@ pub enum Connect {
     Straight,
 }
 
+/// Where a replay first takes an arm whose pose lies outside the task's space
+/// (`replay.approach`); see [`crate::approach`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Approach {
+    /// The free point of the space nearest the arm's pose.
+    #[default]
+    NearestFree,
+    /// The start of the demonstration whose start is nearest the arm's pose.
+    Demonstration,
+}
+
+/// The `[replay]` table: how a replay starts from where the arm is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ReplayParams {
+    /// Where an arm outside the space is moved first.
+    pub approach: Approach,
+}
+
 /// Which learner turns the demonstrations into a map (`learning.method`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -110,6 +129,8 @@ pub struct Task {
     pub learning: Option<LearningParams>,
     /// The `[path]` table (defaults when absent).
     pub path: PathParams,
+    /// The `[replay]` table (defaults when absent).
+    pub replay: ReplayParams,
     /// `learning.demonstrations`, read and checked against the space when the task loaded.
     pub demonstrations: Vec<Demonstration>,
     /// The identities of the files read for this task (the task file, its demonstrations
@@ -459,6 +480,14 @@ struct RawTask {
     learning: Option<Spanned<RawLearning>>,
     #[serde(default)]
     path: RawPath,
+    #[serde(default)]
+    replay: RawReplay,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawReplay {
+    approach: Option<Approach>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -747,6 +776,9 @@ impl RawTask {
             fm2,
             learning,
             path,
+            replay: ReplayParams {
+                approach: self.replay.approach.unwrap_or_default(),
+            },
             demonstrations,
             inputs,
             goal_line,

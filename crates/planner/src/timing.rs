@@ -27,6 +27,15 @@
 //! differences (what the drives see); where corners made it exceed them, the whole profile is
 //! slowed and timed again.
 //!
+//! With the arm's kinematics ([`time_scale_on`], and so [`trajectory_from_path`]) the tool's
+//! Cartesian speed is bounded too ([`TimingLimits::tool_speed`], the reduced speed of
+//! ISO 10218-1 unless the arm description says otherwise): each piece of stage 1 gets the
+//! path speed at which its tool displacement (forward kinematics of its two knots) per
+//! joint-space length reaches the limit, so the profile slows only where the tool would be
+//! fast; the final samples' tool positions are then differenced, segment by segment, and a
+//! trajectory that still exceeds the limit is slowed there again or refused
+//! ([`ReplayError::ToolSpeedUnmet`]).
+//!
 //! The error type keeps the name it had in the pendant, [`ReplayError`]: `TrajectoryError`
 //! is the driver's error for a malformed [`Trajectory`], which this one wraps.
 
@@ -111,6 +120,25 @@ pub enum ReplayError {
         /// The limit (rad/s, rad/s² or rad/s³).
         value: f64,
     },
+    /// A [`TimingLimits::tool_speed`] that is zero, negative or NaN.
+    #[error("tool speed limit {0} m/s must be positive")]
+    BadToolSpeed(f64),
+    /// After slowing the profile down a few times, a segment of the sampled trajectory still
+    /// moves the tool faster than [`TimingLimits::tool_speed`].
+    #[error(
+        "the tool would move at {:.0} mm/s at t = {:.3} s, above its limit of {:.0} mm/s, after slowing down",
+        peak * 1e3,
+        at.as_secs_f64(),
+        limit * 1e3
+    )]
+    ToolSpeedUnmet {
+        /// The fastest segment's tool speed, m/s.
+        peak: f64,
+        /// When that segment starts in the trajectory.
+        at: Duration,
+        /// The limit, m/s.
+        limit: f64,
+    },
     /// A speed override outside (0, 1] (NaN included).
     #[error("speed override {0} must lie in (0, 1]")]
     BadSpeed(f64),
@@ -140,7 +168,8 @@ pub enum ReplayError {
     Trajectory(#[from] TrajectoryError),
 }
 
-/// Each joint's velocity (rad/s), acceleration (rad/s²) and jerk (rad/s³) limit for timing.
+/// Each joint's velocity (rad/s), acceleration (rad/s²) and jerk (rad/s³) limit for timing,
+/// and the tool's Cartesian speed limit (m/s).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimingLimits {
     /// rad/s per joint, > 0.
@@ -149,6 +178,11 @@ pub struct TimingLimits {
     pub acceleration: Joints,
     /// rad/s³ per joint, > 0; sets the length of the smoothing averages.
     pub jerk: Joints,
+    /// The tool's largest Cartesian speed, m/s, > 0 (`f64::INFINITY`: none). Kept by
+    /// [`time_scale_on`] and [`trajectory_from_path`], which know the arm's kinematics; not by
+    /// [`time_scale`], which sees joints only. A speed override does not scale it: it is a
+    /// bound, not a pace.
+    pub tool_speed: f64,
 }
 
 /// The jerk limit [`TimingLimits::from_config`] gives each joint, as the time its
@@ -158,7 +192,9 @@ pub struct TimingLimits {
 pub const DEFAULT_JERK_TIME: Duration = Duration::from_millis(100);
 
 impl TimingLimits {
-    /// The limits of an arm's drives; the jerk limit from [`DEFAULT_JERK_TIME`]. The config
+    /// The limits of an arm's drives; the jerk limit from [`DEFAULT_JERK_TIME`]; the tool's
+    /// speed from the config's `[safety] tool_speed_max` (by default
+    /// [`arm_model::REDUCED_TOOL_SPEED`]). The config
     /// must list exactly the arm's [`MANFRED_DOF`] joints ([`arm_model::ArmConfig::load`] checks its
     /// list against the URDF, which may have another count).
     pub fn from_config(config: &arm_model::ArmConfig) -> Result<TimingLimits, ReplayError> {
@@ -184,10 +220,14 @@ impl TimingLimits {
             velocity,
             acceleration,
             jerk,
+            tool_speed: config.safety.tool_speed_max,
         })
     }
 
     fn check(&self) -> Result<(), ReplayError> {
+        if !(self.tool_speed > 0.0) {
+            return Err(ReplayError::BadToolSpeed(self.tool_speed));
+        }
         for i in 0..MANFRED_DOF {
             for (what, value) in [
                 ("velocity", self.velocity[i]),
@@ -213,6 +253,7 @@ impl TimingLimits {
             velocity: self.velocity * speed,
             acceleration: self.acceleration * (speed * speed),
             jerk: self.jerk * (speed * speed * speed),
+            tool_speed: self.tool_speed,
         }
     }
 
@@ -249,7 +290,7 @@ pub fn trajectory_from_path(
     speed: f64,
 ) -> Result<Trajectory, ReplayError> {
     let waypoints = joint_path(model, &space.columns(), path, start)?;
-    time_scale(&waypoints, limits, period, speed)
+    time_scale_on(model, &waypoints, limits, period, speed)
 }
 
 /// Joint configurations along `path`, starting exactly at `start` (the arm's current pose),
@@ -288,10 +329,73 @@ pub fn joint_path(
     Ok(out)
 }
 
-/// The fastest jerk-limited rest-to-rest timing of `waypoints` under `limits` scaled by
-/// `speed` (see the module documentation), sampled every `period`. The first point is
-/// `waypoints[0]` and the last the last waypoint, exactly, both at zero velocity.
+/// The fastest jerk-limited rest-to-rest timing of `waypoints` under the joint limits of
+/// `limits` scaled by `speed` (see the module documentation), sampled every `period`. The
+/// first point is `waypoints[0]` and the last the last waypoint, exactly, both at zero
+/// velocity. It knows no kinematics, so it does not keep [`TimingLimits::tool_speed`]: a
+/// trajectory for the arm comes from [`time_scale_on`].
 pub fn time_scale(
+    waypoints: &[Joints],
+    limits: &TimingLimits,
+    period: Duration,
+    speed: f64,
+) -> Result<Trajectory, ReplayError> {
+    time_scale_with(None, waypoints, limits, period, speed)
+}
+
+/// [`time_scale`] that also keeps the tool of `model` within [`TimingLimits::tool_speed`],
+/// slowing the profile where the tool would be faster (see the module documentation), and
+/// checks every segment of the result by forward kinematics.
+pub fn time_scale_on(
+    model: &ArmModel,
+    waypoints: &[Joints],
+    limits: &TimingLimits,
+    period: Duration,
+    speed: f64,
+) -> Result<Trajectory, ReplayError> {
+    time_scale_with(Some(model), waypoints, limits, period, speed)
+}
+
+/// The tool's fastest segment of a trajectory: its speed and when it starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToolSpeed {
+    /// m/s: the tool's displacement between two consecutive setpoints over the period.
+    pub peak: f64,
+    /// Time of the segment's first setpoint.
+    pub at: Duration,
+}
+
+/// The tool's peak Cartesian speed along `trajectory` on `model`, segment by segment
+/// (forward kinematics of consecutive setpoints), what a replay's confirmation shows.
+pub fn peak_tool_speed(model: &ArmModel, trajectory: &Trajectory) -> ToolSpeed {
+    peak_of(model, trajectory.points(), trajectory.period())
+}
+
+fn peak_of(model: &ArmModel, points: &[TrajectoryPoint], period: Duration) -> ToolSpeed {
+    let dt = period.as_secs_f64();
+    let mut best = ToolSpeed {
+        peak: 0.0,
+        at: Duration::ZERO,
+    };
+    let mut previous = points.first().map(|p| model.tool_position(&p.position));
+    for (k, p) in points.iter().enumerate().skip(1) {
+        let here = model.tool_position(&p.position);
+        if let Some(before) = previous {
+            let v = (here - before).norm() / dt;
+            if v > best.peak {
+                best = ToolSpeed {
+                    peak: v,
+                    at: period * (k as u32 - 1),
+                };
+            }
+        }
+        previous = Some(here);
+    }
+    best
+}
+
+fn time_scale_with(
+    model: Option<&ArmModel>,
     waypoints: &[Joints],
     limits: &TimingLimits,
     period: Duration,
@@ -320,20 +424,44 @@ pub fn time_scale(
     let target = limits.at_speed(speed);
     let mut scale = speed;
     let mut worst = None;
+    // Per piece: metres of tool travel per radian of joint path.
+    let tool_per_rad = model.map(|m| profile.tool_per_rad(m));
+    let mut tool_cap = limits.tool_speed;
+    let mut tool_worst = None;
     for _ in 0..=RETRIES {
-        let points = profile.sample(&limits.at_speed(scale), period)?;
+        let caps = tool_per_rad.as_deref().map(|r| (r, tool_cap));
+        let points = profile.sample(&limits.at_speed(scale), caps, period)?;
         let check = check_limits(&points, &target, period);
-        if check.ratio <= 1.0 + 1e-9 {
+        let tool = model
+            .map(|m| peak_of(m, &points, period))
+            .filter(|t| t.peak > limits.tool_speed * (1.0 + 1e-9));
+        let joints_ok = check.ratio <= 1.0 + 1e-9;
+        if joints_ok && tool.is_none() {
             return Ok(Trajectory::new(period, points)?);
         }
-        // Velocity scales with the speed, acceleration with its square.
-        let factor = if check.what == "velocity" {
-            1.0 / check.ratio
+        if !joints_ok {
+            // Velocity scales with the speed, acceleration with its square.
+            let factor = if check.what == "velocity" {
+                1.0 / check.ratio
+            } else {
+                1.0 / check.ratio.sqrt()
+            };
+            scale *= 0.99 * factor;
+            worst = Some(check);
         } else {
-            1.0 / check.ratio.sqrt()
-        };
-        scale *= 0.99 * factor;
-        worst = Some(check);
+            worst = None;
+        }
+        if let Some(t) = tool {
+            tool_cap *= 0.99 * limits.tool_speed / t.peak;
+        }
+        tool_worst = tool;
+    }
+    if let (Some(t), None) = (tool_worst, worst) {
+        return Err(ReplayError::ToolSpeedUnmet {
+            peak: t.peak,
+            at: t.at,
+            limit: limits.tool_speed,
+        });
     }
     let check = worst.unwrap_or(LimitCheck {
         joint: 0,
@@ -391,17 +519,30 @@ impl Profile {
         }
     }
 
-    /// Stage 1 sampled every `period`, then stage 2 (the two moving averages).
+    /// Per piece, the tool's displacement (forward kinematics of its two knots) over the
+    /// piece's joint-space length, m/rad.
+    fn tool_per_rad(&self, model: &ArmModel) -> Vec<f64> {
+        let tool: Vec<_> = self.knots.iter().map(|q| model.tool_position(q)).collect();
+        tool.windows(2)
+            .zip(&self.lengths)
+            .map(|(w, len)| (w[1] - w[0]).norm() / len)
+            .collect()
+    }
+
+    /// Stage 1 sampled every `period`, then stage 2 (the two moving averages). `tool`, when
+    /// given, is each piece's [`Profile::tool_per_rad`] and the tool speed it must keep to.
     fn sample(
         &self,
         limits: &TimingLimits,
+        tool: Option<(&[f64], f64)>,
         period: Duration,
     ) -> Result<Vec<TrajectoryPoint>, ReplayError> {
         let n = self.knots.len();
         let (vmax, amax): (Vec<f64>, Vec<f64>) = self
             .directions
             .iter()
-            .map(|u| {
+            .enumerate()
+            .map(|(k, u)| {
                 let mut v = f64::INFINITY;
                 let mut a = f64::INFINITY;
                 for i in 0..MANFRED_DOF {
@@ -410,6 +551,12 @@ impl Profile {
                         v = v.min(limits.velocity[i] / ui);
                         a = a.min(limits.acceleration[i] / ui);
                     }
+                }
+                if let Some((ratios, cap)) = tool
+                    && let Some(&r) = ratios.get(k)
+                    && r > 0.0
+                {
+                    v = v.min(cap / r);
                 }
                 (v, a)
             })
@@ -603,6 +750,7 @@ mod tests {
             velocity: Joints::from_element(1.0),
             acceleration: Joints::from_element(2.0),
             jerk: Joints::from_element(20.0),
+            tool_speed: f64::INFINITY,
         }
     }
 
@@ -826,7 +974,7 @@ mod tests {
         let space = Space::new(&columns, &[-1.0, -1.0], &[1.0, 1.0], &[0.01]).unwrap();
         let traj = trajectory_from_path(&model, &space, &path, &start, &limits, T, 0.5).unwrap();
         let waypoints = joint_path(&model, &columns, &path, &start).unwrap();
-        let want = time_scale(&waypoints, &limits, T, 0.5).unwrap();
+        let want = time_scale_on(&model, &waypoints, &limits, T, 0.5).unwrap();
         assert_eq!(traj.len(), want.len());
         assert_eq!(traj.points(), want.points());
         assert_eq!(traj.first().position, start);
@@ -848,6 +996,78 @@ mod tests {
         let empty = Path::new(path.axes().to_vec());
         let none = trajectory_from_path(&model, &space, &empty, &start, &limits, T, 0.5);
         assert!(matches!(none, Err(ReplayError::EmptyPath)), "{none:?}");
+    }
+
+    #[test]
+    fn the_tool_keeps_to_the_reduced_speed_unless_the_limit_is_raised() {
+        let (config, model) = manfred();
+        let start = config.home_position().unwrap();
+        let path = arc_from(&model, &start);
+        let columns = ["x".to_owned(), "z".to_owned()];
+        let space = Space::new(&columns, &[-1.0, -1.0], &[1.0, 1.0], &[0.01]).unwrap();
+        let reduced = TimingLimits::from_config(&config).unwrap();
+        assert_eq!(reduced.tool_speed, arm_model::REDUCED_TOOL_SPEED);
+        let timed = |limits: &TimingLimits| {
+            let traj =
+                trajectory_from_path(&model, &space, &path, &start, limits, T, 1.0).unwrap();
+            let peak = peak_tool_speed(&model, &traj);
+            (traj, peak)
+        };
+        let (slow, at_reduced) = timed(&reduced);
+        let fast_limits = TimingLimits {
+            tool_speed: 1.0,
+            ..reduced
+        };
+        let (fast, at_raised) = timed(&fast_limits);
+        let joints_only = time_scale(
+            &joint_path(&model, &columns, &path, &start).unwrap(),
+            &reduced,
+            T,
+            1.0,
+        )
+        .unwrap();
+        let unlimited = peak_tool_speed(&model, &joints_only);
+        println!(
+            "peak tool speed: {:.1} mm/s at the reduced limit ({:.3} s), {:.1} mm/s at 1 m/s ({:.3} s), {:.1} mm/s under the joint limits only",
+            at_reduced.peak * 1e3,
+            slow.duration().as_secs_f64(),
+            at_raised.peak * 1e3,
+            fast.duration().as_secs_f64(),
+            unlimited.peak * 1e3
+        );
+        // Without the Cartesian limit the joints alone would take the tool past 250 mm/s.
+        assert!(unlimited.peak > 0.3, "{unlimited:?}");
+        assert!(at_reduced.peak <= 0.25 * (1.0 + 1e-9), "{at_reduced:?}");
+        // The limit is used, not just kept far below.
+        assert!(at_reduced.peak > 0.2, "{at_reduced:?}");
+        assert!(at_raised.peak > 0.3, "{at_raised:?}");
+        assert!(slow.duration() > fast.duration());
+        // Both still end where the path does and keep the joint limits.
+        assert_eq!(slow.last().position, fast.last().position);
+        let check = check_limits(slow.points(), &reduced, T);
+        assert!(check.ratio <= 1.0 + 1e-9, "{check:?}");
+
+        // A limit no trajectory can meet is refused, naming the speeds.
+        let absurd = TimingLimits {
+            tool_speed: 0.0,
+            ..reduced
+        };
+        let err = trajectory_from_path(&model, &space, &path, &start, &absurd, T, 1.0)
+            .unwrap_err();
+        assert_eq!(err.to_string(), "tool speed limit 0 m/s must be positive");
+    }
+
+    #[test]
+    fn the_refusal_of_a_tool_speed_names_the_speeds_and_when() {
+        let err = ReplayError::ToolSpeedUnmet {
+            peak: 0.3123,
+            at: Duration::from_millis(1200),
+            limit: 0.25,
+        };
+        assert_eq!(
+            err.to_string(),
+            "the tool would move at 312 mm/s at t = 1.200 s, above its limit of 250 mm/s, after slowing down"
+        );
     }
 
     #[test]

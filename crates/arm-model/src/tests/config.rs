@@ -317,3 +317,56 @@ fn missing_and_syntax_errors_are_located_too() {
         "{err}"
     );
 }
+
+#[test]
+fn a_config_and_its_urdf_load_from_text_with_no_file_behind_them() {
+    // A name in a folder that does not exist: nothing may be read from it.
+    let name = PathBuf::from("/nonexistent-marcha-test/built-in/manfred.toml");
+    let urdf = std::fs::read_to_string(config_dir().join("manfred.urdf")).unwrap();
+    let c = ArmConfig::from_texts(&shipped_text(), &name, &urdf).unwrap();
+    assert_eq!(c.source(), name);
+    let from_text = ArmModel::from_config(&c).unwrap();
+    let from_file = ArmModel::from_config(&ArmConfig::load(shipped_path()).unwrap()).unwrap();
+    let q = c.home_position().unwrap();
+    assert_eq!(from_text.tool_position(&q), from_file.tool_position(&q));
+    assert_eq!(from_text.limits(), from_file.limits());
+    // A broken URDF text is the config's `urdf` field, named by the config's name.
+    let err = ArmConfig::from_texts(&shipped_text(), &name, "<robot")
+        .unwrap_err()
+        .to_string();
+    let line = line_of(&shipped_text(), "urdf = ");
+    assert!(
+        err.starts_with(&format!("{}:{line}: urdf: ", name.display())),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_tool_speed_is_the_reduced_speed_unless_the_file_says_otherwise() {
+    let c = ArmConfig::load(shipped_path()).unwrap();
+    assert_eq!(c.safety.tool_speed_max, crate::REDUCED_TOOL_SPEED);
+    assert_eq!(crate::REDUCED_TOOL_SPEED, 0.25);
+    // Without the table: the same default.
+    let text = shipped_text();
+    let at = text.find("[safety]").unwrap();
+    let end = at + text[at..].find("\n\n").unwrap();
+    let without = format!("{}{}", &text[..at], &text[end..]);
+    let c = ArmConfig::from_toml_str(&without, &shipped_path()).unwrap();
+    assert_eq!(c.safety.tool_speed_max, 0.25);
+    // Faster by choice, and a bad value named at its line.
+    let faster = text.replace("tool_speed_max = 0.25", "tool_speed_max = 1.0");
+    let c = ArmConfig::from_toml_str(&faster, &shipped_path()).unwrap();
+    assert_eq!(c.safety.tool_speed_max, 1.0);
+    let bad = text.replace("tool_speed_max = 0.25", "tool_speed_max = -1.0");
+    let err = ArmConfig::from_toml_str(&bad, &shipped_path())
+        .unwrap_err()
+        .to_string();
+    let line = line_of(&text, "tool_speed_max = ");
+    assert_eq!(
+        err,
+        format!(
+            "{}:{line}: safety.tool_speed_max: -1: must be a positive speed in m/s",
+            shipped_path().display()
+        )
+    );
+}
