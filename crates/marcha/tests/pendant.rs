@@ -191,6 +191,25 @@ fn teach_record_learn_and_replay_from_another_pose() {
 }
 
 #[test]
+fn with_no_options_it_starts_from_an_empty_folder_and_keeps_its_session_there() {
+    // The built-in arm description and default task: nothing of the repository is needed.
+    let dir = tempfile::tempdir().unwrap();
+    let t = Tmux::start("anywhere", dir.path(), "");
+    let long = Duration::from_secs(30);
+    let screen = t.wait_for("SPACE = QUICK STOP", long);
+    assert!(!screen.contains("cannot"), "{screen}");
+    t.wait_for("disabled", long);
+    t.keys(&["q"]);
+    t.wait_for("EXIT=0", long);
+    assert!(dir.path().join("marcha-session").is_dir());
+    let entries: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(entries, ["marcha-session"]);
+}
+
+#[test]
 fn a_missing_task_file_is_named_and_the_terminal_is_left_alone() {
     let dir = tempfile::tempdir().unwrap();
     let out = Command::new(BIN)

@@ -10,8 +10,12 @@ fn root() -> PathBuf {
 }
 
 fn marcha(args: &[&str]) -> Output {
+    marcha_in(&root(), args)
+}
+
+fn marcha_in(dir: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_marcha"))
-        .current_dir(root())
+        .current_dir(dir)
         .args(args)
         .output()
         .unwrap()
@@ -39,14 +43,23 @@ fn number_before(text: &str, unit: &str) -> f64 {
 
 /// Runs a replay and checks the summary; returns stdout.
 fn replay_reaches_the_goal(task: &Path) -> String {
-    let out = marcha(&["replay", task.to_str().unwrap(), "--speed", "0.8"]);
+    replay_reaches_the_goal_from(&root(), task, 0.8)
+}
+
+/// Runs a replay in `dir` at `speed` and checks the summary; returns stdout.
+fn replay_reaches_the_goal_from(dir: &Path, task: &Path, speed: f64) -> String {
+    let speed_arg = speed.to_string();
+    let out = marcha_in(
+        dir,
+        &["replay", task.to_str().unwrap(), "--speed", &speed_arg, "--yes"],
+    );
     let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stdout}\n{stderr}");
 
     let traj = line(&stdout, "trajectory");
     let points = number_before(traj, "setpoints");
-    let planned = number_before(traj, "s at 80 % speed");
+    let planned = number_before(traj, &format!("s at {:.0} % speed", speed * 100.0));
     assert!(points > 100.0, "{traj}");
     // One setpoint per 4 ms cycle.
     assert!(((points - 1.0) * 0.004 - planned).abs() < 1e-3, "{traj}");
@@ -66,8 +79,16 @@ fn replay_reaches_the_goal(task: &Path) -> String {
     assert!(following > 0.0 && following < 50.0, "{replayed}");
 
     let goal = line(&stdout, "goal");
-    let miss = number_before(goal, "mm from the goal");
+    let unit = if goal.contains("mrad from the goal") {
+        "mrad from the goal"
+    } else {
+        "mm from the goal"
+    };
+    let miss = number_before(goal, unit);
     assert!(miss < 3.0, "{goal}");
+    // Reduced speed: the tool's peak by forward kinematics, segment by segment.
+    let peak = number_before(line(&stdout, "tool speed"), "mm/s at");
+    assert!(peak <= 250.0, "{stdout}");
     assert!(line(&stdout, "arm").ends_with("holding"), "{stdout}");
     stdout
 }
@@ -157,4 +178,127 @@ fn bad_input_is_named_and_fails() {
     // Each part of the message once (issue 18).
     assert_eq!(stderr.matches("missing.toml").count(), 1, "{stderr}");
     assert_eq!(stderr.matches("No such file").count(), 1, "{stderr}");
+}
+
+#[test]
+fn every_shipped_task_replays_from_the_home_pose_in_an_empty_folder() {
+    // The built-in arm (no config/ in the folder), the task by its absolute path. joint4
+    // (q2 = -pi/2 outside [-1.5, 1.5]) and box3d (x 0.487 outside [0, 0.4]) approach their
+    // space first; fig10 starts in the wall's margin and leaves it along the first wave.
+    let dir = tempfile::tempdir().unwrap();
+    let mut tasks: Vec<PathBuf> = std::fs::read_dir(root().join("config/tasks"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    tasks.sort();
+    assert_eq!(tasks.len(), 6, "{tasks:?}");
+    for task in &tasks {
+        let task = task.canonicalize().unwrap();
+        let started = std::time::Instant::now();
+        let stdout = replay_reaches_the_goal_from(dir.path(), &task, 1.0);
+        let name = task.file_name().unwrap().to_string_lossy().into_owned();
+        let approach = stdout.lines().find(|l| l.starts_with("approach"));
+        println!(
+            "{name}: {:.1} s wall; {}; {}",
+            started.elapsed().as_secs_f64(),
+            line(&stdout, "tool speed"),
+            approach.unwrap_or("no approach")
+        );
+        match name.as_str() {
+            "joint4.toml" | "box3d.toml" => {
+                let a = approach.unwrap_or_else(|| panic!("{name}: no approach:\n{stdout}"));
+                assert!(a.contains("the nearest free point"), "{a}");
+                let peak = number_before(a, "mm/s");
+                assert!(peak > 0.0 && peak <= 250.0, "{a}");
+            }
+            _ => assert!(approach.is_none(), "{name}:\n{stdout}"),
+        }
+    }
+    // Nothing written where it ran.
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
+
+#[test]
+fn the_tool_speed_is_reduced_by_default_and_raised_only_when_asked() {
+    let task = root().join("config/tasks/default.toml");
+    let peak = |extra: &[&str]| {
+        let mut args = vec!["replay", task.to_str().unwrap(), "--speed", "1", "--yes"];
+        args.extend_from_slice(extra);
+        let out = marcha(&args);
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(
+            out.status.success(),
+            "{stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let l = line(&stdout, "tool speed").to_owned();
+        (number_before(&l, "mm/s at"), l)
+    };
+    let (reduced, l) = peak(&[]);
+    assert!(reduced <= 250.0 && reduced > 200.0, "{l}");
+    assert!(l.contains("limit 250 mm/s, reduced speed"), "{l}");
+    let (raised, l) = peak(&["--tool-speed", "1.0"]);
+    assert!(raised > 260.0 && raised <= 1000.0, "{l}");
+    assert!(l.contains("limit 1000 mm/s, --tool-speed"), "{l}");
+    // The arm description's key does the same.
+    let dir = tempfile::tempdir().unwrap();
+    let arm = std::fs::read_to_string(root().join("config/arm/manfred.toml"))
+        .unwrap()
+        .replace("tool_speed_max = 0.25", "tool_speed_max = 1.0");
+    std::fs::write(dir.path().join("manfred.toml"), arm).unwrap();
+    std::fs::copy(
+        root().join("config/arm/manfred.urdf"),
+        dir.path().join("manfred.urdf"),
+    )
+    .unwrap();
+    let arm = dir.path().join("manfred.toml");
+    let (by_key, l) = peak(&["--arm", arm.to_str().unwrap()]);
+    assert!(by_key > 260.0, "{l}");
+    assert!(l.contains("raised by [safety] tool_speed_max"), "{l}");
+    println!("peak tool speed: {reduced} mm/s by default, {raised} with --tool-speed 1.0, {by_key} with tool_speed_max = 1.0");
+
+    let out = marcha(&["replay", task.to_str().unwrap(), "--tool-speed", "0"]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("--tool-speed 0: give a positive speed in m/s"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn replay_says_what_it_will_do_and_a_refusal_leaves_the_arm_holding() {
+    let task = root().join("config/tasks/joint4.toml");
+    for answer in ["n\n", "", "maybe\n"] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_marcha"))
+            .current_dir(root())
+            .args(["replay", task.to_str().unwrap()])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        {
+            use std::io::Write;
+            let mut stdin = child.stdin.take().unwrap();
+            stdin.write_all(answer.as_bytes()).unwrap();
+        }
+        let out = child.wait_with_output().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{answer:?}: {stdout}");
+        for key in ["start", "joints", "approach", "trajectory", "tool speed"] {
+            line(&stdout, key);
+        }
+        assert!(line(&stdout, "about to").contains("to the goal q1"), "{stdout}");
+        assert!(line(&stdout, "joints").contains("q2 -1.5708"), "{stdout}");
+        assert!(stdout.contains("Move the arm? [y/N]"), "{stdout}");
+        assert!(
+            stderr.contains("replay not confirmed: the arm did not move and holds where it is"),
+            "{stderr}"
+        );
+        // Nothing streamed.
+        assert!(!stdout.contains("replayed"), "{stdout}");
+    }
 }

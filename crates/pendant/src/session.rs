@@ -78,11 +78,13 @@ impl Config {
     /// Reads the task and the arm description (and its URDF).
     pub fn load(task: &FsPath, arm: &FsPath, session: &FsPath) -> Result<Config, SessionError> {
         let arm_config = arm_model::ArmConfig::load(arm)?;
-        let model =
-            arm_model::ArmModel::from_config(&arm_config).map_err(|source| SessionError::Urdf {
-                path: arm_config.urdf_path(),
-                source: Box::new(source),
-            })?;
+        let (task, task_text) = Config::load_task(task)?;
+        Config::new(arm_config, task, task_text, session)
+    }
+
+    /// Reads a task file: the task (and the demonstrations it names) and its text, which Save
+    /// edits.
+    pub fn load_task(task: &FsPath) -> Result<(Task, String), SessionError> {
         // Loaded first: the task's input policy (a regular file within its bound) holds
         // before its text is read again for the session.
         let loaded = Task::load(task)?;
@@ -90,7 +92,23 @@ impl Config {
             path: task.to_path_buf(),
             source,
         })?;
-        let task = loaded;
+        Ok((loaded, task_text))
+    }
+
+    /// A session from an arm description and a task already read (from files, or from text
+    /// built into the binary: `marcha pendant` without `--arm` or `--task`); `task_text` is
+    /// the task's text, which Save edits.
+    pub fn new(
+        arm_config: arm_model::ArmConfig,
+        task: Task,
+        task_text: String,
+        session: &FsPath,
+    ) -> Result<Config, SessionError> {
+        let model =
+            arm_model::ArmModel::from_config(&arm_config).map_err(|source| SessionError::Urdf {
+                path: arm_config.urdf_path(),
+                source: Box::new(source),
+            })?;
         let mut damping = arm_model::Joints::zeros();
         for (d, v) in damping.iter_mut().zip(&arm_config.teach.damping) {
             *d = *v;

@@ -325,9 +325,10 @@ fn a_config_and_its_urdf_load_from_text_with_no_file_behind_them() {
     let urdf = std::fs::read_to_string(config_dir().join("manfred.urdf")).unwrap();
     let c = ArmConfig::from_texts(&shipped_text(), &name, &urdf).unwrap();
     assert_eq!(c.source(), name);
-    let from_text = ArmModel::from_config(&c).unwrap();
-    let from_file = ArmModel::from_config(&ArmConfig::load(shipped_path()).unwrap()).unwrap();
-    let q = c.home_position().unwrap();
+    let from_text: ArmModel<6> = ArmModel::from_config(&c).unwrap();
+    let from_file: ArmModel<6> =
+        ArmModel::from_config(&ArmConfig::load(shipped_path()).unwrap()).unwrap();
+    let q = c.home_position::<6>().unwrap();
     assert_eq!(from_text.tool_position(&q), from_file.tool_position(&q));
     assert_eq!(from_text.limits(), from_file.limits());
     // A broken URDF text is the config's `urdf` field, named by the config's name.

@@ -13,7 +13,9 @@ use arm_stack::ArmStack;
 /// The terminal teach pendant: teach the arm by hand, record, learn, preview and replay.
 ///
 /// With no options it starts a simulated arm inside this process (on an in-process CAN bus)
-/// and the default task `config/tasks/default.toml`, so it works on any machine. Give
+/// with the arm description and the default task `config/tasks/default.toml` built into the
+/// binary, and records into `marcha-session/` under the current folder, so it works on any
+/// machine and from any folder. Give
 /// `--iface can0` to drive a real arm, or `--iface vcan0` to drive `marcha sim` on vcan.
 ///
 /// Keys: Space quick stop (always), e enable/disable, t teach, Enter enabling key (hold),
@@ -25,13 +27,16 @@ pub struct Args {
     /// pendant drives the embedded simulated arm.
     #[arg(long, value_name = "IFACE")]
     pub iface: Option<String>,
-    /// Task file (TOML): planning space, obstacles, goal, aoi, sat, smoothing.
-    #[arg(long, value_name = "FILE", default_value = "config/tasks/default.toml")]
-    pub task: PathBuf,
-    /// Arm description (bus and drive settings; it names its URDF).
-    #[arg(long, value_name = "FILE", default_value = "config/arm/manfred.toml")]
-    pub arm: PathBuf,
-    /// Folder for this session's recordings (`demo-NNN.csv`) and its saved task (`task.toml`).
+    /// Task file (TOML): planning space, obstacles, goal, aoi, sat, smoothing. Without it,
+    /// the default task built into the binary (config/tasks/default.toml as shipped).
+    #[arg(long, value_name = "FILE")]
+    pub task: Option<PathBuf>,
+    /// Arm description (bus and drive settings; it names its URDF). Without it, the
+    /// description built into the binary (config/arm/manfred.toml as shipped).
+    #[arg(long, value_name = "FILE")]
+    pub arm: Option<PathBuf>,
+    /// Folder for this session's recordings (`demo-NNN.csv`) and its saved task (`task.toml`),
+    /// relative to the current folder.
     #[arg(long, value_name = "DIR", default_value = "marcha-session")]
     pub session: PathBuf,
 }
@@ -39,7 +44,18 @@ pub struct Args {
 /// Loads the task and arm, starts the arm (embedded simulator or `--iface`), and runs the
 /// terminal pendant until the operator quits.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = pendant::Config::load(&args.task, &args.arm, &args.session)
+    let arm = super::builtin::arm(args.arm.as_deref())?;
+    let (task, task_text) = match &args.task {
+        Some(path) => pendant::Config::load_task(path).context("cannot start the pendant")?,
+        None => {
+            let name = std::path::Path::new(super::builtin::TASK_NAME);
+            // The built-in task names no files; they would be read from the current folder.
+            let task = planner::Task::parse(super::builtin::TASK, name, std::path::Path::new("."))
+                .context("the built-in default task")?;
+            (task, super::builtin::TASK.to_owned())
+        }
+    };
+    let config = pendant::Config::new(arm, task, task_text, &args.session)
         .context("cannot start the pendant")?;
     let model = config.model.clone();
     // The embedded stack (see `crate::embedded`) without --iface, SocketCAN with it.

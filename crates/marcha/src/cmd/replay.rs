@@ -1,14 +1,14 @@
 //! `marcha replay`: learn from a task, then bring the arm up and stream the reproduced path
 //! into it from its current pose.
 
-use std::io::IsTerminal;
+use std::io::{BufRead, IsTerminal, Write};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
-use arm_model::{ArmConfig, ArmCoordinates, ArmModel};
+use arm_model::{ArmCoordinates, ArmModel, Joints};
 use canopen::Clock;
 use driver::{Arm, ArmState, Phase, wait_until};
 use planner::{Pacer, TimingLimits, stream};
@@ -26,6 +26,14 @@ use arm_stack::ArmStack;
 /// from the current configuration), times it and streams it, one setpoint per control cycle.
 /// Prints the plan, the trajectory and how the replay went: its duration, the largest
 /// following error, and where the tool ended against the goal. Ctrl-C quick-stops the arm.
+///
+/// The tool's Cartesian speed is held to 250 mm/s (the reduced speed of ISO 10218-1) unless
+/// the arm description's `[safety] tool_speed_max` or `--tool-speed` allows more. When the
+/// arm's pose lies outside the task's space, the arm first moves there in joint space at the
+/// reduced speed (the task's `replay.approach`: the nearest free point, or the start of the
+/// nearest demonstration). Before anything moves, the command says what it is about to do
+/// (start, approach, goal, duration, peak tool speed) and asks y/N on stdin; `--yes` answers
+/// for scripts. Refused, the arm keeps holding where it is and the command exits non-zero.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Task file (TOML).
@@ -34,12 +42,21 @@ pub struct Args {
     /// SocketCAN interface of the arm's bus. Without it, the embedded simulated arm.
     #[arg(long, value_name = "IFACE")]
     pub iface: Option<String>,
-    /// Arm description (bus and drive settings; it names its URDF).
-    #[arg(long, value_name = "FILE", default_value = "config/arm/manfred.toml")]
-    pub arm: PathBuf,
+    /// Arm description (bus and drive settings; it names its URDF). Without it, the
+    /// description built into the binary (config/arm/manfred.toml as shipped).
+    #[arg(long, value_name = "FILE")]
+    pub arm: Option<PathBuf>,
     /// Speed override in (0, 1]: velocity limits times F, acceleration times F², jerk F³.
     #[arg(long, value_name = "F", default_value_t = 0.5)]
     pub speed: f64,
+    /// The tool's largest Cartesian speed in m/s, instead of the arm description's
+    /// `[safety] tool_speed_max` (0.25, the reduced speed, unless it says otherwise). An
+    /// approach into the task's space keeps to 0.25 whatever this says.
+    #[arg(long, value_name = "M/S")]
+    pub tool_speed: Option<f64>,
+    /// Move without asking: the confirmation is answered yes (for scripts and tests).
+    #[arg(long)]
+    pub yes: bool,
     /// Read the demonstrations and images the task names even where they lie outside the
     /// task file's folder tree (by `..`, an absolute path or a symbolic link).
     #[arg(long)]
@@ -65,10 +82,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &args.task,
         super::plan::containment(args.allow_outside_task),
     )?;
-    // The arm's errors name its file (and line): the context does not repeat it.
-    let config = ArmConfig::load(&args.arm).context("cannot load the arm description")?;
-    let model = ArmModel::from_config(&config)
-        .with_context(|| format!("cannot build the arm model of {}", args.arm.display()))?;
+    if let Some(v) = args.tool_speed
+        && !(v.is_finite() && v > 0.0)
+    {
+        anyhow::bail!("--tool-speed {v}: give a positive speed in m/s");
+    }
+    let config = super::builtin::arm(args.arm.as_deref())?;
+    let model = ArmModel::from_config(&config).with_context(|| {
+        format!("cannot build the arm model of {}", config.source().display())
+    })?;
     let columns = task.space.columns();
 
     let progress = Progress::new();
@@ -103,20 +125,39 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     })?;
     progress.finish();
 
-    // The start: where the arm holds now, in the task's space.
-    let q0 = held.setpoint;
-    let space = ArmCoordinates::new(&model, &columns, &q0)
+    // The start: where the arm holds now, in the task's space; outside it, the approach's end.
+    let q_arm = held.setpoint;
+    let space = ArmCoordinates::new(&model, &columns, &q_arm)
         .context("the arm's pose has no point in the task's space")?;
-    let start = space.to_space(&q0);
+    let arm_point = space.to_space(&q_arm);
+    let mut limits = TimingLimits::from_config(&config)?;
+    if let Some(v) = args.tool_speed {
+        limits.tool_speed = v;
+    }
+    let period = config.cycle_period();
+    let approach = planner::approach(&task, &env, &model, &q_arm)
+        .context("cannot approach the task's space from the arm's pose")?;
+    let approach = match approach {
+        Some(a) => {
+            let t = a
+                .trajectory(&model, &limits, period, args.speed)
+                .context("cannot time the approach")?;
+            Some((a, t))
+        }
+        None => None,
+    };
+    let (q0, start) = match &approach {
+        Some((a, _)) => (a.end(), a.to.clone()),
+        None => (q_arm, arm_point.clone()),
+    };
     let ((path, escape), t_descent) = timed(|| planner::margin::path_from(&task, &plan, &start))
         .context("no path from the arm's current pose")?;
-    let limits = TimingLimits::from_config(&config)?;
-    let period = config.cycle_period();
     let (trajectory, t_timing) = timed(|| {
         planner::trajectory_from_path(&model, &task.space, &path, &q0, &limits, period, args.speed)
     })?;
     let points = trajectory.len();
     let duration = trajectory.duration();
+    let tool = planner::peak_tool_speed(&model, &trajectory);
 
     print_task(&task);
     match (t_learn, &task.learning) {
@@ -137,8 +178,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!("second wave   {}", ms(t_second));
     println!(
         "start         {} (the arm's pose)",
-        coordinates(&columns, &start)
+        coordinates(&columns, &arm_point)
     );
+    println!("joints        {} rad", joints(&q_arm));
+    if let Some((a, t)) = &approach {
+        let (axis, value) = a.outside;
+        let s = &task.space;
+        println!(
+            "approach      {} is outside the space (axis {axis} {}: {value:.4} not in [{}, {}]): first a joint move to {} ({}), {:.3} s, peak tool speed {:.0} mm/s",
+            coordinates(&columns, &a.from),
+            columns.get(axis).map_or("?", |c| c.as_str()),
+            s.lower()[axis],
+            s.upper()[axis],
+            coordinates(&columns, &a.to),
+            match a.kind {
+                planner::Approach::NearestFree => "the nearest free point",
+                planner::Approach::Demonstration => "the nearest demonstration's start",
+            },
+            t.duration().as_secs_f64(),
+            planner::peak_tool_speed(&model, t).peak * 1e3
+        );
+    }
     if let Some(e) = &escape {
         super::plan::print_escape(e, &task);
     }
@@ -150,6 +210,38 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.speed * 100.0,
         ms(t_timing).trim()
     );
+    println!(
+        "tool speed    peak {:.0} mm/s at {:.3} s (limit {:.0} mm/s{})",
+        tool.peak * 1e3,
+        tool.at.as_secs_f64(),
+        limits.tool_speed * 1e3,
+        if args.tool_speed.is_some() {
+            ", --tool-speed"
+        } else if limits.tool_speed > arm_model::REDUCED_TOOL_SPEED {
+            ", raised by [safety] tool_speed_max"
+        } else {
+            ", reduced speed"
+        }
+    );
+    let approach_time = approach
+        .as_ref()
+        .map_or(Duration::ZERO, |(_, t)| t.duration());
+    println!(
+        "about to      move {} to the goal {} in {:.3} s{}",
+        on_what(&stack, &args),
+        coordinates(&columns, &goal),
+        (approach_time + duration).as_secs_f64(),
+        if approach.is_some() {
+            " (the approach first)"
+        } else {
+            ""
+        }
+    );
+    if !args.yes && !confirmed()? {
+        anyhow::bail!(
+            "replay not confirmed: the arm did not move and holds where it is (answer y, or pass --yes)"
+        );
+    }
 
     // Ctrl-C quick-stops the arm; streaming then ends with the stop named.
     let interrupted = Arc::new(AtomicBool::new(false));
@@ -157,8 +249,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // A second handler in one process (tests) is refused: Ctrl-C then ends the process, and
     // the drives stop on the master's lost heartbeat.
     let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+    let approach_points = approach.as_ref().map_or(0, |(_, t)| t.len());
     let bar = if std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::new(points as u64)
+        indicatif::ProgressBar::new((approach_points + points) as u64)
     } else {
         indicatif::ProgressBar::hidden()
     };
@@ -172,8 +265,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         interrupted: &interrupted,
     };
     let mut tool_error: f64 = 0.0;
+    if let Some((_, t)) = approach {
+        let report = stream(arm, t, &mut pacer, POLL, &mut |p, _| {
+            bar.set_position(p.index as u64 + 1);
+        });
+        report.context("the approach failed")?;
+    }
     let report = stream(arm, trajectory, &mut pacer, POLL, &mut |p, state| {
-        bar.set_position(p.index as u64 + 1);
+        bar.set_position((approach_points + p.index) as u64 + 1);
         let commanded = model.tool_position(&state.setpoint);
         tool_error = tool_error.max((commanded - state.tool.translation.vector).norm());
     });
@@ -201,13 +300,40 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "mrad"
         }
     );
-    let on = match (&stack.sim, &args.iface) {
+    println!("arm           {}, {}", on_what(&stack, &args), end.phase);
+    Ok(())
+}
+
+/// Which arm this is, for the summary.
+fn on_what(stack: &ArmStack, args: &Args) -> String {
+    match (&stack.sim, &args.iface) {
         (Some(_), _) => "the embedded simulated arm".to_owned(),
         (None, Some(iface)) => format!("the arm on {iface}"),
         (None, None) => "the arm".to_owned(),
-    };
-    println!("arm           {on}, {}", end.phase);
-    Ok(())
+    }
+}
+
+/// Asks `Move the arm? [y/N]` and reads one line of stdin: yes only for `y` or `yes`.
+fn confirmed() -> anyhow::Result<bool> {
+    print!("Move the arm? [y/N] ");
+    std::io::stdout().flush().context("stdout")?;
+    let mut answer = String::new();
+    std::io::stdin()
+        .lock()
+        .read_line(&mut answer)
+        .context("cannot read the answer from stdin")?;
+    let answer = answer.trim().to_ascii_lowercase();
+    println!();
+    Ok(answer == "y" || answer == "yes")
+}
+
+/// `q1 0.0000, q2 -1.5708, ...` for a configuration.
+fn joints(q: &Joints) -> String {
+    q.iter()
+        .enumerate()
+        .map(|(i, v)| format!("q{} {v:.4}", i + 1))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// `x 0.6200, z 0.0800` for a point of the task's space.
