@@ -366,18 +366,18 @@ impl ArmConfig {
             ),
         }
         .map_err(|source| {
-                let field = match source {
-                    UrdfError::UnknownTool { .. }
-                    | UrdfError::NoJoints { .. }
-                    | UrdfError::MovingBranch { .. } => "tool_frame",
-                    _ => "urdf",
-                };
-                ConfigError::Urdf {
-                    path: doc.path.to_owned(),
-                    line: doc.line(&[F(field)]),
-                    field,
-                    source: Box::new(source),
-                }
+            let field = match source {
+                UrdfError::UnknownTool { .. }
+                | UrdfError::NoJoints { .. }
+                | UrdfError::MovingBranch { .. } => "tool_frame",
+                _ => "urdf",
+            };
+            ConfigError::Urdf {
+                path: doc.path.to_owned(),
+                line: doc.line(&[F(field)]),
+                field,
+                source: Box::new(source),
+            }
         })?;
         let urdf_names: Vec<&str> = urdf.joint_names().collect();
         if n != urdf_names.len() {

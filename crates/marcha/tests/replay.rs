@@ -51,7 +51,13 @@ fn replay_reaches_the_goal_from(dir: &Path, task: &Path, speed: f64) -> String {
     let speed_arg = speed.to_string();
     let out = marcha_in(
         dir,
-        &["replay", task.to_str().unwrap(), "--speed", &speed_arg, "--yes"],
+        &[
+            "replay",
+            task.to_str().unwrap(),
+            "--speed",
+            &speed_arg,
+            "--yes",
+        ],
     );
     let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -223,7 +229,7 @@ fn every_shipped_task_replays_from_the_home_pose_in_an_empty_folder() {
 fn the_tool_speed_is_reduced_by_default_and_raised_only_when_asked() {
     let task = root().join("config/tasks/default.toml");
     let peak = |extra: &[&str]| {
-        let mut args = vec!["replay", task.to_str().unwrap(), "--speed", "1", "--yes"];
+        let mut args = vec!["replay", task.to_str().unwrap(), "--speed", "0.8", "--yes"];
         args.extend_from_slice(extra);
         let out = marcha(&args);
         let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
@@ -256,7 +262,9 @@ fn the_tool_speed_is_reduced_by_default_and_raised_only_when_asked() {
     let (by_key, l) = peak(&["--arm", arm.to_str().unwrap()]);
     assert!(by_key > 260.0, "{l}");
     assert!(l.contains("raised by [safety] tool_speed_max"), "{l}");
-    println!("peak tool speed: {reduced} mm/s by default, {raised} with --tool-speed 1.0, {by_key} with tool_speed_max = 1.0");
+    println!(
+        "peak tool speed: {reduced} mm/s by default, {raised} with --tool-speed 1.0, {by_key} with tool_speed_max = 1.0"
+    );
 
     let out = marcha(&["replay", task.to_str().unwrap(), "--tool-speed", "0"]);
     assert!(!out.status.success());
@@ -269,7 +277,8 @@ fn the_tool_speed_is_reduced_by_default_and_raised_only_when_asked() {
 
 #[test]
 fn replay_says_what_it_will_do_and_a_refusal_leaves_the_arm_holding() {
-    let task = root().join("config/tasks/joint4.toml");
+    // box3d: the arm's home lies outside its space, so the approach is named too.
+    let task = root().join("config/tasks/box3d.toml");
     for answer in ["n\n", "", "maybe\n"] {
         let mut child = Command::new(env!("CARGO_BIN_EXE_marcha"))
             .current_dir(root())
@@ -291,7 +300,10 @@ fn replay_says_what_it_will_do_and_a_refusal_leaves_the_arm_holding() {
         for key in ["start", "joints", "approach", "trajectory", "tool speed"] {
             line(&stdout, key);
         }
-        assert!(line(&stdout, "about to").contains("to the goal q1"), "{stdout}");
+        assert!(
+            line(&stdout, "about to").contains("to the goal x 0.3500"),
+            "{stdout}"
+        );
         assert!(line(&stdout, "joints").contains("q2 -1.5708"), "{stdout}");
         assert!(stdout.contains("Move the arm? [y/N]"), "{stdout}");
         assert!(

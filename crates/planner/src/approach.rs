@@ -222,9 +222,10 @@ fn nearest_free(task: &Task, env: &Environment, x: &[f64]) -> Result<Vec<f64>, A
             idx[a] = 0;
         }
     }
-    best.map(|(_, c)| c).ok_or_else(|| ApproachError::NoFreePoint {
-        file: task.file.clone(),
-    })
+    best.map(|(_, c)| c)
+        .ok_or_else(|| ApproachError::NoFreePoint {
+            file: task.file.clone(),
+        })
 }
 
 /// The task's name of the box or ball (grown by `robot.radius`) that `x` lies in, anywhere,
@@ -271,7 +272,12 @@ mod tests {
     }
 
     fn task(text: &str) -> Task {
-        Task::parse(text, std::path::Path::new("t.toml"), std::path::Path::new(".")).unwrap()
+        Task::parse(
+            text,
+            std::path::Path::new("t.toml"),
+            std::path::Path::new("."),
+        )
+        .unwrap()
     }
 
     const JOINTS: &str = r#"
@@ -336,7 +342,9 @@ radius = 0.05
     fn the_demonstration_approach_needs_a_demonstration() {
         let (config, model) = manfred();
         let q0 = config.home_position().unwrap();
-        let t = task(&format!("{JOINTS}\n[replay]\napproach = \"demonstration\"\n"));
+        let t = task(&format!(
+            "{JOINTS}\n[replay]\napproach = \"demonstration\"\n"
+        ));
         assert_eq!(t.replay.approach, Kind::Demonstration);
         let env = Environment::from_task(&t).unwrap();
         let err = approach(&t, &env, &model, &q0).unwrap_err();

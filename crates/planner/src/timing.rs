@@ -1008,8 +1008,7 @@ mod tests {
         let reduced = TimingLimits::from_config(&config).unwrap();
         assert_eq!(reduced.tool_speed, arm_model::REDUCED_TOOL_SPEED);
         let timed = |limits: &TimingLimits| {
-            let traj =
-                trajectory_from_path(&model, &space, &path, &start, limits, T, 1.0).unwrap();
+            let traj = trajectory_from_path(&model, &space, &path, &start, limits, T, 1.0).unwrap();
             let peak = peak_tool_speed(&model, &traj);
             (traj, peak)
         };
@@ -1052,8 +1051,7 @@ mod tests {
             tool_speed: 0.0,
             ..reduced
         };
-        let err = trajectory_from_path(&model, &space, &path, &start, &absurd, T, 1.0)
-            .unwrap_err();
+        let err = trajectory_from_path(&model, &space, &path, &start, &absurd, T, 1.0).unwrap_err();
         assert_eq!(err.to_string(), "tool speed limit 0 m/s must be positive");
     }
 

@@ -89,7 +89,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let config = super::builtin::arm(args.arm.as_deref())?;
     let model = ArmModel::from_config(&config).with_context(|| {
-        format!("cannot build the arm model of {}", config.source().display())
+        format!(
+            "cannot build the arm model of {}",
+            config.source().display()
+        )
     })?;
     let columns = task.space.columns();
 
