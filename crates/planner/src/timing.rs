@@ -225,7 +225,7 @@ impl TimingLimits {
     }
 
     fn check(&self) -> Result<(), ReplayError> {
-        if !(self.tool_speed > 0.0) {
+        if self.tool_speed.is_nan() || self.tool_speed <= 0.0 {
             return Err(ReplayError::BadToolSpeed(self.tool_speed));
         }
         for i in 0..MANFRED_DOF {
