@@ -36,7 +36,7 @@ pub enum Connect {
 }
 
 /// Where a replay first takes an arm whose pose lies outside the task's space
-/// (`replay.approach`); see [`crate::approach`].
+/// (`replay.approach`); see [`mod@crate::approach`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Approach {
