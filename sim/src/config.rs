@@ -193,7 +193,7 @@ impl SimConfig {
                 stop_upper: urdf.upper,
                 following_error_window: j.following_error_window,
                 following_error_timeout: Duration::from_millis(20),
-                quick_stop_deceleration: 10.0,
+                quick_stop_deceleration: j.quick_stop_deceleration(),
                 velocity_max: j.velocity_max,
                 armature,
                 gains: PositionGains {

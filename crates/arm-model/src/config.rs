@@ -166,6 +166,10 @@ pub struct JointConfig {
     pub velocity_max: f64,
     /// rad/s², for timing trajectories.
     pub acceleration_max: f64,
+    /// rad/s², the drive's quick-stop ramp (0x6085, written at bring-up); absent, the
+    /// joint stops at `acceleration_max`. From speed v the joint stops within v² / (2 a).
+    #[serde(default)]
+    pub quick_stop_deceleration: Option<f64>,
     /// N m
     pub torque_max: f64,
     /// Largest tolerated |position demand - actual|, rad (0x6065, converted by the backend).
@@ -185,6 +189,19 @@ impl JointConfig {
             velocity: self.velocity_max,
             effort: self.torque_max,
         }
+    }
+
+    /// The quick-stop deceleration, rad/s²: `quick_stop_deceleration`, else
+    /// `acceleration_max`.
+    pub fn quick_stop_deceleration(&self) -> f64 {
+        self.quick_stop_deceleration
+            .unwrap_or(self.acceleration_max)
+    }
+
+    /// The distance, rad, the joint needs to stop from `speed` (rad/s) on its quick-stop
+    /// ramp: v² / (2 a).
+    pub fn stopping_distance(&self, speed: f64) -> f64 {
+        speed * speed / (2.0 * self.quick_stop_deceleration())
     }
 
     /// Friction torque at joint speed `qd` (rad/s), N m, opposing the motion: viscous plus
@@ -470,6 +487,7 @@ impl ArmConfig {
                 ("rated_torque", j.rated_torque),
                 ("velocity_max", j.velocity_max),
                 ("acceleration_max", j.acceleration_max),
+                ("quick_stop_deceleration", j.quick_stop_deceleration()),
                 ("torque_max", j.torque_max),
                 ("following_error_window", j.following_error_window),
             ] {

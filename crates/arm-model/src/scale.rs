@@ -1,5 +1,6 @@
 //! The one place where SI quantities meet the drives' units: encoder increments for positions
-//! (0x6064 / 0x607A / 0x607D / 0x6065), increments per second for velocities (0x606C / 0x60FF)
+//! (0x6064 / 0x607A / 0x607D / 0x6065), increments per second for velocities (0x606C / 0x60FF,
+//! the limits 0x607F / 0x6080), increments per second² for the quick-stop ramp (0x6085)
 //! and per mille of the rated torque for torques (0x6071 / 0x6077 / 0x60B2 / 0x6072).
 //!
 //! The scale factors are the arm config's (`increments_per_rad` at the joint, after the gear,
@@ -74,6 +75,18 @@ impl JointScale {
     /// A non-negative distance in rad -> increments (0x6065 following error window).
     pub fn distance_to_drive(&self, d: f64) -> u32 {
         (d * self.increments_per_rad).round() as u32
+    }
+
+    /// A non-negative speed in rad/s -> increments/s (0x607F max profile velocity, 0x6080
+    /// max motor speed).
+    pub fn speed_limit_to_drive(&self, qd: f64) -> u32 {
+        (qd * self.increments_per_rad).round() as u32
+    }
+
+    /// A non-negative acceleration in rad/s² -> increments/s² (0x6085 quick stop
+    /// deceleration).
+    pub fn acceleration_to_drive(&self, qdd: f64) -> u32 {
+        (qdd * self.increments_per_rad).round() as u32
     }
 
     /// A non-negative quantity in increments (a window, a deceleration in increments/s²) ->
@@ -157,6 +170,9 @@ mod tests {
         assert_eq!(s.velocity_to_drive(1.0), 260_759);
         assert!((s.velocity_from_drive(260_759) - 1.0).abs() < 1e-5);
         assert_eq!(s.distance_to_drive(0.05), 13_038);
+        assert_eq!(s.speed_limit_to_drive(std::f64::consts::PI), 819_200);
+        assert_eq!(s.acceleration_to_drive(10.0), 2_607_595);
+        assert_eq!(s.acceleration_to_drive(-1.0), 0);
     }
 
     #[test]

@@ -106,7 +106,7 @@ fn bring_up_writes_the_shared_conventions_to_every_drive() {
     let mut r = Rig::new();
     r.request(ArmCommand::BringUp);
     let cycles = r.run_until(200, "bring-up", |r| r.phase() == Phase::Disabled);
-    // One SDO round trip per cycle: 1 upload + 4 PDOs (6 + 8 + 8 + 8 writes) + 13 settings.
+    // One SDO round trip per cycle: 1 upload + 4 PDOs (8 + 8 + 10 + 10 writes) + 15 settings.
     assert!(cycles < 60, "bring-up took {cycles} cycles");
     let s = r.ctrl.state();
     assert_eq!(s.drives, [DriveState::SwitchOnDisabled; 6]);
@@ -162,6 +162,55 @@ fn bring_up_writes_the_shared_conventions_to_every_drive() {
         assert_eq!(u32_at(d, 0x60C2, 1), 4);
         assert_eq!(d.written(0x60C2, 2), Some(&[(-3i8) as u8][..]));
         assert_eq!(d.nmt, support::scripted::Nmt::Operational);
+    }
+}
+
+#[test]
+fn bring_up_writes_the_settings_in_this_order_after_the_mapping() {
+    let mut r = Rig::new();
+    r.up();
+    let c = &r.config;
+    for (j, d) in r.arm.drives.iter().enumerate() {
+        let jc = &c.joints[j];
+        let inc = |x: f64| (x * jc.increments_per_rad).round();
+        let at = |index: u16, sub: u8| ObjectAddr::new(index, sub);
+        let expected: Vec<(ObjectAddr, Vec<u8>)> = vec![
+            (
+                at(0x1016, 1),
+                ((0x7Fu32 << 16) | 150).to_le_bytes().to_vec(),
+            ),
+            (at(0x1017, 0), 20u16.to_le_bytes().to_vec()),
+            (at(0x1029, 1), vec![0]),
+            (at(0x605A, 0), 6i16.to_le_bytes().to_vec()),
+            // The description's quick-stop ramp, 10 rad/s² in increments/s².
+            (at(0x6085, 0), 2_607_595u32.to_le_bytes().to_vec()),
+            (
+                at(0x607D, 1),
+                (inc(jc.position_min) as i32).to_le_bytes().to_vec(),
+            ),
+            (
+                at(0x607D, 2),
+                (inc(jc.position_max) as i32).to_le_bytes().to_vec(),
+            ),
+            // velocity_max, pi rad/s, in increments/s.
+            (at(0x607F, 0), 819_200u32.to_le_bytes().to_vec()),
+            (at(0x6080, 0), 819_200u32.to_le_bytes().to_vec()),
+            (
+                at(0x6072, 0),
+                ((jc.torque_max / jc.rated_torque * 1000.0).round() as u16)
+                    .to_le_bytes()
+                    .to_vec(),
+            ),
+            (at(0x6065, 0), 13_038u32.to_le_bytes().to_vec()),
+            (at(0x6066, 0), 20u16.to_le_bytes().to_vec()),
+            (at(0x6060, 0), vec![8]),
+            (at(0x60C2, 1), vec![4]),
+            (at(0x60C2, 2), vec![(-3i8) as u8]),
+        ];
+        assert_eq!(inc(jc.quick_stop_deceleration()), 2_607_595.0);
+        // The first 36 writes are the four PDOs' remapping (checked above).
+        assert_eq!(d.writes.len(), 36 + expected.len(), "q{}", j + 1);
+        assert_eq!(d.writes[36..], expected[..], "q{}", j + 1);
     }
 }
 
@@ -1126,6 +1175,8 @@ fn a_heartbeat_out_of_operational_stops_the_arm_and_an_undefined_one_is_not_a_be
     // Bytes CiA 301 gives no state: counted, no stop, and not taken as a sign of life.
     let mut r = Rig::moving(Moving::Hold);
     r.arm.drives[3].silent = true;
+    // The last real beat: how long ago depends on the heartbeat's phase at this point.
+    let last_beat = r.arm.drives[3].next_heartbeat - r.arm.heartbeat;
     let mut n = 0;
     while r.stop_reason().is_none() && n < 50 {
         r.arm.inject(0x704, &[0x33]);
@@ -1136,8 +1187,19 @@ fn a_heartbeat_out_of_operational_stops_the_arm_and_an_undefined_one_is_not_a_be
         r.stop_reason(),
         Some(StopReason::HeartbeatLost { joint: 3, .. })
     ));
-    assert!(n >= 15, "{n} cycles");
-    assert!(r.ctrl.rejected_frames() >= 14);
+    // Stopped in the first cycle past the drive timeout (60 ms) after the last real beat
+    // reached the controller (in the cycle after the drive sent it).
+    let detected = r.clock.now() - r.period - (last_beat + r.period);
+    assert!(
+        detected > Duration::from_millis(60) && detected <= Duration::from_millis(60) + r.period,
+        "stopped {detected:?} after the last beat, {n} cycles"
+    );
+    // Every undefined byte injected before the stop was counted.
+    assert!(
+        r.ctrl.rejected_frames() + 1 >= n,
+        "{} of {n}",
+        r.ctrl.rejected_frames()
+    );
 }
 
 #[test]

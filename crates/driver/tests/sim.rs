@@ -15,7 +15,7 @@ use driver::{
 };
 use nalgebra::Vector3;
 use sim::{Fault, HandTarget, PowerState, SimConfig, Simulator};
-use support::config;
+use support::{Drives, config};
 
 type Rig = support::Rig<Simulator>;
 
@@ -224,6 +224,83 @@ fn track_follows_a_trajectory_within_a_stated_error() {
     assert!(worst < 5e-3, "worst tracking error {worst} rad");
     assert!(final_error < 1e-3, "final error {final_error} rad");
     assert!(r.ctrl.state().track.unwrap().done());
+}
+
+/// Joint 1 (the vertical pan axis, no gravity torque) from rest to `speed` over `ramp_time`
+/// (cosine velocity profile), then at `speed` for `cruise` seconds.
+fn pan_at_speed(
+    q0: Joints,
+    speed: f64,
+    ramp_time: f64,
+    cruise: f64,
+    period: Duration,
+) -> Trajectory {
+    let dt = period.as_secs_f64();
+    let n = ((ramp_time + cruise) / dt).round() as usize + 1;
+    let points = (0..n)
+        .map(|i| {
+            let t = i as f64 * dt;
+            let (dq, v) = if t < ramp_time {
+                let s = std::f64::consts::PI * t / ramp_time;
+                (
+                    0.5 * speed * (t - ramp_time / std::f64::consts::PI * s.sin()),
+                    0.5 * speed * (1.0 - s.cos()),
+                )
+            } else {
+                (0.5 * speed * ramp_time + speed * (t - ramp_time), speed)
+            };
+            let mut q = q0;
+            q[0] += dq;
+            let mut qd = Joints::zeros();
+            qd[0] = v;
+            TrajectoryPoint {
+                position: q,
+                velocity: qd,
+            }
+        })
+        .collect();
+    Trajectory::new(period, points).unwrap()
+}
+
+#[test]
+fn a_quick_stop_from_speed_stops_within_the_distance_the_description_implies() {
+    // Drives whose factory quick-stop ramp (50 rad/s²) is not the description's (10 rad/s²):
+    // the stopping distance must be the description's all the same, as bring-up writes 0x6085.
+    let mut r = Rig::with(
+        |_| {},
+        |s| {
+            for j in &mut s.joints {
+                j.quick_stop_deceleration = 50.0;
+            }
+        },
+    );
+    r.holding();
+    let q0 = r.ctrl.state().setpoint;
+    let t = pan_at_speed(q0, 1.5, 0.4, 1.0, r.period);
+    r.request(ArmCommand::Track(t));
+    r.steps(200); // 0.4 s ramp and 0.4 s at speed
+    r.request(ArmCommand::QuickStop);
+    // The drive starts its ramp at the SYNC after the cycle that sent the quick stop.
+    r.run_until(3, "drives quick-stopped", |r| r.arm.all_quick_stopped());
+    let (q_start, v_start) = (r.q()[0], r.arm.plant().qd()[0]);
+    r.run_until(200, "the ramp's end", |r| {
+        r.arm.plant().qd()[0].abs() < 1e-3
+    });
+    r.steps(50);
+    let travelled = r.q()[0] - q_start;
+    let expected = r.config.joints[0].stopping_distance(v_start);
+    println!(
+        "quick stop from {v_start:.3} rad/s: {:.1} mrad, v²/(2a) = {:.1} mrad at {} rad/s²",
+        travelled * 1e3,
+        expected * 1e3,
+        r.config.joints[0].quick_stop_deceleration()
+    );
+    // The drive's position loop lags its ramp by a few mrad; the factory ramp would stop in
+    // a fifth of the distance.
+    assert!(
+        (travelled - expected).abs() < 0.1 * expected,
+        "stopped in {travelled} rad, the description implies {expected} rad"
+    );
 }
 
 // ---- faults -----------------------------------------------------------------------------------

@@ -116,7 +116,7 @@ pub fn build(config: &SimConfig, joint: &JointSim, serial: u32) -> ObjectDiction
 
     // The CiA 402 objects are the canopen crate's set; these are this drive's power-on values
     // (from the joint's config, in drive units).
-    let speed = u32_sat(joint.velocity_max * s.increments_per_rad());
+    let speed = s.speed_limit_to_drive(joint.velocity_max);
     let (period, index) = interpolation(config.interpolation_period);
     for (addr, value) in [
         (
@@ -151,9 +151,7 @@ pub fn build(config: &SimConfig, joint: &JointSim, serial: u32) -> ObjectDiction
         (obj::MAX_MOTOR_SPEED, Value::U32(speed)),
         (
             obj::QUICK_STOP_DECELERATION,
-            Value::U32(u32_sat(
-                joint.quick_stop_deceleration * s.increments_per_rad(),
-            )),
+            Value::U32(s.acceleration_to_drive(joint.quick_stop_deceleration)),
         ),
         (obj::INTERPOLATION_PERIOD, Value::U8(period)),
         (obj::INTERPOLATION_INDEX, Value::I8(index)),

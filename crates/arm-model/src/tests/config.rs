@@ -51,6 +51,12 @@ fn the_shipped_config_parses() {
         c.joints.iter().map(|j| j.torque_max).collect::<Vec<_>>(),
         [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]
     );
+    // The quick-stop ramp: 10 rad/s², so 0.45 rad from 3 rad/s.
+    assert!(c.joints.iter().all(|j| j.quick_stop_deceleration() == 10.0));
+    assert!((j.stopping_distance(3.0) - 0.45).abs() < 1e-12);
+    let mut without = j.clone();
+    without.quick_stop_deceleration = None;
+    assert_eq!(without.quick_stop_deceleration(), j.acceleration_max);
     // Friction: viscous plus smoothed Coulomb, opposing motion.
     assert!((j.friction_torque(0.5, 0.01) - (2.0 * 0.5 + 3.0 * 50f64.tanh())).abs() < 1e-12);
     assert_eq!(j.friction_torque(0.0, 0.0), 0.0);
@@ -227,6 +233,13 @@ fn broken_configs_name_file_line_and_field() {
         "torque_max = 200.0",
         "joints[2].torque_max",
         "200 is beyond the URDF's limit effort = 150",
+    );
+    check(
+        "coulomb_friction = 0.6\nquick_stop_deceleration = 10.0",
+        "coulomb_friction = 0.6\nquick_stop_deceleration = 0.0",
+        "quick_stop_deceleration = 0.0",
+        "joints[5].quick_stop_deceleration",
+        "0: must be positive",
     );
     check(
         "rated_torque = 100.0\nposition_min = -2.96",

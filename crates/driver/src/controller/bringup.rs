@@ -83,6 +83,15 @@ pub(crate) fn config_steps(
         ObjectAddr::new(0x605A, 0),
         6i16.to_le_bytes().to_vec(),
     ));
+    // 0x6085 the quick-stop ramp, so the stopping distance is the arm description's
+    // (v² / 2a), not whatever the drive came with.
+    steps.push(write(
+        ObjectAddr::new(0x6085, 0),
+        scale
+            .acceleration_to_drive(joint.quick_stop_deceleration())
+            .to_le_bytes()
+            .to_vec(),
+    ));
     steps.push(write(
         ObjectAddr::new(0x607D, 1),
         scale
@@ -97,6 +106,18 @@ pub(crate) fn config_steps(
             .to_le_bytes()
             .to_vec(),
     ));
+    // 0x607F max profile velocity: the drive's own limit on any speed it is asked for.
+    let speed = scale.speed_limit_to_drive(joint.velocity_max).to_le_bytes();
+    steps.push(write(ObjectAddr::new(0x607F, 0), speed.to_vec()));
+    // 0x6080 max motor speed, in the same units here; optional because drives differ in
+    // whether they have it (and some count it in motor rpm, where this value only loosens it).
+    steps.push(ConfigStep::Write {
+        write: SdoWrite {
+            addr: ObjectAddr::new(0x6080, 0),
+            data: speed.to_vec(),
+        },
+        optional: true,
+    });
     steps.push(write(
         ObjectAddr::new(0x6072, 0),
         scale

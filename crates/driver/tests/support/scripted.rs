@@ -49,7 +49,7 @@ pub struct ScriptedDrive {
     /// rad/s, while in CST
     pub hand_velocity: f64,
     velocity: f64,
-    next_heartbeat: Duration,
+    pub next_heartbeat: Duration,
     pending_boot: bool,
     // Faults.
     pub dead: bool,
