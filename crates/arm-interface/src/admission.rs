@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use arm_model::{Joints, MANFRED_DOF};
 
-use crate::{ArmCommand, ArmError, BusState, JointIndex, TeachParams};
+use crate::{ArmCommand, ArmError, BusState, JointIndex, JointSet, TeachParams};
 
 /// Where the arm's life stands, as far as admitting a request goes. Finer than
 /// [`crate::Phase`] where the policy needs it: enabling and a fault reset in progress are
@@ -27,6 +27,8 @@ pub enum Standing {
     Disabled,
     /// The drives are being powered ([`ArmCommand::Enable`] in progress).
     Enabling,
+    /// The drives are homing ([`ArmCommand::Home`] in progress).
+    Homing,
     /// Powered, holding the pose.
     Holding,
     /// Powered, in teach mode.
@@ -66,6 +68,9 @@ pub struct Situation {
     /// Each joint's velocity limit (rad/s): a trajectory's first point must lie within one
     /// cycle's step of [`Situation::position`] at it.
     pub velocity_max: Joints,
+    /// The joints without a position reference (incremental encoders not homed since
+    /// bring-up): `Enable` is refused while any is.
+    pub unreferenced: JointSet,
 }
 
 /// The policy's answer for a request in a situation.
@@ -88,19 +93,29 @@ pub struct Refused {
     pub why: &'static str,
     /// The bus state that forbids the request, when that is the reason.
     pub bus: Option<BusState>,
+    /// The joints the reason is about (named before `why`), else empty.
+    pub joints: JointSet,
 }
 
 impl Refused {
     fn because(why: &'static str) -> Verdict {
-        Verdict::Refuse(Refused { why, bus: None })
+        Verdict::Refuse(Refused {
+            why,
+            bus: None,
+            joints: JointSet::EMPTY,
+        })
     }
 }
+
+/// The end of "enable refused: q2, q5 ": joints without a position reference.
+pub const NOT_REFERENCED: &str = "not referenced: home them first";
 
 /// A request's name as refusals give it (`"track"`, `"bring-up"`, ...).
 pub fn name(command: &ArmCommand) -> &'static str {
     match command {
         ArmCommand::BringUp => "bring-up",
         ArmCommand::Enable => "enable",
+        ArmCommand::Home => "home",
         ArmCommand::Disable => "disable",
         ArmCommand::Hold => "hold",
         ArmCommand::Teach(_) => "teach",
@@ -117,10 +132,10 @@ pub fn name(command: &ArmCommand) -> &'static str {
 pub fn check(command: &ArmCommand, bus: BusState) -> Result<(), ArmError> {
     match command {
         ArmCommand::Teach(params) => check_teach_params(params),
-        ArmCommand::Enable => match bus_refusal(bus) {
+        ArmCommand::Enable | ArmCommand::Home => match bus_refusal(bus) {
             None => Ok(()),
             Some(_) => Err(ArmError::BusDegraded {
-                request: "enable",
+                request: name(command),
                 state: bus,
             }),
         },
@@ -141,10 +156,35 @@ pub fn admit(command: &ArmCommand, at: &Situation) -> Verdict {
         },
         ArmCommand::BringUp => match at.standing {
             S::BringingUp => Verdict::Moot,
-            _ if powered || at.standing == S::Enabling => Refused::because("disable the arm first"),
+            _ if powered || matches!(at.standing, S::Enabling | S::Homing) => {
+                Refused::because("disable the arm first")
+            }
             _ => Verdict::Admit,
         },
         ArmCommand::Enable => match at.standing {
+            S::Disabled => {
+                if let Some(refused) = bus_refusal(at.bus) {
+                    Verdict::Refuse(refused)
+                } else if at.drive_fault {
+                    Refused::because("a drive is in fault: reset it first")
+                } else if !at.unreferenced.is_empty() {
+                    Verdict::Refuse(Refused {
+                        why: NOT_REFERENCED,
+                        bus: None,
+                        joints: at.unreferenced,
+                    })
+                } else {
+                    Verdict::Admit
+                }
+            }
+            S::Homing => Refused::because("homing is in progress: wait for it to end"),
+            S::Enabling | S::Holding | S::Teaching | S::Tracking => Verdict::Moot,
+            S::QuickStopped | S::Resetting | S::Failed => {
+                Refused::because("reset the quick stop first")
+            }
+            S::Offline | S::BringingUp => Refused::because("the arm is not brought up"),
+        },
+        ArmCommand::Home => match at.standing {
             S::Disabled => {
                 if let Some(refused) = bus_refusal(at.bus) {
                     Verdict::Refuse(refused)
@@ -154,15 +194,18 @@ pub fn admit(command: &ArmCommand, at: &Situation) -> Verdict {
                     Verdict::Admit
                 }
             }
-            S::Enabling | S::Holding | S::Teaching | S::Tracking => Verdict::Moot,
+            S::Homing => Verdict::Moot,
+            _ if powered || at.standing == S::Enabling => Refused::because("disable the arm first"),
             S::QuickStopped | S::Resetting | S::Failed => {
                 Refused::because("reset the quick stop first")
             }
-            S::Offline | S::BringingUp => Refused::because("the arm is not brought up"),
+            _ => Refused::because("the arm is not brought up"),
         },
         ArmCommand::Disable => match at.standing {
             S::QuickStopped | S::Resetting => Refused::because("reset the quick stop first"),
-            S::Disabled | S::Enabling | S::Holding | S::Teaching | S::Tracking => Verdict::Admit,
+            S::Disabled | S::Enabling | S::Homing | S::Holding | S::Teaching | S::Tracking => {
+                Verdict::Admit
+            }
             S::Offline | S::BringingUp | S::Failed => Verdict::Moot,
         },
         ArmCommand::Hold | ArmCommand::Teach(_) => {
@@ -218,6 +261,7 @@ pub fn bus_refusal(bus: BusState) -> Option<Refused> {
     Some(Refused {
         why,
         bus: Some(bus),
+        joints: JointSet::EMPTY,
     })
 }
 

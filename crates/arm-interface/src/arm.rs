@@ -61,8 +61,13 @@ pub enum ArmCommand {
     /// where they can be enabled. Progress and failure show in [`ArmState::phase`].
     BringUp,
     /// Power the drives (CiA 402 Operation Enabled) holding the current pose. Refused while
-    /// the master's CAN controller is error-passive or bus-off ([`ArmError::BusDegraded`]).
+    /// the master's CAN controller is error-passive or bus-off ([`ArmError::BusDegraded`]),
+    /// and while a joint is not referenced ([`ArmState::referenced`]: home it first).
     Enable,
+    /// Reference every joint with an incremental encoder (CiA 402 homing, mode 6, on each
+    /// drive's configured method); the drives come back disabled and
+    /// [`ArmState::referenced`] says which joints have a reference. Allowed when disabled.
+    Home,
     /// Remove power from the drives (the brakes, where fitted, take the arm).
     Disable,
     /// Position control at the current pose.
@@ -104,6 +109,10 @@ pub trait Arm: Send + Sync {
     /// [`ArmCommand::Enable`].
     fn enable(&self) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::Enable)
+    }
+    /// [`ArmCommand::Home`].
+    fn home(&self) -> Result<RequestId, ArmError> {
+        self.request(ArmCommand::Home)
     }
     /// [`ArmCommand::Disable`].
     fn disable(&self) -> Result<RequestId, ArmError> {

@@ -9,12 +9,15 @@ use std::time::Duration;
 use arm_model::Joints;
 
 use crate::{
-    Arm, ArmError, ArmState, Phase, RequestId, StopReason, TeachParams, Trajectory, TrajectoryPoint,
+    Arm, ArmError, ArmState, JointSet, Phase, RequestId, StopReason, TeachParams, Trajectory,
+    TrajectoryPoint,
 };
 
 /// An arm under test and a way to let its control loop run.
 pub trait Rig {
-    /// The arm: offline, at rest, within its limits, on a healthy bus.
+    /// The arm: offline, at rest, within its limits, on a healthy bus. A rig with joints that
+    /// have no position reference after bring-up (incremental encoders) is checked to refuse
+    /// `Enable` until `Home`; one with absolute encoders only, to enable after a moot `Home`.
     fn arm(&self) -> &dyn Arm;
     /// Let one control cycle pass.
     fn cycle(&mut self);
@@ -36,7 +39,7 @@ pub struct ConformanceError {
 pub type Check = fn(&mut dyn Rig) -> Result<(), String>;
 
 /// Every check, by name.
-pub const CHECKS: [(&str, Check); 9] = [
+pub const CHECKS: [(&str, Check); 10] = [
     ("ids increase in the order requests are made", ids_increase),
     (
         "an admitted request is the one in effect",
@@ -61,6 +64,10 @@ pub const CHECKS: [(&str, Check); 9] = [
         teach_params_at_call,
     ),
     ("a moot request is not a refusal", moot_is_not_refused),
+    (
+        "enable is refused until every joint is referenced",
+        referenced_before_enable,
+    ),
 ];
 
 /// Runs every check, each on a fresh rig from `make`.
@@ -101,8 +108,18 @@ fn request(result: Result<RequestId, ArmError>, what: &str) -> Result<RequestId,
 fn holding(rig: &mut dyn Rig) -> Result<(), String> {
     request(rig.arm().bring_up(), "bring-up")?;
     settle(rig, "bring-up", |s| s.phase == Phase::Disabled)?;
+    home(rig)?;
     request(rig.arm().enable(), "enable")?;
     settle(rig, "enable", |s| s.phase == Phase::Holding)?;
+    Ok(())
+}
+
+/// Homes a disabled arm until every joint is referenced.
+fn home(rig: &mut dyn Rig) -> Result<(), String> {
+    request(rig.arm().home(), "home")?;
+    settle(rig, "homing", |s| {
+        s.phase == Phase::Disabled && s.referenced.iter().all(|&r| r)
+    })?;
     Ok(())
 }
 
@@ -155,6 +172,7 @@ fn admitted_in_effect(rig: &mut dyn Rig) -> Result<(), String> {
     let up = request(rig.arm().bring_up(), "bring-up")?;
     let s = settle(rig, "bring-up", |s| s.phase == Phase::Disabled)?;
     expect("request in effect after bring-up", s.request, Some(up))?;
+    home(rig)?;
     let enable = request(rig.arm().enable(), "enable")?;
     let s = settle(rig, "enable", |s| s.phase == Phase::Holding)?;
     expect("request in effect after enable", s.request, Some(enable))?;
@@ -287,4 +305,33 @@ fn moot_is_not_refused(rig: &mut dyn Rig) -> Result<(), String> {
     let s = rig.arm().state();
     expect("phase", s.phase, Phase::Holding)?;
     expect("refusal", s.last_refusal, None)
+}
+
+fn referenced_before_enable(rig: &mut dyn Rig) -> Result<(), String> {
+    request(rig.arm().bring_up(), "bring-up")?;
+    let s = settle(rig, "bring-up", |s| s.phase == Phase::Disabled)?;
+    let unreferenced = JointSet::where_flag(&s.referenced, false);
+    if unreferenced.is_empty() {
+        // Absolute encoders only: homing changes nothing and enable is admitted.
+        home(rig)?;
+        let id = request(rig.arm().enable(), "enable")?;
+        let s = settle(rig, "enable", |s| s.phase == Phase::Holding)?;
+        return expect("request in effect", s.request, Some(id));
+    }
+    let id = request(rig.arm().enable(), "enable")?;
+    let s = settle(rig, "the enable's refusal", |s| {
+        s.last_refusal.is_some_and(|r| r.request == id)
+    })?;
+    expect("phase", s.phase, Phase::Disabled)?;
+    let refusal = s.last_refusal.ok_or("no refusal")?;
+    expect("refused joints", refusal.joints, unreferenced)?;
+    expect(
+        "refusal",
+        refusal.to_string(),
+        format!("enable refused: {unreferenced} not referenced: home them first"),
+    )?;
+    home(rig)?;
+    let id = request(rig.arm().enable(), "enable after homing")?;
+    let s = settle(rig, "enable after homing", |s| s.phase == Phase::Holding)?;
+    expect("request in effect", s.request, Some(id))
 }

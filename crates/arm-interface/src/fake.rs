@@ -11,7 +11,7 @@ use arm_model::{ArmModel, Joints, MANFRED_DOF};
 
 use crate::admission::{self, Situation, Standing, Verdict};
 use crate::{
-    Arm, ArmCommand, ArmError, ArmState, BusState, DriveState, Phase, Refusal, RequestId,
+    Arm, ArmCommand, ArmError, ArmState, BusState, DriveState, JointSet, Phase, Refusal, RequestId,
     StopReason, TeachParams, TrackProgress, Trajectory,
 };
 
@@ -29,6 +29,8 @@ struct Inner {
     /// Quick-stopped before being brought up (the controller's failed bring-up): a reset
     /// returns to offline, not to disabled.
     failed: bool,
+    /// The joints with incremental encoders: unreferenced after each bring-up until homed.
+    incremental: JointSet,
 }
 
 /// An ideal, bus-less [`Arm`] for unit tests: requests act at once, inside
@@ -63,8 +65,17 @@ impl FakeArm {
                 requests: Vec::new(),
                 last_id: RequestId::default(),
                 failed: false,
+                incremental: JointSet::EMPTY,
             }),
         }
+    }
+
+    /// The same arm with incremental encoders on `joints`: after bring-up they are not
+    /// referenced, and `Enable` is refused, until [`ArmCommand::Home`]. By default every
+    /// joint has an absolute encoder.
+    pub fn with_incremental(self, joints: JointSet) -> FakeArm {
+        self.lock().incremental = joints;
+        self
     }
 
     fn lock(&self) -> MutexGuard<'_, Inner> {
@@ -171,6 +182,11 @@ impl Inner {
                 self.failed = false;
                 state.phase = Phase::Disabled;
                 state.drives = [DriveState::SwitchOnDisabled; MANFRED_DOF];
+                state.referenced = std::array::from_fn(|j| !self.incremental.contains(j));
+            }
+            ArmCommand::Home => {
+                // Homing on the current position: every joint referenced where it stands.
+                state.referenced = [true; MANFRED_DOF];
             }
             ArmCommand::Enable => {
                 state.phase = Phase::Holding;
@@ -256,6 +272,7 @@ impl Arm for FakeArm {
             cycle: None,
             position: inner.state.position,
             velocity_max: Joints::from_fn(|j, _| limits[j].velocity),
+            unreferenced: JointSet::where_flag(&inner.state.referenced, false),
         };
         match admission::admit(&command, &situation) {
             Verdict::Moot => {}
@@ -266,6 +283,7 @@ impl Arm for FakeArm {
                     command: admission::name(&command),
                     why: refused.why,
                     bus: refused.bus,
+                    joints: refused.joints,
                 });
             }
             Verdict::Admit => {
@@ -442,7 +460,11 @@ mod tests {
 
     #[test]
     fn the_fake_passes_the_arm_suite() {
-        crate::conformance::run_all(&mut || Box::new(FakeRig(fake()))).unwrap();
+        let incremental = JointSet::EMPTY.with(1).with(4);
+        crate::conformance::run_all(&mut || {
+            Box::new(FakeRig(fake().with_incremental(incremental)))
+        })
+        .unwrap();
     }
 
     const STOPPED: Phase = Phase::QuickStopped {

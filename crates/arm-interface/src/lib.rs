@@ -24,6 +24,7 @@ pub use clock::{Clock, SimClock, SystemClock};
 pub use error::ArmError;
 pub use fake::FakeArm;
 pub use state::{
-    ArmState, DriveState, JointIndex, Phase, Refusal, SdoFailure, StopReason, TrackProgress,
+    ArmState, DriveState, JointIndex, JointSet, Phase, Refusal, SdoFailure, StopReason,
+    TrackProgress,
 };
 pub use trajectory::{Trajectory, TrajectoryError, TrajectoryPoint};

@@ -475,6 +475,63 @@ pub struct ArmState {
     /// The request in effect: the last one the control loop admitted (enabling refreshes
     /// aside), whose effect `phase` shows or followed from. `None` before any.
     pub request: Option<RequestId>,
+    /// Each joint's position reference: `true` for an absolute encoder, or for an
+    /// incremental one once [`crate::ArmCommand::Home`] referenced it since bring-up.
+    /// `Enable` is refused while any is `false` ([`crate::admission`]).
+    pub referenced: [bool; MANFRED_DOF],
+}
+
+/// A set of joints (q1..q6), small enough to copy into a refusal without allocating.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub struct JointSet(u8);
+
+impl JointSet {
+    /// No joint.
+    pub const EMPTY: JointSet = JointSet(0);
+
+    /// The joints whose flag in `flags` is `want`.
+    pub fn where_flag(flags: &[bool; MANFRED_DOF], want: bool) -> JointSet {
+        (0..MANFRED_DOF)
+            .filter(|&j| flags[j] == want)
+            .fold(JointSet::EMPTY, JointSet::with)
+    }
+
+    /// This set and `joint` (an index beyond the arm's joints is ignored).
+    pub fn with(self, joint: JointIndex) -> JointSet {
+        if joint < MANFRED_DOF {
+            JointSet(self.0 | 1 << joint)
+        } else {
+            self
+        }
+    }
+
+    /// Whether `joint` is in the set.
+    pub fn contains(self, joint: JointIndex) -> bool {
+        joint < MANFRED_DOF && self.0 & (1 << joint) != 0
+    }
+
+    /// Whether the set has no joint.
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+
+    /// The joints, root to tool.
+    pub fn iter(self) -> impl Iterator<Item = JointIndex> {
+        (0..MANFRED_DOF).filter(move |&j| self.contains(j))
+    }
+}
+
+/// `q2, q5`: the joints as the pendant and the log name them.
+impl fmt::Display for JointSet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, j) in self.iter().enumerate() {
+            if i > 0 {
+                f.write_str(", ")?;
+            }
+            write!(f, "q{}", j + 1)?;
+        }
+        Ok(())
+    }
 }
 
 /// A request the control loop refused, and why; shown to the operator.
@@ -491,11 +548,18 @@ pub struct Refusal {
     /// The bus state the request was refused in, when that state is the reason (an enable
     /// on an error-passive or bus-off bus); `None` for every other refusal.
     pub bus: Option<BusState>,
+    /// The joints the reason is about (an enable with joints not referenced), named before
+    /// `why`; empty for every other refusal.
+    pub joints: JointSet,
 }
 
 impl fmt::Display for Refusal {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} refused: {}", self.command, self.why)
+        if self.joints.is_empty() {
+            write!(f, "{} refused: {}", self.command, self.why)
+        } else {
+            write!(f, "{} refused: {} {}", self.command, self.joints, self.why)
+        }
     }
 }
 
@@ -516,6 +580,7 @@ impl Default for ArmState {
             bus_errors: 0,
             last_refusal: None,
             request: None,
+            referenced: [false; MANFRED_DOF],
         }
     }
 }

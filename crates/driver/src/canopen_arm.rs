@@ -356,6 +356,7 @@ mod tests {
                 command: "enable",
                 why: "the CAN bus is error-passive: wait for it to return to error-active",
                 bus: Some(BusState::ErrorPassive),
+                joints: crate::JointSet::EMPTY,
             })
         );
         assert_eq!(s.phase, Phase::Offline);

@@ -21,7 +21,7 @@ pub use controller::{Controller, ControllerOptions, REQUEST_CAPACITY, teach_para
 pub use error::DriverError;
 
 pub use arm_interface::{
-    Arm, ArmCommand, ArmError, ArmState, BusState, DriveState, FakeArm, JointIndex, Phase, Refusal,
-    RequestId, SdoFailure, StopReason, TeachParams, TrackProgress, Trajectory, TrajectoryError,
-    TrajectoryPoint, admission, wait_until,
+    Arm, ArmCommand, ArmError, ArmState, BusState, DriveState, FakeArm, JointIndex, JointSet,
+    Phase, Refusal, RequestId, SdoFailure, StopReason, TeachParams, TrackProgress, Trajectory,
+    TrajectoryError, TrajectoryPoint, admission, wait_until,
 };

@@ -49,8 +49,8 @@ use crate::admission::{self, Situation, Standing, Verdict};
 use crate::limits::{self, Limits, SetpointGuard};
 use crate::watchdog::{FollowingErrorWatch, HeartbeatWatch, MotionWatch, ProcessDataWatch};
 use crate::{
-    ArmCommand, ArmError, ArmState, BusState, DriveState, DriverError, Refusal, RequestId,
-    StopReason, TrackProgress,
+    ArmCommand, ArmError, ArmState, BusState, DriveState, DriverError, JointSet, Refusal,
+    RequestId, StopReason, TrackProgress,
 };
 
 pub use self::options::{ControllerOptions, teach_params};
@@ -207,6 +207,9 @@ impl Controller {
             u16::try_from(config.heartbeat.master_producer.as_millis()).unwrap_or(u16::MAX);
         let mut state = ArmState::default();
         state.tool = model.dynamics().tool_pose(&state.position);
+        // The drives' positions are taken as absolute: this backend runs no homing yet, so
+        // no joint is ever unreferenced and `Home` has nothing to do.
+        state.referenced = [true; MANFRED_DOF];
         let limits =
             limits::limits(lower, upper, vmax, tmax, period).map_err(|e| DriverError::Joint {
                 file: file.clone(),
@@ -391,6 +394,7 @@ impl Controller {
             command,
             why,
             bus,
+            joints: JointSet::EMPTY,
         });
     }
 
@@ -417,6 +421,7 @@ impl Controller {
             cycle: Some(self.period),
             position: self.position_reference(),
             velocity_max: self.velocity_max,
+            unreferenced: JointSet::where_flag(&self.state.referenced, false),
         }
     }
 
@@ -432,6 +437,7 @@ impl Controller {
                     command: admission::name(&command),
                     why: refused.why,
                     bus: refused.bus,
+                    joints: refused.joints,
                 });
                 return;
             }
@@ -456,6 +462,9 @@ impl Controller {
                     enablers,
                 });
             }
+            // Every joint counts as absolute here (see `ArmState::referenced` at construction):
+            // there is nothing to home yet.
+            ArmCommand::Home => {}
             ArmCommand::Disable => self.set_mode(Mode::Disabled),
             ArmCommand::Hold => {
                 let hold = self.position_reference();
