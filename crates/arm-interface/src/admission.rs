@@ -105,6 +105,7 @@ pub fn name(command: &ArmCommand) -> &'static str {
         ArmCommand::Hold => "hold",
         ArmCommand::Teach(_) => "teach",
         ArmCommand::RefreshEnabling => "refresh enabling",
+        ArmCommand::ReleaseEnabling => "release enabling",
         ArmCommand::Track(_) => "track",
         ArmCommand::QuickStop => "quick stop",
         ArmCommand::FaultReset => "fault reset",
@@ -172,7 +173,7 @@ pub fn admit(command: &ArmCommand, at: &Situation) -> Verdict {
                 Refused::because("the drives are not enabled")
             }
         }
-        ArmCommand::RefreshEnabling => match at.standing {
+        ArmCommand::RefreshEnabling | ArmCommand::ReleaseEnabling => match at.standing {
             S::Teaching => Verdict::Admit,
             _ => Verdict::Moot,
         },

@@ -71,6 +71,10 @@ pub enum ArmCommand {
     Teach(TeachParams),
     /// The enabling (deadman) key is held: keep teach mode alive for one more timeout.
     RefreshEnabling,
+    /// The enabling key was let go: teach mode holds at the next cycle instead of when the
+    /// timeout runs out (a pendant that sees key releases says so at once). Moot outside
+    /// teach mode, like a refresh.
+    ReleaseEnabling,
     /// Stream a timed joint trajectory, one setpoint per control cycle, starting at the
     /// trajectory's first point (which must be the current pose within the jump limit).
     Track(Trajectory),
@@ -120,6 +124,10 @@ pub trait Arm: Send + Sync {
     /// [`ArmCommand::RefreshEnabling`].
     fn refresh_enabling(&self) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::RefreshEnabling)
+    }
+    /// [`ArmCommand::ReleaseEnabling`].
+    fn release_enabling(&self) -> Result<RequestId, ArmError> {
+        self.request(ArmCommand::ReleaseEnabling)
     }
     /// [`ArmCommand::Track`].
     fn track(&self, trajectory: Trajectory) -> Result<RequestId, ArmError> {

@@ -36,7 +36,7 @@ pub struct ConformanceError {
 pub type Check = fn(&mut dyn Rig) -> Result<(), String>;
 
 /// Every check, by name.
-pub const CHECKS: [(&str, Check); 9] = [
+pub const CHECKS: [(&str, Check); 10] = [
     ("ids increase in the order requests are made", ids_increase),
     (
         "an admitted request is the one in effect",
@@ -61,6 +61,10 @@ pub const CHECKS: [(&str, Check); 9] = [
         teach_params_at_call,
     ),
     ("a moot request is not a refusal", moot_is_not_refused),
+    (
+        "a released enabling key holds at once",
+        release_enabling_holds,
+    ),
 ];
 
 /// Runs every check, each on a fresh rig from `make`.
@@ -280,6 +284,7 @@ fn moot_is_not_refused(rig: &mut dyn Rig) -> Result<(), String> {
     holding(rig)?;
     request(rig.arm().enable(), "enable while holding")?;
     request(rig.arm().refresh_enabling(), "refresh outside teach")?;
+    request(rig.arm().release_enabling(), "release outside teach")?;
     request(rig.arm().fault_reset(), "reset with nothing to reset")?;
     for _ in 0..3 {
         rig.cycle();
@@ -287,4 +292,25 @@ fn moot_is_not_refused(rig: &mut dyn Rig) -> Result<(), String> {
     let s = rig.arm().state();
     expect("phase", s.phase, Phase::Holding)?;
     expect("refusal", s.last_refusal, None)
+}
+
+fn release_enabling_holds(rig: &mut dyn Rig) -> Result<(), String> {
+    holding(rig)?;
+    // A timeout no test outlasts: only the release can end the float.
+    let params = TeachParams {
+        enabling_timeout: Duration::from_secs(3600),
+        ..TeachParams::default()
+    };
+    let teach = request(rig.arm().teach(params), "teach")?;
+    request(rig.arm().refresh_enabling(), "refresh")?;
+    settle(rig, "float", |s| {
+        s.phase == Phase::Teaching { floating: true }
+    })?;
+    request(rig.arm().release_enabling(), "release")?;
+    // Taken at the next cycle, published by the one after at the latest.
+    rig.cycle();
+    rig.cycle();
+    let s = rig.arm().state();
+    expect("phase", s.phase, Phase::Teaching { floating: false })?;
+    expect("request in effect", s.request, Some(teach))
 }

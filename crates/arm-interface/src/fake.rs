@@ -194,6 +194,7 @@ impl Inner {
                     self.enabled_until = state.time.saturating_add(params.enabling_timeout);
                 }
             }
+            ArmCommand::ReleaseEnabling => self.enabled_until = state.time,
             ArmCommand::Track(trajectory) => {
                 state.phase = Phase::Tracking;
                 state.track = Some(TrackProgress {
@@ -269,7 +270,10 @@ impl Arm for FakeArm {
                 });
             }
             Verdict::Admit => {
-                if command != ArmCommand::RefreshEnabling {
+                if !matches!(
+                    command,
+                    ArmCommand::RefreshEnabling | ArmCommand::ReleaseEnabling
+                ) {
                     inner.state.request = Some(id);
                 }
                 inner.carry_out(command, id);

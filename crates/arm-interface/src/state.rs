@@ -473,7 +473,7 @@ pub struct ArmState {
     /// The last request the control loop refused, if any, for the operator's log.
     pub last_refusal: Option<Refusal>,
     /// The request in effect: the last one the control loop admitted (enabling refreshes
-    /// aside), whose effect `phase` shows or followed from. `None` before any.
+    /// and releases aside), whose effect `phase` shows or followed from. `None` before any.
     pub request: Option<RequestId>,
 }
 

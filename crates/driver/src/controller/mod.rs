@@ -437,7 +437,10 @@ impl Controller {
             }
             Verdict::Admit => {}
         }
-        if command != ArmCommand::RefreshEnabling {
+        if !matches!(
+            command,
+            ArmCommand::RefreshEnabling | ArmCommand::ReleaseEnabling
+        ) {
             self.state.request = Some(id);
         }
         match command {
@@ -477,6 +480,11 @@ impl Controller {
                 }) = &mut self.life
                 {
                     *enabled_until = Some(now.saturating_add(params.enabling_timeout));
+                }
+            }
+            ArmCommand::ReleaseEnabling => {
+                if let Life::Running(Mode::Teaching { enabled_until, .. }) = &mut self.life {
+                    *enabled_until = None;
                 }
             }
             ArmCommand::Track(trajectory) => {
