@@ -170,9 +170,15 @@ pub enum HandTarget {
     Hold(Vector3<f64>),
     /// Follows a demonstration from the moment it is set, then holds its last point.
     Script(Demonstration),
-    /// Grabs the tool where it is and moves with the jog velocity (m/s), as the pendant's
-    /// jog keys set it.
+    /// Grabs the tool where it is and moves with the jog velocity (m/s).
     Jog(Vector3<f64>),
+    /// Takes hold of the tool where it is now: holds it towards its own position, so the
+    /// hand pulls nowhere whatever it held before (the pendant sends it when teaching starts).
+    Grip,
+    /// Moves the point held by this much (m): from the point the hand holds towards (where
+    /// a jog or a script has it now), or from the tool when the hand was off. The pendant's
+    /// jog keys send it.
+    Nudge(Vector3<f64>),
 }
 
 #[derive(Debug, Clone)]
@@ -221,6 +227,18 @@ impl Hand {
                 Mode::Jog { at, .. } => Mode::Jog { at: *at, velocity },
                 _ => Mode::Jog { at: tool, velocity },
             },
+            HandTarget::Grip => Mode::Hold(tool),
+            HandTarget::Nudge(delta) => {
+                let from = match &self.mode {
+                    Mode::Free => tool,
+                    Mode::Hold(p) => *p,
+                    Mode::Jog { at, .. } => *at,
+                    Mode::Script { demo, start } => {
+                        demo.sample(now.saturating_sub(*start).as_secs_f64()).0
+                    }
+                };
+                Mode::Hold(from + delta)
+            }
         };
         if matches!(self.mode, Mode::Free) {
             self.target = None;
@@ -378,6 +396,33 @@ mod tests {
             vec![Vector3::new(0.5, 0.1, 0.3), Vector3::new(0.6, 0.1, 0.2)],
         )
         .unwrap()
+    }
+
+    #[test]
+    fn a_grip_holds_where_the_tool_is_and_nudges_move_from_the_point_held() {
+        let params = HandParams::default();
+        let mut hand = Hand::new(params);
+        let t = Duration::ZERO;
+        let tool = Vector3::new(0.5, 0.4, 0.3);
+        // Moved while the arm could not follow: 10 cm away from the tool.
+        hand.set(HandTarget::Nudge(Vector3::new(-0.1, 0.0, 0.0)), t, tool);
+        hand.set(HandTarget::Grip, t, tool);
+        assert_eq!(hand.force_at(t, &tool, &Vector3::zeros()), Vector3::zeros());
+        assert_eq!(hand.target(), Some((tool, Vector3::zeros())));
+        let step = Vector3::new(0.005, 0.0, 0.0);
+        // The tool lags the hand: a second step goes on from the first, not from the tool.
+        hand.set(HandTarget::Nudge(step), t, tool);
+        hand.set(HandTarget::Nudge(step), t, tool + step * 0.5);
+        hand.force_at(t, &tool, &Vector3::zeros());
+        assert_eq!(hand.target().map(|x| x.0), Some(tool + step * 2.0));
+        hand.set(HandTarget::Free, t, tool);
+        hand.set(HandTarget::Nudge(step), t, tool);
+        hand.force_at(t, &tool, &Vector3::zeros());
+        assert_eq!(
+            hand.target().map(|x| x.0),
+            Some(tool + step),
+            "off: from the tool"
+        );
     }
 
     #[test]

@@ -11,6 +11,7 @@ use arm_interface::{Arm, ArmCommand, ArmState, BusState, Phase, Refusal};
 use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use planner::{Demonstration, LearningParams, Path, Plan};
 
+use crate::enabling::{EnablingKey, KeyReports};
 use crate::session::{Config, SessionError};
 use crate::sim::{JogDirection, SimControls};
 use crate::take::{self, Take};
@@ -37,12 +38,16 @@ pub enum Action {
     ToggleEnable,
     /// Enter gravity-compensated teach mode, or leave it for hold.
     ToggleTeach,
-    /// The enabling (deadman) key: each press or repeat keeps teach mode floating.
+    /// The enabling (deadman) key: teach mode floats while it is held (from press to release
+    /// where the terminal reports releases, else while it repeats; see `enabling`).
     Enabling,
     /// Move the simulated hand one step.
     Jog(JogDirection),
     /// Start or stop recording a demonstration.
     ToggleRecord,
+    /// Drop the last demonstration recorded or loaded from the session folder: its file is
+    /// moved into `<session>/discarded/` (never deleted, never one of the task's own).
+    Discard,
     /// Write the session's task file listing the demonstrations.
     Save,
     /// Reload the demonstrations: the task's, then every `demo-*.csv` in the session folder
@@ -74,10 +79,11 @@ pub const KEYS: &[(&str, &str)] = &[
     ("c", "clear quick stop / fault"),
     ("e", "enable / disable drives"),
     ("t", "teach mode on / off"),
-    ("Enter", "enabling key: hold (repeat) to float"),
-    ("arrows", "sim: jog hand x / z (also enabling)"),
-    ("PgUp/PgDn", "sim: jog hand y"),
+    ("Enter", "enabling key: hold to float"),
+    ("arrows", "sim, teach: jog hand x / z (enabling)"),
+    ("PgUp/PgDn", "sim, teach: jog hand y"),
     ("r", "record start / stop"),
+    ("x", "discard the last recording"),
     ("s / o", "save / load demonstrations"),
     ("l", "learn (FM Learning)"),
     ("[ ]", "aoi -/+ 5 mm (relearns)"),
@@ -109,6 +115,7 @@ pub fn action_for(key: &KeyEvent) -> Option<Action> {
         KeyCode::PageUp => Action::Jog(JogDirection::YPlus),
         KeyCode::PageDown => Action::Jog(JogDirection::YMinus),
         KeyCode::Char('r') => Action::ToggleRecord,
+        KeyCode::Char('x') => Action::Discard,
         KeyCode::Char('s') => Action::Save,
         KeyCode::Char('o') => Action::Load,
         KeyCode::Char('l') => Action::Learn,
@@ -181,6 +188,12 @@ pub struct App {
     last_refusal: Option<Refusal>,
     last_bus: BusState,
     next_demo: usize,
+    /// The enabling keys down and how the terminal reports them.
+    pub(crate) enabling: EnablingKey,
+    /// When the enabling key, as the pendant last judged it, became held; `None`: not held.
+    enabling_since: Option<Duration>,
+    /// The simulated hand holds the tool (taken at the start of teach mode).
+    gripped: bool,
 }
 
 impl std::fmt::Debug for App {
@@ -254,12 +267,19 @@ impl App {
             last_refusal: state.last_refusal,
             last_bus: state.bus,
             next_demo,
+            enabling: EnablingKey::new(
+                KeyReports::RepeatTiming,
+                config.repeat_grace,
+                config.teach.enabling_timeout,
+            ),
+            enabling_since: None,
+            gripped: false,
             config,
         };
         app.info(format!(
-            "task {} ({} demonstrations); session folder {}",
+            "task {} ({}); session folder {}",
             file_name(&app.config.task.file),
-            app.demos.len(),
+            count(app.demos.len(), "demonstration"),
             file_name(&app.config.session)
         ));
         match crate::plane::image_grid(&app.config.task) {
@@ -287,16 +307,19 @@ impl App {
             match result {
                 Ok(r) => {
                     let torn = if r.dropped_bytes > 0 {
-                        format!(", a torn last line of {} bytes dropped", r.dropped_bytes)
+                        format!(
+                            ", a torn last line of {} dropped",
+                            count(r.dropped_bytes, "byte")
+                        )
                     } else {
                         String::new()
                     };
                     self.log(
                         Level::Warn,
                         format!(
-                            "recovered {} from a killed session: {} samples{torn} (o loads it)",
+                            "recovered {} from a killed session: {}{torn} (o loads it)",
                             file_name(&r.path),
-                            r.samples
+                            count(r.samples, "sample")
                         ),
                     );
                 }
@@ -326,17 +349,96 @@ impl App {
         Ok(())
     }
 
-    /// Handles one terminal event: a key press or repeat becomes its [`Action`] (see
-    /// [`action_for`]); key releases and other events are ignored.
-    pub fn handle_event(&mut self, event: &Event) {
-        if let Event::Key(key) = event
-            && let Some(action) = action_for(key)
-        {
-            if self.help && !matches!(action, Action::QuickStop | Action::ToggleHelp) {
-                self.help = false;
-                return;
+    /// How the terminal reports keys: [`crate::run`] says so once it has asked the terminal
+    /// (the default is [`KeyReports::RepeatTiming`]); logged, and named on the status bar.
+    pub fn set_key_reports(&mut self, reports: KeyReports) {
+        self.enabling = EnablingKey::new(reports, self.enabling.grace(), self.enabling.gap());
+        let text = match reports {
+            KeyReports::PressRelease => {
+                "keys: press/release events: teach mode floats from the enabling key's press to its release"
+                    .to_owned()
             }
-            self.apply(action);
+            KeyReports::RepeatTiming => format!(
+                "keys: repeat-timing (the terminal reports no releases): teach mode floats {} ms \
+                 past a first press of the enabling key, then {} ms past each repeat",
+                self.enabling.grace().as_millis(),
+                self.enabling.gap().as_millis()
+            ),
+        };
+        self.info(text);
+    }
+
+    /// How the terminal reports keys, as last set by [`App::set_key_reports`].
+    pub fn key_reports(&self) -> KeyReports {
+        self.enabling.reports()
+    }
+
+    /// Handles one terminal event: a key press or repeat becomes its [`Action`] (see
+    /// [`action_for`]); a key release lets go of that enabling key, and a lost focus of every
+    /// one (a terminal does not report the release of a key held while it is away); other
+    /// events are ignored.
+    pub fn handle_event(&mut self, event: &Event) {
+        match event {
+            Event::FocusLost => {
+                self.state = self.arm.state();
+                self.enabling.release_all();
+                self.sync_enabling();
+            }
+            Event::Key(key) if key.kind == KeyEventKind::Release => {
+                self.state = self.arm.state();
+                self.enabling.event(key.code, key.kind, self.state.time);
+                self.sync_enabling();
+            }
+            Event::Key(key) => {
+                let Some(action) = action_for(key) else {
+                    return;
+                };
+                if self.help && !matches!(action, Action::QuickStop | Action::ToggleHelp) {
+                    self.help = false;
+                    return;
+                }
+                self.act(action, Some((key.code, key.kind)));
+            }
+            _ => {}
+        }
+    }
+
+    /// Refreshes the arm's enabling while the enabling key counts as held, and releases it
+    /// once it does not; outside teach mode it forgets the keys. Also takes hold of the tool
+    /// with the simulated hand when teach mode starts and lets go when it ends.
+    fn sync_enabling(&mut self) {
+        let teaching = matches!(self.state.phase, Phase::Teaching { .. });
+        if teaching && !self.gripped && self.sim.is_some() {
+            // Wherever a hand was left, it takes hold where the tool is now.
+            if let Some(sim) = &mut self.sim {
+                sim.grip();
+            }
+            self.gripped = true;
+        } else if !teaching && self.gripped {
+            self.release_hand();
+        }
+        if !teaching {
+            self.enabling.release_all();
+            self.enabling_since = None;
+            return;
+        }
+        let now = self.state.time;
+        let held = self.enabling.update(now);
+        match (held, self.enabling_since) {
+            (true, _) => {
+                self.enabling_since.get_or_insert(now);
+                self.request(ArmCommand::RefreshEnabling, "enabling");
+            }
+            (false, Some(since)) => {
+                self.enabling_since = None;
+                self.request(ArmCommand::ReleaseEnabling, "enabling");
+                self.info(format!(
+                    "enabling key let go after {:.2} s ({})",
+                    now.saturating_sub(since).as_secs_f64(),
+                    self.enabling.reports()
+                ));
+            }
+            (false, None) => {}
         }
     }
 
@@ -373,10 +475,10 @@ impl App {
                 && let Some(t) = state.track
             {
                 self.info(format!(
-                    "replay ended at {:.0} % ({} of {} setpoints)",
+                    "replay ended at {:.0} % ({} of {})",
                     t.fraction() * 100.0,
                     t.index + 1,
-                    t.len
+                    count(t.len, "setpoint")
                 ));
             }
             self.last_phase = state.phase;
@@ -387,6 +489,7 @@ impl App {
             }
             self.last_refusal = state.last_refusal;
         }
+        self.sync_enabling();
         if let Some(rec) = &mut self.recorder {
             match rec.tick(&state) {
                 Ok(true) => {}
@@ -434,8 +537,10 @@ impl App {
                     self.learning_pending = false;
                 }
                 self.info(format!(
-                    "learned from {demos} demonstrations (aoi {:.3}, sat {:.2})",
-                    params.aoi, params.sat
+                    "learned from {} (aoi {:.3}, sat {:.2})",
+                    count(demos, "demonstration"),
+                    params.aoi,
+                    params.sat
                 ));
             }
             Outcome::Previewed {
@@ -477,10 +582,16 @@ impl App {
         }
     }
 
-    /// Carry out one action.
+    /// Carry out one action (an enabling or jog key as a press of a key that is not repeating).
     pub fn apply(&mut self, action: Action) {
+        self.act(action, None);
+    }
+
+    /// Carry out one action; `key` is the key event it came from, for the enabling key.
+    fn act(&mut self, action: Action, key: Option<(KeyCode, KeyEventKind)>) {
         // Decide on the arm's latest state, not the one drawn last frame.
         self.state = self.arm.state();
+        let key = key.unwrap_or((KeyCode::Null, KeyEventKind::Press));
         match action {
             Action::QuickStop => {
                 self.request(ArmCommand::QuickStop, "quick stop");
@@ -518,26 +629,45 @@ impl App {
                     self.request(ArmCommand::Teach(self.config.teach.clone()), "teach");
                 }
             },
-            Action::Enabling => self.enabling(),
+            Action::Enabling => {
+                let code = if key.0 == KeyCode::Null {
+                    KeyCode::Enter
+                } else {
+                    key.0
+                };
+                self.enabling(code, key.1);
+            }
             Action::Jog(dir) => {
-                let Some(sim) = &mut self.sim else {
+                if self.sim.is_none() {
                     self.log(
                         Level::Warn,
                         "jog keys move the simulated hand; this arm is real".to_owned(),
                     );
                     return;
-                };
-                let result = sim.jog(dir.delta(JOG_STEP));
-                if let Err(e) = result {
+                }
+                if !matches!(self.state.phase, Phase::Teaching { .. }) {
+                    // A hand moved while the arm cannot follow would yank it when it floats.
+                    self.log(
+                        Level::Warn,
+                        format!(
+                            "jog: the hand moves the arm in teach mode only (t); it is {}",
+                            self.state.phase
+                        ),
+                    );
+                    return;
+                }
+                self.sync_enabling();
+                if let Some(sim) = &mut self.sim
+                    && let Err(e) = sim.jog(dir.delta(JOG_STEP))
+                {
                     self.log(Level::Warn, format!("jog: {e}"));
                 }
                 // A terminal can repeat only one held key, so in simulation the hand on the arm
                 // is also the hand on the enabling switch.
-                if matches!(self.state.phase, Phase::Teaching { .. }) {
-                    self.enabling();
-                }
+                self.enabling(key.0, key.1);
             }
             Action::ToggleRecord => self.toggle_record(),
+            Action::Discard => self.discard(),
             Action::Save => self.save(),
             Action::Load => self.load(),
             Action::Learn => self.learn(),
@@ -569,11 +699,14 @@ impl App {
         if let Some(sim) = &mut self.sim {
             sim.release();
         }
+        self.gripped = false;
     }
 
-    fn enabling(&mut self) {
+    /// A press or repeat of an enabling key (`code`: Enter, or a jog key in simulation).
+    fn enabling(&mut self, code: KeyCode, kind: KeyEventKind) {
         if matches!(self.state.phase, Phase::Teaching { .. }) {
-            self.request(ArmCommand::RefreshEnabling, "enabling");
+            self.enabling.event(code, kind, self.state.time);
+            self.sync_enabling();
         } else {
             self.log(
                 Level::Warn,
@@ -588,7 +721,11 @@ impl App {
             match rec.finish() {
                 Ok(path) => match Demonstration::read(&path, &self.config.task.space) {
                     Ok(demo) => {
-                        self.info(format!("recorded {} ({samples} samples)", file_name(&path)));
+                        self.info(format!(
+                            "recorded {} ({})",
+                            file_name(&path),
+                            count(samples, "sample")
+                        ));
                         self.demos.push(demo);
                     }
                     Err(e) => self.log(
@@ -626,6 +763,45 @@ impl App {
         }
     }
 
+    /// Moves the last demonstration's file into `<session>/discarded/` (a rename, so it is
+    /// either still in place or wholly moved) and drops it from the list.
+    fn discard(&mut self) {
+        if self.recorder.is_some() {
+            self.log(
+                Level::Warn,
+                "recording: stop it (r) before discarding".to_owned(),
+            );
+            return;
+        }
+        let from_task = self.config.task.demonstrations.len();
+        let Some(demo) = self.demos.last().filter(|_| self.demos.len() > from_task) else {
+            self.log(
+                Level::Warn,
+                "nothing to discard: no demonstration recorded or loaded in this session"
+                    .to_owned(),
+            );
+            return;
+        };
+        let file = demo.file.clone();
+        let name = file_name(&file);
+        match take::discard(&self.config.session, &file) {
+            Ok(to) => {
+                self.demos.pop();
+                let relearn = if self.plan.is_some() {
+                    "; l relearns without it"
+                } else {
+                    ""
+                };
+                self.info(format!(
+                    "discarded {name} (moved to discarded/{}); {} left{relearn}",
+                    file_name(&to),
+                    count(self.demos.len(), "demonstration")
+                ));
+            }
+            Err(e) => self.log(Level::Warn, format!("cannot discard {name}: {e}")),
+        }
+    }
+
     fn learn(&mut self) {
         if self.demos.is_empty() {
             self.log(
@@ -640,8 +816,8 @@ impl App {
         }) {
             self.learning_pending = true;
             self.info(format!(
-                "learning from {} demonstrations…",
-                self.demos.len()
+                "learning from {}…",
+                count(self.demos.len(), "demonstration")
             ));
         } else {
             self.log(Level::Fault, "the planning thread is gone".to_owned());
@@ -678,9 +854,9 @@ impl App {
         let path = self.config.session.join("task.toml");
         match self.config.save_task(&path, &self.demos, &self.learning) {
             Ok(()) => self.info(format!(
-                "saved {} with {} demonstrations",
+                "saved {} with {}",
                 file_name(&path),
-                self.demos.len()
+                count(self.demos.len(), "demonstration")
             )),
             // An output error names the file already.
             Err(planner::TaskEditError::Output(e)) => self.log(Level::Fault, e.to_string()),
@@ -718,8 +894,8 @@ impl App {
             }
         }
         self.info(format!(
-            "loaded {} demonstrations ({} from the task, {} from {})",
-            demos.len(),
+            "loaded {} ({} from the task, {} from {})",
+            count(demos.len(), "demonstration"),
             self.config.task.demonstrations.len(),
             demos.len() - self.config.task.demonstrations.len(),
             file_name(&self.config.session)
@@ -828,6 +1004,15 @@ impl App {
         }
         self.tick();
         true
+    }
+}
+
+/// `n` and `noun`, plural unless `n` is 1: "1 demonstration", "2 demonstrations".
+pub(crate) fn count<N: std::fmt::Display + PartialEq + From<u8>>(n: N, noun: &str) -> String {
+    if n == N::from(1) {
+        format!("{n} {noun}")
+    } else {
+        format!("{n} {noun}s")
     }
 }
 

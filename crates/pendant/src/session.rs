@@ -72,6 +72,10 @@ pub struct Config {
     pub period: Duration,
     /// Where recordings and the saved task go.
     pub session: PathBuf,
+    /// On a terminal that reports no key releases, how long the enabling key counts as held
+    /// after a first press before its first auto-repeat must arrive (after that, the teach
+    /// `enabling_timeout` past each repeat). [`crate::DEFAULT_REPEAT_GRACE`] unless set.
+    pub repeat_grace: Duration,
 }
 
 impl Config {
@@ -109,6 +113,7 @@ impl Config {
             limits: TimingLimits::from_config(&arm_config)?,
             period: arm_config.cycle_period(),
             session: session.to_path_buf(),
+            repeat_grace: crate::enabling::DEFAULT_REPEAT_GRACE,
         })
     }
 

@@ -43,9 +43,14 @@ pub struct JogError(
 );
 
 /// The simulated hand: a spring-damper from the tool to a target the jog keys move. Calls
-/// must not block (the adapter forwards them to the simulator's thread).
+/// must not block (the adapter forwards them to the simulator's thread). The pendant grips
+/// when teach mode starts, jogs only in teach mode and lets go when it ends.
 pub trait SimControls: Send {
-    /// Grab the tool (if not holding it) and move the hand's target by `delta` (m, base frame).
+    /// Take hold of the tool where it is: the hand's target is the tool's position now, so
+    /// the hand pulls nowhere until a jog moves it.
+    fn grip(&mut self);
+    /// Move the hand's target by `delta` (m, base frame), from where the hand holds (from
+    /// the tool when it holds nothing).
     fn jog(&mut self, delta: [f64; 3]) -> Result<(), JogError>;
     /// Let go of the arm.
     fn release(&mut self);

@@ -102,6 +102,74 @@ pub(crate) fn demo_name(k: usize) -> String {
     format!("demo-{k:03}")
 }
 
+/// Why a demonstration could not be discarded.
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum DiscardError {
+    /// Only the session folder's own recordings are moved: a task's file is the user's.
+    #[error("it is not a file of the session folder {0}")]
+    NotInSession(PathBuf),
+    /// A directory, a FIFO, a symbolic link or the like: left alone.
+    #[error("it is not a regular file")]
+    NotAFile,
+    /// The move itself failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or folder at fault.
+        path: PathBuf,
+        /// What the OS said.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Moves `file`, a regular file directly in `session`, to `session/discarded/` under its own
+/// name (`NAME.1.csv`, `NAME.2.csv`, ... when a discarded file has it already), by a rename:
+/// the file is in one place or the other, whole. Returns where it went.
+pub(crate) fn discard(session: &Path, file: &Path) -> Result<PathBuf, DiscardError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| DiscardError::Io { path, source }
+    };
+    let dir = std::fs::canonicalize(session).map_err(io(session))?;
+    let parent = file
+        .parent()
+        .map(std::fs::canonicalize)
+        .transpose()
+        .map_err(io(file))?;
+    let (Some(parent), Some(name)) = (parent, file.file_name()) else {
+        return Err(DiscardError::NotInSession(session.to_path_buf()));
+    };
+    if parent != dir {
+        return Err(DiscardError::NotInSession(session.to_path_buf()));
+    }
+    let from = dir.join(name);
+    if !std::fs::symlink_metadata(&from)
+        .map_err(io(&from))?
+        .file_type()
+        .is_file()
+    {
+        return Err(DiscardError::NotAFile);
+    }
+    let aside = dir.join("discarded");
+    std::fs::create_dir_all(&aside).map_err(io(&aside))?;
+    let stem = from
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let to = (0..10_000)
+        .map(|k| match k {
+            0 => aside.join(name),
+            k => aside.join(format!("{stem}.{k}.csv")),
+        })
+        .find(|p| std::fs::symlink_metadata(p).is_err())
+        .ok_or_else(|| DiscardError::Io {
+            path: aside.clone(),
+            source: std::io::Error::new(std::io::ErrorKind::AlreadyExists, "no free name"),
+        })?;
+    std::fs::rename(&from, &to).map_err(io(&from))?;
+    Ok(to)
+}
+
 /// Recovers every `demo-*.csv.part` a killed session left in `dir` (each becomes its `.csv`,
 /// a torn last line dropped); one result per file, in name order. A file that cannot be
 /// recovered is left as it is and its error names it.

@@ -80,10 +80,12 @@ impl App {
             )),
         }
         if let Phase::Teaching { floating } = phase {
+            // The mode too: on a terminal without releases a tap floats for the grace.
+            let keys = self.enabling.reports();
             spans.push(Span::raw(if floating {
-                "  enabling: HELD"
+                format!("  enabling: HELD [{keys}]")
             } else {
-                "  enabling: released (hold Enter)"
+                format!("  enabling: released (hold Enter) [{keys}]")
             }));
         }
         if let Some(rec) = &self.recorder {

@@ -39,6 +39,9 @@ struct Hand {
 }
 
 impl SimControls for Hand {
+    fn grip(&mut self) {
+        self.arm.set_hand_velocity(Joints::zeros());
+    }
     fn jog(&mut self, delta: [f64; 3]) -> Result<(), JogError> {
         self.jogs.lock().unwrap().push(delta);
         let s = self.arm.state();
@@ -285,6 +288,175 @@ fn teach_floats_only_while_the_enabling_key_repeats() {
     assert_eq!(r.app.state().phase, Phase::Holding);
 }
 
+/// Steps the fake `ms` milliseconds, sending Enter (as `kind`) at each of `keys` (ms), and
+/// returns whether the arm floated after each step.
+fn enter_at(r: &mut Rig, ms: u64, keys: &[u64], kind: KeyEventKind) -> Vec<(u64, bool)> {
+    let t0 = r.app.state().time;
+    let mut keys = keys.iter().copied().peekable();
+    let mut floating = Vec::new();
+    loop {
+        let t = (r.app.state().time - t0).as_millis() as u64;
+        if t >= ms {
+            return floating;
+        }
+        while keys.next_if(|k| *k <= t).is_some() {
+            let ev = KeyEvent::new_with_kind(KeyCode::Enter, KeyModifiers::NONE, kind);
+            r.app.handle_event(&Event::Key(ev));
+        }
+        r.run(1);
+        floating.push((
+            t + 4,
+            r.app.state().phase == Phase::Teaching { floating: true },
+        ));
+    }
+}
+
+#[test]
+fn a_held_enter_floats_through_the_terminals_repeat_delay_without_releases() {
+    let mut r = rig();
+    r.ch('e');
+    r.ch('t');
+    assert_eq!(r.app.key_reports(), pendant::KeyReports::RepeatTiming);
+    // A terminal without key releases: a press, then repeats from 600 ms (above the 200 ms
+    // enabling timeout) at 30 Hz for a second, all reported as presses.
+    let mut keys = vec![0];
+    keys.extend((0..30).map(|i| 600 + i * 1000 / 30));
+    let last = *keys.last().unwrap();
+    let floating = enter_at(&mut r, 2000, &keys, KeyEventKind::Press);
+    let first_hold = floating.iter().find(|(_, f)| !f).map(|(t, _)| *t);
+    assert!(
+        floating.iter().filter(|(t, _)| *t <= last).all(|(_, f)| *f),
+        "held in between: {floating:?}"
+    );
+    // Let go: the hold comes the teach timeout (200 ms) past the last repeat, within a cycle.
+    let hold = first_hold.unwrap() - last;
+    // (Keys go on the 4 ms grid of the steps; then a UI tick and a control cycle.)
+    assert!(
+        (200..=212).contains(&hold),
+        "held {hold} ms after the last repeat"
+    );
+    assert!(
+        r.log()
+            .contains("enabling key let go after 1.77 s (repeat-timing)"),
+        "{}",
+        r.log()
+    );
+    let screen = r.screen(140, 40);
+    assert!(screen.contains("[repeat-timing]"), "{screen}");
+}
+
+#[test]
+fn with_key_releases_the_arm_floats_from_press_to_release() {
+    let mut r = rig();
+    r.app.set_key_reports(pendant::KeyReports::PressRelease);
+    r.ch('e');
+    r.ch('t');
+    // Pressed, no repeats at all (a terminal whose auto-repeat is off): floats throughout.
+    let floating = enter_at(&mut r, 1500, &[0], KeyEventKind::Press);
+    assert!(floating.iter().all(|(_, f)| *f), "{floating:?}");
+    assert!(r.screen(140, 40).contains("enabling: HELD [press/release]"));
+    // Released: holding at the next cycle.
+    let q = r.app.state().position;
+    enter_at(&mut r, 4, &[0], KeyEventKind::Release);
+    assert_eq!(r.app.state().phase, Phase::Teaching { floating: false });
+    assert!(r.arm.requests().contains(&ArmCommand::ReleaseEnabling));
+    r.arm.set_hand_velocity(Joints::from_element(0.05));
+    r.run(10);
+    assert_eq!(r.app.state().position, q, "moved after the release");
+    assert!(r.log().contains("(press/release)"), "{}", r.log());
+}
+
+#[test]
+fn jog_keys_outside_teach_mode_do_nothing_and_say_why() {
+    let mut r = rig();
+    r.key(KeyCode::Left);
+    r.ch('e');
+    r.key(KeyCode::Right);
+    assert!(r.jogs.lock().unwrap().is_empty(), "the hand moved");
+    assert!(
+        r.log()
+            .contains("jog: the hand moves the arm in teach mode only (t); it is holding"),
+        "{}",
+        r.log()
+    );
+    r.ch('t');
+    r.key(KeyCode::Right);
+    assert_eq!(r.jogs.lock().unwrap().len(), 1);
+}
+
+#[test]
+fn discard_moves_the_last_recording_aside() {
+    let mut r = rig();
+    r.ch('x');
+    assert!(r.log().contains("nothing to discard"), "{}", r.log());
+    r.ch('e');
+    r.ch('t');
+    for _ in 0..2 {
+        r.ch('r');
+        r.run(10);
+        r.ch('r');
+    }
+    assert_eq!(r.app.demonstrations().len(), 2);
+    r.ch('s');
+    assert!(
+        r.log().contains("saved task.toml with 2 demonstrations"),
+        "{}",
+        r.log()
+    );
+    r.ch('x');
+    assert!(
+        r.log().contains(
+            "discarded demo-002.csv (moved to discarded/demo-002.csv); 1 demonstration left"
+        ),
+        "{}",
+        r.log()
+    );
+    assert!(!r.session.join("demo-002.csv").exists());
+    assert!(r.session.join("discarded/demo-002.csv").exists());
+    assert_eq!(r.app.demonstrations().len(), 1);
+    // The next recording takes a new name; discarded again, it keeps both files aside.
+    r.ch('r');
+    r.run(10);
+    r.ch('r');
+    assert!(r.log().contains("recorded demo-003.csv"), "{}", r.log());
+    r.ch('x');
+    r.ch('x');
+    assert!(r.log().contains("discarded demo-001.csv"), "{}", r.log());
+    assert!(r.log().contains("0 demonstrations left"), "{}", r.log());
+    r.ch('x');
+    assert_eq!(r.app.demonstrations().len(), 0);
+    assert!(
+        r.log()
+            .ends_with("nothing to discard: no demonstration recorded or loaded in this session"),
+        "{}",
+        r.log()
+    );
+    let mut aside: Vec<String> = std::fs::read_dir(r.session.join("discarded"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    aside.sort();
+    assert_eq!(aside, ["demo-001.csv", "demo-002.csv", "demo-003.csv"]);
+    // Reloading the session finds none of them.
+    r.ch('o');
+    assert!(r.log().contains("loaded 0 demonstrations"), "{}", r.log());
+}
+
+#[test]
+fn a_demonstration_of_the_task_is_never_discarded() {
+    let task = PathBuf::from(ROOT).join("config/tasks/box3d.toml");
+    let mut r = rig_for(&task);
+    assert_eq!(r.app.demonstrations().len(), 2);
+    r.ch('x');
+    assert_eq!(r.app.demonstrations().len(), 2);
+    assert!(
+        PathBuf::from(ROOT)
+            .join("config/tasks/demos/box3d-2.csv")
+            .exists()
+    );
+    assert!(r.log().contains("nothing to discard"), "{}", r.log());
+}
+
 #[test]
 fn enabling_outside_teach_mode_is_refused_and_logged() {
     let mut r = rig();
@@ -350,7 +522,7 @@ fn learn_shows_the_map_and_aoi_relearns() {
     let d0: f64 = plan.d().data().iter().filter(|d| d.is_finite()).sum();
     assert!(
         r.log()
-            .contains("learned from 1 demonstrations (aoi 0.035, sat 0.50)"),
+            .contains("learned from 1 demonstration (aoi 0.035, sat 0.50)"),
         "{}",
         r.log()
     );
@@ -469,7 +641,7 @@ fn save_writes_a_task_the_planner_loads_and_load_reads_the_session() {
     );
     assert!(
         r.log()
-            .contains("loaded 1 demonstrations (0 from the task, 1 from session)"),
+            .contains("loaded 1 demonstration (0 from the task, 1 from session)"),
         "{}",
         r.log()
     );
@@ -494,7 +666,7 @@ fn load_in_a_session_started_from_its_own_saved_task_counts_each_demonstration_o
     assert!(
         again
             .log()
-            .contains("loaded 1 demonstrations (1 from the task, 0 from session)"),
+            .contains("loaded 1 demonstration (1 from the task, 0 from session)"),
         "{}",
         again.log()
     );

@@ -17,8 +17,12 @@ use arm_stack::ArmStack;
 /// `--iface can0` to drive a real arm, or `--iface vcan0` to drive `marcha sim` on vcan.
 ///
 /// Keys: Space quick stop (always), e enable/disable, t teach, Enter enabling key (hold),
-/// arrows jog the simulated hand, r record, l learn, [ ] aoi, { } sat, p preview, g replay,
-/// + - speed, s/o save/load, ? help, q quit.
+/// arrows jog the simulated hand (in teach mode), r record, x discard the last recording,
+/// l learn, [ ] aoi, { } sat, p preview, g replay, + - speed, s/o save/load, ? help, q quit.
+///
+/// On a terminal with the kitty keyboard protocol (kitty, foot, WezTerm, Ghostty, Alacritty)
+/// the arm floats from the enabling key's press to its release; elsewhere from its first press
+/// through its auto-repeat (see `--repeat-grace`).
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// SocketCAN interface of the arm's bus (for example `can0` or `vcan0`). Without it the
@@ -34,23 +38,24 @@ pub struct Args {
     /// Folder for this session's recordings (`demo-NNN.csv`) and its saved task (`task.toml`).
     #[arg(long, value_name = "DIR", default_value = "marcha-session")]
     pub session: PathBuf,
+    /// On a terminal that reports no key releases: how long, in milliseconds, the enabling
+    /// key counts as held after its first press, waiting for the terminal's auto-repeat. Make
+    /// it longer than the terminal's repeat delay (X11's default is 660 ms).
+    #[arg(long, value_name = "MS", default_value_t = 700)]
+    pub repeat_grace: u64,
 }
 
 /// Loads the task and arm, starts the arm (embedded simulator or `--iface`), and runs the
 /// terminal pendant until the operator quits.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = pendant::Config::load(&args.task, &args.arm, &args.session)
+    let mut config = pendant::Config::load(&args.task, &args.arm, &args.session)
         .context("cannot start the pendant")?;
+    config.repeat_grace = std::time::Duration::from_millis(args.repeat_grace);
     let model = config.model.clone();
     // The embedded stack (see `crate::embedded`) without --iface, SocketCAN with it.
     let ArmStack { arm, sim, clock } = ArmStack::start(args.iface.as_deref(), &config.arm, &model)?;
     let dyn_clock: Arc<dyn Clock> = clock;
-    let sim = sim.map(|handle| -> Box<dyn pendant::SimControls> {
-        Box::new(SimHand {
-            handle,
-            target: None,
-        })
-    });
+    let sim = sim.map(|handle| -> Box<dyn pendant::SimControls> { Box::new(SimHand { handle }) });
     let arm: Arc<dyn driver::Arm> = Arc::new(arm);
     let mut app = pendant::App::new(arm, sim, config).context("cannot start the pendant")?;
     // The arm's time is this wall clock: sample on the driver's recording thread.
@@ -59,35 +64,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The jog keys on the embedded simulator: each press moves the hand's grip point (a
-/// spring-damper on the tool) one step from where it was, or from the tool when it was off.
+/// The jog keys on the embedded simulator: the hand's grip point (a spring-damper on the
+/// tool) lives in the simulator, which grips where the tool is and moves the point a step per
+/// press on its own thread, so no stale copy of it is kept here.
 #[derive(Debug)]
 struct SimHand {
     /// The embedded simulator's handle, which steers its hand.
     handle: sim::SimHandle,
-    /// The grip point last set, m in the arm's root frame; `None` until the first jog.
-    target: Option<[f64; 3]>,
 }
 
 impl pendant::SimControls for SimHand {
+    fn grip(&mut self) {
+        // Only fails when the simulator thread is gone, which the arm's watchdogs report.
+        let _ = self.handle.set_hand_target(HandTarget::Grip);
+    }
+
     fn jog(&mut self, delta: [f64; 3]) -> Result<(), pendant::JogError> {
-        let from = self.target.unwrap_or_else(|| {
-            let p = self.handle.snapshot().tool_position;
-            [p.x, p.y, p.z]
-        });
-        let to = [from[0] + delta[0], from[1] + delta[1], from[2] + delta[2]];
-        let mut point = self.handle.snapshot().tool_position;
-        (point.x, point.y, point.z) = (to[0], to[1], to[2]);
+        let delta = nalgebra::Vector3::new(delta[0], delta[1], delta[2]);
         self.handle
-            .set_hand_target(HandTarget::Hold(point))
-            .map_err(|e| pendant::JogError(e.to_string()))?;
-        self.target = Some(to);
-        Ok(())
+            .set_hand_target(HandTarget::Nudge(delta))
+            .map_err(|e| pendant::JogError(e.to_string()))
     }
 
     fn release(&mut self) {
-        self.target = None;
-        // Only fails when the simulator thread is gone, which the arm's watchdogs report.
         let _ = self.handle.release_hand();
     }
 }
