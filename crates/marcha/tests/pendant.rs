@@ -155,7 +155,7 @@ fn teach_record_learn_and_replay_from_another_pose() {
     t.keys(&["r"]);
     t.wait_for("recorded demo-001.csv", long);
     t.keys(&["l"]);
-    t.wait_for("learned from 1 demonstrations", Duration::from_secs(120));
+    t.wait_for("learned from 1 demonstration (", Duration::from_secs(120));
     // Another pose, right of the box and higher.
     t.keys(&["Up"; 30]);
     t.keys(&["Left"; 20]);
@@ -334,4 +334,220 @@ fn a_pendant_killed_with_sigkill_leaves_its_samples_and_the_next_start_recovers_
     assert!(!part.exists());
     let recovered = std::fs::read_to_string(session.join("demo-001.csv")).unwrap();
     assert_eq!(recovered, text, "a clean kill leaves nothing to trim");
+}
+
+/// Holds Enter as a terminal without key releases reports it: one press, then auto-repeats
+/// from `delay` on at 30 Hz until `until` after the press. Returns when the last repeat was
+/// sent. Each key is sent at its time on the wall clock (send-keys takes a few ms).
+fn hold_enter(t: &Tmux, delay: Duration, until: Duration) -> Instant {
+    let start = Instant::now();
+    let send = || {
+        let ok = Command::new("tmux")
+            .args(["send-keys", "-t", &t.name, "Enter"])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok);
+    };
+    send();
+    let mut last = Instant::now();
+    let mut next = delay;
+    while next <= until {
+        if let Some(wait) = next.checked_sub(start.elapsed()) {
+            std::thread::sleep(wait);
+        }
+        send();
+        last = Instant::now();
+        next += Duration::from_micros(33_333);
+    }
+    last
+}
+
+/// The event log's lines on the screen (inside the ` events ` box), oldest first.
+fn log_lines(screen: &str) -> Vec<String> {
+    screen
+        .lines()
+        .skip_while(|l| !l.contains(" events "))
+        .skip(1)
+        .filter_map(|l| l.strip_prefix('│'))
+        .map(|l| l.trim_end_matches('│').trim().to_owned())
+        .filter(|l| !l.is_empty())
+        .collect()
+}
+
+fn in_teach_mode(tag: &str, dir: &Path, extra: &str) -> Tmux {
+    let session = dir.join("session");
+    let t = Tmux::start(tag, dir, &format!("{} {extra}", args(&session)));
+    let long = Duration::from_secs(30);
+    t.wait_for("disabled", long);
+    t.keys(&["e"]);
+    t.wait_for("holding", long);
+    t.keys(&["t"]);
+    t.wait_for("enabling: released", long);
+    t
+}
+
+/// The real binary in a terminal that reports no key releases (tmux): Enter held with the
+/// auto-repeat starting 600 ms after the press (above the arm's 200 ms enabling timeout)
+/// floats the arm from the press to the last repeat with no hold in between, and the arm
+/// holds within the timeout of the last repeat.
+#[test]
+fn a_held_enter_floats_through_the_auto_repeat_delay_in_a_real_terminal() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = in_teach_mode("repeat", dir.path(), "");
+    assert!(
+        t.screen()
+            .contains("enabling: released (hold Enter) [repeat-timing]"),
+        "tmux reports no key releases: {}",
+        t.screen()
+    );
+    let last = hold_enter(&t, Duration::from_millis(600), Duration::from_millis(2100));
+    let (screen, at) = t.poll_for(
+        "enabling: released",
+        Duration::from_secs(5),
+        Duration::from_millis(5),
+    );
+    let hold = at.duration_since(last);
+    let log = log_lines(&screen);
+    eprintln!(
+        "held {hold:?} after the last repeat; the log:\n{}",
+        log.join("\n")
+    );
+    // Floated once, then let go once: no hold between the press and the last repeat.
+    let float = log
+        .iter()
+        .rposition(|l| l.contains("arm teaching (floating)"))
+        .expect("floated");
+    let after: Vec<&String> = log[float + 1..].iter().collect();
+    assert_eq!(after.len(), 2, "{after:?}");
+    assert!(
+        after.iter().any(|l| l.contains("arm teaching (holding")),
+        "{after:?}"
+    );
+    let let_go = after
+        .iter()
+        .find_map(|l| l.split("enabling key let go after ").nth(1))
+        .expect("let go");
+    let held: f64 = let_go.split(' ').next().unwrap().parse().unwrap();
+    assert!(held > 2.1, "held {held} s of the 2.1 s");
+    assert!(
+        !log[..float]
+            .iter()
+            .any(|l| l.contains("enabling key let go")),
+        "let go before: {log:?}"
+    );
+    // The teach timeout (200 ms) past the last repeat, plus the screen's frame and tmux's
+    // capture (measured: 0.22 to 0.25 s).
+    assert!(
+        hold < Duration::from_millis(400),
+        "held {hold:?} after the last repeat"
+    );
+    t.keys(&["q"]);
+    t.wait_for("EXIT=0", Duration::from_secs(30));
+}
+
+/// The same keys with a grace below the terminal's repeat delay: the arm drops into hold
+/// between the press and the first repeat, which is what the test above would see without
+/// the grace (and shows that it can see it).
+#[test]
+fn with_a_grace_below_the_repeat_delay_the_arm_drops_into_hold_before_the_first_repeat() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = in_teach_mode("short-grace", dir.path(), "--repeat-grace 150");
+    hold_enter(&t, Duration::from_millis(600), Duration::from_millis(1200));
+    // The second float ends 200 ms past the last repeat.
+    std::thread::sleep(Duration::from_millis(600));
+    let screen = t.screen();
+    let log = log_lines(&screen);
+    eprintln!("{}", log.join("\n"));
+    assert!(
+        log.iter()
+            .any(|l| l.contains("enabling key let go after 0.1")),
+        "{log:?}"
+    );
+    assert!(
+        log.iter()
+            .filter(|l| l.contains("arm teaching (floating)"))
+            .count()
+            >= 2,
+        "{log:?}"
+    );
+    t.keys(&["q"]);
+    t.wait_for("EXIT=0", Duration::from_secs(30));
+}
+
+/// `x +0.4900 m   y +0.1000 m   z +0.4300 m` on the tool panel.
+fn shown_tool(screen: &str) -> [f64; 3] {
+    let line = screen
+        .lines()
+        .find(|l| l.contains(" m   y ") && l.contains(" m   z "))
+        .unwrap();
+    let mut out = [0.0; 3];
+    for (i, name) in ["x ", "y ", "z "].iter().enumerate() {
+        let rest = line.split(*name).nth(1).unwrap();
+        out[i] = rest.split(' ').next().unwrap().parse().unwrap();
+    }
+    out
+}
+
+/// The jog keys pressed while the arm is disabled, then holding, move nothing and say why;
+/// in teach mode the hand takes hold where the tool is, so the arm floats without a jerk
+/// and records from where it was.
+#[test]
+fn jogging_before_teach_neither_moves_the_hand_nor_yanks_the_arm_when_teach_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let session = dir.path().join("session");
+    let t = Tmux::start("hand", dir.path(), &args(&session));
+    let long = Duration::from_secs(30);
+    t.wait_for("disabled", long);
+    t.keys(&["Left"; 20]);
+    t.wait_for(
+        "jog: the hand moves the arm in teach mode only (t); it is disabled",
+        long,
+    );
+    let before = shown_tool(&t.screen());
+    t.keys(&["e"]);
+    t.wait_for("holding", long);
+    t.keys(&["Up"; 5]);
+    t.wait_for("it is holding", long);
+    t.keys(&["t"]);
+    t.wait_for("enabling: released", long);
+    t.keys(&["r"]);
+    t.wait_for("REC demo-001.csv", long);
+    // Float for two seconds with the hand on the tool.
+    hold_enter(&t, Duration::from_millis(500), Duration::from_millis(2000));
+    t.wait_for("enabling: released", long);
+    t.keys(&["r"]);
+    let screen = t.wait_for("recorded demo-001.csv", long);
+    assert!(!screen.contains("QUICK STOP:"), "{screen}");
+    t.keys(&["q"]);
+    t.wait_for("EXIT=0", long);
+
+    let text = std::fs::read_to_string(session.join("demo-001.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert!(rows.len() > 50, "{} rows", rows.len());
+    let fastest = rows
+        .windows(2)
+        .flat_map(|w| (1..=6).map(move |j| ((w[1][j] - w[0][j]) / (w[1][0] - w[0][0])).abs()))
+        .fold(0.0, f64::max);
+    let first = &rows[0];
+    let moved = ((first[7] - before[0]).powi(2)
+        + (first[8] - before[1]).powi(2)
+        + (first[9] - before[2]).powi(2))
+    .sqrt();
+    let drift = rows
+        .iter()
+        .map(|r| ((r[7] - first[7]).powi(2) + (r[9] - first[9]).powi(2)).sqrt())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "fastest joint {fastest:.4} rad/s; the tool {moved:.2e} m from where it was before \
+         teach, drifting {drift:.2e} m while floating"
+    );
+    // A hand 10 cm off yanked q4 to 4.36 rad/s and quick-stopped the arm.
+    assert!(fastest < 0.05, "a joint reached {fastest} rad/s");
+    assert!(moved < 1e-3, "the tool started {moved} m from where it was");
+    assert!(drift < 2e-3, "the tool drifted {drift} m");
 }
