@@ -39,7 +39,7 @@ pub struct ConformanceError {
 pub type Check = fn(&mut dyn Rig) -> Result<(), String>;
 
 /// Every check, by name.
-pub const CHECKS: [(&str, Check); 10] = [
+pub const CHECKS: [(&str, Check); 11] = [
     ("ids increase in the order requests are made", ids_increase),
     (
         "an admitted request is the one in effect",
@@ -67,6 +67,10 @@ pub const CHECKS: [(&str, Check); 10] = [
     (
         "enable is refused until every joint is referenced",
         referenced_before_enable,
+    ),
+    (
+        "a released enabling key holds at once",
+        release_enabling_holds,
     ),
 ];
 
@@ -298,6 +302,7 @@ fn moot_is_not_refused(rig: &mut dyn Rig) -> Result<(), String> {
     holding(rig)?;
     request(rig.arm().enable(), "enable while holding")?;
     request(rig.arm().refresh_enabling(), "refresh outside teach")?;
+    request(rig.arm().release_enabling(), "release outside teach")?;
     request(rig.arm().fault_reset(), "reset with nothing to reset")?;
     for _ in 0..3 {
         rig.cycle();
@@ -334,4 +339,25 @@ fn referenced_before_enable(rig: &mut dyn Rig) -> Result<(), String> {
     let id = request(rig.arm().enable(), "enable after homing")?;
     let s = settle(rig, "enable after homing", |s| s.phase == Phase::Holding)?;
     expect("request in effect", s.request, Some(id))
+}
+
+fn release_enabling_holds(rig: &mut dyn Rig) -> Result<(), String> {
+    holding(rig)?;
+    // A timeout no test outlasts: only the release can end the float.
+    let params = TeachParams {
+        enabling_timeout: Duration::from_secs(3600),
+        ..TeachParams::default()
+    };
+    let teach = request(rig.arm().teach(params), "teach")?;
+    request(rig.arm().refresh_enabling(), "refresh")?;
+    settle(rig, "float", |s| {
+        s.phase == Phase::Teaching { floating: true }
+    })?;
+    request(rig.arm().release_enabling(), "release")?;
+    // Taken at the next cycle, published by the one after at the latest.
+    rig.cycle();
+    rig.cycle();
+    let s = rig.arm().state();
+    expect("phase", s.phase, Phase::Teaching { floating: false })?;
+    expect("request in effect", s.request, Some(teach))
 }
