@@ -247,6 +247,11 @@ pub enum Problem {
     /// FM Learning on a task whose `learning.demonstrations` is empty.
     #[error("no demonstrations to learn from")]
     NoDemonstrations,
+    /// `learning.forget` below 1 with `method = "paper"`.
+    #[error(
+        "forgetting needs method = \"flow\": the paper's map merges the demonstrations into one region and has no weight per demonstration"
+    )]
+    NeedsFlow,
 }
 
 /// What can go wrong once the inputs are valid.

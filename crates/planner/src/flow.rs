@@ -36,7 +36,7 @@ use crate::filter::{gaussian, paste, sub_box};
 use crate::fm2::Environment;
 use crate::learn::{Learned, Stage, marked_box};
 use crate::space::{MAX_DIM, Space};
-use crate::task::LearningParams;
+use crate::task::{FORGOTTEN, LearningParams};
 
 /// The tube profile: 1 up to `aoi`, half a cosine down to 0 at `2 aoi`.
 fn profile(d: f64, aoi: f64) -> f64 {
@@ -49,24 +49,39 @@ fn profile(d: f64, aoi: f64) -> f64 {
     }
 }
 
-/// Per demonstrated cell: the length-weighted sums of `t tᵀ` (packed) and of `t` (after
-/// it), and the total length.
+/// Per demonstrated cell: the weighted sums of `t tᵀ` (packed) and of `t` (after it), each
+/// segment weighted by its length times its demonstration's weight, their total weight, and
+/// the largest weight of a demonstration through the cell.
 struct Directions {
     n: usize,
-    cells: HashMap<usize, (Vec<f64>, f64)>,
+    cells: HashMap<usize, Cell>,
+}
+
+/// One demonstrated cell of [`Directions`].
+struct Cell {
+    sums: Vec<f64>,
+    total: f64,
+    weight: f64,
 }
 
 impl Directions {
     /// Joins consecutive points by their segments, sampled every quarter of the smallest
     /// cell; each free cell a sample falls in gets the segment's direction, weighted by the
-    /// sample's share of the segment's length. The first point of each demonstration is
-    /// marked even when its demonstration does not move.
-    fn of(space: &Space, blocked: &Grid<bool>, demos: &[Demonstration]) -> Directions {
+    /// sample's share of the segment's length times the demonstration's weight (`weights`,
+    /// one per demonstration). The first point of each demonstration is marked even when its
+    /// demonstration does not move; a forgotten demonstration (weight below
+    /// [`FORGOTTEN`]) marks nothing.
+    fn of(
+        space: &Space,
+        blocked: &Grid<bool>,
+        demos: &[Demonstration],
+        weights: &[f64],
+    ) -> Directions {
         let n = space.ndim();
         let k = packed_len(n);
         let strides = space.strides();
-        let mut cells: HashMap<usize, (Vec<f64>, f64)> = HashMap::new();
-        let mut add = |x: &[f64], t: &[f64], len: f64| {
+        let mut cells: HashMap<usize, Cell> = HashMap::new();
+        let mut add = |x: &[f64], t: &[f64], len: f64, weight: f64| {
             let Some(c) = space.cell_of(x) else {
                 return;
             };
@@ -74,17 +89,26 @@ impl Directions {
             if blocked.data()[flat] {
                 return;
             }
-            let e = cells.entry(flat).or_insert_with(|| (vec![0.0; k + n], 0.0));
+            let e = cells.entry(flat).or_insert_with(|| Cell {
+                sums: vec![0.0; k + n],
+                total: 0.0,
+                weight: 0.0,
+            });
+            let w = len * weight;
             for i in 0..n {
                 for j in i..n {
-                    e.0[packed(n, i, j)] += len * t[i] * t[j];
+                    e.sums[packed(n, i, j)] += w * t[i] * t[j];
                 }
-                e.0[k + i] += len * t[i];
+                e.sums[k + i] += w * t[i];
             }
-            e.1 += len;
+            e.total += w;
+            e.weight = e.weight.max(weight);
         };
-        for demo in demos {
-            add(demo.first(), &[0.0; MAX_DIM][..n], 0.0);
+        for (demo, &weight) in demos.iter().zip(weights) {
+            if weight < FORGOTTEN {
+                continue;
+            }
+            add(demo.first(), &[0.0; MAX_DIM][..n], 0.0, weight);
             for (p, q) in demo.points().zip(demo.points().skip(1)) {
                 let len = crate::path::distance(p, q);
                 if len.is_nan() || len <= 0.0 {
@@ -102,11 +126,16 @@ impl Directions {
                     for a in 0..n {
                         x[a] = p[a] + f * (q[a] - p[a]);
                     }
-                    add(&x[..n], &t[..n], share);
+                    add(&x[..n], &t[..n], share, weight);
                 }
             }
         }
         Directions { n, cells }
+    }
+
+    /// The largest weight of a demonstration through a demonstrated cell (0 elsewhere).
+    fn weight(&self, flat: usize) -> f64 {
+        self.cells.get(&flat).map_or(0.0, |c| c.weight)
     }
 
     /// `T` of a demonstrated cell: the mean direction matrix (trace 1), or `I / n` where no
@@ -115,9 +144,9 @@ impl Directions {
         let n = self.n;
         out.fill(0.0);
         match self.cells.get(&flat) {
-            Some((sum, len)) if *len > 0.0 => {
-                for (o, s) in out.iter_mut().zip(sum) {
-                    *o = s / len;
+            Some(c) if c.total > 0.0 => {
+                for (o, s) in out.iter_mut().zip(&c.sums) {
+                    *o = s / c.total;
                 }
             }
             _ => {
@@ -133,11 +162,11 @@ impl Directions {
     fn heading(&self, flat: usize, out: &mut [f64]) {
         let k = packed_len(self.n);
         out.fill(0.0);
-        if let Some((sum, len)) = self.cells.get(&flat)
-            && *len > 0.0
+        if let Some(c) = self.cells.get(&flat)
+            && c.total > 0.0
         {
-            for (o, s) in out.iter_mut().zip(&sum[k..]) {
-                *o = s / len;
+            for (o, s) in out.iter_mut().zip(&c.sums[k..]) {
+                *o = s / c.total;
             }
         }
     }
@@ -164,7 +193,8 @@ pub(crate) fn learn(
 
     let total: usize = demos.iter().map(|d| d.len().saturating_sub(1)).sum();
     progress(Stage::Connect { done: 0, total });
-    let directions = Directions::of(space, blocked, demos);
+    let weights = params.weights(demos.len());
+    let directions = Directions::of(space, blocked, demos, &weights);
     let mut wp = space.grid(false)?;
     for &flat in directions.cells.keys() {
         wp.data_mut()[flat] = true;
@@ -188,7 +218,16 @@ pub(crate) fn learn(
             .map(|a| ((l / local_strides[a]) % local_shape[a] + lo[a]) * strides[a])
             .sum()
     };
-    let mut tube = dist.map(|&d| (1.0 - sat) * profile(d, aoi));
+    // The tube's height is the weight of its nearest demonstrated cell: a demonstration
+    // weighted down by forgetting is a slower lane, in proportion.
+    let mut tube = dist.clone();
+    for (l, v) in tube.data_mut().iter_mut().enumerate() {
+        let weight = match near_local.get(l) {
+            Some(&g) if g != usize::MAX => directions.weight(global(g)),
+            _ => 0.0,
+        };
+        *v = (1.0 - sat) * profile(*v, aoi) * weight;
+    }
     if params.smoothing > 0.0 {
         progress(Stage::Smooth);
         gaussian(&mut tube, params.smoothing);
@@ -252,7 +291,9 @@ pub(crate) fn learn(
             let agree = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
             if agree > 0.0 && metric.raise(f, &u[..n], &mut raised[..n]) {
                 let dual: f64 = (0..n).map(|a| u[a] * raised[a]).sum::<f64>().sqrt();
-                let c = DRIFT * agree / dual;
+                // Forgetting weighs the drift down with the tube: an old demonstration's
+                // pull must not outlast its lane.
+                let c = DRIFT * agree * directions.weight(near) / dual;
                 for v in u.iter_mut().take(n) {
                     *v *= c;
                 }

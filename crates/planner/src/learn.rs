@@ -513,6 +513,7 @@ mod tests {
             connect: Connect::Straight,
             method: Method::Paper,
             across: 1.0,
+            forget: 1.0,
         }
     }
 

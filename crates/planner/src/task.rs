@@ -95,6 +95,24 @@ pub struct LearningParams {
     /// `flow` only: speed across the demonstrated direction over the speed along it, in
     /// (0, 1] (`learning.across`; 1 makes the map isotropic).
     pub across: f64,
+    /// `flow` only: the forgetting factor in (0, 1] (`learning.forget`, default 1, nothing
+    /// forgotten). Demonstrations are in the order taught, oldest first; each one taught after
+    /// a demonstration multiplies its weight by `forget` ([`LearningParams::weights`]).
+    pub forget: f64,
+}
+
+/// A demonstration whose weight has fallen below this is forgotten: it no longer marks the
+/// map at all.
+pub const FORGOTTEN: f64 = 1e-3;
+
+impl LearningParams {
+    /// The weight of each of `n` demonstrations, oldest first: the newest weighs 1, the one
+    /// before it `forget`, then `forget²`, and so on. All 1 when `forget` is 1.
+    pub fn weights(&self, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|i| self.forget.powi((n - 1 - i).min(i32::MAX as usize) as i32))
+            .collect()
+    }
 }
 
 /// How gradient descent walks D.
@@ -205,7 +223,9 @@ impl Task {
         raw.check(&at, base, containment)
     }
 
-    /// The goal: the task's `goal`, or else the mean of the demonstrations' last points.
+    /// The goal: the task's `goal`, or else the mean of the demonstrations' last points,
+    /// weighted by their [`LearningParams::weights`] (a retaught goal moves with the new
+    /// demonstrations).
     pub fn goal(&self) -> Option<(Vec<f64>, GoalSource)> {
         if let Some(g) = &self.explicit_goal {
             return Some((g.clone(), GoalSource::Task));
@@ -213,15 +233,20 @@ impl Task {
         if self.demonstrations.is_empty() {
             return None;
         }
+        let weights = match &self.learning {
+            Some(l) => l.weights(self.demonstrations.len()),
+            None => vec![1.0; self.demonstrations.len()],
+        };
         let n = self.space.ndim();
         let mut mean = vec![0.0; n];
-        for d in &self.demonstrations {
+        let mut total = 0.0;
+        for (d, &w) in self.demonstrations.iter().zip(&weights) {
             for (m, v) in mean.iter_mut().zip(d.last()) {
-                *m += v;
+                *m += w * v;
             }
+            total += w;
         }
-        let k = self.demonstrations.len() as f64;
-        mean.iter_mut().for_each(|m| *m /= k);
+        mean.iter_mut().for_each(|m| *m /= total);
         Some((mean, GoalSource::MeanOfDemonstrations))
     }
 
@@ -553,6 +578,7 @@ struct RawLearning {
     connect: Option<Connect>,
     method: Option<Method>,
     across: Option<Spanned<Num>>,
+    forget: Option<Spanned<Num>>,
     demonstrations: Option<Spanned<Vec<Spanned<String>>>>,
 }
 
@@ -726,6 +752,19 @@ impl RawTask {
                     Some(v) => at.unit_interval(v, "learning.across")?,
                     None => DEFAULT_ACROSS,
                 };
+                let method = l.method.unwrap_or_default();
+                let forget = match &l.forget {
+                    Some(v) => {
+                        let forget = at.unit_interval(v, "learning.forget")?;
+                        if forget < 1.0 && method == Method::Paper {
+                            // The paper's map merges the areas of influence into one
+                            // binary region: it has no weight per demonstration to lower.
+                            return Err(at.err(v.span(), "learning.forget", Problem::NeedsFlow));
+                        }
+                        forget
+                    }
+                    None => 1.0,
+                };
                 if let Some(list) = &l.demonstrations {
                     demos_line = at.line(list.span().start);
                     for (i, name) in list.get_ref().iter().enumerate() {
@@ -749,8 +788,9 @@ impl RawTask {
                     sat,
                     smoothing,
                     connect: l.connect.unwrap_or(Connect::Fm2),
-                    method: l.method.unwrap_or_default(),
+                    method,
                     across,
+                    forget,
                 })
             }
         };

@@ -142,6 +142,7 @@ mod tests {
             connect: crate::task::Connect::Fm2,
             method: crate::task::Method::Flow,
             across: crate::task::DEFAULT_ACROSS,
+            forget: 1.0,
         }
     }
 

@@ -222,9 +222,14 @@ fn stability_on_random_maps_every_reachable_start_reaches_the_goal() {
             },
             method: Method::Paper,
             across: rng.uniform(0.05, 1.0),
+            forget: 1.0,
         };
         let paper = learn(&env, &demos, &params, &mut |_| {}).unwrap();
         params.method = Method::Flow;
+        // Demonstrations weighted down by forgetting keep the guarantee.
+        if rng.next().is_multiple_of(2) {
+            params.forget = rng.uniform(0.05, 1.0);
+        }
         let flow = learn(&env, &demos, &params, &mut |_| {}).unwrap();
         assert!(flow.metric.is_some() && paper.metric.is_none());
         let h = 1.0 / cells as f64;
@@ -399,6 +404,7 @@ fn flow_follows_the_demonstrated_way_round_a_loop_whose_ends_are_close() {
         connect: Connect::Straight,
         method: Method::Flow,
         across: planner::task::DEFAULT_ACROSS,
+        forget: 1.0,
     };
     let learned = learn(&env, &demos, &params, &mut |_| {}).unwrap();
     let plan = Plan::learned(&space, &learned, &goal).unwrap();

@@ -50,7 +50,7 @@ fn run(task: &Task) -> Result<(), PlanError> {
 fn broken_task_files_name_file_line_and_field() {
     check(
         "unknown-key.toml",
-        "tests/data/unknown-key.toml:8: learning.aio: unknown field `aio`, expected one of `aoi`, `sat`, `smoothing`, `connect`, `method`, `across`, `demonstrations`",
+        "tests/data/unknown-key.toml:8: learning.aio: unknown field `aio`, expected one of `aoi`, `sat`, `smoothing`, `connect`, `method`, `across`, `forget`, `demonstrations`",
     );
     check(
         "aoi-negative.toml",
@@ -59,6 +59,14 @@ fn broken_task_files_name_file_line_and_field() {
     check(
         "sat-range.toml",
         "tests/data/sat-range.toml:9: learning.sat: must be in (0, 1], got 1.5",
+    );
+    check(
+        "forget-range.toml",
+        "tests/data/forget-range.toml:9: learning.forget: must be in (0, 1], got 0",
+    );
+    check(
+        "forget-paper.toml",
+        "tests/data/forget-paper.toml:10: learning.forget: forgetting needs method = \"flow\": the paper's map merges the demonstrations into one region and has no weight per demonstration",
     );
     check(
         "goal-length.toml",
