@@ -59,6 +59,9 @@ pub enum Action {
     Aoi(i32),
     /// Change the saturation by this many hundredths.
     Sat(i32),
+    /// Change the forgetting factor (`learning.forget`, the `flow` learner) by this many
+    /// tenths, kept in 0.1 to 1.
+    Forget(i32),
     /// Path from the current pose.
     Preview,
     /// Path from the current pose, streamed to the arm.
@@ -88,6 +91,7 @@ pub const KEYS: &[(&str, &str)] = &[
     ("l", "learn (FM Learning)"),
     ("[ ]", "aoi -/+ 5 mm (relearns)"),
     ("{ }", "sat -/+ 0.05 (relearns)"),
+    ("( )", "forget -/+ 0.1 (old demos weigh less)"),
     ("p", "preview path from here"),
     ("g", "replay from here"),
     ("+ -", "speed override +/- 10 %"),
@@ -122,6 +126,8 @@ pub fn action_for(key: &KeyEvent) -> Option<Action> {
         KeyCode::Char('[') => Action::Aoi(-5),
         KeyCode::Char(']') => Action::Aoi(5),
         KeyCode::Char('{') => Action::Sat(-5),
+        KeyCode::Char('(') => Action::Forget(-1),
+        KeyCode::Char(')') => Action::Forget(1),
         KeyCode::Char('}') => Action::Sat(5),
         KeyCode::Char('p') => Action::Preview,
         KeyCode::Char('g') => Action::Replay,
@@ -536,8 +542,17 @@ impl App {
                 if self.worker.busy() == 0 {
                     self.learning_pending = false;
                 }
+                let forgetting = if params.forget < 1.0 {
+                    format!(
+                        ", forget {:.1}: weights {}",
+                        params.forget,
+                        weights_text(&params.weights(demos))
+                    )
+                } else {
+                    String::new()
+                };
                 self.info(format!(
-                    "learned from {} (aoi {:.3}, sat {:.2})",
+                    "learned from {} (aoi {:.3}, sat {:.2}{forgetting})",
                     count(demos, "demonstration"),
                     params.aoi,
                     params.sat
@@ -681,6 +696,25 @@ impl App {
                 let sat = (self.learning.sat + f64::from(hundredths) * 0.01).clamp(0.05, 1.0);
                 self.learning.sat = sat;
                 self.info(format!("sat {sat:.2}"));
+                self.relearn();
+            }
+            Action::Forget(tenths) => {
+                if self.learning.method == planner::Method::Paper {
+                    self.log(
+                        Level::Warn,
+                        "forget: the paper's learner has no weight per demonstration \
+                         (learning.method = \"flow\" has)"
+                            .to_owned(),
+                    );
+                    return;
+                }
+                let forget = self.learning.forget + f64::from(tenths) * 0.1;
+                let forget = ((forget * 10.0).round() / 10.0).clamp(0.1, 1.0);
+                self.learning.forget = forget;
+                self.info(format!(
+                    "forget {forget:.1}: weights {}",
+                    weights_text(&self.learning.weights(self.demos.len()))
+                ));
                 self.relearn();
             }
             Action::Preview => self.preview(false),
@@ -1014,6 +1048,28 @@ pub(crate) fn count<N: std::fmt::Display + PartialEq + From<u8>>(n: N, noun: &st
     } else {
         format!("{n} {noun}s")
     }
+}
+
+/// Demonstration weights, oldest first, as the screen shows them: two decimals each, the
+/// forgotten ones (below [`planner::task::FORGOTTEN`]) as `-`, and at most the newest eight
+/// after an ellipsis.
+pub(crate) fn weights_text(weights: &[f64]) -> String {
+    const SHOWN: usize = 8;
+    let skip = weights.len().saturating_sub(SHOWN);
+    let mut parts: Vec<String> = weights[skip..]
+        .iter()
+        .map(|&w| {
+            if w < planner::task::FORGOTTEN {
+                "-".to_owned()
+            } else {
+                format!("{w:.2}")
+            }
+        })
+        .collect();
+    if skip > 0 {
+        parts.insert(0, "…".to_owned());
+    }
+    parts.join(" ")
 }
 
 fn file_name(p: &FsPath) -> String {

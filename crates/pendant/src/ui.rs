@@ -103,12 +103,15 @@ impl App {
             ));
         }
         spans.push(Span::raw(format!(
-            "  demos {}  aoi {:.3}  sat {:.2}  speed {:.0} %",
+            "  demos {}  aoi {:.3}  sat {:.2}",
             self.demos.len(),
             self.learning.aoi,
             self.learning.sat,
-            self.speed * 100.0
         )));
+        if self.learning.forget < 1.0 {
+            spans.push(Span::raw(format!("  forget {:.1}", self.learning.forget)));
+        }
+        spans.push(Span::raw(format!("  speed {:.0} %", self.speed * 100.0)));
         if self.learning_pending {
             spans.push(Span::styled("  learning…", Style::new().yellow()));
         }
@@ -190,6 +193,12 @@ impl App {
                 "the tool is outside the task's space",
                 Style::new().yellow(),
             ));
+        }
+        if self.learning.forget < 1.0 && !self.demos.is_empty() {
+            lines.push(Line::from(format!(
+                "demo weights, oldest first: {}",
+                crate::app::weights_text(&self.learning.weights(self.demos.len()))
+            )));
         }
         Paragraph::new(lines)
             .block(Block::bordered().title(" tool "))
@@ -307,8 +316,17 @@ impl App {
                     }
                 }
                 ctx.layer();
-                for d in &self.demos {
-                    polyline(ctx, d.points(), &xy, Color::Yellow);
+                // Older demonstrations fade as forgetting weighs them down.
+                let weights = self.learning.weights(self.demos.len());
+                for (d, &w) in self.demos.iter().zip(&weights) {
+                    let color = if w >= 0.5 {
+                        Color::Yellow
+                    } else if w >= 0.1 {
+                        Color::Rgb(150, 130, 0)
+                    } else {
+                        Color::DarkGray
+                    };
+                    polyline(ctx, d.points(), &xy, color);
                 }
                 if let Some(p) = &self.learned_path {
                     draw_path(ctx, p, &xy, Color::Cyan);

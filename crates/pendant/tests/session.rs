@@ -548,6 +548,56 @@ fn learn_shows_the_map_and_aoi_relearns() {
 }
 
 #[test]
+fn forgetting_weighs_older_demonstrations_down_and_shows_the_weights() {
+    let mut r = rig();
+    let first = record_demo(&mut r);
+    // A second demonstration of the session, as if recorded later.
+    std::fs::copy(&first, r.session.join("demo-002.csv")).unwrap();
+    r.ch('o');
+    assert_eq!(r.app.demonstrations().len(), 2, "{}", r.log());
+    assert!(
+        !r.screen(140, 40).contains("forget"),
+        "no forgetting by default"
+    );
+    for _ in 0..5 {
+        r.ch('(');
+    }
+    assert!((r.app.learning().forget - 0.5).abs() < 1e-12);
+    assert!(
+        r.log().contains("forget 0.5: weights 0.50 1.00"),
+        "{}",
+        r.log()
+    );
+    assert!(r.app.settle(Duration::from_secs(60)));
+    assert!(
+        r.log().contains(
+            "learned from 2 demonstrations (aoi 0.035, sat 0.50, forget 0.5: weights 0.50 1.00)"
+        ),
+        "{}",
+        r.log()
+    );
+    let screen = r.screen(140, 40);
+    assert!(screen.contains("forget 0.5"), "{screen}");
+    assert!(
+        screen.contains("demo weights, oldest first: 0.50 1.00"),
+        "{screen}"
+    );
+    // Kept in 0.1 to 1.
+    for _ in 0..9 {
+        r.ch('(');
+    }
+    assert!((r.app.learning().forget - 0.1).abs() < 1e-12);
+    for _ in 0..4 {
+        r.ch(')');
+    }
+    assert!(r.app.settle(Duration::from_secs(60)));
+    // Saved with the task, and the planner reads it back.
+    r.ch('s');
+    let task = planner::Task::load(&r.session.join("task.toml")).unwrap();
+    assert!((task.learning.as_ref().unwrap().forget - 0.5).abs() < 1e-12);
+}
+
+#[test]
 fn learning_without_demonstrations_says_so() {
     let mut r = rig();
     r.ch('l');

@@ -16,6 +16,9 @@
 //!   CPU time (Linux `/proc/thread-self/schedstat`) instead of the wall clock: on a machine
 //!   shared with other work the wall time grows with the load, the CPU time much less, so
 //!   this is the figure to compare side by side there.
+//! - `relearn_cpu/*`: learning again after one more demonstration (with `learning.forget`
+//!   0.5), as the pendant does it (the first wave kept from the last learn) beside from
+//!   scratch (the first wave again), on `fig10.toml` and `box3d.toml`, in CPU time.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -173,6 +176,44 @@ fn paper_cpu(c: &mut Criterion<ThreadCpu>) {
     g.finish();
 }
 
+fn relearn_cpu(c: &mut Criterion<ThreadCpu>) {
+    let mut g = c.benchmark_group("relearn_cpu");
+    for name in ["fig10.toml", "box3d.toml"] {
+        let mut task = task(name);
+        if let Some(l) = task.learning.as_mut() {
+            l.forget = 0.5;
+        }
+        // One more demonstration: the last one shown again.
+        let again = task.demonstrations[task.demonstrations.len() - 1].clone();
+        task.demonstrations.push(again);
+        let env = Environment::from_task(&task).unwrap();
+        g.bench_function(format!("{name}/first_wave_kept"), |b| {
+            b.iter(|| {
+                black_box(
+                    planner::learn_task(&task, &env, &mut |_| {})
+                        .unwrap()
+                        .1
+                        .d()
+                        .len(),
+                )
+            })
+        });
+        g.bench_function(format!("{name}/from_scratch"), |b| {
+            b.iter(|| {
+                let env = Environment::from_task(&task).unwrap();
+                black_box(
+                    planner::learn_task(&task, &env, &mut |_| {})
+                        .unwrap()
+                        .1
+                        .d()
+                        .len(),
+                )
+            })
+        });
+    }
+    g.finish();
+}
+
 fn big(c: &mut Criterion) {
     let names = vec!["x".to_string(), "y".to_string()];
     let space = Space::new(&names, &[0.0, 0.0], &[2.0, 2.0], &[0.001]).unwrap();
@@ -225,6 +266,6 @@ criterion_group! {
         .sample_size(20)
         .warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(3));
-    targets = paper_cpu
+    targets = paper_cpu, relearn_cpu
 }
 criterion_main!(benches, cpu, fine_maps);

@@ -54,8 +54,8 @@ impl TaskEdit {
         })
     }
 
-    /// Sets `[learning]`'s `aoi`, `sat` and `demonstrations` (adding the table, or a key, when
-    /// missing). A demonstration in `folder`, where the saved file will sit, is listed by its
+    /// Sets `[learning]`'s `aoi`, `sat`, `forget` (only when below 1 or already written) and
+    /// `demonstrations` (adding the table, or a key, when missing). A demonstration in `folder`, where the saved file will sit, is listed by its
     /// file name; one elsewhere by its full path, since the file's relative paths are read
     /// from its own folder. A value keeps the comment written after it.
     pub fn set_learning(
@@ -81,6 +81,9 @@ impl TaskEdit {
         };
         set(table, "aoi", Value::from(learning.aoi));
         set(table, "sat", Value::from(learning.sat));
+        if learning.forget < 1.0 || table.contains_key("forget") {
+            set(table, "forget", Value::from(learning.forget));
+        }
         set(table, "demonstrations", Value::Array(list));
     }
 
@@ -182,6 +185,54 @@ mod tests {
             "goal = [1, 2] # g\n",
             &[],
             "goal = [1, 2] # g\n\n[learning]\naoi = 0.04\nsat = 0.6\ndemonstrations = []\n",
+        );
+    }
+
+    #[test]
+    fn forget_is_written_only_when_it_forgets_or_was_written() {
+        let with = |text: &str, forget: f64| {
+            let mut e = TaskEdit::parse(text, Path::new("t.toml")).unwrap();
+            let params = LearningParams {
+                forget,
+                ..learning(0.04, 0.6)
+            };
+            e.set_learning(&params, &[], Path::new("/s"));
+            e.text()
+        };
+        assert!(
+            !with(
+                "[learning]
+",
+                1.0
+            )
+            .contains("forget")
+        );
+        assert_eq!(
+            with(
+                "[learning]
+",
+                0.5
+            ),
+            "[learning]
+aoi = 0.04
+sat = 0.6
+forget = 0.5
+demonstrations = []
+"
+        );
+        assert_eq!(
+            with(
+                "[learning]
+forget = 0.5 # retaught
+",
+                1.0
+            ),
+            "[learning]
+forget = 1.0 # retaught
+aoi = 0.04
+sat = 0.6
+demonstrations = []
+"
         );
     }
 
