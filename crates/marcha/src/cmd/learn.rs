@@ -123,6 +123,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             l.connect,
             u = task.space.unit()
         );
+        if l.forget < 1.0 {
+            let weights = l.weights(task.demonstrations.len());
+            println!("forget    {} (weights, oldest first):", l.forget);
+            for (d, w) in task.demonstrations.iter().zip(weights) {
+                let forgotten = if w < planner::task::FORGOTTEN {
+                    "  (forgotten)"
+                } else {
+                    ""
+                };
+                println!("  {w:.4}  {}{forgotten}", d.file.display());
+            }
+        }
     }
     println!("first wave    {}", ms(t_first));
     println!("second wave   {}", ms(t_second));
