@@ -5,18 +5,25 @@
 //! coordinates and the tool's orientation for a Cartesian space, the other joints for a joint
 //! space. The paper teaches in the end effector's XZ plane: `["x", "z"]`.
 
-use nalgebra::{Isometry3, Translation3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 use crate::JointVector;
 use crate::ik::{AxisMask, IkError, IkOptions, IkTarget};
 use crate::model::{ArmModel, LimitViolation};
 
-/// The columns the recorder writes for an arm with `dof` joints: `t, q1..q<dof>, x, y, z`
-/// (seconds, radians, metres of the tool origin in the root frame).
+/// The columns of the tool's orientation in a recorded demonstration: the unit quaternion
+/// `w + x i + y j + z k` of the tool frame's rotation in the root frame, scalar first. Named
+/// `o*` so that they never read as joints (`q1`..) or as the tool position (`x, y, z`).
+pub const ORIENTATION_COLUMNS: [&str; 4] = ["ow", "ox", "oy", "oz"];
+
+/// The columns the recorder writes for an arm with `dof` joints:
+/// `t, q1..q<dof>, x, y, z, ow, ox, oy, oz` (seconds, radians, metres of the tool origin in
+/// the root frame, the tool's orientation as [`ORIENTATION_COLUMNS`]).
 pub fn recorded_columns(dof: usize) -> Vec<String> {
     let mut cols = vec!["t".to_owned()];
     cols.extend((1..=dof).map(|i| format!("q{i}")));
     cols.extend(["x", "y", "z"].map(str::to_owned));
+    cols.extend(ORIENTATION_COLUMNS.map(str::to_owned));
     cols
 }
 
@@ -227,18 +234,7 @@ impl<'m, const N: usize> ArmCoordinates<'m, N> {
         point: &[f64],
         seed: &JointVector<N>,
     ) -> Result<JointVector<N>, ArmCoordinatesError> {
-        if point.len() != self.coords.len() {
-            return Err(ArmCoordinatesError::Dimension {
-                expected: self.coords.len(),
-                found: point.len(),
-            });
-        }
-        if let Some((k, &value)) = point.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(ArmCoordinatesError::NonFinite {
-                column: self.columns[k].clone(),
-                value,
-            });
-        }
+        self.check_point(point)?;
         if !self.is_cartesian() {
             let mut q = self.reference;
             for (c, &v) in self.coords.iter().zip(point) {
@@ -251,6 +247,56 @@ impl<'m, const N: usize> ArmCoordinates<'m, N> {
                 .map_err(ArmCoordinatesError::OutOfLimits)?;
             return Ok(q);
         }
+        let (rotation, mask) = match self.orientation {
+            Orientation::Held => (self.reference_pose.rotation, AxisMask::POSE),
+            Orientation::Free => (self.reference_pose.rotation, AxisMask::POSITION),
+        };
+        self.solve(point, rotation, mask, seed)
+    }
+
+    /// A configuration at `point` of a Cartesian space with the tool turned to `rotation`
+    /// (the tool frame's orientation in the root frame): inverse kinematics of the full pose
+    /// from `seed`, within the joint limits, whatever [`ArmCoordinates::with_orientation`]
+    /// says. A joint space has no tool orientation to set: it gives the configuration of
+    /// [`ArmCoordinates::from_space`] and ignores `rotation`.
+    pub fn from_space_oriented(
+        &self,
+        point: &[f64],
+        rotation: &UnitQuaternion<f64>,
+        seed: &JointVector<N>,
+    ) -> Result<JointVector<N>, ArmCoordinatesError> {
+        if !self.is_cartesian() {
+            return self.from_space(point, seed);
+        }
+        self.check_point(point)?;
+        self.solve(point, *rotation, AxisMask::POSE, seed)
+    }
+
+    fn check_point(&self, point: &[f64]) -> Result<(), ArmCoordinatesError> {
+        if point.len() != self.coords.len() {
+            return Err(ArmCoordinatesError::Dimension {
+                expected: self.coords.len(),
+                found: point.len(),
+            });
+        }
+        if let Some((k, &value)) = point.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(ArmCoordinatesError::NonFinite {
+                column: self.columns[k].clone(),
+                value,
+            });
+        }
+        Ok(())
+    }
+
+    /// IK of a Cartesian point: the space's coordinates from `point`, the others from the
+    /// reference pose, the tool turned to `rotation`, the axes of `mask`.
+    fn solve(
+        &self,
+        point: &[f64],
+        rotation: UnitQuaternion<f64>,
+        mask: AxisMask,
+        seed: &JointVector<N>,
+    ) -> Result<JointVector<N>, ArmCoordinatesError> {
         let mut position = self.reference_pose.translation.vector;
         for (c, &v) in self.coords.iter().zip(point) {
             if let Coordinate::Position(k) = *c {
@@ -258,11 +304,8 @@ impl<'m, const N: usize> ArmCoordinates<'m, N> {
             }
         }
         let target = IkTarget {
-            pose: Isometry3::from_parts(Translation3::from(position), self.reference_pose.rotation),
-            mask: match self.orientation {
-                Orientation::Held => AxisMask::POSE,
-                Orientation::Free => AxisMask::POSITION,
-            },
+            pose: Isometry3::from_parts(Translation3::from(position), rotation),
+            mask,
         };
         Ok(self.model.inverse_kinematics(&target, seed, &self.ik)?)
     }

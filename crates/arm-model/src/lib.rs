@@ -25,7 +25,9 @@ mod model;
 pub mod scale;
 
 pub use config::{ArmConfig, ConfigError, JointConfig, REDUCED_TOOL_SPEED, SafetyConfig};
-pub use coordinates::{ArmCoordinates, ArmCoordinatesError, Orientation, recorded_columns};
+pub use coordinates::{
+    ArmCoordinates, ArmCoordinatesError, ORIENTATION_COLUMNS, Orientation, recorded_columns,
+};
 pub use description::{ChainDescription, Inertial, JointDescription, UrdfError};
 pub use dynamics::{Dynamics, DynamicsError, Payload};
 pub use ik::{AxisMask, IkError, IkOptions, IkTarget};

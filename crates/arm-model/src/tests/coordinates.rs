@@ -115,5 +115,38 @@ fn bad_spaces_and_points_are_named() {
 
 #[test]
 fn recorded_columns_are_the_pendants() {
-    assert_eq!(recorded_columns(6).join(","), "t,q1,q2,q3,q4,q5,q6,x,y,z");
+    assert_eq!(
+        recorded_columns(6).join(","),
+        "t,q1,q2,q3,q4,q5,q6,x,y,z,ow,ox,oy,oz"
+    );
+}
+
+#[test]
+fn an_oriented_point_turns_the_tool_and_a_joint_space_ignores_it() {
+    use nalgebra::{UnitQuaternion, Vector3};
+    let model = manfred();
+    let space = ArmCoordinates::new(&model, &["x", "z"], &home()).unwrap();
+    let p0 = space.to_space(&home());
+    let ref_pose = model.tool_pose(&home());
+    // 30 degrees about the root's x axis, on top of the reference orientation.
+    let turned = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 30f64.to_radians())
+        * ref_pose.rotation;
+    let point = [p0[0] + 0.03, p0[1] - 0.02];
+    let q = space.from_space_oriented(&point, &turned, &home()).unwrap();
+    let pose = model.tool_pose(&q);
+    assert!(pose.rotation.angle_to(&turned) < 1e-6, "turned");
+    let back = space.to_space(&q);
+    assert!((back[0] - point[0]).abs() < 1e-6 && (back[1] - point[1]).abs() < 1e-6);
+    assert!((pose.translation.y - ref_pose.translation.y).abs() < 1e-6);
+    assert!(matches!(
+        space.from_space_oriented(&[0.1], &turned, &home()),
+        Err(ArmCoordinatesError::Dimension { .. })
+    ));
+    let joints = ArmCoordinates::new(&model, &["q1", "q2"], &home()).unwrap();
+    assert_eq!(
+        joints
+            .from_space_oriented(&[0.1, 0.2], &turned, &home())
+            .unwrap(),
+        joints.from_space(&[0.1, 0.2], &home()).unwrap()
+    );
 }
