@@ -188,6 +188,46 @@ pub enum Problem {
         /// The header as read, comma-separated.
         header: String,
     },
+    /// A task that follows the demonstrated orientation (`replay.orientation =
+    /// "demonstrated"`) and a demonstration without one of the `ow,ox,oy,oz` columns.
+    #[error(
+        "the header has no column `{column}` (it has: {header}); replay.orientation = \"demonstrated\" needs the tool's orientation ow,ox,oy,oz in every demonstration"
+    )]
+    MissingOrientation {
+        /// The first missing column of [`arm_model::ORIENTATION_COLUMNS`].
+        column: String,
+        /// The header as read, comma-separated.
+        header: String,
+    },
+    /// A row whose `ow,ox,oy,oz` are not a unit quaternion.
+    #[error(
+        "the orientation quaternion has norm {}, not 1 (within {}): not a rotation",
+        Num(*norm),
+        Num(*tolerance)
+    )]
+    QuaternionNorm {
+        /// The norm of the four values as written.
+        norm: f64,
+        /// [`crate::demo::QUATERNION_NORM_TOLERANCE`].
+        tolerance: f64,
+    },
+    /// [`crate::Demonstration::from_points_oriented`] given another number of orientations
+    /// than of points.
+    #[error("{orientations} orientations for {points} points: give one per point")]
+    OrientationCount {
+        /// Points given.
+        points: usize,
+        /// Orientations given.
+        orientations: usize,
+    },
+    /// `replay.orientation = "demonstrated"` in a joint-space task.
+    #[error(
+        "\"demonstrated\" needs a tool-position task (space.columns of x, y, z), and column `{column}` is a joint: a joint-space task plans every joint it moves; use \"hold\" (the default)"
+    )]
+    OrientationInJointSpace {
+        /// The task's first joint column.
+        column: String,
+    },
     /// A CSV header names a column twice.
     #[error("column `{column}` appears twice in the header")]
     DuplicateColumn {

@@ -22,6 +22,7 @@ pub mod fm2;
 pub mod learn;
 pub mod margin;
 pub mod occupancy;
+pub mod orientation;
 pub mod output;
 pub mod path;
 pub mod picture;
@@ -39,11 +40,14 @@ pub use descent::Field;
 pub use error::{InputError, PlanError, Problem};
 pub use fm2::Environment;
 pub use learn::{Learned, Stage, learn};
+pub use orientation::OrientationModel;
 pub use path::Path;
 pub use plan::{Plan, learn_only, learn_task, plan_task, task_goal};
 pub use space::{Axis, Space, Unit};
 pub use stream::{Pacer, StreamError, StreamReport, WallPacer, stream};
-pub use task::{Approach, Connect, LearningParams, Method, PathParams, ReplayParams, Task};
+pub use task::{
+    Approach, Connect, LearningParams, Method, PathParams, ReplayParams, Task, ToolOrientation,
+};
 pub use task_edit::{TaskEdit, TaskEditError};
 pub use timing::{
     ReplayError, TimingLimits, ToolSpeed, joint_path, peak_tool_speed, time_scale, time_scale_on,

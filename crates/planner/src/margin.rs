@@ -84,6 +84,8 @@ pub fn path_from(
     }
     path.gradient_steps = rest.gradient_steps;
     path.neighbour_steps = rest.neighbour_steps;
+    // The orientation by progress along the whole path, the climb included.
+    plan.orient(&mut path);
     Ok((path, Some(escape)))
 }
 

@@ -5,6 +5,8 @@
 
 use std::io::Write;
 
+use nalgebra::UnitQuaternion;
+
 use crate::space::Axis;
 
 /// A polyline from a start to the goal, D strictly decreasing along it.
@@ -19,6 +21,9 @@ pub struct Path {
     /// Descent steps that fell back to the steepest neighbour cell, where the interpolated
     /// gradient gave no step that lowers D (next to obstacles, at saddles).
     pub neighbour_steps: usize,
+    /// The demonstrated tool orientation at each point, when the plan follows it
+    /// ([`crate::Plan::with_orientation`]); `None`: the replay holds the start orientation.
+    orientations: Option<Vec<UnitQuaternion<f64>>>,
 }
 
 impl Path {
@@ -29,7 +34,20 @@ impl Path {
             values: Vec::new(),
             gradient_steps: 0,
             neighbour_steps: 0,
+            orientations: None,
         }
+    }
+
+    /// Sets the tool orientation at each point (one per point; any other count clears it).
+    pub(crate) fn set_orientations(&mut self, orientations: Option<Vec<UnitQuaternion<f64>>>) {
+        self.orientations = orientations.filter(|o| o.len() == self.len());
+    }
+
+    /// The demonstrated tool orientation at each point (the tool frame's rotation in the
+    /// arm's root frame), `None` when the replay holds the start orientation
+    /// (`replay.orientation = "hold"`, or a path not planned from demonstrations).
+    pub fn orientations(&self) -> Option<&[UnitQuaternion<f64>]> {
+        self.orientations.as_deref()
     }
 
     pub(crate) fn push(&mut self, x: &[f64], value: f64) {

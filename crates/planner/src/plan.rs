@@ -7,6 +7,7 @@ use crate::descent::Field;
 use crate::error::{PlanError, Problem};
 use crate::fm2::{Environment, second_wave};
 use crate::learn::{Learned, Stage, learn};
+use crate::orientation::OrientationModel;
 use crate::path::Path;
 use crate::space::Space;
 use crate::task::{PathParams, Task};
@@ -19,6 +20,7 @@ pub struct Plan {
     metric: Option<Metric>,
     d: Grid<f64>,
     goal: Vec<f64>,
+    orientation: Option<OrientationModel>,
 }
 
 impl Plan {
@@ -31,6 +33,7 @@ impl Plan {
             metric: None,
             d,
             goal: goal.to_vec(),
+            orientation: None,
         })
     }
 
@@ -55,6 +58,7 @@ impl Plan {
             metric: Some(metric),
             d,
             goal: goal.to_vec(),
+            orientation: None,
         })
     }
 
@@ -79,6 +83,26 @@ impl Plan {
             Some(m) => Plan::with_metric(space, learned.w.clone(), m, goal),
             None => Plan::new(space, learned.w.clone(), goal),
         }
+    }
+
+    /// The plan with the tool's orientation to follow along its paths (`None`: hold it), as
+    /// [`OrientationModel::for_task`] gives it: every path then carries the orientation at
+    /// each point ([`Path::orientations`]), which [`crate::trajectory_from_path`] steers the
+    /// tool through.
+    pub fn with_orientation(mut self, orientation: Option<OrientationModel>) -> Plan {
+        self.orientation = orientation;
+        self
+    }
+
+    /// The orientation model the paths follow, if any.
+    pub fn orientation(&self) -> Option<&OrientationModel> {
+        self.orientation.as_ref()
+    }
+
+    /// Gives `path` the plan's orientation at each of its points, by progress along the
+    /// whole path (nothing when the plan holds the orientation).
+    pub fn orient(&self, path: &mut Path) {
+        path.set_orientations(self.orientation.as_ref().map(|m| m.along(path)));
     }
 
     /// The space W and D are laid over.
@@ -115,7 +139,9 @@ impl Plan {
 
     /// The path from `start` to the goal by gradient descent on D.
     pub fn path_from(&self, start: &[f64], params: &PathParams) -> Result<Path, PlanError> {
-        self.field().descend(start, &self.goal, params)
+        let mut path = self.field().descend(start, &self.goal, params)?;
+        self.orient(&mut path);
+        Ok(path)
     }
 
     /// Paths from the reachable cells of a lattice with `per_axis` starts along each of the
@@ -167,17 +193,19 @@ pub fn plan_task(task: &Task, env: &Environment) -> Result<Plan, PlanError> {
     Plan::new(&task.space, env.saturated(task.fm2.sat), &goal)
 }
 
-/// FM Learning for a task, then the second wave on the learned map. The metric (for the
-/// `flow` method) moves into the plan ([`Plan::take_learned`]): the returned `Learned` has
-/// none.
+/// FM Learning for a task, then the second wave on the learned map, with the tool's
+/// orientation the task's replay follows ([`OrientationModel::for_task`]). The metric (for
+/// the `flow` method) moves into the plan ([`Plan::take_learned`]): the returned `Learned`
+/// has none.
 pub fn learn_task(
     task: &Task,
     env: &Environment,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<(Learned, Plan), PlanError> {
+    let orientation = OrientationModel::for_task(task)?;
     let mut learned = learn_only(task, env, progress)?;
     let goal = task_goal(task, env)?;
-    let plan = Plan::take_learned(&task.space, &mut learned, &goal)?;
+    let plan = Plan::take_learned(&task.space, &mut learned, &goal)?.with_orientation(orientation);
     Ok((learned, plan))
 }
 

@@ -1,6 +1,8 @@
 //! The recorder of demonstrations: samples [`ArmState`] every period T and appends
-//! `t,q1..q6,x,y,z` (t in s from the first sample, q in rad, the tool position in m) to
-//! `NAME.csv.part` as it goes; [`Recorder::finish`] turns it into `NAME.csv` by an atomic
+//! `t,q1..q6,x,y,z,ow,ox,oy,oz` (t in s from the first sample, q in rad, the tool position in
+//! m, the tool's orientation as the unit quaternion `ow + ox i + oy j + oz k` of its frame in
+//! the root frame, [`arm_model::ORIENTATION_COLUMNS`]; all from the state's tool pose, the
+//! forward kinematics of its joints) to `NAME.csv.part` as it goes; [`Recorder::finish`] turns it into `NAME.csv` by an atomic
 //! rename, and [`recover`] does the same for a `.part` a crash left behind.
 //!
 //! Durability: every sample is one `write` of one complete line to an unbuffered file, so a
@@ -24,8 +26,12 @@ use arm_model::{MANFRED_DOF, recorded_columns};
 /// How often the data are forced to the disk, in recorded time.
 pub const DEFAULT_SYNC_INTERVAL: Duration = Duration::from_secs(1);
 
-/// Fields per line: t, six joints, x, y, z.
-const FIELDS: usize = 1 + MANFRED_DOF + 3;
+/// Fields per line: t, six joints, x, y, z, ow, ox, oy, oz.
+const FIELDS: usize = 1 + MANFRED_DOF + 3 + 4;
+
+/// Fields per line of a recording made before the orientation was written: t, six joints,
+/// x, y, z ([`recover`] still takes one).
+const LEGACY_FIELDS: usize = 1 + MANFRED_DOF + 3;
 
 /// A recording that cannot be made or recovered. Each names the file.
 #[derive(Debug, thiserror::Error)]
@@ -87,10 +93,18 @@ fn io<'p>(path: &'p Path, op: &'static str) -> impl FnOnce(std::io::Error) -> Re
     }
 }
 
-/// The header line, without its newline: `t,q1,q2,q3,q4,q5,q6,x,y,z`, the columns
-/// [`arm_model::recorded_columns`] names for six joints; [`recover`] requires it verbatim.
+/// The header line, without its newline: `t,q1,q2,q3,q4,q5,q6,x,y,z,ow,ox,oy,oz`, the
+/// columns [`arm_model::recorded_columns`] names for six joints; [`recover`] requires it
+/// verbatim (or the header of a recording made before the orientation was written,
+/// `t,q1,..,q6,x,y,z`).
 pub fn header() -> String {
     recorded_columns(MANFRED_DOF).join(",")
+}
+
+/// The header without the orientation columns, as recordings had it before they were
+/// written.
+fn legacy_header() -> String {
+    recorded_columns(MANFRED_DOF)[..LEGACY_FIELDS].join(",")
 }
 
 /// Writes one recording, `dir/NAME.csv.part` then `dir/NAME.csv`, from states the caller
@@ -195,12 +209,17 @@ impl Recorder {
         }
         self.line.clear();
         let p = state.tool.translation.vector;
+        let o = state.tool.rotation;
         // Writing to a String cannot fail.
         let _ = write!(self.line, "{}", t.as_secs_f64());
         for q in state.position.iter() {
             let _ = write!(self.line, ",{q}");
         }
-        let _ = writeln!(self.line, ",{},{},{}", p.x, p.y, p.z);
+        let _ = writeln!(
+            self.line,
+            ",{},{},{},{},{},{},{}",
+            p.x, p.y, p.z, o.w, o.i, o.j, o.k
+        );
         self.file
             .write_all(self.line.as_bytes())
             .map_err(io(&self.part, "write"))?;
@@ -276,7 +295,8 @@ pub struct Recovered {
 }
 
 /// Turns a `NAME.csv.part` left by a crash into `NAME.csv`: drops a torn last line, checks
-/// the header and that every kept line has its ten numbers, and renames atomically.
+/// the header and that every kept line has its fourteen numbers (ten under the header of a
+/// recording made before the orientation was written), and renames atomically.
 pub fn recover(part: &Path) -> Result<Recovered, RecorderError> {
     let name = part.to_string_lossy();
     let Some(stem) = name.strip_suffix(".part") else {
@@ -301,21 +321,22 @@ pub fn recover(part: &Path) -> Result<Recovered, RecorderError> {
     let kept =
         std::str::from_utf8(&text[..complete]).map_err(|e| corrupt(0, format!("not text: {e}")))?;
     let mut lines = kept.lines();
-    match lines.next() {
-        Some(h) if h == header() => {}
+    let fields = match lines.next() {
+        Some(h) if h == header() => FIELDS,
+        Some(h) if h == legacy_header() => LEGACY_FIELDS,
         Some(h) => return Err(corrupt(1, format!("header {h:?}, expected {:?}", header()))),
         None => return Err(corrupt(1, "no complete header line".to_owned())),
-    }
+    };
     let mut samples = 0;
     for (i, line) in lines.enumerate() {
-        let fields: Vec<&str> = line.split(',').collect();
-        if fields.len() != FIELDS {
+        let values: Vec<&str> = line.split(',').collect();
+        if values.len() != fields {
             return Err(corrupt(
                 i + 2,
-                format!("{} fields, expected {FIELDS}", fields.len()),
+                format!("{} fields, expected {fields}", values.len()),
             ));
         }
-        if let Some(f) = fields.iter().find(|f| f.parse::<f64>().is_err()) {
+        if let Some(f) = values.iter().find(|f| f.parse::<f64>().is_err()) {
             return Err(corrupt(i + 2, format!("{f:?} is not a number")));
         }
         samples += 1;
@@ -479,11 +500,11 @@ mod tests {
         assert!(!r.sample(&state(1179, 0.5)).unwrap());
         assert!(r.sample(&state(1180, 0.5)).unwrap());
         let got = lines(&part);
-        assert_eq!(got[0], "t,q1,q2,q3,q4,q5,q6,x,y,z");
-        assert_eq!(got[1], "0,0,0,0,0,0,0,0.5,-0.25,0");
+        assert_eq!(got[0], "t,q1,q2,q3,q4,q5,q6,x,y,z,ow,ox,oy,oz");
+        assert_eq!(got[1], "0,0,0,0,0,0,0,0.5,-0.25,0,1,0,0,0");
         assert_eq!(
             got[2],
-            "0.02,0.005,0.005,0.005,0.005,0.005,0.005,0.5,-0.25,0.005"
+            "0.02,0.005,0.005,0.005,0.005,0.005,0.005,0.5,-0.25,0.005,1,0,0,0"
         );
         assert!(got[7].starts_with("0.173,"));
         assert!(got[8].starts_with("0.18,"));
@@ -544,6 +565,52 @@ mod tests {
         let x: f64 = got[1].split(',').nth(7).unwrap().parse().unwrap();
         let tool = fake.state().tool.translation.vector;
         assert!((x - tool.x).abs() < 1e-12, "x is the tool position");
+    }
+
+    #[test]
+    fn the_recorded_orientation_reads_back_as_the_tool_pose() {
+        use nalgebra::{UnitQuaternion, Vector3};
+        let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arm/manfred.urdf");
+        let model = arm_model::ArmModel::from_urdf_file(urdf, "tool0").unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let mut r = Recorder::create(dir.path(), "turn", Duration::from_millis(20)).unwrap();
+        // The wrist turning while the arm moves; the tool pose is the model's FK, as the
+        // arm's state has it.
+        let configs: Vec<Joints> = (0..10)
+            .map(|k| {
+                let s = k as f64 / 9.0;
+                Joints::from_column_slice(&[0.1 * s, 0.4, -0.8 + 0.2 * s, 0.1, 0.6 + 0.5 * s, 1.0 * s])
+            })
+            .collect();
+        for (k, q) in configs.iter().enumerate() {
+            let st = ArmState {
+                time: Duration::from_millis(20 * k as u64),
+                position: *q,
+                tool: model.tool_pose(q),
+                ..ArmState::default()
+            };
+            assert!(r.sample(&st).unwrap());
+        }
+        let path = r.finish().unwrap();
+        let space = crate::Space::new(
+            &["x".to_owned(), "y".to_owned(), "z".to_owned()],
+            &[-2.0; 3],
+            &[2.0; 3],
+            &[0.1],
+        )
+        .unwrap();
+        let demo = crate::Demonstration::read(&path, &space).unwrap();
+        let got = demo.orientations().unwrap();
+        assert_eq!(got.len(), configs.len());
+        for (k, (o, q)) in got.iter().zip(&configs).enumerate() {
+            let pose = model.tool_pose(q);
+            assert!(o.angle_to(&pose.rotation) < 1e-12, "sample {k}");
+            let p = demo.point(k).unwrap();
+            assert!((Vector3::from_column_slice(p) - pose.translation.vector).norm() < 1e-12);
+        }
+        // The wrist did turn: the last orientation is well away from the first.
+        let turned: UnitQuaternion<f64> = got[0].inverse() * got[got.len() - 1];
+        assert!(turned.angle() > 0.5, "{}", turned.angle());
     }
 
     /// An arm whose snapshot panics: what a bug in an `Arm` impl does to the recording
@@ -612,7 +679,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let part = dir.path().join("d.csv.part");
         let good = format!(
-            "{}\n0,1,2,3,4,5,6,7,8,9\n0.02,1,2,3,4,5,6,7,8,9\n",
+            "{}\n0,1,2,3,4,5,6,7,8,9,1,0,0,0\n0.02,1,2,3,4,5,6,7,8,9,1,0,0,0\n",
             header()
         );
         std::fs::write(&part, format!("{good}0.04,1,2,3")).unwrap();
@@ -633,8 +700,19 @@ mod tests {
         let e = recover(&part).unwrap_err();
         assert!(
             e.to_string()
-                .ends_with("e.csv.part:2: 3 fields, expected 10"),
+                .ends_with("e.csv.part:2: 3 fields, expected 14"),
             "{e}"
+        );
+        // A recording made before the orientation columns: ten fields under its header.
+        let old = dir.path().join("old.csv.part");
+        std::fs::write(&old, "t,q1,q2,q3,q4,q5,q6,x,y,z\n0,1,2,3,4,5,6,7,8,9\n").unwrap();
+        assert_eq!(recover(&old).unwrap().samples, 1);
+        std::fs::write(&old, "t,q1,q2,q3,q4,q5,q6,x,y,z\n0,1,2,3,4,5,6,7,8,9,1,0,0,0\n").unwrap();
+        assert!(
+            recover(&old)
+                .unwrap_err()
+                .to_string()
+                .ends_with("old.csv.part:2: 14 fields, expected 10")
         );
         std::fs::write(&part, "t,q1\n").unwrap();
         assert!(matches!(

@@ -47,11 +47,27 @@ pub enum Approach {
     Demonstration,
 }
 
+/// What a replay does with the tool's orientation (`replay.orientation`); see
+/// [`mod@crate::orientation`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ToolOrientation {
+    /// The tool keeps the orientation the arm starts the replay with.
+    #[default]
+    Hold,
+    /// The tool turns as the demonstrations did, by progress along the path, and ends at
+    /// their mean final orientation. Tool-position tasks only; every demonstration needs its
+    /// `ow,ox,oy,oz` columns.
+    Demonstrated,
+}
+
 /// The `[replay]` table: how a replay starts from where the arm is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct ReplayParams {
     /// Where an arm outside the space is moved first.
     pub approach: Approach,
+    /// Whether the tool holds its orientation or follows the demonstrated one.
+    pub orientation: ToolOrientation,
 }
 
 /// Which learner turns the demonstrations into a map (`learning.method`).
@@ -139,6 +155,7 @@ pub struct Task {
     goal_line: usize,
     demos_line: usize,
     learning_line: usize,
+    orientation_line: usize,
 }
 
 /// Where the goal of a task comes from, for messages.
@@ -242,6 +259,17 @@ impl Task {
             file: self.file.clone(),
             line,
             field: field.to_string(),
+            problem: Box::new(problem),
+        }
+    }
+
+    /// An error about `replay.orientation`, located at the key (line 1 when the task does
+    /// not write it).
+    pub fn orientation_error(&self, problem: Problem) -> InputError {
+        InputError {
+            file: self.file.clone(),
+            line: self.orientation_line.max(1),
+            field: "replay.orientation".to_string(),
             problem: Box::new(problem),
         }
     }
@@ -488,6 +516,7 @@ struct RawTask {
 #[serde(deny_unknown_fields)]
 struct RawReplay {
     approach: Option<Approach>,
+    orientation: Option<Spanned<ToolOrientation>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -599,6 +628,23 @@ impl RawTask {
             at.err(span, field, Problem::Space(e))
         })?;
         let walls = s.walls.unwrap_or(true);
+
+        let (orientation, orientation_line) = match &self.replay.orientation {
+            Some(o) => (*o.get_ref(), at.line(o.span().start)),
+            None => (ToolOrientation::default(), 0),
+        };
+        if orientation == ToolOrientation::Demonstrated
+            && let Some(joint) = space.axes().iter().find(|a| a.unit != crate::space::Unit::Metre)
+            && let Some(o) = &self.replay.orientation
+        {
+            return Err(at.err(
+                o.span(),
+                "replay.orientation",
+                Problem::OrientationInJointSpace {
+                    column: joint.name.clone(),
+                },
+            ));
+        }
 
         let robot_radius = match &self.robot.radius {
             Some(r) => at.non_negative(r, "robot.radius")?,
@@ -740,6 +786,9 @@ impl RawTask {
                                 }
                                 e
                             })?;
+                        if orientation == ToolOrientation::Demonstrated {
+                            demo.require_orientations()?;
+                        }
                         inputs.push(id);
                         demonstrations.push(demo);
                     }
@@ -778,12 +827,14 @@ impl RawTask {
             path,
             replay: ReplayParams {
                 approach: self.replay.approach.unwrap_or_default(),
+                orientation,
             },
             demonstrations,
             inputs,
             goal_line,
             demos_line,
             learning_line,
+            orientation_line,
         })
     }
 }

@@ -62,6 +62,24 @@ pub enum ReplayError {
         #[source]
         source: ArmCoordinatesError,
     },
+    /// [`joint_path`] found no configuration within the joint limits for a path point with
+    /// the tool turned to its demonstrated orientation (`replay.orientation =
+    /// "demonstrated"`).
+    #[error(
+        "path point {index} ({point:?}) with the tool turned to its demonstrated orientation ({}) has no joint configuration: {source}",
+        crate::orientation::describe(rotation)
+    )]
+    Orientation {
+        /// 0-based index of the path point.
+        index: usize,
+        /// The point, in the task space's coordinates (m).
+        point: Vec<f64>,
+        /// The orientation asked for, the tool frame's in the root frame.
+        rotation: Box<nalgebra::UnitQuaternion<f64>>,
+        /// Why the arm model refused it.
+        #[source]
+        source: ArmCoordinatesError,
+    },
     /// The start configuration given to [`joint_path`] (the arm's current pose) puts a joint
     /// outside the model's limits, so no task space can be built around it.
     #[error("the start configuration is outside the arm's limits: {source}")]
@@ -312,17 +330,33 @@ pub fn joint_path(
             source,
         },
     })?;
+    // The demonstrated orientation, if the path carries one, from the arm's own.
+    let rotations = path.orientations().map(|o| {
+        crate::orientation::blend_from(
+            &model.tool_pose(start).rotation,
+            o,
+            &crate::orientation::progress(path),
+        )
+    });
     let mut out = Vec::with_capacity(path.len() + 1);
     out.push(*start);
     let mut seed = *start;
     for (index, p) in path.points().enumerate() {
-        let q = space
-            .from_space(p, &seed)
-            .map_err(|source| ReplayError::Ik {
+        let q = match rotations.as_ref().and_then(|r| r.get(index)) {
+            Some(rotation) => space.from_space_oriented(p, rotation, &seed).map_err(|source| {
+                ReplayError::Orientation {
+                    index,
+                    point: p.to_vec(),
+                    rotation: Box::new(*rotation),
+                    source,
+                }
+            }),
+            None => space.from_space(p, &seed).map_err(|source| ReplayError::Ik {
                 index,
                 point: p.to_vec(),
                 source,
-            })?;
+            }),
+        }?;
         out.push(q);
         seed = q;
     }
