@@ -220,6 +220,9 @@ pub enum Problem {
         /// Orientations given.
         orientations: usize,
     },
+    /// `replay.orientation = "demonstrated"` and no demonstration to take it from.
+    #[error("\"demonstrated\" needs learning.demonstrations to take the orientation from")]
+    NoOrientationToFollow,
     /// `replay.orientation = "demonstrated"` in a joint-space task.
     #[error(
         "\"demonstrated\" needs a tool-position task (space.columns of x, y, z), and column `{column}` is a joint: a joint-space task plans every joint it moves; use \"hold\" (the default)"

@@ -113,7 +113,7 @@ impl OrientationModel {
             ToolOrientation::Demonstrated => {
                 OrientationModel::from_demonstrations(&task.demonstrations)?
                     .map(Some)
-                    .ok_or_else(|| task.orientation_error(Problem::NoDemonstrations))
+                    .ok_or_else(|| task.orientation_error(Problem::NoOrientationToFollow))
             }
         }
     }

@@ -145,6 +145,22 @@ fn broken_task_files_name_file_line_and_field() {
         "tests/data/csv/through-obstacle.csv:4: x,z: [0.5, 0.5] lies inside an obstacle (obstacles are enlarged by robot.radius = 0)",
     );
     check(
+        "orientation-unknown.toml",
+        "tests/data/orientation-unknown.toml:8: replay.orientation: unknown variant `follow`, expected `hold` or `demonstrated`",
+    );
+    check(
+        "orientation-joint.toml",
+        "tests/data/orientation-joint.toml:9: replay.orientation: \"demonstrated\" needs a tool-position task (space.columns of x, y, z), and column `q1` is a joint: a joint-space task plans every joint it moves; use \"hold\" (the default)",
+    );
+    check(
+        "orientation-no-columns.toml",
+        "tests/data/csv/good.csv:1: ow: the header has no column `ow` (it has: t,q1,x,y,z); replay.orientation = \"demonstrated\" needs the tool's orientation ow,ox,oy,oz in every demonstration",
+    );
+    check(
+        "orientation-no-demos.toml",
+        "tests/data/orientation-no-demos.toml:13: replay.orientation: \"demonstrated\" needs learning.demonstrations to take the orientation from",
+    );
+    check(
         "no-demos.toml",
         "tests/data/no-demos.toml:7: learning: no demonstrations to learn from",
     );
@@ -209,6 +225,11 @@ fn broken_demonstrations_name_file_line_and_column() {
     check_csv(
         "empty.csv",
         "tests/data/csv/empty.csv:1: the file has a header but no samples",
+    );
+    check_csv("oriented.csv", "ok: 3 samples");
+    check_csv(
+        "orientation-norm.csv",
+        "tests/data/csv/orientation-norm.csv:3: ow,ox,oy,oz: the orientation quaternion has norm 0.9539, not 1 (within 0.001): not a rotation",
     );
     check_csv(
         "duplicate.csv",
