@@ -172,7 +172,7 @@ fn teach_record_learn_and_replay_from_another_pose() {
 
     let demo = std::fs::read_to_string(session.join("demo-001.csv")).unwrap();
     let mut lines = demo.lines();
-    assert_eq!(lines.next(), Some("t,q1,q2,q3,q4,q5,q6,x,y,z"));
+    assert_eq!(lines.next(), Some("t,q1,q2,q3,q4,q5,q6,x,y,z,ow,ox,oy,oz"));
     assert!(lines.count() > 100, "the demonstration is too short");
     let task = planner::Task::load(&session.join("task.toml")).unwrap();
     assert_eq!(task.demonstrations.len(), 1);
@@ -291,11 +291,11 @@ fn a_pendant_killed_with_sigkill_leaves_its_samples_and_the_next_start_recovers_
         text.lines().last()
     );
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("t,q1,q2,q3,q4,q5,q6,x,y,z"));
+    assert_eq!(lines.next(), Some("t,q1,q2,q3,q4,q5,q6,x,y,z,ow,ox,oy,oz"));
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();
-    assert!(rows.iter().all(|r| r.len() == 10));
+    assert!(rows.iter().all(|r| r.len() == 14));
     let n = rows.len() as u64;
     // Recording started between `sent` and `seen` and ended at `killed`.
     let least = killed.duration_since(seen).as_secs_f64();

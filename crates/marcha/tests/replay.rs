@@ -198,7 +198,7 @@ fn every_shipped_task_replays_from_the_home_pose_in_an_empty_folder() {
         .filter(|p| p.extension().is_some_and(|e| e == "toml"))
         .collect();
     tasks.sort();
-    assert_eq!(tasks.len(), 6, "{tasks:?}");
+    assert_eq!(tasks.len(), 7, "{tasks:?}");
     for task in &tasks {
         let task = task.canonicalize().unwrap();
         let started = std::time::Instant::now();
@@ -218,7 +218,17 @@ fn every_shipped_task_replays_from_the_home_pose_in_an_empty_folder() {
                 let peak = number_before(a, "mm/s");
                 assert!(peak > 0.0 && peak <= 250.0, "{a}");
             }
-            _ => assert!(approach.is_none(), "{name}:\n{stdout}"),
+            "turn.toml" => {
+                assert!(approach.is_none(), "{name}:\n{stdout}");
+                let o = line(&stdout, "orientation");
+                assert!(o.contains("demonstrated: the tool turns"), "{o}");
+                let turn = number_before(o, "° to the mean");
+                assert!((turn - 60.0).abs() < 3.0, "{o}");
+            }
+            _ => {
+                assert!(approach.is_none(), "{name}:\n{stdout}");
+                assert!(line(&stdout, "orientation").contains("held"), "{stdout}");
+            }
         }
     }
     // Nothing written where it ran.

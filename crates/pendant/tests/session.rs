@@ -492,7 +492,7 @@ fn jog_record_and_the_csv_on_disk() {
     assert_eq!(r.jogs.lock().unwrap().len(), 140);
     let text = std::fs::read_to_string(&file).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("t,q1,q2,q3,q4,q5,q6,x,y,z"));
+    assert_eq!(lines.next(), Some("t,q1,q2,q3,q4,q5,q6,x,y,z,ow,ox,oy,oz"));
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();

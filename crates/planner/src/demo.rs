@@ -442,7 +442,13 @@ mod tests {
     }
 
     fn xz() -> Space {
-        Space::new(&["x".to_owned(), "z".to_owned()], &[0.0; 2], &[1.0; 2], &[0.1]).unwrap()
+        Space::new(
+            &["x".to_owned(), "z".to_owned()],
+            &[0.0; 2],
+            &[1.0; 2],
+            &[0.1],
+        )
+        .unwrap()
     }
 
     #[test]
@@ -477,7 +483,9 @@ mod tests {
         let e = |text: &str| Demonstration::parse(text, Path::new("o.csv"), &xz()).unwrap_err();
         let bad = e("t,x,z,ow,ox,oy,oz\n0,0.1,0.1,1,0,0,0\n1,0.2,0.1,0.9,0,0,0\n");
         assert_eq!((bad.line, bad.field.as_str()), (3, "ow,ox,oy,oz"));
-        assert!(matches!(*bad.problem, Problem::QuaternionNorm { norm, .. } if (norm - 0.9).abs() < 1e-12));
+        assert!(
+            matches!(*bad.problem, Problem::QuaternionNorm { norm, .. } if (norm - 0.9).abs() < 1e-12)
+        );
         assert_eq!(
             bad.to_string(),
             "o.csv:3: ow,ox,oy,oz: the orientation quaternion has norm 0.9, not 1 (within 0.001): not a rotation"
@@ -497,12 +505,7 @@ mod tests {
     #[test]
     fn a_file_without_orientation_loads_and_is_refused_only_when_needed() {
         // An old recording: no orientation columns at all.
-        let d = Demonstration::parse(
-            "t,x,z\n0,0.1,0.1\n",
-            Path::new("old.csv"),
-            &xz(),
-        )
-        .unwrap();
+        let d = Demonstration::parse("t,x,z\n0,0.1,0.1\n", Path::new("old.csv"), &xz()).unwrap();
         assert_eq!(d.orientations(), None);
         let err = d.require_orientations().unwrap_err();
         assert_eq!(

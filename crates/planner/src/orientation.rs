@@ -169,7 +169,9 @@ pub fn mean(rotations: &[UnitQuaternion<f64>]) -> Option<UnitQuaternion<f64>> {
     if v.dot(&first.coords) < 0.0 {
         v = -v;
     }
-    Some(UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(v)))
+    Some(UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(
+        v,
+    )))
 }
 
 /// The orientations a replay from the arm's `start` orientation steers the tool through:
@@ -242,7 +244,11 @@ mod tests {
     fn the_mean_is_on_the_sphere_and_ignores_signs() {
         let minus = UnitQuaternion::new_unchecked(-turn(30.0).into_inner());
         let q = mean(&[turn(10.0), minus]).unwrap();
-        assert!(q.angle_to(&turn(20.0)) < 1e-9, "{}", q.angle_to(&turn(20.0)));
+        assert!(
+            q.angle_to(&turn(20.0)) < 1e-9,
+            "{}",
+            q.angle_to(&turn(20.0))
+        );
         assert!(q.coords.dot(&turn(10.0).coords) > 0.0);
         assert_eq!(mean(&[]), None);
         // Two demonstrations: the model ends at the mean of their final orientations.

@@ -579,7 +579,14 @@ mod tests {
         let configs: Vec<Joints> = (0..10)
             .map(|k| {
                 let s = k as f64 / 9.0;
-                Joints::from_column_slice(&[0.1 * s, 0.4, -0.8 + 0.2 * s, 0.1, 0.6 + 0.5 * s, 1.0 * s])
+                Joints::from_column_slice(&[
+                    0.1 * s,
+                    0.4,
+                    -0.8 + 0.2 * s,
+                    0.1,
+                    0.6 + 0.5 * s,
+                    1.0 * s,
+                ])
             })
             .collect();
         for (k, q) in configs.iter().enumerate() {
@@ -707,7 +714,11 @@ mod tests {
         let old = dir.path().join("old.csv.part");
         std::fs::write(&old, "t,q1,q2,q3,q4,q5,q6,x,y,z\n0,1,2,3,4,5,6,7,8,9\n").unwrap();
         assert_eq!(recover(&old).unwrap().samples, 1);
-        std::fs::write(&old, "t,q1,q2,q3,q4,q5,q6,x,y,z\n0,1,2,3,4,5,6,7,8,9,1,0,0,0\n").unwrap();
+        std::fs::write(
+            &old,
+            "t,q1,q2,q3,q4,q5,q6,x,y,z\n0,1,2,3,4,5,6,7,8,9,1,0,0,0\n",
+        )
+        .unwrap();
         assert!(
             recover(&old)
                 .unwrap_err()

@@ -634,7 +634,10 @@ impl RawTask {
             None => (ToolOrientation::default(), 0),
         };
         if orientation == ToolOrientation::Demonstrated
-            && let Some(joint) = space.axes().iter().find(|a| a.unit != crate::space::Unit::Metre)
+            && let Some(joint) = space
+                .axes()
+                .iter()
+                .find(|a| a.unit != crate::space::Unit::Metre)
             && let Some(o) = &self.replay.orientation
         {
             return Err(at.err(

@@ -343,19 +343,21 @@ pub fn joint_path(
     let mut seed = *start;
     for (index, p) in path.points().enumerate() {
         let q = match rotations.as_ref().and_then(|r| r.get(index)) {
-            Some(rotation) => space.from_space_oriented(p, rotation, &seed).map_err(|source| {
-                ReplayError::Orientation {
+            Some(rotation) => space
+                .from_space_oriented(p, rotation, &seed)
+                .map_err(|source| ReplayError::Orientation {
                     index,
                     point: p.to_vec(),
                     rotation: Box::new(*rotation),
                     source,
-                }
-            }),
-            None => space.from_space(p, &seed).map_err(|source| ReplayError::Ik {
-                index,
-                point: p.to_vec(),
-                source,
-            }),
+                }),
+            None => space
+                .from_space(p, &seed)
+                .map_err(|source| ReplayError::Ik {
+                    index,
+                    point: p.to_vec(),
+                    source,
+                }),
         }?;
         out.push(q);
         seed = q;

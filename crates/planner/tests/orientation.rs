@@ -18,6 +18,10 @@ use driver::{Arm, ArmState, Phase, Trajectory, wait_until};
 use nalgebra::{Isometry3, Unit, UnitQuaternion, Vector3};
 use planner::{Environment, Task, TimingLimits, WallPacer, stream, trajectory_from_path};
 
+#[path = "support/demos.rs"]
+#[allow(dead_code)] // the other shipped demonstrations
+mod demos;
+
 const PERIOD: Duration = Duration::from_millis(4);
 /// The demonstrated turn of the wrist.
 const TURN_DEG: f64 = 60.0;
@@ -129,7 +133,10 @@ fn with_progress(poses: &[Isometry3<f64>]) -> Vec<(f64, Isometry3<f64>)> {
         arc.push(arc.last().unwrap() + d.x.hypot(d.z));
     }
     let total = *arc.last().unwrap();
-    arc.iter().zip(poses).map(|(s, p)| (s / total, *p)).collect()
+    arc.iter()
+        .zip(poses)
+        .map(|(s, p)| (s / total, *p))
+        .collect()
 }
 
 fn deg(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
@@ -143,9 +150,13 @@ fn a_demonstrated_wrist_turn_is_reproduced_from_another_start() {
     let home: Joints = config.home_position().unwrap();
     let demo = Demo::new(&model, &home);
     let dir = tempfile::tempdir().unwrap();
+    println!("home tool pose {:?}", demo.home);
 
     let task = demo.task(dir.path(), "orientation = \"demonstrated\"");
-    assert_eq!(task.demonstrations[0].orientations().unwrap().len(), SAMPLES);
+    assert_eq!(
+        task.demonstrations[0].orientations().unwrap().len(),
+        SAMPLES
+    );
     // From home: 5 cm and more away from the demonstration's start, at its start
     // orientation.
     let traj = replay(&model, &task, &home, 1.0);
@@ -175,7 +186,10 @@ fn a_demonstrated_wrist_turn_is_reproduced_from_another_start() {
         turned
     );
     assert!(worst.0 < 3.0, "{}° off at progress {}", worst.0, worst.1);
-    assert!(end_error < 3.0, "ends {end_error}° from the final orientation");
+    assert!(
+        end_error < 3.0,
+        "ends {end_error}° from the final orientation"
+    );
     assert!((turned - TURN_DEG).abs() < 3.0, "turned {turned}°");
     let end = last.translation.vector;
     let miss = (end.x - demo.end[0]).hypot(end.z - demo.end[1]);
@@ -199,6 +213,50 @@ fn a_demonstrated_wrist_turn_is_reproduced_from_another_start() {
 }
 
 #[test]
+fn the_shipped_turn_task_turns_the_tool_from_the_home_pose() {
+    let config = config();
+    let model = ArmModel::from_config(&config).unwrap();
+    let home: Joints = config.home_position().unwrap();
+    let task = Task::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/tasks/turn.toml"
+    )))
+    .unwrap();
+    assert_eq!(
+        task.replay.orientation,
+        planner::ToolOrientation::Demonstrated
+    );
+    let env = Environment::from_task(&task).unwrap();
+    let (_, plan) = planner::learn_task(&task, &env, &mut |_| {}).unwrap();
+    let orientation = plan.orientation().unwrap();
+    let end = demos::turn_orientation(1.0);
+    assert!(deg(&orientation.end(), &end) < 1e-3);
+    let p = model.tool_position(&home);
+    let path = plan.path_from(&[p.x, p.z], &task.path).unwrap();
+    let limits = TimingLimits::from_config(&config).unwrap();
+    let traj =
+        trajectory_from_path(&model, &task.space, &path, &home, &limits, PERIOD, 1.0).unwrap();
+    let poses: Vec<Isometry3<f64>> = traj
+        .points()
+        .iter()
+        .map(|p| model.tool_pose(&p.position))
+        .collect();
+    let worst = with_progress(&poses)
+        .iter()
+        .map(|(s, pose)| deg(&pose.rotation, &orientation.at(*s)))
+        .fold(0.0, f64::max);
+    let last = poses.last().unwrap();
+    println!(
+        "turn.toml: {:.2} s, worst {worst:.3}° at matching progress, end {:.3}°",
+        traj.duration().as_secs_f64(),
+        deg(&last.rotation, &end)
+    );
+    assert!(worst < 3.0, "{worst}°");
+    assert!(deg(&last.rotation, &end) < 3.0);
+    assert!(deg(&poses[0].rotation, &last.rotation) > demos::TURN_DEG - 3.0);
+}
+
+#[test]
 fn from_a_turned_start_the_tool_blends_into_the_demonstrated_turn() {
     let config = config();
     let model = ArmModel::from_config(&config).unwrap();
@@ -215,7 +273,10 @@ fn from_a_turned_start_the_tool_blends_into_the_demonstrated_turn() {
     assert!(deg(&first.rotation, &model.tool_pose(&q0).rotation) < 1e-6);
     let end_error = deg(&last.rotation, &demo.rotation(1.0));
     println!("turned start: ends {end_error:.3}° from the final orientation");
-    assert!(end_error < 3.0, "ends {end_error}° from the final orientation");
+    assert!(
+        end_error < 3.0,
+        "ends {end_error}° from the final orientation"
+    );
 }
 
 #[test]
@@ -242,7 +303,10 @@ fn on_the_simulated_arm_the_measured_tool_turns_as_demonstrated() {
     let traj = replay(&model, &task, &held.setpoint, 1.0);
     let mut pacer = WallPacer { clock: &*clock };
     let mut measured: Vec<Isometry3<f64>> = Vec::new();
-    let report = stream(&arm, traj, &mut pacer, PERIOD, &mut |_, s| measured.push(s.tool)).unwrap();
+    let report = stream(&arm, traj, &mut pacer, PERIOD, &mut |_, s| {
+        measured.push(s.tool)
+    })
+    .unwrap();
     std::thread::sleep(Duration::from_millis(300));
     let s = arm.state();
     assert_eq!(s.phase, Phase::Holding);
@@ -262,5 +326,8 @@ fn on_the_simulated_arm_the_measured_tool_turns_as_demonstrated() {
         report.max_following_error * 1e3
     );
     assert!(end_error < 3.0, "the measured tool ends {end_error}° off");
-    assert!(worst < 5.0, "the measured tool is {worst}° off at matching progress");
+    assert!(
+        worst < 5.0,
+        "the measured tool is {worst}° off at matching progress"
+    );
 }

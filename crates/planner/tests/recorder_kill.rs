@@ -78,7 +78,7 @@ fn a_killed_recording_keeps_every_complete_line() {
     let text = std::fs::read_to_string(&part).unwrap();
     assert!(text.ends_with('\n'), "a kill never tears a line");
     let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines[0], "t,q1,q2,q3,q4,q5,q6,x,y,z");
+    assert_eq!(lines[0], "t,q1,q2,q3,q4,q5,q6,x,y,z,ow,ox,oy,oz");
     let samples = &lines[1..];
     assert!(
         samples.len() as u64 >= acknowledged,
@@ -87,7 +87,7 @@ fn a_killed_recording_keeps_every_complete_line() {
     );
     for (i, l) in samples.iter().enumerate() {
         let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
-        assert_eq!(f.len(), 10, "line {}", i + 2);
+        assert_eq!(f.len(), 14, "line {}", i + 2);
         assert!(
             (f[0] - 0.02 * i as f64).abs() < 1e-9,
             "line {}: t = {}",

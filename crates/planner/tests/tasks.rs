@@ -261,6 +261,7 @@ fn every_shipped_task_parses_and_plans() {
         "fig10.toml",
         "box3d.toml",
         "joint4.toml",
+        "turn.toml",
     ] {
         assert!(
             names.iter().any(|n| n == expected),

@@ -129,8 +129,8 @@ fn an_oriented_point_turns_the_tool_and_a_joint_space_ignores_it() {
     let p0 = space.to_space(&home());
     let ref_pose = model.tool_pose(&home());
     // 30 degrees about the root's x axis, on top of the reference orientation.
-    let turned = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 30f64.to_radians())
-        * ref_pose.rotation;
+    let turned =
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 30f64.to_radians()) * ref_pose.rotation;
     let point = [p0[0] + 0.03, p0[1] - 0.02];
     let q = space.from_space_oriented(&point, &turned, &home()).unwrap();
     let pose = model.tool_pose(&q);

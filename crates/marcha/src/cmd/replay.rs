@@ -31,8 +31,11 @@ use arm_stack::ArmStack;
 /// the arm description's `[safety] tool_speed_max` or `--tool-speed` allows more. When the
 /// arm's pose lies outside the task's space, the arm first moves there in joint space at the
 /// reduced speed (the task's `replay.approach`: the nearest free point, or the start of the
-/// nearest demonstration). Before anything moves, the command says what it is about to do
-/// (start, approach, goal, duration, peak tool speed) and asks y/N on stdin; `--yes` answers
+/// nearest demonstration). The tool holds the orientation it starts with, or with the task's
+/// `replay.orientation = "demonstrated"` turns as the demonstrations did (their `ow,ox,oy,oz`
+/// columns) by progress along the path, ending at their mean final orientation. Before
+/// anything moves, the command says what it is about to do (start, approach, goal,
+/// duration, the tool's orientation, peak tool speed) and asks y/N on stdin; `--yes` answers
 /// for scripts. Refused, the arm keeps holding where it is and the command exits non-zero.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -109,10 +112,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     progress.stage("second wave (from the goal)");
     let goal = planner::task_goal(&task, &env)?;
+    // The tool's orientation the replay follows (`replay.orientation`), checked before the
+    // arm is brought up.
+    let orientation = planner::OrientationModel::for_task(&task)?;
     let (plan, t_second) = timed(|| match &learned {
         Some(l) => planner::Plan::learned(&task.space, l, &goal),
         None => planner::Plan::new(&task.space, env.saturated(task.fm2.sat), &goal),
     })?;
+    let plan = plan.with_orientation(orientation);
 
     progress.stage("bringing the arm up");
     let stack = ArmStack::start(args.iface.as_deref(), &config, &model)?;
@@ -213,6 +220,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.speed * 100.0,
         ms(t_timing).trim()
     );
+    let turn = {
+        let first = trajectory
+            .points()
+            .first()
+            .map(|p| model.tool_pose(&p.position));
+        let last = model.tool_pose(&trajectory.last().position);
+        first.map_or(0.0, |f| f.rotation.angle_to(&last.rotation).to_degrees())
+    };
+    match plan.orientation() {
+        None => println!("orientation   held at the start (replay.orientation = \"hold\")"),
+        Some(_) => println!(
+            "orientation   demonstrated: the tool turns {turn:.1}° to the mean final orientation of {} demonstrations",
+            task.demonstrations.len()
+        ),
+    }
     println!(
         "tool speed    peak {:.0} mm/s at {:.3} s (limit {:.0} mm/s{})",
         tool.peak * 1e3,

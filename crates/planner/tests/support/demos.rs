@@ -38,6 +38,37 @@ fn csv(
     out
 }
 
+/// The y of the `turn` demonstration: the arm's home pose's (the task plans in x, z).
+pub const TURN_Y: f64 = 0.10915;
+
+/// The tool's turn in the `turn` demonstration, degrees.
+pub const TURN_DEG: f64 = 60.0;
+
+/// The path of the `turn` demonstration (config/tasks/turn.toml), x and z in metres: from
+/// near the arm's home pose forward and down past a box, bulging 30 mm up.
+pub fn turn_curve(s: f64) -> [f64; 2] {
+    let a: [f64; 2] = [0.46, 0.40];
+    let b: [f64; 2] = [0.62, 0.12];
+    let h = 0.03 * (PI * s).sin();
+    // The unit normal of a-b that points up (dx > 0, dz < 0: both components positive).
+    let (dx, dz) = (b[0] - a[0], b[1] - a[1]);
+    let l = dx.hypot(dz);
+    let n = [-dz / l, dx / l];
+    [a[0] + s * dx + h * n[0], a[1] + s * dz + h * n[1]]
+}
+
+/// The tool's orientation in the `turn` demonstration: the home pose's (tool pointing down)
+/// turned `TURN_DEG · s` about an axis tilted 17° from the vertical towards x, so the wrist
+/// both rolls and tilts.
+pub fn turn_orientation(s: f64) -> nalgebra::UnitQuaternion<f64> {
+    use nalgebra::{Quaternion, Unit, UnitQuaternion, Vector3};
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    // The home pose's tool orientation: half a turn about (-1, 1, 0)/sqrt(2).
+    let home = UnitQuaternion::from_quaternion(Quaternion::new(0.0, -h, h, 0.0));
+    let axis = Unit::new_normalize(Vector3::new(0.3, 0.0, 1.0));
+    UnitQuaternion::from_axis_angle(&axis, TURN_DEG.to_radians() * s) * home
+}
+
 /// Start, end and bulge of the five Fig. 7 demonstrations (metres): similar arcs from the
 /// bottom left to the top right, bulging 50 to 210 mm towards the top left, 40 mm apart (so
 /// that areas of influence of 10 mm stay apart over most of their length, and of 30 mm
@@ -142,6 +173,23 @@ pub fn all() -> Vec<(&'static str, String)> {
             }),
         ));
     }
+    let mut tremor = Tremor(40);
+    out.push((
+        "turn-1.csv",
+        csv(&["x", "y", "z", "ow", "ox", "oy", "oz"], 101, 0.04, |s| {
+            let p = turn_curve(s);
+            let o = turn_orientation(s);
+            vec![
+                p[0] + 0.0005 * tremor.next(),
+                TURN_Y,
+                p[1] + 0.0005 * tremor.next(),
+                o.w,
+                o.i,
+                o.j,
+                o.k,
+            ]
+        }),
+    ));
     let mut tremor = Tremor(30);
     out.push((
         "joint-1.csv",
