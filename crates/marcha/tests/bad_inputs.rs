@@ -61,6 +61,10 @@ demonstrations = ["demo.csv"]
 [path]
 step = 0.005
 tolerance = 0.01
+
+[replay]
+approach = "nearest-free"
+orientation = "hold"
 "#;
 
 const DEMO: &str = "t,x,y\n0,0.1,0.1\n1,0.3,0.2\n2,0.8,0.3\n3,0.8,0.8\n";
@@ -359,6 +363,25 @@ fn task_cases(cases: &mut Vec<Case>) {
     );
     key_cases(cases, "step = 0.005", "path.step", POSITIVE);
     key_cases(cases, "tolerance = 0.01", "path.tolerance", POSITIVE);
+    key_cases(
+        cases,
+        "approach = \"nearest-free\"",
+        "replay.approach",
+        &[
+            ("\"closest\"", "unknown variant"),
+            ("\"demonstration\"", OK),
+        ],
+    );
+    key_cases(
+        cases,
+        "orientation = \"hold\"",
+        "replay.orientation",
+        &[
+            ("\"turn\"", "expected `hold` or `demonstrated`"),
+            ("1", "wanted string"),
+            ("\"hold\"", OK),
+        ],
+    );
 
     // Whole-file mistakes.
     let whole: &[(&str, String, &str)] = &[
@@ -402,6 +425,28 @@ fn task_cases(cases: &mut Vec<Case>) {
 
 /// Demonstration cases: the CSV replaced; the error must name `demo.csv:<line>: <column>`.
 fn demo_cases(cases: &mut Vec<Case>) {
+    // A task that follows the demonstrated orientation needs the four columns.
+    let demonstrated = TASK.replace("orientation = \"hold\"", "orientation = \"demonstrated\"");
+    for (name, demo, want) in [
+        (
+            "without orientation",
+            DEMO.as_bytes(),
+            "demo.csv:1: ow: the header has no column `ow` (it has: t,x,y)",
+        ),
+        (
+            "with orientation",
+            b"t,x,y,ow,ox,oy,oz\n0,0.1,0.1,1,0,0,0\n1,0.8,0.8,0.8,0,0,0.6\n".as_slice(),
+            OK,
+        ),
+    ] {
+        cases.push(Case {
+            name: format!("orientation demonstrated, demo {name}"),
+            task: demonstrated.clone(),
+            demo: demo.to_vec(),
+            args: learn_args(),
+            want: want.to_string(),
+        });
+    }
     let list: &[(&str, &[u8], &str)] = &[
         (
             "no t",
@@ -451,6 +496,21 @@ fn demo_cases(cases: &mut Vec<Case>) {
         ("comments only", b"# a comment\n", "demo.csv:"),
         ("png bytes", b"\x89PNG\r\n\x1a\n\x00\x00", "demo.csv:1: "),
         ("ok with extra", b"t,x,y,z\n0,0.1,0.1,9\n1,0.8,0.8,9\n", OK),
+        (
+            "quaternion norm",
+            b"t,x,y,ow,ox,oy,oz\n0,0.1,0.1,2,0,0,0\n1,0.8,0.8,1,0,0,0\n",
+            "demo.csv:2: ow,ox,oy,oz: the orientation quaternion has norm 2",
+        ),
+        (
+            "quaternion nan",
+            b"t,x,y,ow,ox,oy,oz\n0,0.1,0.1,1,0,nan,0\n",
+            "demo.csv:2: oy: ",
+        ),
+        (
+            "ok with orientation",
+            b"t,x,y,ow,ox,oy,oz\n0,0.1,0.1,1,0,0,0\n1,0.8,0.8,0,0,0,-1\n",
+            OK,
+        ),
     ];
     for (name, demo, want) in list {
         cases.push(Case {
