@@ -222,8 +222,10 @@ fn every_shipped_task_replays_from_the_home_pose_in_an_empty_folder() {
                 assert!(approach.is_none(), "{name}:\n{stdout}");
                 let o = line(&stdout, "orientation");
                 assert!(o.contains("demonstrated: the tool turns"), "{o}");
-                let turn = number_before(o, "° to the mean");
+                let turn = number_before(o, "° to the demonstration's");
                 assert!((turn - 60.0).abs() < 3.0, "{o}");
+                let end = number_before(line(&stdout, "tool turn"), "° from the demonstrated");
+                assert!(end < 3.0, "{stdout}");
             }
             _ => {
                 assert!(approach.is_none(), "{name}:\n{stdout}");

@@ -939,6 +939,30 @@ mod tests {
     }
 
     #[test]
+    fn a_path_with_orientations_turns_the_tool_within_the_joint_limits() {
+        use nalgebra::{UnitQuaternion, Vector3};
+        let (config, model) = manfred();
+        let start = config.home_position().unwrap();
+        let mut path = arc_from(&model, &start);
+        let home = model.tool_pose(&start).rotation;
+        let turn = |s: f64| UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.5 * s) * home;
+        let n = path.len();
+        path.set_orientations(Some(
+            (0..n).map(|k| turn(k as f64 / (n - 1) as f64)).collect(),
+        ));
+        let columns = ["x".to_owned(), "z".to_owned()];
+        let waypoints = joint_path(&model, &columns, &path, &start).unwrap();
+        assert_eq!(waypoints[0], start);
+        for (k, q) in waypoints.iter().enumerate().skip(1) {
+            model.check_limits(q).unwrap();
+            let pose = model.tool_pose(q);
+            // The arc is evenly stepped, so progress is the point's index over the count.
+            let want = turn((k - 1) as f64 / (n - 1) as f64);
+            assert!(pose.rotation.angle_to(&want) < 1e-6, "point {}", k - 1);
+        }
+    }
+
+    #[test]
     fn an_ik_path_is_timed_within_the_limits_with_no_jerk_spike_at_the_ends() {
         let (config, model) = manfred();
         let start = config.home_position().unwrap();
@@ -1024,6 +1048,19 @@ mod tests {
             matches!(out, Err(ReplayError::Ik { index: 0, .. })),
             "{out:?}"
         );
+        // With a demonstrated orientation, the error says so and names the point.
+        let turned = model.tool_pose(&start).rotation;
+        far.set_orientations(Some(vec![turned; 2]));
+        let out = trajectory_from_path(&model, &space, &far, &start, &limits, T, 0.5);
+        match out {
+            Err(e @ ReplayError::Orientation { index: 0, .. }) => assert!(
+                e.to_string().starts_with(
+                    "path point 0 ([5.0, 0.1]) with the tool turned to its demonstrated orientation (180° about ("
+                ),
+                "{e}"
+            ),
+            other => panic!("{other:?}"),
+        }
         let fast = trajectory_from_path(&model, &space, &path, &start, &limits, T, 1.5);
         assert!(
             matches!(fast, Err(ReplayError::BadSpeed(s)) if s == 1.5),

@@ -231,8 +231,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match plan.orientation() {
         None => println!("orientation   held at the start (replay.orientation = \"hold\")"),
         Some(_) => println!(
-            "orientation   demonstrated: the tool turns {turn:.1}° to the mean final orientation of {} demonstrations",
-            task.demonstrations.len()
+            "orientation   demonstrated: the tool turns {turn:.1}° to the {}",
+            match task.demonstrations.len() {
+                1 => "demonstration's final orientation".to_owned(),
+                n => format!("mean final orientation of {n} demonstrations"),
+            }
         ),
     }
     println!(
@@ -325,6 +328,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "mrad"
         }
     );
+    if let Some(o) = plan.orientation() {
+        println!(
+            "tool turn     the tool ends {:.2}° from the demonstrated final orientation",
+            end.tool.rotation.angle_to(&o.end()).to_degrees()
+        );
+    }
     println!("arm           {}, {}", on_what(&stack, &args), end.phase);
     Ok(())
 }
