@@ -88,6 +88,8 @@ impl Track {
 #[derive(Debug, Clone, PartialEq)]
 pub struct OrientationModel {
     tracks: Vec<Track>,
+    /// Each track's weight in the mean (`learning.forget`'s weights, newest 1).
+    weights: Vec<f64>,
 }
 
 impl OrientationModel {
@@ -95,12 +97,27 @@ impl OrientationModel {
     /// of [`Demonstration::require_orientations`], naming the file and the missing column);
     /// `None` for no demonstrations.
     pub fn from_demonstrations(demos: &[Demonstration]) -> Result<Option<Self>, InputError> {
+        OrientationModel::weighted(demos, &vec![1.0; demos.len()])
+    }
+
+    /// The model of `demos` with one weight each in the mean (a task's
+    /// [`crate::LearningParams::weights`]: older demonstrations count less where the task
+    /// forgets); a forgotten demonstration (weight below [`crate::task::FORGOTTEN`]) does not
+    /// count at all, but must still have its columns.
+    pub fn weighted(demos: &[Demonstration], weights: &[f64]) -> Result<Option<Self>, InputError> {
         let mut tracks = Vec::with_capacity(demos.len());
-        for d in demos {
+        let mut kept = Vec::with_capacity(demos.len());
+        for (d, &w) in demos.iter().zip(weights) {
             let rotations = d.require_orientations()?;
-            tracks.push(Track::new(d, rotations));
+            if w >= crate::task::FORGOTTEN {
+                tracks.push(Track::new(d, rotations));
+                kept.push(w);
+            }
         }
-        Ok((!tracks.is_empty()).then_some(OrientationModel { tracks }))
+        Ok((!tracks.is_empty()).then_some(OrientationModel {
+            tracks,
+            weights: kept,
+        }))
     }
 
     /// What a replay of `task` does with the tool's orientation: `None` to hold it
@@ -111,19 +128,23 @@ impl OrientationModel {
         match task.replay.orientation {
             ToolOrientation::Hold => Ok(None),
             ToolOrientation::Demonstrated => {
-                OrientationModel::from_demonstrations(&task.demonstrations)?
+                let weights = match &task.learning {
+                    Some(l) => l.weights(task.demonstrations.len()),
+                    None => vec![1.0; task.demonstrations.len()],
+                };
+                OrientationModel::weighted(&task.demonstrations, &weights)?
                     .map(Some)
                     .ok_or_else(|| task.orientation_error(Problem::NoOrientationToFollow))
             }
         }
     }
 
-    /// The demonstrated orientation at progress `s` (clamped to [0, 1]): the mean over the
-    /// demonstrations of each one's slerp at `s`.
+    /// The demonstrated orientation at progress `s` (clamped to [0, 1]): the weighted mean
+    /// over the demonstrations of each one's slerp at `s`.
     pub fn at(&self, s: f64) -> UnitQuaternion<f64> {
         let s = s.clamp(0.0, 1.0);
         let here: Vec<UnitQuaternion<f64>> = self.tracks.iter().map(|t| t.at(s)).collect();
-        mean(&here).unwrap_or_else(UnitQuaternion::identity)
+        weighted_mean(&here, &self.weights).unwrap_or_else(UnitQuaternion::identity)
     }
 
     /// The mean of the demonstrations' final orientations, where a replay ends.
@@ -155,13 +176,23 @@ pub fn progress(path: &Path) -> Vec<f64> {
 /// care about the signs of the `q`, signed to lie in the first one's hemisphere. `None` for
 /// no rotations.
 pub fn mean(rotations: &[UnitQuaternion<f64>]) -> Option<UnitQuaternion<f64>> {
+    weighted_mean(rotations, &vec![1.0; rotations.len()])
+}
+
+/// [`mean`] with a weight per rotation (`Σ w q qᵀ`; weights past the rotations count as 0,
+/// missing ones as 1).
+pub fn weighted_mean(
+    rotations: &[UnitQuaternion<f64>],
+    weights: &[f64],
+) -> Option<UnitQuaternion<f64>> {
     let first = *rotations.first()?;
     if rotations.len() == 1 {
         return Some(first);
     }
     let m: Matrix4<f64> = rotations
         .iter()
-        .map(|q| q.coords * q.coords.transpose())
+        .enumerate()
+        .map(|(i, q)| weights.get(i).copied().unwrap_or(1.0) * (q.coords * q.coords.transpose()))
         .sum();
     let eigen = SymmetricEigen::new(m);
     let best = eigen.eigenvalues.imax();
@@ -260,6 +291,28 @@ mod tests {
         .unwrap();
         assert!(m.end().angle_to(&turn(60.0)) < 1e-9);
         assert!(m.at(0.5).angle_to(&turn(30.0)) < 1e-9);
+    }
+
+    #[test]
+    fn forgetting_weighs_the_older_orientations_down() {
+        let demos = [
+            demo(vec![0.0, 1.0], vec![turn(0.0), turn(0.0)]),
+            demo(vec![0.0, 1.0], vec![turn(0.0), turn(60.0)]),
+        ];
+        // Weights 0.001 and 1 (forget 0.001): the newer turn all but alone.
+        let m = OrientationModel::weighted(&demos, &[0.001, 1.0])
+            .unwrap()
+            .unwrap();
+        assert!(m.end().angle_to(&turn(60.0)).to_degrees() < 0.1);
+        // Equal weights: halfway; a forgotten one does not count.
+        let even = OrientationModel::weighted(&demos, &[1.0, 1.0])
+            .unwrap()
+            .unwrap();
+        assert!(even.end().angle_to(&turn(30.0)) < 1e-9);
+        let gone = OrientationModel::weighted(&demos, &[1e-4, 1.0])
+            .unwrap()
+            .unwrap();
+        assert!(gone.end().angle_to(&turn(60.0)) < 1e-12);
     }
 
     #[test]
