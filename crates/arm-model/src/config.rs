@@ -12,8 +12,11 @@ use std::time::Duration;
 use serde::{Deserialize, Deserializer};
 use toml::de::{DeTable, DeValue};
 
+use nalgebra::Vector3;
+
 use crate::description::{ChainDescription, UrdfError};
-use crate::{JointLimits, JointVector};
+use crate::dynamics::{Dynamics, Payload};
+use crate::{JointLimits, JointVector, MANFRED_DOF};
 
 /// A config that cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -80,6 +83,10 @@ pub struct ArmConfig {
     /// The `[safety]` table: limits a replay keeps to (absent: the reduced-speed defaults).
     #[serde(default)]
     pub safety: SafetyConfig,
+    /// The `[payload]` table: the load the tool carries, as the driver's g(q) counts it
+    /// (absent: none).
+    #[serde(default)]
+    pub payload: Option<PayloadConfig>,
     /// The drives, root to tool, in the URDF's joint order.
     pub joints: Vec<JointConfig>,
     #[serde(skip)]
@@ -115,6 +122,30 @@ impl Default for SafetyConfig {
 fn default_tool_speed() -> f64 {
     REDUCED_TOOL_SPEED
 }
+
+/// The load the tool carries (`[payload]`), a point mass: what the driver adds to the arm's
+/// gravity torque g(q) in every mode, and what the simulated arm carries unless told otherwise.
+/// The pendant can change it at run time (`ArmCommand::SetPayload`).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PayloadConfig {
+    /// kg, finite and non-negative.
+    pub mass: f64,
+    /// Its centre of mass in the tool frame, m (`[x, y, z]`; absent: the tool frame's origin).
+    #[serde(default)]
+    pub com: [f64; 3],
+}
+
+impl PayloadConfig {
+    /// The payload as the dynamics take it: a point mass at `com`.
+    pub fn payload(&self) -> Payload {
+        Payload::point(self.mass, Vector3::from(self.com))
+    }
+}
+
+/// Farthest a payload's centre of mass may lie from the tool frame, m: beyond it the number
+/// is a unit slip (mm for m), not a tool.
+pub const PAYLOAD_COM_MAX: f64 = 1.0;
 
 /// The CAN bus the drives sit on (`[bus]`).
 #[derive(Debug, Clone, Deserialize)]
@@ -493,6 +524,9 @@ impl ArmConfig {
         }
 
         // Teach and recorder.
+        if let Some(p) = &self.payload {
+            self.check_payload(doc, p, &urdf)?;
+        }
         let t = &self.teach;
         if t.damping.len() != n {
             return Err(doc.invalid(
@@ -642,6 +676,70 @@ impl ArmConfig {
             }
         }
         Ok(urdf)
+    }
+}
+
+impl ArmConfig {
+    /// `[payload]`: finite, non-negative, its centre of mass within [`PAYLOAD_COM_MAX`] of the
+    /// tool frame, and (for a six-joint arm) light enough that holding it, at the home pose
+    /// and at the zero pose (for a UR-like arm the reach stretched out level), stays within
+    /// every joint's `torque_max`.
+    fn check_payload(
+        &self,
+        doc: &Locator<'_>,
+        p: &PayloadConfig,
+        urdf: &ChainDescription,
+    ) -> Result<(), ConfigError> {
+        use Key::{F, I};
+        if !(p.mass.is_finite() && p.mass >= 0.0) {
+            return Err(doc.invalid(
+                &[F("payload"), F("mass")],
+                format!("{}: must be a finite, non-negative mass in kg", p.mass),
+            ));
+        }
+        if let Some(i) = p.com.iter().position(|c| !c.is_finite()) {
+            return Err(doc.invalid(
+                &[F("payload"), F("com"), I(i)],
+                format!("{}: must be a finite distance in m", p.com[i]),
+            ));
+        }
+        let reach = Vector3::from(p.com).norm();
+        if reach > PAYLOAD_COM_MAX {
+            return Err(doc.invalid(
+                &[F("payload"), F("com")],
+                format!(
+                    "{reach:.4} m from the tool frame: beyond {PAYLOAD_COM_MAX} m (metres, not mm?)"
+                ),
+            ));
+        }
+        if self.joints.len() != MANFRED_DOF || p.mass == 0.0 {
+            return Ok(());
+        }
+        // A chain the dynamics cannot take is reported where the model is built.
+        let Ok(mut dynamics) = Dynamics::<MANFRED_DOF>::new(urdf) else {
+            return Ok(());
+        };
+        if dynamics.set_payload(Some(p.payload())).is_err() {
+            return Ok(());
+        }
+        let home =
+            JointVector::<MANFRED_DOF>::from_fn(|i, _| self.home.get(i).copied().unwrap_or(0.0));
+        for (pose, q) in [("home", home), ("zero", JointVector::zeros())] {
+            let tau = dynamics.gravity_torques(&q);
+            if let Some(i) = (0..MANFRED_DOF).find(|&i| tau[i].abs() > self.joints[i].torque_max) {
+                return Err(doc.invalid(
+                    &[F("payload"), F("mass")],
+                    format!(
+                        "{} kg: holding it at the {pose} pose takes {:.1} N m at `{}`, beyond its torque_max {} N m",
+                        p.mass,
+                        tau[i].abs(),
+                        self.joints[i].name,
+                        self.joints[i].torque_max
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 }
 

@@ -221,6 +221,16 @@ pub enum UrdfError {
         /// `k`'s moving joints, root to tool.
         found: Vec<String>,
     },
+    /// The arm description's `[payload]` cannot be carried by the model (a config built in
+    /// code; [`crate::ArmConfig::load`] checks it first).
+    #[error("{file}: payload: {source}")]
+    Payload {
+        /// The arm description.
+        file: String,
+        /// What the dynamics refused.
+        #[source]
+        source: crate::dynamics::DynamicsError,
+    },
 }
 
 /// Mass, centre of mass and rotational inertia of a rigid body, in some body frame.

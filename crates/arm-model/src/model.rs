@@ -69,7 +69,7 @@ impl<const N: usize> ArmModel<N> {
     }
 
     /// The arm an [`ArmConfig`] describes: its URDF and tool frame, with the config's joint
-    /// limits (which `ArmConfig::load` checked lie within the URDF's).
+    /// limits (which `ArmConfig::load` checked lie within the URDF's) and its `[payload]`.
     pub fn from_config(config: &ArmConfig) -> Result<Self, UrdfError> {
         let mut model = match config.chain() {
             Some(chain) => Self::from_description(chain.clone())?,
@@ -86,6 +86,15 @@ impl<const N: usize> ArmModel<N> {
         }
         for (limit, joint) in model.limits.iter_mut().zip(&config.joints) {
             *limit = joint.limits();
+        }
+        if let Some(p) = &config.payload {
+            model
+                .dynamics
+                .set_payload(Some(p.payload()))
+                .map_err(|e| UrdfError::Payload {
+                    file: config.source().display().to_string(),
+                    source: e,
+                })?;
         }
         Ok(model)
     }

@@ -384,3 +384,95 @@ fn the_tool_speed_is_the_reduced_speed_unless_the_file_says_otherwise() {
         )
     );
 }
+
+#[test]
+fn the_payload_is_parsed_into_the_model_and_each_bad_field_is_named() {
+    use nalgebra::Vector3;
+    let text = shipped_text();
+    let c = ArmConfig::load(shipped_path()).unwrap();
+    let p = c.payload.unwrap();
+    assert_eq!((p.mass, p.com), (0.0, [0.0; 3]));
+    // A payload of 2 kg, 5 cm out along the tool's z: the model built from the file carries
+    // it, and g(q) grows by J^T of its weight.
+    let loaded = text
+        .replace("mass = 0.0 ", "mass = 2.0 ")
+        .replace("com = [0.0, 0.0, 0.0]", "com = [0.0, 0.0, 0.05]");
+    let c2 = ArmConfig::from_toml_str(&loaded, &shipped_path()).unwrap();
+    let p2 = c2.payload.unwrap();
+    assert_eq!((p2.mass, p2.com), (2.0, [0.0, 0.0, 0.05]));
+    let bare: ArmModel = ArmModel::from_config(&c).unwrap();
+    let with: ArmModel = ArmModel::from_config(&c2).unwrap();
+    assert_eq!(
+        with.dynamics().payload(),
+        Some(&crate::Payload::point(2.0, Vector3::new(0.0, 0.0, 0.05)))
+    );
+    let q = super::home();
+    let extra = with.dynamics().gravity_torques(&q) - bare.dynamics().gravity_torques(&q);
+    assert!(extra.norm() > 1.0, "2 kg changed g(q) by only {extra}");
+    // No table: no payload. The com may be left out (the tool frame's origin).
+    let at = text.find("[payload]").unwrap();
+    let end = at + text[at..].find("\n\n").unwrap();
+    let without = format!("{}{}", &text[..at], &text[end..]);
+    let c3 = ArmConfig::from_toml_str(&without, &shipped_path()).unwrap();
+    assert!(c3.payload.is_none());
+    let m3: ArmModel = ArmModel::from_config(&c3).unwrap();
+    assert!(m3.dynamics().payload().is_none());
+    let no_com = text.replace("com = [0.0, 0.0, 0.0]  # m", "# m");
+    let c4 = ArmConfig::from_toml_str(&no_com, &shipped_path()).unwrap();
+    assert_eq!(c4.payload.unwrap().com, [0.0; 3]);
+
+    // Each bad field, at its line.
+    check(
+        "mass = 0.0 ",
+        "mass = -1.0 ",
+        "mass = -1.0",
+        "payload.mass",
+        "-1: must be a finite, non-negative mass in kg",
+    );
+    check(
+        "mass = 0.0 ",
+        "mass = nan ",
+        "mass = nan",
+        "payload.mass",
+        "NaN: must be a finite, non-negative mass in kg",
+    );
+    check(
+        "com = [0.0, 0.0, 0.0]",
+        "com = [0.0, inf, 0.0]",
+        "com = [0.0, inf",
+        "payload.com[1]",
+        "inf: must be a finite distance in m",
+    );
+    check(
+        "com = [0.0, 0.0, 0.0]",
+        "com = [0.0, 0.0, 50.0]",
+        "com = [0.0, 0.0, 50.0]",
+        "payload.com",
+        "50.0000 m from the tool frame: beyond 1 m",
+    );
+    check(
+        "com = [0.0, 0.0, 0.0]",
+        "com = [0.0, 0.0]",
+        "com = [0.0, 0.0]",
+        "payload.com",
+        "expected an array of length 3",
+    );
+    check(
+        "mass = 0.0 ",
+        "mass = 0.0 \nweight = 1.0\n",
+        "weight = 1.0",
+        "payload.weight",
+        "unknown field `weight`",
+    );
+    // Beyond the joints' torque capacity: named with the joint that cannot hold it.
+    check(
+        "mass = 0.0 ",
+        "mass = 500.0 ",
+        "mass = 500.0",
+        "payload.mass",
+        "500 kg: holding it at the home pose takes",
+    );
+    // A sensible tool passes the capacity check.
+    let tool = text.replace("mass = 0.0 ", "mass = 3.0 ");
+    ArmConfig::from_toml_str(&tool, &shipped_path()).unwrap();
+}
