@@ -8,7 +8,7 @@
 
 use std::time::Duration;
 
-use arm_model::{Joints, MANFRED_DOF};
+use arm_model::{Joints, MANFRED_DOF, PAYLOAD_COM_MAX, Payload};
 
 use crate::{ArmCommand, ArmError, BusState, JointIndex, JointSet, TeachParams};
 
@@ -71,6 +71,9 @@ pub struct Situation {
     /// The joints without a position reference (incremental encoders not homed since
     /// bring-up): `Enable` is refused while any is.
     pub unreferenced: JointSet,
+    /// In teach mode with the enabling signal fresh: the arm is under torque control and
+    /// follows the operator's hand ([`ArmCommand::SetPayload`] waits for it to hold).
+    pub floating: bool,
 }
 
 /// The policy's answer for a request in a situation.
@@ -124,6 +127,7 @@ pub fn name(command: &ArmCommand) -> &'static str {
         ArmCommand::Track(_) => "track",
         ArmCommand::QuickStop => "quick stop",
         ArmCommand::FaultReset => "fault reset",
+        ArmCommand::SetPayload(_) => "set payload",
     }
 }
 
@@ -133,6 +137,7 @@ pub fn name(command: &ArmCommand) -> &'static str {
 pub fn check(command: &ArmCommand, bus: BusState) -> Result<(), ArmError> {
     match command {
         ArmCommand::Teach(params) => check_teach_params(params),
+        ArmCommand::SetPayload(payload) => check_payload(payload),
         ArmCommand::Enable | ArmCommand::Home => match bus_refusal(bus) {
             None => Ok(()),
             Some(_) => Err(ArmError::BusDegraded {
@@ -242,7 +247,48 @@ pub fn admit(command: &ArmCommand, at: &Situation) -> Verdict {
             S::QuickStopped | S::Failed => Verdict::Admit,
             _ => Verdict::Moot,
         },
+        // Any time the torque it changes is not the one holding the operator's hand: with the
+        // arm held in position (holding, teach with the key released) the drive's position
+        // loop takes up the step in the feed-forward, unpowered it changes nothing yet. A
+        // trajectory keeps the payload it was started with.
+        ArmCommand::SetPayload(_) => match at.standing {
+            S::Teaching if at.floating => Refused::because(PAYLOAD_WHILE_FLOATING),
+            S::Tracking => Refused::because("a trajectory is running: wait for it to end"),
+            _ => Verdict::Admit,
+        },
     }
+}
+
+/// The end of "set payload refused: " while the arm floats in teach mode.
+pub const PAYLOAD_WHILE_FLOATING: &str =
+    "the arm is floating: let go of the enabling key first, the arm holds and takes it";
+
+/// A payload an arm can carry, or the field at fault: finite, a non-negative mass, its centre
+/// of mass within [`PAYLOAD_COM_MAX`] of the tool frame, a symmetric inertia. Whether the
+/// joints can hold it is the arm description's to check ([`arm_model::ArmConfig::load`]).
+pub fn check_payload(payload: &Payload) -> Result<(), ArmError> {
+    let bad = |field, problem| Err(ArmError::Payload { field, problem });
+    if !(payload.mass.is_finite() && payload.mass >= 0.0) {
+        return bad(
+            "mass",
+            format!("{} kg: must be finite and non-negative", payload.mass),
+        );
+    }
+    let com = payload.com;
+    if !com.iter().all(|c| c.is_finite()) || com.norm() > PAYLOAD_COM_MAX {
+        return bad(
+            "com",
+            format!(
+                "[{}, {}, {}] m: must be finite and within {PAYLOAD_COM_MAX} m of the tool frame",
+                com.x, com.y, com.z
+            ),
+        );
+    }
+    let i = payload.inertia;
+    if !i.iter().all(|x| x.is_finite()) || (i - i.transpose()).amax() > 1e-12 * (1.0 + i.amax()) {
+        return bad("inertia", "must be finite and symmetric".to_owned());
+    }
+    Ok(())
 }
 
 /// How far a trajectory's period may be from the control cycle and still be streamed at it:

@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-use arm_model::Joints;
+use arm_model::{Joints, Payload};
 use clock::Clock;
 
 use crate::{ArmError, ArmState, Trajectory};
@@ -87,6 +87,14 @@ pub enum ArmCommand {
     QuickStop,
     /// Clear a fault or a quick stop; the drives come back disabled.
     FaultReset,
+    /// The load the tool carries from now on (mass in kg, centre of mass in the tool frame
+    /// in m), in place of the arm description's `[payload]`: the gravity torque g(q) fed in
+    /// every mode counts it, and [`ArmState::payload`] says the one in effect. A payload
+    /// that is not finite, negative or farther than [`arm_model::PAYLOAD_COM_MAX`] is refused
+    /// at the call ([`ArmError::Payload`]); the loop refuses it while a trajectory runs and
+    /// while the arm floats in teach mode, where it would change the torque under the
+    /// operator's hand at once (let go of the enabling key: the arm holds, and takes it).
+    SetPayload(Payload),
 }
 
 /// The hardware abstraction: the same code drives real drives on `can0`, the simulated arm on
@@ -149,6 +157,10 @@ pub trait Arm: Send + Sync {
     /// [`ArmCommand::FaultReset`].
     fn fault_reset(&self) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::FaultReset)
+    }
+    /// [`ArmCommand::SetPayload`].
+    fn set_payload(&self, payload: Payload) -> Result<RequestId, ArmError> {
+        self.request(ArmCommand::SetPayload(payload))
     }
 }
 

@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-use arm_model::Joints;
+use arm_model::{Joints, Payload};
 
 use crate::{
     Arm, ArmError, ArmState, JointSet, Phase, RequestId, StopReason, TeachParams, Trajectory,
@@ -39,7 +39,7 @@ pub struct ConformanceError {
 pub type Check = fn(&mut dyn Rig) -> Result<(), String>;
 
 /// Every check, by name.
-pub const CHECKS: [(&str, Check); 11] = [
+pub const CHECKS: [(&str, Check); 12] = [
     ("ids increase in the order requests are made", ids_increase),
     (
         "an admitted request is the one in effect",
@@ -71,6 +71,10 @@ pub const CHECKS: [(&str, Check); 11] = [
     (
         "a released enabling key holds at once",
         release_enabling_holds,
+    ),
+    (
+        "a payload is published, refused while floating or bad",
+        payload_set_and_refused,
     ),
 ];
 
@@ -360,4 +364,61 @@ fn release_enabling_holds(rig: &mut dyn Rig) -> Result<(), String> {
     let s = rig.arm().state();
     expect("phase", s.phase, Phase::Teaching { floating: false })?;
     expect("request in effect", s.request, Some(teach))
+}
+
+fn payload_set_and_refused(rig: &mut dyn Rig) -> Result<(), String> {
+    let described = rig.arm().state().payload;
+    holding(rig)?;
+    expect("payload before any request", rig.arm().state().payload, described)?;
+    // Bad payloads never reach the loop.
+    for (bad, field) in [
+        (Payload::point(-1.0, Default::default()), "mass"),
+        (Payload::point(f64::NAN, Default::default()), "mass"),
+        (Payload::point(1.0, [0.0, f64::INFINITY, 0.0].into()), "com"),
+        (Payload::point(1.0, [0.0, 0.0, 5.0].into()), "com"),
+    ] {
+        match rig.arm().set_payload(bad) {
+            Err(ArmError::Payload { field: f, .. }) if f == field => {}
+            other => return Err(format!("{bad:?}: expected a {field} error, got {other:?}")),
+        }
+    }
+    // Holding: admitted, in effect, published.
+    let tool = Payload::point(1.5, [0.0, 0.0, 0.05].into());
+    let id = request(rig.arm().set_payload(tool), "set payload while holding")?;
+    let s = settle(rig, "the payload", |s| s.payload == tool)?;
+    expect("request in effect", s.request, Some(id))?;
+    expect("phase", s.phase, Phase::Holding)?;
+    // Floating: refused, the payload stays.
+    let params = TeachParams {
+        enabling_timeout: Duration::from_secs(3600),
+        ..TeachParams::default()
+    };
+    request(rig.arm().teach(params), "teach")?;
+    request(rig.arm().refresh_enabling(), "refresh")?;
+    settle(rig, "float", |s| {
+        s.phase == Phase::Teaching { floating: true }
+    })?;
+    let other = Payload::point(0.5, Default::default());
+    let id = request(rig.arm().set_payload(other), "set payload while floating")?;
+    let s = settle(rig, "the refusal", |s| {
+        s.last_refusal.is_some_and(|r| r.request == id)
+    })?;
+    expect("payload while floating", s.payload, tool)?;
+    expect(
+        "refusal",
+        s.last_refusal.map(|r| r.to_string()),
+        Some(format!(
+            "set payload refused: {}",
+            crate::admission::PAYLOAD_WHILE_FLOATING
+        )),
+    )?;
+    // The key let go: the arm holds in teach mode and takes it.
+    request(rig.arm().release_enabling(), "release")?;
+    settle(rig, "hold", |s| {
+        s.phase == Phase::Teaching { floating: false }
+    })?;
+    let id = request(rig.arm().set_payload(other), "set payload, key released")?;
+    let s = settle(rig, "the new payload", |s| s.payload == other)?;
+    expect("request in effect", s.request, Some(id))?;
+    expect("phase", s.phase, Phase::Teaching { floating: false })
 }

@@ -35,6 +35,15 @@ pub enum ArmError {
         /// joint `q1`..`q6` and the value).
         problem: String,
     },
+    /// [`ArmCommand::SetPayload`](crate::ArmCommand::SetPayload) with a payload no arm can
+    /// carry; checked at the call, so it is never queued.
+    #[error("payload {field}: {problem}")]
+    Payload {
+        /// The [`arm_model::Payload`] field at fault: `mass`, `com` or `inertia`.
+        field: &'static str,
+        /// What is wrong, with the value.
+        problem: String,
+    },
     /// [`crate::wait_until`] gave up: the state never satisfied the condition in time.
     #[error("timed out after {after:?} waiting for {what}; the arm is {phase}")]
     Timeout {

@@ -7,7 +7,7 @@
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
-use arm_model::{ArmModel, Joints, MANFRED_DOF};
+use arm_model::{ArmModel, Dynamics, Joints, MANFRED_DOF};
 
 use crate::admission::{self, Situation, Standing, Verdict};
 use crate::{
@@ -31,6 +31,8 @@ struct Inner {
     failed: bool,
     /// The joints with incremental encoders: unreferenced after each bring-up until homed.
     incremental: JointSet,
+    /// The model's dynamics with the payload in effect, for the gravity torque it publishes.
+    dynamics: Dynamics<MANFRED_DOF>,
 }
 
 /// An ideal, bus-less [`Arm`] for unit tests: requests act at once, inside
@@ -50,9 +52,11 @@ impl FakeArm {
         let mut state = ArmState {
             position,
             setpoint: position,
+            payload: model.dynamics().payload().copied().unwrap_or_default(),
             ..ArmState::default()
         };
         state.tool = model.tool_pose(&position);
+        let dynamics = model.dynamics().clone();
         FakeArm {
             model,
             inner: Mutex::new(Inner {
@@ -66,6 +70,7 @@ impl FakeArm {
                 last_id: RequestId::default(),
                 failed: false,
                 incremental: JointSet::EMPTY,
+                dynamics,
             }),
         }
     }
@@ -129,7 +134,7 @@ impl FakeArm {
                     inner.state.position += v * dt.as_secs_f64();
                     inner.state.velocity = v;
                 }
-                inner.state.setpoint = self.model.dynamics().gravity_torques(&inner.state.position);
+                inner.state.setpoint = inner.dynamics.gravity_torques(&inner.state.position);
             }
             Phase::Tracking => {
                 if let Some(trajectory) = &inner.trajectory {
@@ -233,6 +238,12 @@ impl Inner {
                     reason: StopReason::Requested,
                 };
             }
+            ArmCommand::SetPayload(payload) => {
+                // `admission::check` took every payload the dynamics would refuse.
+                if self.dynamics.set_payload(Some(payload)).is_ok() {
+                    state.payload = payload;
+                }
+            }
             ArmCommand::FaultReset => {
                 if self.failed {
                     self.failed = false;
@@ -274,6 +285,7 @@ impl Arm for FakeArm {
             position: inner.state.position,
             velocity_max: Joints::from_fn(|j, _| limits[j].velocity),
             unreferenced: JointSet::where_flag(&inner.state.referenced, false),
+            floating: inner.state.phase == Phase::Teaching { floating: true },
         };
         match admission::admit(&command, &situation) {
             Verdict::Moot => {}

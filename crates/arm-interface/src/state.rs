@@ -3,7 +3,7 @@
 use std::fmt;
 use std::time::Duration;
 
-use arm_model::{Isometry3, Joints, MANFRED_DOF};
+use arm_model::{Isometry3, Joints, MANFRED_DOF, Payload};
 
 use crate::{BusState, RequestId};
 
@@ -206,6 +206,17 @@ pub enum StopReason {
         /// How the transfer ended.
         failure: SdoFailure,
     },
+    /// The operator moved the tool faster than the teach-mode limit (`[safety]
+    /// tool_speed_max`, the reduced speed unless raised) well beyond it, or beyond it for
+    /// longer than the backend allows: hand guiding at that speed is no longer guiding.
+    ToolSpeed {
+        /// The tool's Cartesian speed measured when the stop was decided, m/s.
+        speed: f64,
+        /// The limit in force, m/s.
+        limit: f64,
+        /// How long the speed had been above the limit, s (0 for a stop on the peak alone).
+        over_for: f64,
+    },
     /// Bring-up found a device that is not a CiA 402 drive (0x1000 device type).
     NotADrive {
         /// The joint the config assigns that node to.
@@ -294,6 +305,22 @@ impl fmt::Display for StopReason {
                 "q{}: the drive left NMT operational (its heartbeat says {state})",
                 joint + 1
             ),
+            StopReason::ToolSpeed {
+                speed,
+                limit,
+                over_for,
+            } => {
+                write!(
+                    f,
+                    "tool speed {:.0} mm/s in teach mode, beyond the limit {:.0} mm/s",
+                    speed * 1e3,
+                    limit * 1e3
+                )?;
+                if *over_for > 0.0 {
+                    write!(f, " for {:.2} s", over_for)?;
+                }
+                Ok(())
+            }
             StopReason::BusOff => write!(f, "CAN bus-off"),
             StopReason::BusErrorPassive => write!(
                 f,
@@ -479,6 +506,9 @@ pub struct ArmState {
     /// incremental one once [`crate::ArmCommand::Home`] referenced it since bring-up.
     /// `Enable` is refused while any is `false` ([`crate::admission`]).
     pub referenced: [bool; MANFRED_DOF],
+    /// The payload the arm's g(q) counts: the arm description's `[payload]`, or the last
+    /// [`crate::ArmCommand::SetPayload`] admitted.
+    pub payload: Payload,
 }
 
 /// A set of joints (q1..q6), small enough to copy into a refusal without allocating.
@@ -581,6 +611,7 @@ impl Default for ArmState {
             last_refusal: None,
             request: None,
             referenced: [false; MANFRED_DOF],
+            payload: Payload::default(),
         }
     }
 }

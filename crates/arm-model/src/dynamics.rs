@@ -58,6 +58,13 @@ pub struct Payload {
     pub inertia: Matrix3<f64>,
 }
 
+/// No load: a bare flange.
+impl Default for Payload {
+    fn default() -> Self {
+        Payload::point(0.0, Vector3::zeros())
+    }
+}
+
 impl Payload {
     /// A point mass at `com` (tool frame).
     pub fn point(mass: f64, com: Vector3<f64>) -> Self {
