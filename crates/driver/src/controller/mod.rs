@@ -28,6 +28,7 @@ mod modes;
 mod options;
 mod publish;
 mod receive;
+mod teach_speed;
 mod transmit;
 
 use std::collections::VecDeque;
@@ -44,6 +45,7 @@ use self::bringup::{BringUp, ConfigStep, Ready};
 use self::modes::Mode;
 use self::publish::published;
 use self::receive::Measurements;
+use self::teach_speed::ToolSpeedGuard;
 use self::transmit::TX_CAPACITY;
 use crate::admission::{self, Situation, Standing, Verdict};
 use crate::limits::{self, Limits, SetpointGuard};
@@ -99,6 +101,8 @@ pub struct Controller {
     process_data: ProcessDataWatch,
     following: FollowingErrorWatch,
     motion: MotionWatch,
+    /// The tool's speed while floating in teach mode (`[safety] tool_speed_max`).
+    tool_speed: ToolSpeedGuard,
 
     life: Life,
     requests: VecDeque<(RequestId, ArmCommand)>,
@@ -210,6 +214,17 @@ impl Controller {
         // The drives' positions are taken as absolute: this backend runs no homing yet, so
         // no joint is ever unreferenced and `Home` has nothing to do.
         state.referenced = [true; MANFRED_DOF];
+        state.payload = model.dynamics().payload().copied().unwrap_or_default();
+        if !(config.safety.tool_speed_max.is_finite() && config.safety.tool_speed_max > 0.0) {
+            return Err(DriverError::Config {
+                file,
+                field: "safety.tool_speed_max",
+                problem: format!(
+                    "{} m/s: the tool's speed limit must be a positive, finite speed",
+                    config.safety.tool_speed_max
+                ),
+            });
+        }
         let limits =
             limits::limits(lower, upper, vmax, tmax, period).map_err(|e| DriverError::Joint {
                 file: file.clone(),
@@ -223,6 +238,12 @@ impl Controller {
             process_data: ProcessDataWatch::new(options.stale_cycles),
             following: FollowingErrorWatch::new(window),
             motion: MotionWatch::new(lower, upper, vmax),
+            tool_speed: ToolSpeedGuard::new(
+                config.safety.tool_speed_max,
+                options.tool_speed_damping,
+                options.tool_speed_stop_ratio,
+                options.tool_speed_stop_after,
+            ),
             coulomb: joints_from(|i| jc[i].coulomb_friction),
             model,
             options,
@@ -264,9 +285,15 @@ impl Controller {
         &self.state
     }
 
-    /// The arm model the controller computes g(q) and the tool pose with.
+    /// The arm model the controller computes g(q) and the tool pose with (the payload in
+    /// effect included).
     pub fn model(&self) -> &ArmModel {
         &self.model
+    }
+
+    /// The tool's Cartesian speed limit in teach mode, m/s (`[safety] tool_speed_max`).
+    pub fn tool_speed_limit(&self) -> f64 {
+        self.tool_speed.limit()
     }
 
     /// Cycles run so far.
@@ -386,6 +413,7 @@ impl Controller {
                 None,
             ),
             (None, ArmError::TeachParams { .. }) => ("the teach parameters are out of range", None),
+            (None, ArmError::Payload { .. }) => ("the payload is out of range", None),
             (None, _) => ("the control loop could not take it", None),
         };
         self.state.last_refusal = Some(Refusal {
@@ -422,6 +450,7 @@ impl Controller {
             position: self.position_reference(),
             velocity_max: self.velocity_max,
             unreferenced: JointSet::where_flag(&self.state.referenced, false),
+            floating: matches!(&self.life, Life::Running(Mode::Teaching { hold: None, .. })),
         }
     }
 
@@ -511,6 +540,13 @@ impl Controller {
                 Life::Failed(_) => self.life = Life::Offline,
                 _ => self.set_mode(Mode::Resetting { since: now }),
             },
+            // `admission::check` took every payload the dynamics would refuse; should one
+            // still be refused, the old one stays and the state keeps saying so.
+            ArmCommand::SetPayload(payload) => {
+                if self.model.dynamics_mut().set_payload(Some(payload)).is_ok() {
+                    self.state.payload = payload;
+                }
+            }
         }
     }
 
@@ -709,6 +745,44 @@ mod tests {
         for (options, field) in cases {
             assert_eq!(option_at_fault(options), field);
         }
+        // The teach-mode tool-speed reaction.
+        for c in [-1.0, f64::NAN, f64::INFINITY] {
+            let o = ControllerOptions {
+                tool_speed_damping: c,
+                ..d()
+            };
+            assert_eq!(option_at_fault(o), "tool_speed_damping", "{c}");
+        }
+        for r in [1.0, 0.5, f64::NAN] {
+            let o = ControllerOptions {
+                tool_speed_stop_ratio: r,
+                ..d()
+            };
+            assert_eq!(option_at_fault(o), "tool_speed_stop_ratio", "{r}");
+        }
+        let o = ControllerOptions {
+            tool_speed_stop_after: zero,
+            ..d()
+        };
+        assert_eq!(option_at_fault(o), "tool_speed_stop_after");
+        // The limit comes from the arm description, checked again here for a config built
+        // in code.
+        let mut config = config();
+        assert_eq!(
+            Controller::new(&config, ArmModel::from_config(&config).unwrap(), d())
+                .unwrap()
+                .tool_speed_limit(),
+            0.25
+        );
+        config.safety.tool_speed_max = f64::NAN;
+        let model = ArmModel::from_config(&config).unwrap();
+        assert!(matches!(
+            Controller::new(&config, model, d()),
+            Err(DriverError::Config {
+                field: "safety.tool_speed_max",
+                ..
+            })
+        ));
         assert!(matches!(
             build(ControllerOptions {
                 master_node: 0,

@@ -9,6 +9,7 @@ use canopen::cia402::cw;
 use canopen::cia402::master::{EnableError, EnableStep, Enabler};
 
 use super::receive::Measurements;
+use super::teach_speed::{Guarded, ToolSpeedGuard};
 use super::{Controller, ControllerOptions, Life, joints_from};
 use crate::drive_words::SW_FOLLOWING_ERROR;
 use crate::limits::{Demand, DemandMode, SetpointGuard};
@@ -206,18 +207,29 @@ impl Inputs<'_> {
         params: &TeachParams,
         enabled_until: Option<Duration>,
         hold: &mut Option<Joints>,
+        tool_speed: &mut ToolSpeedGuard,
     ) -> Step {
         let m = &self.m;
         let floating = enabled_until.is_some_and(|t| self.now < t);
+        if !floating {
+            tool_speed.reset();
+        }
         let demand = match (floating, *hold) {
             (true, _) => {
                 *hold = None;
+                let resist = match tool_speed.check(self.now, self.model, &m.position, &m.velocity)
+                {
+                    Guarded::Resist(tau) => tau,
+                    Guarded::Stop(reason) => return Step::stop(reason),
+                };
                 let smoothing = self.options.friction_smoothing;
                 let qd = m.velocity;
                 let friction = joints_from(|i| {
                     params.friction_compensation * self.coulomb[i] * (qd[i] / smoothing).tanh()
                 });
-                let tau = self.gravity(&m.position) - params.damping.component_mul(&qd) + friction;
+                let tau = self.gravity(&m.position) - params.damping.component_mul(&qd)
+                    + friction
+                    + resist;
                 Demand {
                     mode: DemandMode::Torque,
                     position: m.position,
@@ -368,7 +380,7 @@ impl Controller {
                 params,
                 enabled_until,
                 hold,
-            } => inputs.teaching(params, *enabled_until, hold),
+            } => inputs.teaching(params, *enabled_until, hold, &mut self.tool_speed),
             Mode::Tracking { trajectory, index } => {
                 inputs.tracking(trajectory, index, &mut self.state.track)
             }

@@ -38,6 +38,14 @@ pub struct ControllerOptions {
     /// full value, as `tanh(qd / smoothing)`: it keeps the compensation from chattering around
     /// rest, where the measured speed is mostly encoder noise. Positive and finite.
     pub friction_smoothing: f64,
+    /// The tool-speed limit of teach mode (`[safety] tool_speed_max`): the resisting force
+    /// per m/s of tool speed above the limit, N s/m. Finite and non-negative (0: no
+    /// resistance, the stops alone).
+    pub tool_speed_damping: f64,
+    /// A tool speed this many times the limit quick-stops at once; finite and above 1.
+    pub tool_speed_stop_ratio: f64,
+    /// A tool speed above the limit for this long quick-stops; positive.
+    pub tool_speed_stop_after: Duration,
 }
 
 impl Default for ControllerOptions {
@@ -52,6 +60,9 @@ impl Default for ControllerOptions {
             stale_cycles: 5,
             following_error_timeout: Duration::from_millis(20),
             friction_smoothing: 0.05,
+            tool_speed_damping: 150.0,
+            tool_speed_stop_ratio: 1.6,
+            tool_speed_stop_after: Duration::from_millis(500),
         }
     }
 }
@@ -98,6 +109,7 @@ impl ControllerOptions {
             ("first_data_timeout", self.first_data_timeout),
             ("enable_timeout", self.enable_timeout),
             ("reset_timeout", self.reset_timeout),
+            ("tool_speed_stop_after", self.tool_speed_stop_after),
         ] {
             if timeout.is_zero() {
                 return Err(bad(option, "must be positive, got 0 s".to_owned()));
@@ -123,6 +135,20 @@ impl ControllerOptions {
             return Err(bad(
                 "friction_smoothing",
                 format!("must be a positive, finite speed in rad/s, got {s}"),
+            ));
+        }
+        let c = self.tool_speed_damping;
+        if !(c.is_finite() && c >= 0.0) {
+            return Err(bad(
+                "tool_speed_damping",
+                format!("must be a finite, non-negative damping in N s/m, got {c}"),
+            ));
+        }
+        let r = self.tool_speed_stop_ratio;
+        if !(r.is_finite() && r > 1.0) {
+            return Err(bad(
+                "tool_speed_stop_ratio",
+                format!("must be a finite ratio above 1, got {r}"),
             ));
         }
         Ok(())
