@@ -5,7 +5,7 @@
 
 use std::time::Duration;
 
-use arm_model::{ArmConfig, ArmModel, JointScale, Joints};
+use arm_model::{ArmConfig, ArmModel, JointScale, Joints, Payload};
 use canopen::NodeId;
 
 use crate::error::SimError;
@@ -114,6 +114,11 @@ pub struct SimConfig {
     /// Longest stretch of time one `step` integrates; a caller that falls further behind (a
     /// stalled wall-clock thread) loses the rest instead of freezing in a catch-up spiral.
     pub max_catch_up: Duration,
+    /// The load the simulated tool really carries (`None`: a bare flange). [`SimConfig::from_arm`]
+    /// takes the arm description's `[payload]`, which the driver's g(q) counts too; set
+    /// another (`marcha sim --payload-mass`) to give the driver a wrong payload, and teach
+    /// mode drifts.
+    pub payload: Option<Payload>,
 }
 
 /// Reflected rotor inertia, kg m², of the stand-in drive train: an EC-class motor (about
@@ -223,6 +228,7 @@ impl SimConfig {
             friction_smoothing: 1e-3,
             seed: 0x5EED_0FA7,
             max_catch_up: Duration::from_millis(100),
+            payload: config.payload.map(|p| p.payload()),
         })
     }
 

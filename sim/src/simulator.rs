@@ -169,7 +169,11 @@ impl Simulator {
     /// brakes on. The nodes boot at the first [`Simulator::step`].
     pub fn new(config: SimConfig, model: &ArmModel) -> Result<Simulator, SimError> {
         config.validate()?;
-        let plant = Plant::new(model.dynamics().clone(), &config);
+        let mut dynamics = model.dynamics().clone();
+        dynamics
+            .set_payload(config.payload)
+            .map_err(SimError::Payload)?;
+        let plant = Plant::new(dynamics, &config);
         let shared_model = Arc::new(EnergyModel::of(&plant));
         let drives = (0..config.joints.len())
             .map(|i| {
@@ -539,7 +543,8 @@ impl Simulator {
         Ok(())
     }
 
-    /// Clears every fault: dead nodes power up again (and boot), the payload goes.
+    /// Clears every fault: dead nodes power up again (and boot), an injected payload gives
+    /// way to the configured one ([`SimConfig::payload`]).
     pub fn clear_faults(&mut self) -> Result<(), SimError> {
         self.actuals_current = false;
         let now = self.time();
@@ -559,7 +564,7 @@ impl Simulator {
         let cleared = self
             .plant
             .dynamics_mut()
-            .set_payload(None)
+            .set_payload(self.config.payload)
             .map_err(SimError::Payload);
         self.shared_model = Arc::new(EnergyModel::of(&self.plant));
         cleared

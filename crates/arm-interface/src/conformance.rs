@@ -369,7 +369,11 @@ fn release_enabling_holds(rig: &mut dyn Rig) -> Result<(), String> {
 fn payload_set_and_refused(rig: &mut dyn Rig) -> Result<(), String> {
     let described = rig.arm().state().payload;
     holding(rig)?;
-    expect("payload before any request", rig.arm().state().payload, described)?;
+    expect(
+        "payload before any request",
+        rig.arm().state().payload,
+        described,
+    )?;
     // Bad payloads never reach the loop.
     for (bad, field) in [
         (Payload::point(-1.0, Default::default()), "mass"),

@@ -66,9 +66,20 @@ impl ArmStack {
         config: &ArmConfig,
         model: &ArmModel,
     ) -> Result<ArmStack, StackError> {
+        ArmStack::start_with(iface, config, model, |_| {})
+    }
+
+    /// As [`ArmStack::start`], with `adjust` applied to the embedded simulated arm's settings
+    /// (its true payload, say) before it starts; unused on SocketCAN.
+    pub fn start_with(
+        iface: Option<&str>,
+        config: &ArmConfig,
+        model: &ArmModel,
+        adjust: impl FnOnce(&mut SimConfig),
+    ) -> Result<ArmStack, StackError> {
         match iface {
             Some(iface) => ArmStack::socket_can(iface, config, model),
-            None => ArmStack::embedded(config, model),
+            None => ArmStack::embedded_with(config, model, adjust),
         }
     }
 
@@ -100,13 +111,24 @@ impl ArmStack {
     /// The simulated arm on its own thread on an in-process bus, with the embedded bounds
     /// ([`EMBEDDED_STALE_CYCLES`], [`EMBEDDED_HEARTBEAT_TIMEOUT`]).
     pub fn embedded(config: &ArmConfig, model: &ArmModel) -> Result<ArmStack, StackError> {
+        ArmStack::embedded_with(config, model, |_| {})
+    }
+
+    /// As [`ArmStack::embedded`], with `adjust` applied to the simulated arm's settings first
+    /// (by default they follow the arm description: `SimConfig::from_arm`).
+    pub fn embedded_with(
+        config: &ArmConfig,
+        model: &ArmModel,
+        adjust: impl FnOnce(&mut SimConfig),
+    ) -> Result<ArmStack, StackError> {
         let mut config = config.clone();
         let hb = &mut config.heartbeat;
         hb.drive_timeout = hb.drive_timeout.max(EMBEDDED_HEARTBEAT_TIMEOUT);
         hb.master_timeout = hb.master_timeout.max(EMBEDDED_HEARTBEAT_TIMEOUT);
         let clock = Arc::new(SystemClock::new());
         let bus = InProcessBus::new(Arc::clone(&clock));
-        let sim_config = SimConfig::from_arm(&config, model).map_err(StackError::Sim)?;
+        let mut sim_config = SimConfig::from_arm(&config, model).map_err(StackError::Sim)?;
+        adjust(&mut sim_config);
         let sim_arm = Simulator::new(sim_config, model).map_err(StackError::Sim)?;
         let handle =
             sim::spawn(bus.endpoint(), Arc::clone(&clock), sim_arm).map_err(StackError::Sim)?;

@@ -183,8 +183,14 @@ mod tests {
         let mut g = guard();
         let (q, over) = moving(&model, 0.30);
         let ms = Duration::from_millis;
-        assert!(matches!(g.check(ms(0), &model, &q, &over), Guarded::Resist(_)));
-        assert!(matches!(g.check(ms(496), &model, &q, &over), Guarded::Resist(_)));
+        assert!(matches!(
+            g.check(ms(0), &model, &q, &over),
+            Guarded::Resist(_)
+        ));
+        assert!(matches!(
+            g.check(ms(496), &model, &q, &over),
+            Guarded::Resist(_)
+        ));
         let stop = g.check(ms(500), &model, &q, &over);
         assert!(
             matches!(stop, Guarded::Stop(StopReason::ToolSpeed { over_for, .. }) if over_for == 0.5),
@@ -202,6 +208,9 @@ mod tests {
         let (_, slow) = moving(&model, 0.2);
         g.check(ms(0), &model, &q, &over);
         g.check(ms(400), &model, &q, &slow);
-        assert!(matches!(g.check(ms(800), &model, &q, &over), Guarded::Resist(_)));
+        assert!(matches!(
+            g.check(ms(800), &model, &q, &over),
+            Guarded::Resist(_)
+        ));
     }
 }

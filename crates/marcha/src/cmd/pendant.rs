@@ -20,7 +20,8 @@ use arm_stack::ArmStack;
 ///
 /// Keys: Space quick stop (always), e enable/disable, t teach, Enter enabling key (hold),
 /// arrows jog the simulated hand (in teach mode), r record, x discard the last recording,
-/// l learn, [ ] aoi, { } sat, p preview, g replay, + - speed, s/o save/load, ? help, q quit.
+/// l learn, [ ] aoi, { } sat, p preview, g replay, + - speed, w payload, s/o save/load, ? help,
+/// q quit.
 ///
 /// On a terminal with the kitty keyboard protocol (kitty, foot, WezTerm, Ghostty, Alacritty)
 /// the arm floats from the enabling key's press to its release; elsewhere from its first press
@@ -48,12 +49,37 @@ pub struct Args {
     /// it longer than the terminal's repeat delay (X11's default is 660 ms).
     #[arg(long, value_name = "MS", default_value_t = 700)]
     pub repeat_grace: u64,
+    /// The tool's largest Cartesian speed, m/s, while you guide the arm in teach mode (above
+    /// it the arm resists, well above it it quick-stops) and in its replays. Default: the arm
+    /// description's `[safety] tool_speed_max` (0.25, the reduced speed, unless it says
+    /// otherwise). A higher value is an explicit choice to move faster.
+    #[arg(long, value_name = "M/S")]
+    pub tool_speed: Option<f64>,
+    /// The load the embedded simulated arm's tool really carries, kg, in place of the arm
+    /// description's `[payload]` (which the driver counts): a different value makes the
+    /// floating arm drift, for practising the payload setting (`w`). Without `--iface` only.
+    #[arg(long, value_name = "KG", conflicts_with = "iface")]
+    pub sim_payload_mass: Option<f64>,
+    /// Its centre of mass in the tool frame, m, as `X,Y,Z` (with `--sim-payload-mass`).
+    #[arg(long, value_name = "X,Y,Z", value_parser = super::sim::parse_com, requires = "sim_payload_mass")]
+    pub sim_payload_com: Option<[f64; 3]>,
 }
 
 /// Loads the task and arm, starts the arm (embedded simulator or `--iface`), and runs the
 /// terminal pendant until the operator quits.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let arm = super::builtin::arm(args.arm.as_deref())?;
+    let mut arm = super::builtin::arm(args.arm.as_deref())?;
+    if let Some(v) = args.tool_speed {
+        if !(v.is_finite() && v > 0.0) {
+            anyhow::bail!("--tool-speed {v}: give a positive speed in m/s");
+        }
+        arm.safety.tool_speed_max = v;
+    }
+    let sim_payload = super::sim::sim_payload(
+        "--sim-payload-mass",
+        args.sim_payload_mass,
+        args.sim_payload_com,
+    )?;
     let (task, task_text) = match &args.task {
         Some(path) => pendant::Config::load_task(path).context("cannot start the pendant")?,
         None => {
@@ -69,7 +95,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     config.repeat_grace = std::time::Duration::from_millis(args.repeat_grace);
     let model = config.model.clone();
     // The embedded stack (see `crate::embedded`) without --iface, SocketCAN with it.
-    let ArmStack { arm, sim, clock } = ArmStack::start(args.iface.as_deref(), &config.arm, &model)?;
+    let ArmStack { arm, sim, clock } =
+        ArmStack::start_with(args.iface.as_deref(), &config.arm, &model, |sim| {
+            if let Some(p) = sim_payload {
+                sim.payload = Some(p);
+            }
+        })?;
     let dyn_clock: Arc<dyn Clock> = clock;
     let sim = sim.map(|handle| -> Box<dyn pendant::SimControls> { Box::new(SimHand { handle }) });
     let arm: Arc<dyn driver::Arm> = Arc::new(arm);

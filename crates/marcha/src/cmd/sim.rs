@@ -42,6 +42,46 @@ pub struct Args {
     /// emulated machines; the default is the simulator's own (1000 Hz).
     #[arg(long, value_name = "HZ")]
     pub physics_rate: Option<f64>,
+    /// The load the simulated tool really carries, kg, in place of the arm description's
+    /// `[payload]` (which the driver's g(q) counts): a different value gives the driver a
+    /// wrong payload, and the floating arm drifts in teach mode.
+    #[arg(long, value_name = "KG")]
+    pub payload_mass: Option<f64>,
+    /// Its centre of mass in the tool frame, m, as `X,Y,Z` (with `--payload-mass`; default
+    /// the tool frame's origin).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_com, requires = "payload_mass")]
+    pub payload_com: Option<[f64; 3]>,
+}
+
+/// `--payload-com`: three finite numbers, comma-separated, metres.
+pub(super) fn parse_com(s: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let values: Vec<f64> = parts
+        .iter()
+        .filter_map(|p| p.parse::<f64>().ok())
+        .filter(|v| v.is_finite())
+        .collect();
+    match <[f64; 3]>::try_from(values) {
+        Ok(com) if parts.len() == 3 => Ok(com),
+        _ => Err(format!(
+            "`{s}`: give the centre of mass as three finite numbers X,Y,Z in metres"
+        )),
+    }
+}
+
+/// The simulated arm's true payload from `--payload-mass` / `--payload-com` (named by
+/// `flag`), checked as the arm's own `SetPayload` is: `None` when no mass was given.
+pub(super) fn sim_payload(
+    flag: &str,
+    mass: Option<f64>,
+    com: Option<[f64; 3]>,
+) -> anyhow::Result<Option<arm_model::Payload>> {
+    let Some(mass) = mass else {
+        return Ok(None);
+    };
+    let payload = arm_model::Payload::point(mass, nalgebra::Vector3::from(com.unwrap_or_default()));
+    driver::admission::check_payload(&payload).map_err(|e| anyhow::anyhow!("{flag}: {e}"))?;
+    Ok(Some(payload))
 }
 
 /// `--hand-start`: `teach`, or a delay in seconds (finite, >= 0).
@@ -66,6 +106,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             anyhow::bail!("--physics-rate {hz}: give a rate from 500 to 100000 Hz");
         }
         config.physics_period = Duration::from_secs_f64(1.0 / hz);
+    }
+    if let Some(p) = sim_payload("--payload-mass", args.payload_mass, args.payload_com)? {
+        config.payload = Some(p);
     }
     if let Some(dir) = &args.eds {
         // The arm description and its URDF are this run's inputs: never written over.
