@@ -1385,6 +1385,10 @@ fn running_cycles_never_allocate() {
         total
     };
     assert_eq!(count(&mut r, 100), 0, "holding");
+    let tool = arm_model::Payload::point(1.0, nalgebra::Vector3::new(0.0, 0.0, 0.05));
+    r.request(ArmCommand::SetPayload(tool));
+    assert_eq!(count(&mut r, 2), 0, "setting the payload");
+    assert_eq!(r.ctrl.state().payload, tool);
     r.request(ArmCommand::Track(t));
     assert_eq!(count(&mut r, 320), 0, "tracking");
     r.request(ArmCommand::Teach(TeachParams::default()));
