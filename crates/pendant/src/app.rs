@@ -12,6 +12,7 @@ use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifier
 use planner::{Demonstration, LearningParams, Path, Plan};
 
 use crate::enabling::{EnablingKey, KeyReports};
+use crate::payload::{DriftMeter, InputStep, PayloadInput};
 use crate::session::{Config, SessionError};
 use crate::sim::{JogDirection, SimControls};
 use crate::take::{self, Take};
@@ -65,6 +66,8 @@ pub enum Action {
     Replay,
     /// Change the speed override by this many percent (kept in 10 % to 100 %, in 10 % steps).
     Speed(i32),
+    /// Open the payload input (`w`): the tool's load, which the arm's g(q) counts.
+    Payload,
     /// Show or hide the key overlay (`?`, F1); while it is shown, any other bound key only
     /// hides it, except the quick stop, which still acts.
     ToggleHelp,
@@ -91,6 +94,7 @@ pub const KEYS: &[(&str, &str)] = &[
     ("p", "preview path from here"),
     ("g", "replay from here"),
     ("+ -", "speed override +/- 10 %"),
+    ("w", "set the payload (kg[, x, y, z mm])"),
     ("?", "this help"),
     ("q", "quit"),
 ];
@@ -127,6 +131,7 @@ pub fn action_for(key: &KeyEvent) -> Option<Action> {
         KeyCode::Char('g') => Action::Replay,
         KeyCode::Char('+') | KeyCode::Char('=') => Action::Speed(10),
         KeyCode::Char('-') => Action::Speed(-10),
+        KeyCode::Char('w') => Action::Payload,
         KeyCode::Char('?') | KeyCode::F(1) => Action::ToggleHelp,
         KeyCode::Char('q') => Action::Quit,
         _ => return None,
@@ -194,6 +199,13 @@ pub struct App {
     enabling_since: Option<Duration>,
     /// The simulated hand holds the tool (taken at the start of teach mode).
     gripped: bool,
+    /// The payload input, while it is open (`w`).
+    pub(crate) payload_input: Option<PayloadInput>,
+    /// The floating tool's motion while no jog key moves the hand.
+    pub(crate) drift: DriftMeter,
+    /// When a jog key last moved the hand, on the arm's clock.
+    last_jog: Option<Duration>,
+    last_payload: arm_model::Payload,
 }
 
 impl std::fmt::Debug for App {
@@ -274,6 +286,10 @@ impl App {
             ),
             enabling_since: None,
             gripped: false,
+            payload_input: None,
+            drift: DriftMeter::default(),
+            last_jog: None,
+            last_payload: state.payload,
             config,
         };
         app.info(format!(
@@ -389,6 +405,9 @@ impl App {
                 self.enabling.event(key.code, key.kind, self.state.time);
                 self.sync_enabling();
             }
+            Event::Key(key) if self.payload_input.is_some() && key.code != KeyCode::Char(' ') => {
+                self.payload_key(key);
+            }
             Event::Key(key) => {
                 let Some(action) = action_for(key) else {
                     return;
@@ -489,7 +508,22 @@ impl App {
             }
             self.last_refusal = state.last_refusal;
         }
+        if state.payload != self.last_payload {
+            self.info(format!(
+                "payload in effect: {}",
+                crate::payload::describe(&state.payload)
+            ));
+            self.last_payload = state.payload;
+        }
         self.sync_enabling();
+        // The drift: the tool's own motion while it floats and no jog moved the hand for a
+        // drift window (the simulated hand takes that long to settle on its new point).
+        let jogged = self
+            .last_jog
+            .is_some_and(|t| state.time.saturating_sub(t) < crate::payload::DRIFT_MIN_SPAN);
+        let quiet = state.phase == (Phase::Teaching { floating: true }) && !jogged;
+        let p = state.tool.translation.vector;
+        self.drift.observe(state.time, [p.x, p.y, p.z], quiet);
         if let Some(rec) = &mut self.recorder {
             match rec.tick(&state) {
                 Ok(true) => {}
@@ -657,6 +691,7 @@ impl App {
                     return;
                 }
                 self.sync_enabling();
+                self.last_jog = Some(self.state.time);
                 if let Some(sim) = &mut self.sim
                     && let Err(e) = sim.jog(dir.delta(JOG_STEP))
                 {
@@ -689,8 +724,42 @@ impl App {
                 self.speed = (self.speed + f64::from(pct) / 100.0).clamp(0.1, 1.0);
                 self.speed = (self.speed * 10.0).round() / 10.0;
             }
+            Action::Payload => {
+                self.payload_input = Some(PayloadInput::new(&self.state.payload));
+            }
             Action::ToggleHelp => self.help = !self.help,
             Action::Quit => self.quit = true,
+        }
+    }
+
+    /// A key while the payload input is open: it edits, sets or cancels (Space, the quick
+    /// stop, never comes here; Ctrl-C still quits).
+    fn payload_key(&mut self, key: &KeyEvent) {
+        if key.kind == KeyEventKind::Release {
+            return;
+        }
+        if key.code == KeyCode::Char('c') && key.modifiers.contains(KeyModifiers::CONTROL) {
+            self.payload_input = None;
+            self.act(Action::Quit, None);
+            return;
+        }
+        let Some(input) = &mut self.payload_input else {
+            return;
+        };
+        match input.key(key.code) {
+            InputStep::Editing => {}
+            InputStep::Cancel => self.payload_input = None,
+            InputStep::Invalid(why) => self.log(Level::Warn, format!("payload: {why}")),
+            InputStep::Submit(payload) => {
+                self.payload_input = None;
+                self.state = self.arm.state();
+                if self.request(ArmCommand::SetPayload(payload), "payload") {
+                    self.info(format!(
+                        "payload {} requested",
+                        crate::payload::describe(&payload)
+                    ));
+                }
+            }
         }
     }
 
@@ -982,6 +1051,14 @@ impl App {
     /// Whether the key overlay is shown.
     pub fn help_shown(&self) -> bool {
         self.help
+    }
+    /// The payload input's text while it is open (`w`).
+    pub fn payload_input(&self) -> Option<&str> {
+        self.payload_input.as_ref().map(PayloadInput::text)
+    }
+    /// The floating tool's drift while no jog key moves the hand, once measured.
+    pub fn drift(&self) -> Option<crate::payload::Drift> {
+        self.drift.drift()
     }
     /// The event log, oldest first; the last 200 lines are kept.
     pub fn log_lines(&self) -> impl Iterator<Item = &LogLine> {

@@ -21,6 +21,7 @@
 //! | `[` `]` / `{` `}` | aoi -/+ 5 mm / sat -/+ 0.05, relearning at once |
 //! | p / g | preview / replay the path from the current pose |
 //! | + / - | speed override |
+//! | w | payload: opens an input for the tool's load (`kg`, or `kg, x, y, z` with the centre of mass in the tool frame in mm); Enter sets it (refused while the arm floats: let go of the enabling key), Esc cancels. The tool pane shows the payload in effect and, while the arm floats and no jog key moves the hand, the tool's drift (`drift 12 mm/s down — payload wrong?`) |
 //! | q, Ctrl-C | quit (the recording is finalised, the arm left holding) |
 
 //!
@@ -37,6 +38,7 @@
 
 mod app;
 mod enabling;
+pub mod payload;
 mod plane;
 mod session;
 pub mod sim;

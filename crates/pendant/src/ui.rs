@@ -191,9 +191,38 @@ impl App {
                 Style::new().yellow(),
             ));
         }
+        lines.extend(self.payload_lines());
         Paragraph::new(lines)
             .block(Block::bordered().title(" tool "))
             .render(area, buf);
+    }
+
+    /// The payload in effect (or its input, while open) and, while the arm floats, the drift.
+    fn payload_lines(&self) -> Vec<Line<'static>> {
+        let mut lines = Vec::new();
+        match &self.payload_input {
+            Some(input) => lines.push(Line::styled(
+                format!(
+                    "payload: {}_  kg[,x,y,z mm]; Enter sets, Esc cancels",
+                    input.text()
+                ),
+                Style::new().black().on_yellow(),
+            )),
+            None => lines.push(Line::from(format!(
+                "payload {}   (w sets)",
+                crate::payload::describe(&self.state.payload)
+            ))),
+        }
+        if self.state.phase == (Phase::Teaching { floating: true }) {
+            lines.push(match self.drift.drift() {
+                Some(d) if d.speed() >= crate::payload::DRIFT_STILL => {
+                    Line::styled(d.to_string(), Style::new().yellow().bold())
+                }
+                Some(d) => Line::styled(d.to_string(), Style::new().green()),
+                None => Line::from("drift: measured while no jog key moves the hand"),
+            });
+        }
+        lines
     }
 
     /// The arm's point in the task's space.

@@ -934,3 +934,143 @@ fn a_three_axis_space_shows_a_named_slice() {
         "the D map names its slice: {screen}"
     );
 }
+
+/// The fake's joint velocity that moves the tool at `v` (m/s) from where it is.
+fn tool_velocity(r: &Rig, v: [f64; 3]) -> Joints {
+    let s = r.app.state();
+    let j = r.app_model().jacobian(&s.position);
+    let linear = j.fixed_rows::<3>(0).into_owned();
+    linear.pseudo_inverse(1e-12).unwrap() * nalgebra::Vector3::new(v[0], v[1], v[2])
+}
+
+impl Rig {
+    fn app_model(&self) -> ArmModel {
+        let arm = PathBuf::from(ROOT).join("config/arm/manfred.toml");
+        ArmModel::from_config(&arm_model::ArmConfig::load(arm).unwrap()).unwrap()
+    }
+
+    fn type_text(&mut self, text: &str) {
+        for c in text.chars() {
+            self.ch(c);
+        }
+    }
+
+    /// Holds the enabling key (a repeat every 40 ms) for `ms`.
+    fn float_for(&mut self, ms: usize) {
+        for _ in 0..ms / 40 {
+            self.key(KeyCode::Enter);
+            self.run(10);
+        }
+    }
+}
+
+#[test]
+fn the_payload_key_sets_the_payload_in_effect() {
+    let mut r = rig();
+    r.ch('e');
+    assert!(r.screen(140, 40).contains("payload none   (w sets)"));
+    r.ch('w');
+    assert_eq!(r.app.payload_input(), Some("0"));
+    r.key(KeyCode::Backspace);
+    // Letters that would act elsewhere ('e' enables, 'l' learns) are not taken here.
+    r.type_text("1.5,0l,0,60");
+    assert_eq!(r.app.state().phase, Phase::Holding);
+    assert_eq!(r.app.planning(), 0);
+    insta::assert_snapshot!("payload_input", r.screen(140, 40));
+    r.key(KeyCode::Enter);
+    assert_eq!(r.app.payload_input(), None);
+    let want = arm_model::Payload::point(1.5, nalgebra::Vector3::new(0.0, 0.0, 0.06));
+    assert!(
+        r.arm
+            .requests()
+            .iter()
+            .any(|c| matches!(c, ArmCommand::SetPayload(p) if (p.com - want.com).norm() < 1e-12 && p.mass == 1.5)),
+        "{:?}",
+        r.arm.requests()
+    );
+    assert_eq!(r.app.state().payload.mass, 1.5);
+    assert!(
+        r.log()
+            .contains("payload in effect: 1.50 kg at (0, 0, 60) mm"),
+        "{}",
+        r.log()
+    );
+    assert!(
+        r.screen(140, 40)
+            .contains("payload 1.50 kg at (0, 0, 60) mm   (w sets)")
+    );
+    // A bad entry says why and stays open; Esc closes it with nothing requested.
+    r.ch('w');
+    assert_eq!(r.app.payload_input(), Some("1.5, 0, 0, 60"));
+    r.ch(',');
+    r.key(KeyCode::Enter);
+    assert!(
+        r.log().contains("payload: 5 values: give the mass in kg"),
+        "{}",
+        r.log()
+    );
+    assert!(r.app.payload_input().is_some());
+    let requests = r.arm.requests().len();
+    r.key(KeyCode::Esc);
+    assert_eq!(r.app.payload_input(), None);
+    assert_eq!(r.arm.requests().len(), requests);
+    // Space is the quick stop, input open or not.
+    r.ch('w');
+    r.ch(' ');
+    assert!(matches!(r.app.state().phase, Phase::QuickStopped { .. }));
+}
+
+#[test]
+fn a_floating_arm_that_drifts_shows_it_and_a_payload_waits_for_the_key_to_be_let_go() {
+    let mut r = rig();
+    r.ch('e');
+    r.ch('t');
+    // Nobody jogs; the tool sinks by itself at 12 mm/s (a payload the model does not know).
+    let sink = tool_velocity(&r, [0.0, 0.0, -0.012]);
+    r.arm.set_hand_velocity(sink);
+    r.float_for(200);
+    assert!(r.app.drift().is_none(), "too soon to tell");
+    assert!(
+        r.screen(140, 40)
+            .contains("drift: measured while no jog key moves the hand")
+    );
+    r.float_for(1000);
+    let drift = r.app.drift().unwrap();
+    assert!((drift.speed() - 0.012).abs() < 2e-4, "{drift:?}");
+    assert!(
+        r.screen(140, 40)
+            .contains("drift 12 mm/s down — payload wrong? (w)")
+    );
+    insta::assert_snapshot!("drifting", r.screen(140, 40));
+    // While floating the arm refuses a new payload, and the log says what to do.
+    r.ch('w');
+    r.type_text(".5");
+    r.key(KeyCode::Enter);
+    r.run(1);
+    assert!(
+        r.log().contains(&format!(
+            "set payload refused: {}",
+            arm_interface::admission::PAYLOAD_WHILE_FLOATING
+        )),
+        "{}",
+        r.log()
+    );
+    // A jog starts the measurement afresh.
+    r.key(KeyCode::Left);
+    r.run(10);
+    assert!(r.app.drift().is_none());
+    // Still: no drift.
+    r.arm.set_hand_velocity(Joints::zeros());
+    r.float_for(1200);
+    assert!(r.screen(140, 40).contains("no drift (below 2 mm/s)"));
+    // Let go of the key: the arm holds, takes the payload, and the drift line goes.
+    r.run(60);
+    assert_eq!(r.app.state().phase, Phase::Teaching { floating: false });
+    r.ch('w');
+    r.key(KeyCode::Backspace);
+    r.type_text("2");
+    r.key(KeyCode::Enter);
+    assert_eq!(r.app.state().payload.mass, 2.0);
+    let screen = r.screen(140, 40);
+    assert!(!screen.contains("drift"), "{screen}");
+}
