@@ -95,7 +95,7 @@ impl ToolSpeedGuard {
         let speed = v.norm();
         // A NaN speed (a NaN joint speed) is not a reason to resist; the motion watchdog
         // stops on the joint that reports it.
-        if !(speed > self.limit) {
+        if speed.is_nan() || speed <= self.limit {
             self.over_since = None;
             return Guarded::Resist(Joints::zeros());
         }
