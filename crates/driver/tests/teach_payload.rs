@@ -297,3 +297,62 @@ fn a_higher_limit_by_explicit_choice_lets_the_same_yank_through() {
     assert_eq!(r.phase(), Phase::Teaching { floating: true });
     assert!(fastest > 0.45, "{fastest}");
 }
+
+/// The shipped demonstrations with tool positions (`t,x,y,z`), as (name, times, points).
+fn shipped_demonstrations() -> Vec<(String, Vec<f64>, Vec<Vector3<f64>>)> {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/tasks/demos");
+    let mut out = Vec::new();
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    for path in files {
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |name: &str| header.iter().position(|h| h.trim() == name);
+        let (Some(t), Some(x), Some(y), Some(z)) = (col("t"), col("x"), col("y"), col("z")) else {
+            continue; // a joint-space demonstration
+        };
+        let (mut times, mut points) = (Vec::new(), Vec::new());
+        for line in lines.filter(|l| !l.trim().is_empty()) {
+            let v: Vec<f64> = line.split(',').map(|s| s.trim().parse().unwrap()).collect();
+            times.push(v[t]);
+            points.push(Vector3::new(v[x], v[y], v[z]));
+        }
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        out.push((name, times, points));
+    }
+    out
+}
+
+#[test]
+fn the_shipped_demonstrations_pulled_by_the_hand_stay_within_the_tool_speed_limit() {
+    let demos = shipped_demonstrations();
+    assert!(demos.len() >= 8, "{} demonstrations", demos.len());
+    for (name, times, points) in demos {
+        let mut r = rig(None, None, ControllerOptions::default());
+        teach(&mut r);
+        float(&mut r, 25);
+        // The demonstration's shape and pace, started where the tool is (the files are in
+        // their tasks' coordinates).
+        let offset = r.arm.tool_position() - points[0];
+        let t0 = times[0];
+        let demo = sim::Demonstration::new(
+            times.iter().map(|t| t - t0).collect(),
+            points.iter().map(|p| p + offset).collect(),
+        )
+        .unwrap();
+        let cycles = (demo.duration() / r.period.as_secs_f64()) as usize + 50;
+        r.arm.set_hand_target(HandTarget::Script(demo));
+        let (_, _, fastest) = float(&mut r, cycles);
+        println!("{name}: the tool at most {:.0} mm/s", fastest * 1e3);
+        assert_eq!(
+            r.phase(),
+            Phase::Teaching { floating: true },
+            "{name} tripped the teach-mode limit"
+        );
+        assert!(fastest < 0.25, "{name}: {fastest} m/s");
+    }
+}
