@@ -405,6 +405,8 @@ impl App {
                 self.enabling.event(key.code, key.kind, self.state.time);
                 self.sync_enabling();
             }
+            // Presses go to the payload input while it is open, but for Space (the quick
+            // stop); releases above still reach the enabling key.
             Event::Key(key) if self.payload_input.is_some() && key.code != KeyCode::Char(' ') => {
                 self.payload_key(key);
             }

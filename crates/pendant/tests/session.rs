@@ -1074,3 +1074,18 @@ fn a_floating_arm_that_drifts_shows_it_and_a_payload_waits_for_the_key_to_be_let
     let screen = r.screen(140, 40);
     assert!(!screen.contains("drift"), "{screen}");
 }
+
+#[test]
+fn the_enabling_keys_release_still_holds_the_arm_while_the_payload_input_is_open() {
+    let mut r = rig();
+    r.app.set_key_reports(pendant::KeyReports::PressRelease);
+    r.ch('e');
+    r.ch('t');
+    enter_at(&mut r, 100, &[0], KeyEventKind::Press);
+    assert_eq!(r.app.state().phase, Phase::Teaching { floating: true });
+    r.ch('w');
+    assert!(r.app.payload_input().is_some());
+    enter_at(&mut r, 8, &[0], KeyEventKind::Release);
+    assert_eq!(r.app.state().phase, Phase::Teaching { floating: false });
+    assert!(r.app.payload_input().is_some(), "the input stays open");
+}
