@@ -13,6 +13,7 @@ use serde::{Deserialize, Deserializer};
 use toml::de::{DeTable, DeValue};
 
 use crate::description::{ChainDescription, UrdfError};
+use crate::homing::{Encoder, HomingConfig};
 use crate::{JointLimits, JointVector};
 
 /// A config that cannot be used.
@@ -211,6 +212,12 @@ pub struct JointConfig {
     pub viscous_friction: f64,
     /// N m
     pub coulomb_friction: f64,
+    /// The encoder the drive reads: `"incremental"` (the default) or `"absolute"`.
+    #[serde(default)]
+    pub encoder: Encoder,
+    /// The `[joints.homing]` table: required for an incremental encoder.
+    #[serde(default)]
+    pub homing: Option<HomingConfig>,
 }
 
 impl JointConfig {
@@ -272,7 +279,7 @@ fn default_bitrate() -> u32 {
     1_000_000
 }
 
-fn seconds<'de, D: Deserializer<'de>>(d: D) -> Result<Duration, D::Error> {
+pub(crate) fn seconds<'de, D: Deserializer<'de>>(d: D) -> Result<Duration, D::Error> {
     let s = f64::deserialize(d)?;
     Duration::try_from_secs_f64(s).map_err(|_| {
         serde::de::Error::custom(format!(
@@ -620,6 +627,19 @@ impl ArmConfig {
                         format!("{v} is beyond the URDF's limit {urdf_field} = {urdf_v}"),
                     ));
                 }
+            }
+            if let Err(p) = crate::homing::check(
+                j.encoder,
+                j.homing.as_ref(),
+                j.velocity_max,
+                (j.position_min, j.position_max),
+            ) {
+                let path = if p.field == "homing" {
+                    vec![F("joints"), I(i), F("homing")]
+                } else {
+                    vec![F("joints"), I(i), F("homing"), F(p.field)]
+                };
+                return Err(doc.invalid(&path, p.message));
             }
         }
 

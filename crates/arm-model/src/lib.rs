@@ -19,6 +19,7 @@ pub mod config;
 pub mod coordinates;
 mod description;
 pub mod dynamics;
+pub mod homing;
 pub mod ik;
 pub mod kin;
 mod model;
@@ -28,6 +29,7 @@ pub use config::{ArmConfig, ConfigError, JointConfig, REDUCED_TOOL_SPEED, Safety
 pub use coordinates::{ArmCoordinates, ArmCoordinatesError, Orientation, recorded_columns};
 pub use description::{ChainDescription, Inertial, JointDescription, UrdfError};
 pub use dynamics::{Dynamics, DynamicsError, Payload};
+pub use homing::{Encoder, HomingConfig};
 pub use ik::{AxisMask, IkError, IkOptions, IkTarget};
 pub use kin::Kinematics;
 pub use model::{ArmModel, InvalidLimits, LimitViolation};

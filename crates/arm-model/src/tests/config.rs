@@ -384,3 +384,77 @@ fn the_tool_speed_is_the_reduced_speed_unless_the_file_says_otherwise() {
         )
     );
 }
+
+#[test]
+fn encoders_and_homing_settings_parse_and_bad_ones_name_the_joint() {
+    use crate::homing::{Encoder, INDEX_POSITIVE};
+    let c = ArmConfig::load(shipped_path()).unwrap();
+    for (j, h) in c.joints.iter().zip(&c.home) {
+        assert_eq!(j.encoder, Encoder::Incremental, "{}", j.name);
+        let homing = j.homing.as_ref().unwrap();
+        assert_eq!(homing.method, INDEX_POSITIVE);
+        assert!((homing.offset - (h + 0.05)).abs() < 1e-3, "{}", j.name);
+        assert_eq!(homing.timeout, Duration::from_secs(10));
+    }
+    let last = "coulomb_friction = 0.6\nquick_stop_deceleration = 10.0\nencoder = \"incremental\"\n[joints.homing]\nmethod = 34\nsearch_speed = 0.2\nzero_speed = 0.1\nacceleration = 1.0\noffset = 0.05\ntimeout = 10.0\n";
+    let bad = |from: &str, to: &str, line: &str, field: &str, message: &str| {
+        check(last, &last.replace(from, to), line, field, message)
+    };
+    bad(
+        "encoder = \"incremental\"",
+        "encoder = \"optical\"",
+        "encoder = \"optical\"",
+        "joints[5].encoder",
+        "unknown variant `optical`, expected `incremental` or `absolute`",
+    );
+    bad(
+        "offset = 0.05",
+        "offset = 4.0",
+        "offset = 4.0",
+        "joints[5].homing.offset",
+        "within the joint's limits",
+    );
+    bad(
+        "timeout = 10.0",
+        "timeout = 0.000",
+        "timeout = 0.000",
+        "joints[5].homing.timeout",
+        "must be positive",
+    );
+    bad(
+        "method = 34",
+        "method = 36",
+        "method = 36",
+        "joints[5].homing.method",
+        "36 is not a CiA 402 homing method",
+    );
+    bad(
+        "zero_speed = 0.1",
+        "zero_speed = 9.0",
+        "zero_speed = 9.0",
+        "joints[5].homing.zero_speed",
+        "at most velocity_max",
+    );
+    bad(
+        "acceleration = 1.0",
+        "acceleration = -1.0",
+        "acceleration = -1.0",
+        "joints[5].homing.acceleration",
+        "must be a positive acceleration",
+    );
+    // An absolute joint needs no homing table; an incremental one (also by default) does.
+    let text = shipped_text();
+    let tail = "coulomb_friction = 0.6\nquick_stop_deceleration = 10.0\n";
+    let absolute = text.replacen(last, &format!("{tail}encoder = \"absolute\"\n"), 1);
+    let c = ArmConfig::from_toml_str(&absolute, &shipped_path()).unwrap();
+    assert_eq!(c.joints[5].encoder, Encoder::Absolute);
+    assert!(c.joints[5].homing.is_none());
+    let by_default = text.replacen(last, tail, 1);
+    let err = ArmConfig::from_toml_str(&by_default, &shipped_path())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains(": joints[5].homing: missing: an incremental encoder (the default"),
+        "{err}"
+    );
+}
