@@ -59,6 +59,13 @@ pub struct JointSim {
     pub viscous_friction: f64,
     /// N m
     pub coulomb_friction: f64,
+    /// The encoder: an incremental one reports positions from where the joint was at
+    /// power-up until the drive has homed; an absolute one the joint's position.
+    pub encoder: arm_model::Encoder,
+    /// The joint angle, rad, of the reference mark (the encoder's index pulse, one per joint
+    /// revolution, on the output side) the index homing methods find: where the arm
+    /// description's home offset says it is (the simulated arm is calibrated as described).
+    pub index_angle: f64,
 }
 
 /// Hand parameters: the spring-damper between the tool and the hand's target.
@@ -203,6 +210,8 @@ impl SimConfig {
                 },
                 viscous_friction: j.viscous_friction,
                 coulomb_friction: j.coulomb_friction,
+                encoder: j.encoder,
+                index_angle: j.homing.as_ref().map_or(0.0, |h| h.offset),
             });
         }
         let master_node = NodeId::new(DEFAULT_MASTER).ok_or_else(|| SimError::Config {

@@ -22,8 +22,9 @@ pub const DEVICE_NAME: &str = "Marcha simulated servo drive";
 pub const VENDOR_ID: u32 = 0x0000_0000;
 /// 0x1018:02.
 pub const PRODUCT_CODE: u32 = 0x4D53_0402;
-/// Modes the drives support (0x6502): CSP, CSV, CST.
-pub const MODES: [Mode; 3] = [
+/// Modes the drives support (0x6502): homing, CSP, CSV, CST.
+pub const MODES: [Mode; 4] = [
+    Mode::Homing,
     Mode::CyclicSyncPosition,
     Mode::CyclicSyncVelocity,
     Mode::CyclicSyncTorque,
@@ -186,6 +187,34 @@ pub fn build(config: &SimConfig, joint: &JointSim, serial: u32) -> ObjectDiction
         &mut od,
         obj::ABORT_CONNECTION,
         Entry::new("Abort connection option code", Value::I16(1)).limits(0, 3),
+    );
+    // Homing (mode 6): method, speeds, acceleration and home offset, in drive units; the
+    // power-on method is 37 (the current position is home) until the master writes its own.
+    var(
+        &mut od,
+        obj::HOME_OFFSET,
+        Entry::new("Home offset", Value::I32(0)),
+    );
+    var(
+        &mut od,
+        obj::HOMING_METHOD,
+        Entry::new("Homing method", Value::I8(37)),
+    );
+    od.insert(
+        obj::HOMING_SPEED_SWITCH.index.0,
+        Object::record(
+            "Homing speeds",
+            canopen::od::ObjectKind::Array,
+            vec![
+                Entry::new("Speed during search for switch", Value::U32(speed / 10)),
+                Entry::new("Speed during search for zero", Value::U32(speed / 100)),
+            ],
+        ),
+    );
+    var(
+        &mut od,
+        obj::HOMING_ACCELERATION,
+        Entry::new("Homing acceleration", Value::U32(speed)),
     );
     var(
         &mut od,

@@ -9,6 +9,7 @@
 //! dictionary and hands the plant newton metres.
 
 pub mod dictionary;
+mod homing;
 #[cfg(test)]
 mod tests;
 
@@ -44,7 +45,8 @@ pub const EMCY_COMMUNICATION: u16 = 0x8100;
 /// Statusword bits the application sets (beyond the state bits).
 pub mod sw {
     pub use canopen::cia402::sw::{
-        FOLLOWING_ERROR, FOLLOWS_COMMAND, INTERNAL_LIMIT, REMOTE, TARGET_REACHED,
+        FOLLOWING_ERROR, FOLLOWS_COMMAND, HOMING_ATTAINED, HOMING_ERROR, INTERNAL_LIMIT, REMOTE,
+        TARGET_REACHED,
     };
     /// Bit 8, manufacturer specific: an EPOS sets it once initialised (its bring-up trace
     /// 0x0740, 0x0721, 0x0723, 0x0737 carries it).
@@ -62,10 +64,15 @@ pub mod mode {
     pub const CSV: i8 = Mode::CyclicSyncVelocity.code();
     /// Cyclic synchronous torque.
     pub const CST: i8 = Mode::CyclicSyncTorque.code();
+    /// Homing.
+    pub const HOMING: i8 = Mode::Homing.code();
 }
 
 fn mode_supported(m: i8) -> bool {
-    matches!(m, mode::NONE | mode::CSP | mode::CSV | mode::CST)
+    matches!(
+        m,
+        mode::NONE | mode::CSP | mode::CSV | mode::CST | mode::HOMING
+    )
 }
 
 /// What the drive's encoder tells it this substep.
@@ -260,6 +267,15 @@ pub struct Drive {
     /// raises an event ([`NodeEvent::Written`], or a reset), which updates the copy before
     /// anything reads it.
     entries: Option<LoopEntries>,
+    /// The encoder's count, increments, at the drive's zero: 0x6064 = true - origin. The
+    /// power-up position for an unhomed incremental encoder, 0 for an absolute one.
+    origin: i32,
+    /// Referenced: absolute, or homed since power-up.
+    homed: bool,
+    /// Homing mode's progress.
+    homing: homing::Status,
+    /// Controlword bit 4 as last written (homing starts on its rising edge).
+    homing_bit: bool,
 }
 
 impl std::fmt::Debug for Drive {
@@ -277,6 +293,7 @@ impl Drive {
     /// The drive of `config.joints[joint]`, powered off (boot it with [`Drive::boot`]).
     pub fn new(config: &SimConfig, joint: usize) -> Option<Drive> {
         let params = config.joints.get(joint)?.clone();
+        let params_absolute = !params.encoder.needs_homing();
         let od = dictionary::build(config, &params, joint as u32 + 1);
         let entries = Some(LoopEntries::read(&od));
         let mut node = DeviceNode::new(params.node_id, od);
@@ -301,6 +318,10 @@ impl Drive {
             written: None,
             fresh: None,
             entries,
+            origin: 0,
+            homed: params_absolute,
+            homing: homing::Status::Idle,
+            homing_bit: false,
         })
     }
 
@@ -332,6 +353,17 @@ impl Drive {
     pub fn demand(&self) -> f64 {
         self.demand
     }
+    /// Whether the drive's position is referenced: an absolute encoder, or an incremental
+    /// one that has homed since power-up.
+    pub fn homed(&self) -> bool {
+        self.homed
+    }
+    /// What the drive adds to the encoder's true reading to report 0x6064, rad (0 for an
+    /// absolute encoder, and for an incremental one homed where the arm description says
+    /// its mark is).
+    pub fn position_shift(&self) -> f64 {
+        -self.params.scale.position_from_drive(self.origin)
+    }
     /// Whether the power stage drives the motor (brake released).
     pub fn powered(&self) -> bool {
         self.psm.power_stage_on()
@@ -351,8 +383,13 @@ impl Drive {
     }
 
     /// Power-on: boot-up message, pre-operational, then switch on disabled (transition 1).
-    pub fn boot(&mut self, now: Duration, m: &Measured) {
+    pub fn boot(&mut self, now: Duration, raw: &Measured) {
         self.fresh = None;
+        self.power_up_reference(raw);
+        let m = &self.local(raw);
+        self.segment = Segment::hold(m.q, now);
+        self.csv_position = m.q;
+        self.demand = m.q;
         self.node.start(now, &mut self.out);
         self.psm.init_complete();
         self.process_events(now, m);
@@ -360,7 +397,8 @@ impl Drive {
     }
 
     /// Feeds one received frame.
-    pub fn handle_frame(&mut self, frame: &CanFrame, now: Duration, m: &Measured) {
+    pub fn handle_frame(&mut self, frame: &CanFrame, now: Duration, raw: &Measured) {
+        let m = &self.local(raw);
         self.node.handle_frame(frame, now, &mut self.out);
         // No event: the node changed nothing the drive or its actual values depend on (an
         // RPDO it latched, another node's frame).
@@ -373,7 +411,8 @@ impl Drive {
     }
 
     /// Time-driven work: heartbeat, SDO timeout, the master's heartbeat.
-    pub fn poll(&mut self, now: Duration, m: &Measured) {
+    pub fn poll(&mut self, now: Duration, raw: &Measured) {
+        let m = &self.local(raw);
         self.node.poll(now, &mut self.out);
         // Heartbeats and timers alone change nothing the actual values depend on.
         if !self.out.events.is_empty() {
@@ -441,6 +480,19 @@ impl Drive {
 
     /// NMT reset node: the application restarts as at power-on.
     fn reset_application(&mut self, now: Duration, m: &Measured) {
+        // As at power-up: an incremental encoder counts from here again.
+        let m = &if self.params.encoder.needs_homing() {
+            self.origin = self.origin.saturating_add(m.increments);
+            self.homed = false;
+            Measured {
+                increments: 0,
+                q: 0.0,
+                ..*m
+            }
+        } else {
+            *m
+        };
+        self.homing = homing::Status::Idle;
         self.psm = PowerStateMachine::new();
         self.psm.init_complete();
         self.mode = mode::NONE;
@@ -475,6 +527,120 @@ impl Drive {
         self.sync_options();
         let taken = self.psm.controlword(cw);
         self.apply(&taken, now, m);
+        let bit = cw & canopen::cia402::cw::HOMING_START != 0;
+        let rising = bit && !self.homing_bit;
+        self.homing_bit = bit;
+        if self.mode != mode::HOMING || self.psm.state() != PowerState::OperationEnabled {
+            return;
+        }
+        if rising {
+            self.start_homing(now, m);
+        } else if !bit && let homing::Status::Searching(search) = self.homing {
+            // Bit 4 cleared: homing interrupted, the joint holds where the profile is.
+            self.homing = homing::Status::Idle;
+            self.segment = Segment::hold(search.p, now);
+        }
+    }
+
+    /// The reference at power-up (and power restored): an incremental encoder counts from
+    /// the joint's position now, an absolute one reports it.
+    fn power_up_reference(&mut self, raw: &Measured) {
+        if self.params.encoder.needs_homing() {
+            self.origin = raw.increments;
+            self.homed = false;
+        } else {
+            self.origin = 0;
+            self.homed = true;
+        }
+        self.homing = homing::Status::Idle;
+    }
+
+    /// The encoder's reading in the drive's frame (0x6064).
+    fn local(&self, raw: &Measured) -> Measured {
+        let increments = raw.increments.saturating_sub(self.origin);
+        Measured {
+            increments,
+            q: self.params.scale.position_from_drive(increments),
+            ..*raw
+        }
+    }
+
+    /// Rising edge of controlword bit 4 in homing mode: starts method 0x6098.
+    fn start_homing(&mut self, now: Duration, m: &Measured) {
+        let s = self.params.scale;
+        let method = self.node.od().get::<i8>(obj::HOMING_METHOD).unwrap_or(0);
+        let offset = self.od_i32(obj::HOME_OFFSET);
+        let true_q = s.position_from_drive(m.increments.saturating_add(self.origin));
+        self.homing = match method {
+            arm_model::homing::CURRENT_POSITION | arm_model::homing::CURRENT_POSITION_35 => {
+                // Here is home: the position becomes the home offset.
+                self.origin = m
+                    .increments
+                    .saturating_add(self.origin)
+                    .saturating_sub(offset);
+                self.homed = true;
+                let q = s.position_from_drive(offset);
+                self.segment = Segment::hold(q, now);
+                self.demand = q;
+                homing::Status::Attained
+            }
+            arm_model::homing::INDEX_NEGATIVE | arm_model::homing::INDEX_POSITIVE => {
+                let speed = s.distance_from_drive(self.od_u32(obj::HOMING_SPEED_ZERO));
+                let accel = s.distance_from_drive(self.od_u32(obj::HOMING_ACCELERATION));
+                if speed > 0.0 && accel > 0.0 {
+                    let (p, _) = self.segment.eval(now);
+                    homing::Status::Searching(homing::Search {
+                        dir: if method == arm_model::homing::INDEX_POSITIVE {
+                            1.0
+                        } else {
+                            -1.0
+                        },
+                        speed,
+                        accel,
+                        p,
+                        v: 0.0,
+                        start_true: true_q,
+                        prev_true: true_q,
+                        latched: false,
+                    })
+                } else {
+                    homing::Status::Error
+                }
+            }
+            _ => homing::Status::Error,
+        };
+    }
+
+    /// One substep of a search: the profile's demand (p, v) in the drive's frame, after the
+    /// mark (found at true angle `true_q`) moved the frame.
+    fn homing_step(&mut self, now: Duration, dt: f64, true_q: f64) -> (f64, f64) {
+        let homing::Status::Searching(mut search) = self.homing else {
+            return self.segment.eval(now);
+        };
+        search.advance(dt);
+        if !search.latched {
+            if let Some(mark) = search.crossed(true_q, self.params.index_angle) {
+                let s = self.params.scale;
+                let offset = self.od_i32(obj::HOME_OFFSET);
+                let origin = s.position_to_drive(mark).saturating_sub(offset);
+                search.p += s.position_from_drive(self.origin.saturating_sub(origin));
+                self.origin = origin;
+                self.homed = true;
+                search.latched = true;
+            } else if search.exhausted(true_q) {
+                self.homing = homing::Status::Error;
+                self.segment = Segment::hold(search.p, now);
+                return (search.p, 0.0);
+            }
+        }
+        search.prev_true = true_q;
+        if search.latched && search.v == 0.0 {
+            self.homing = homing::Status::Attained;
+            self.segment = Segment::hold(search.p, now);
+        } else {
+            self.homing = homing::Status::Searching(search);
+        }
+        (search.p, search.v)
     }
 
     /// 0x605A and 0x605E as the machine must see them (SDO may have changed them).
@@ -572,6 +738,7 @@ impl Drive {
             return;
         }
         self.mode = new;
+        self.homing = homing::Status::Idle;
         self.segment = Segment::hold(m.q, now);
         self.csv_position = m.q;
         self.following_since = None;
@@ -580,7 +747,8 @@ impl Drive {
 
     fn software_limits(&self) -> Option<(i32, i32)> {
         let e = self.entries();
-        (e.limit_min < e.limit_max).then_some((e.limit_min, e.limit_max))
+        // An unreferenced position says nothing about where the limits are.
+        (self.homed && e.limit_min < e.limit_max).then_some((e.limit_min, e.limit_max))
     }
 
     fn on_target(&mut self, now: Duration) {
@@ -649,7 +817,8 @@ impl Drive {
     }
 
     /// The bus went off (or came back): a drive that was driving reacts as to a lost master.
-    pub fn bus_off(&mut self, now: Duration, m: &Measured) {
+    pub fn bus_off(&mut self, now: Duration, raw: &Measured) {
+        let m = &self.local(raw);
         self.fresh = None;
         self.connection_lost(EMCY_COMMUNICATION, now, m);
     }
@@ -665,12 +834,23 @@ impl Drive {
 
     /// The drive's control law for the substep starting at `now`: the motor torque, N m
     /// (0 when the power stage is off). Runs the monitoring and the automatic transitions.
-    pub fn control(&mut self, now: Duration, m: &Measured) -> f64 {
+    pub fn control(&mut self, now: Duration, raw: &Measured) -> f64 {
         self.fresh = None;
         let dt = self
             .last_control
             .map_or(0.0, |t| now.saturating_sub(t).as_secs_f64());
         self.last_control = Some(now);
+        let enabled = self.psm.state() == PowerState::OperationEnabled;
+        let homing = if enabled && self.mode == mode::HOMING {
+            Some(self.homing_step(now, dt, raw.q))
+        } else {
+            if let homing::Status::Searching(_) = self.homing {
+                self.homing = homing::Status::Idle;
+            }
+            None
+        };
+        // After the step: a mark found moves the drive's frame.
+        let m = &self.local(raw);
         let s = self.params.scale;
         let entries = self.entries();
         let offset = s.torque_from_drive(entries.torque_offset);
@@ -689,6 +869,10 @@ impl Drive {
                 mode::CST => {
                     let target = s.torque_from_drive(entries.target_torque);
                     Law::Torque(target + offset)
+                }
+                mode::HOMING => {
+                    let (p, v) = homing.unwrap_or_else(|| self.segment.eval(now));
+                    Law::Position { p, v, bias: offset }
                 }
                 mode::CSV => {
                     let v = s.velocity_from_drive(entries.target_velocity);
@@ -812,6 +996,15 @@ impl Drive {
         }
         let mut word = sw::INITIALISED | sw::REMOTE;
         let enabled = state == PowerState::OperationEnabled;
+        if enabled && self.mode == mode::HOMING {
+            word |= match self.homing {
+                homing::Status::Idle => sw::TARGET_REACHED,
+                homing::Status::Searching(_) => 0,
+                homing::Status::Attained => sw::TARGET_REACHED | sw::HOMING_ATTAINED,
+                homing::Status::Error => sw::TARGET_REACHED | sw::HOMING_ERROR,
+            };
+            return word;
+        }
         let reached = match state {
             PowerState::OperationEnabled => match self.mode {
                 mode::CST => true,
@@ -863,7 +1056,8 @@ impl Drive {
     /// Only the entries whose value changed since the last call are written (all of them
     /// after a reset or a bus write to one of them), so the dictionary ends up as if all
     /// were.
-    pub fn write_actuals(&mut self, m: &Measured) {
+    pub fn write_actuals(&mut self, raw: &Measured) {
+        let m = &self.local(raw);
         if self.fresh == Some(*m) {
             return;
         }

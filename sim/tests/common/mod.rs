@@ -20,8 +20,14 @@ pub const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/arm/man
 pub const TICK: Duration = Duration::from_millis(1);
 pub const CYCLE: Duration = Duration::from_millis(4);
 
+/// The shipped arm with absolute encoders: the tests of everything but homing read true
+/// positions from power-up (`tests/homing.rs` runs the incremental ones).
 pub fn config() -> (SimConfig, ArmModel) {
-    SimConfig::load(CONFIG).unwrap()
+    let (mut config, model) = SimConfig::load(CONFIG).unwrap();
+    for j in &mut config.joints {
+        j.encoder = arm_model::Encoder::Absolute;
+    }
+    (config, model)
 }
 
 /// What the master sends one drive in a cycle, SI units.

@@ -59,6 +59,16 @@ pub mod obj {
     pub const MAX_PROFILE_VELOCITY: ObjectAddr = ObjectAddr::new(0x607F, 0);
     /// 0x6080 max motor speed (U32, increments/s at the joint).
     pub const MAX_MOTOR_SPEED: ObjectAddr = ObjectAddr::new(0x6080, 0);
+    /// 0x607C home offset (I32, increments): the position at the home position after homing.
+    pub const HOME_OFFSET: ObjectAddr = ObjectAddr::new(0x607C, 0);
+    /// 0x6098 homing method (I8).
+    pub const HOMING_METHOD: ObjectAddr = ObjectAddr::new(0x6098, 0);
+    /// 0x6099:01 homing speed during the search for a switch (U32, increments/s).
+    pub const HOMING_SPEED_SWITCH: ObjectAddr = ObjectAddr::new(0x6099, 1);
+    /// 0x6099:02 homing speed during the search for zero (U32, increments/s).
+    pub const HOMING_SPEED_ZERO: ObjectAddr = ObjectAddr::new(0x6099, 2);
+    /// 0x609A homing acceleration (U32, increments/s²).
+    pub const HOMING_ACCELERATION: ObjectAddr = ObjectAddr::new(0x609A, 0);
     /// 0x6085 quick stop deceleration (U32, increments/s²).
     pub const QUICK_STOP_DECELERATION: ObjectAddr = ObjectAddr::new(0x6085, 0);
     /// 0x60B2 torque offset (I16, per mille; feed-forward in CSP).
@@ -255,6 +265,10 @@ pub mod sw {
     pub const FOLLOWS_COMMAND: u16 = 1 << 12;
     /// Mode specific: following error (CSP).
     pub const FOLLOWING_ERROR: u16 = 1 << 13;
+    /// Bit 12 in homing mode (6): homing attained.
+    pub const HOMING_ATTAINED: u16 = 1 << 12;
+    /// Bit 13 in homing mode (6): homing error.
+    pub const HOMING_ERROR: u16 = 1 << 13;
     /// The bits the power state machine owns (0..=6); the rest are the application's.
     pub const STATE_BITS: u16 = 0x007F;
 }
@@ -292,6 +306,8 @@ pub mod cw {
     pub const FAULT_RESET: u16 = 0x0080;
     /// Halt (bit 8).
     pub const HALT: u16 = 0x0100;
+    /// Bit 4 in homing mode (6): homing operation start (a rising edge starts, 0 interrupts).
+    pub const HOMING_START: u16 = 0x0010;
 }
 
 impl Command {
