@@ -206,6 +206,15 @@ pub enum StopReason {
         /// How the transfer ended.
         failure: SdoFailure,
     },
+    /// Homing ([`crate::ArmCommand::Home`]) failed on `joint`: the drive reported a homing
+    /// error, or did not report homing attained within the joint's homing timeout. The joint
+    /// stays unreferenced.
+    Homing {
+        /// The joint that did not home (the first one found).
+        joint: JointIndex,
+        /// What went wrong, as the end of "q3: homing failed: ...".
+        cause: &'static str,
+    },
     /// Bring-up found a device that is not a CiA 402 drive (0x1000 device type).
     NotADrive {
         /// The joint the config assigns that node to.
@@ -222,6 +231,9 @@ impl fmt::Display for StopReason {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             StopReason::Requested => write!(f, "requested by the operator"),
+            StopReason::Homing { joint, cause } => {
+                write!(f, "q{}: homing failed: {cause}", joint + 1)
+            }
             StopReason::HeartbeatLost { joint, silent_for } => write!(
                 f,
                 "q{}: drive heartbeat lost (silent for {} ms)",

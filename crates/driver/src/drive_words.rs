@@ -18,6 +18,8 @@ pub mod mode {
     pub const CSP: i8 = Mode::CyclicSyncPosition.code();
     /// Cyclic synchronous torque: teach.
     pub const CST: i8 = Mode::CyclicSyncTorque.code();
+    /// Homing: `Home`.
+    pub const HOMING: i8 = Mode::Homing.code();
 }
 
 /// Statusword bit 13 in CSP: the drive's own following-error monitor tripped.

@@ -26,7 +26,9 @@ struct Pair {
 
 impl Pair {
     fn new() -> Pair {
-        let (config, _) = SimConfig::load(CONFIG).unwrap();
+        let (mut config, _) = SimConfig::load(CONFIG).unwrap();
+        // Absolute: the software limits this exercises are on from power-up.
+        config.joints[0].encoder = arm_model::Encoder::Absolute;
         Pair {
             fast: Drive::new(&config, 0).unwrap(),
             full: Drive::new(&config, 0).unwrap(),

@@ -139,6 +139,30 @@ pub(crate) fn config_steps(
             .to_le_bytes()
             .to_vec(),
     ));
+    // Homing (mode 6, run by `Home`): the description's method, speeds, acceleration and
+    // home offset, for a joint that has them (an incremental encoder must).
+    if let Some(h) = &joint.homing {
+        use canopen::cia402::obj;
+        steps.push(write(obj::HOMING_METHOD, vec![h.method as u8]));
+        for (addr, speed) in [
+            (obj::HOMING_SPEED_SWITCH, h.search_speed),
+            (obj::HOMING_SPEED_ZERO, h.zero_speed),
+        ] {
+            let v = scale.speed_limit_to_drive(speed).to_le_bytes();
+            steps.push(write(addr, v.to_vec()));
+        }
+        steps.push(write(
+            obj::HOMING_ACCELERATION,
+            scale
+                .acceleration_to_drive(h.acceleration)
+                .to_le_bytes()
+                .to_vec(),
+        ));
+        steps.push(write(
+            obj::HOME_OFFSET,
+            scale.position_to_drive(h.offset).to_le_bytes().to_vec(),
+        ));
+    }
     steps.push(write(ObjectAddr::new(0x6060, 0), vec![mode::CSP as u8]));
     // 0x60C2 interpolation period, which real CSP drives use to interpolate between SYNCs;
     // optional because not every drive (nor the simulator) has it.

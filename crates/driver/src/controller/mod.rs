@@ -24,6 +24,7 @@
 //! requests.
 
 mod bringup;
+mod homing;
 mod modes;
 mod options;
 mod publish;
@@ -113,6 +114,12 @@ pub struct Controller {
     controlword: [u16; MANFRED_DOF],
     /// Controlword the current cycle sends, per drive.
     controlword_next: [u16; MANFRED_DOF],
+    /// The drives the current cycle sends homing mode (6), per drive.
+    homing_mode: [bool; MANFRED_DOF],
+    /// The joints with an incremental encoder: unreferenced after each bring-up until homed.
+    incremental: [bool; MANFRED_DOF],
+    /// Each joint's homing timeout (the arm description's `homing.timeout`).
+    homing_timeout: [Duration; MANFRED_DOF],
     /// A send failed with bus-off; raised at the next cycle.
     bus_off_pending: bool,
     /// The bus state read after this cycle's drain (the last cycle's between cycles).
@@ -207,9 +214,20 @@ impl Controller {
             u16::try_from(config.heartbeat.master_producer.as_millis()).unwrap_or(u16::MAX);
         let mut state = ArmState::default();
         state.tool = model.dynamics().tool_pose(&state.position);
-        // The drives' positions are taken as absolute: this backend runs no homing yet, so
-        // no joint is ever unreferenced and `Home` has nothing to do.
-        state.referenced = [true; MANFRED_DOF];
+        // Absolute joints are referenced once up; incremental ones after `Home` (each
+        // bring-up forgets it: the drives may have lost power since).
+        let incremental: [bool; MANFRED_DOF] =
+            std::array::from_fn(|j| jc[j].encoder.needs_homing());
+        state.referenced = incremental.map(|i| !i);
+        let homing_timeout =
+            std::array::from_fn(|j| jc[j].homing.as_ref().map_or(Duration::ZERO, |h| h.timeout));
+        if let Some(j) = (0..MANFRED_DOF).find(|&j| incremental[j] && jc[j].homing.is_none()) {
+            return Err(bad(
+                j,
+                "homing",
+                "an incremental encoder needs its homing settings".to_owned(),
+            ));
+        }
         let limits =
             limits::limits(lower, upper, vmax, tmax, period).map_err(|e| DriverError::Joint {
                 file: file.clone(),
@@ -242,6 +260,9 @@ impl Controller {
             measured: Measurements::none(),
             controlword: [cw::DISABLE_VOLTAGE; MANFRED_DOF],
             controlword_next: [cw::DISABLE_VOLTAGE; MANFRED_DOF],
+            homing_mode: [false; MANFRED_DOF],
+            incremental,
+            homing_timeout,
             bus_off_pending: false,
             bus_state: BusState::ErrorActive,
             last_position_demand: None,
@@ -361,7 +382,7 @@ impl Controller {
 
     /// The drives are powered or being powered: what a degraded bus must stop.
     fn under_power(&self) -> bool {
-        matches!(&self.life, Life::Running(m) if m.powered() || matches!(m, Mode::Enabling { .. }))
+        matches!(&self.life, Life::Running(m) if m.powered() || matches!(m, Mode::Enabling { .. } | Mode::Homing { .. }))
     }
 
     /// Records, as [`ArmState::last_refusal`], request `id` that [`Controller::request_as`]
@@ -412,6 +433,7 @@ impl Controller {
                 Mode::Tracking { .. } => Standing::Tracking,
                 Mode::QuickStopped { .. } => Standing::QuickStopped,
                 Mode::Resetting { .. } => Standing::Resetting,
+                Mode::Homing { .. } => Standing::Homing,
             },
         };
         Situation {
@@ -465,9 +487,16 @@ impl Controller {
                     enablers,
                 });
             }
-            // Every joint counts as absolute here (see `ArmState::referenced` at construction):
-            // there is nothing to home yet.
-            ArmCommand::Home => {}
+            ArmCommand::Home => {
+                let joints: [bool; MANFRED_DOF] =
+                    std::array::from_fn(|j| self.incremental[j] && !self.state.referenced[j]);
+                if joints.contains(&true) {
+                    let timeout = self.options.enable_timeout;
+                    let enablers = self.nodes.map(|n| Enabler::new(n, timeout));
+                    let run = homing::HomingRun::new(joints, enablers, self.homing_timeout, now);
+                    self.set_mode(Mode::Homing { run });
+                }
+            }
             ArmCommand::Disable => self.set_mode(Mode::Disabled),
             ArmCommand::Hold => {
                 let hold = self.position_reference();
@@ -534,6 +563,7 @@ impl Controller {
         self.limits.restart();
         self.last_position_demand = None;
         self.measured.drives = [DriveState::Offline; MANFRED_DOF];
+        self.state.referenced = self.incremental.map(|i| !i);
         if self.master_heartbeat.is_none() {
             self.master_heartbeat = Some(HeartbeatProducer::new(
                 self.master,

@@ -8,6 +8,7 @@ use arm_model::{ArmModel, Joints, MANFRED_DOF};
 use canopen::cia402::cw;
 use canopen::cia402::master::{EnableError, EnableStep, Enabler};
 
+use super::homing::HomingRun;
 use super::receive::Measurements;
 use super::{Controller, ControllerOptions, Life, joints_from};
 use crate::drive_words::SW_FOLLOWING_ERROR;
@@ -46,6 +47,10 @@ pub(super) enum Mode {
     Resetting {
         since: Duration,
     },
+    /// `Home`: the unreferenced incremental joints in homing mode (see `homing`).
+    Homing {
+        run: HomingRun,
+    },
 }
 
 impl Mode {
@@ -58,26 +63,29 @@ impl Mode {
 }
 
 /// What a mode decides in one cycle.
-struct Step {
+pub(super) struct Step {
     /// Each drive's controlword.
-    word: [u16; MANFRED_DOF],
-    demand: Option<Demand>,
+    pub(super) word: [u16; MANFRED_DOF],
+    pub(super) demand: Option<Demand>,
     /// The mode of the next cycle, when it changes.
-    next: Option<Mode>,
+    pub(super) next: Option<Mode>,
+    /// The drives sent homing mode (6) rather than CSP, with no torque offset.
+    pub(super) homing: [bool; MANFRED_DOF],
 }
 
 impl Step {
     /// `word` to every drive, the mode unchanged.
-    fn all(word: u16, demand: Option<Demand>) -> Step {
+    pub(super) fn all(word: u16, demand: Option<Demand>) -> Step {
         Step {
             word: [word; MANFRED_DOF],
             demand,
             next: None,
+            homing: [false; MANFRED_DOF],
         }
     }
 
     /// A stop the mode itself decided: every drive quick-stops in this cycle.
-    fn stop(reason: StopReason) -> Step {
+    pub(super) fn stop(reason: StopReason) -> Step {
         Step {
             next: Some(Mode::QuickStopped { reason }),
             ..Step::all(cw::QUICK_STOP, None)
@@ -86,9 +94,9 @@ impl Step {
 }
 
 /// What every mode reads in a cycle, taken before the mode itself is borrowed.
-struct Inputs<'a> {
-    now: Duration,
-    m: Measurements,
+pub(super) struct Inputs<'a> {
+    pub(super) now: Duration,
+    pub(super) m: Measurements,
     model: &'a ArmModel,
     options: &'a ControllerOptions,
     coulomb: &'a Joints,
@@ -192,6 +200,7 @@ impl Inputs<'_> {
                 word,
                 demand: Some(self.position_demand(target, Joints::zeros())),
                 next: all_enabled.then_some(Mode::Holding { hold: target }),
+                homing: [false; MANFRED_DOF],
             }
         }
     }
@@ -372,11 +381,21 @@ impl Controller {
             Mode::Tracking { trajectory, index } => {
                 inputs.tracking(trajectory, index, &mut self.state.track)
             }
+            Mode::Homing { run } => {
+                let step = inputs.homing(run);
+                if run.done() {
+                    for (j, referenced) in self.state.referenced.iter_mut().enumerate() {
+                        *referenced |= run.homes(j);
+                    }
+                }
+                step
+            }
         };
         if let Some(n) = step.next {
             *mode = n;
         }
         self.controlword_next = step.word;
+        self.homing_mode = step.homing;
         step.demand
     }
 }

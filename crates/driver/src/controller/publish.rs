@@ -32,6 +32,10 @@ impl Controller {
                 },
                 Mode::Tracking { .. } => Phase::Tracking,
                 Mode::QuickStopped { reason } => Phase::QuickStopped { reason: *reason },
+                Mode::Homing { run } => Phase::BringingUp {
+                    step: "homing",
+                    joint: run.first_busy(),
+                },
                 Mode::Resetting { .. } => Phase::BringingUp {
                     step: "fault reset",
                     joint: m.first_not(DriveState::SwitchOnDisabled),

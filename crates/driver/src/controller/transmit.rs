@@ -68,6 +68,15 @@ impl Controller {
                 // No motion demand (disabled, stopping, resetting): position mode at the
                 // measured pose with gravity feed-forward, so that a drive holding still
                 // (quick stop, option 6) holds without a jump.
+                // Homing: mode 6, and no g(q) of a pose that means nothing yet.
+                None if self.homing_mode[j] => (
+                    Rpdo1 {
+                        controlword: word,
+                        mode: mode::HOMING,
+                        target_position: s.position_to_drive(m.position[j]),
+                    },
+                    Rpdo2::default(),
+                ),
                 None => (
                     Rpdo1 {
                         controlword: word,
