@@ -393,7 +393,7 @@ impl Drive {
         self.node.start(now, &mut self.out);
         self.psm.init_complete();
         self.process_events(now, m);
-        self.write_actuals(m);
+        self.write_local(m);
     }
 
     /// Feeds one received frame.
@@ -407,7 +407,7 @@ impl Drive {
         }
         self.fresh = None;
         self.process_events(now, m);
-        self.write_actuals(m);
+        self.write_local(m);
     }
 
     /// Time-driven work: heartbeat, SDO timeout, the master's heartbeat.
@@ -1058,6 +1058,11 @@ impl Drive {
     /// were.
     pub fn write_actuals(&mut self, raw: &Measured) {
         let m = &self.local(raw);
+        self.write_local(m);
+    }
+
+    /// As [`Drive::write_actuals`], with the reading already in the drive's frame.
+    fn write_local(&mut self, m: &Measured) {
         if self.fresh == Some(*m) {
             return;
         }

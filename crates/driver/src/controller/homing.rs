@@ -52,6 +52,10 @@ pub(super) struct HomingRun {
     pub(super) enablers: [Enabler; MANFRED_DOF],
     /// When each joint gives up.
     pub(super) deadline: [Duration; MANFRED_DOF],
+    /// Every joint has homed: the drives are being disabled, until this time at most.
+    finishing: Option<Duration>,
+    /// How long a drive may take to disable.
+    disable_timeout: Duration,
 }
 
 impl HomingRun {
@@ -60,12 +64,15 @@ impl HomingRun {
         joints: [bool; MANFRED_DOF],
         enablers: [Enabler; MANFRED_DOF],
         timeout: [Duration; MANFRED_DOF],
+        disable_timeout: Duration,
         now: Duration,
     ) -> HomingRun {
         HomingRun {
             stages: joints.map(|h| if h { Stage::Enabling } else { Stage::Skip }),
             enablers,
             deadline: timeout.map(|t| now.saturating_add(t)),
+            finishing: None,
+            disable_timeout,
         }
     }
 
@@ -94,6 +101,22 @@ impl Inputs<'_> {
     pub(super) fn homing(&self, run: &mut HomingRun) -> Step {
         let m = &self.m;
         let mut step = Step::all(cw::DISABLE_VOLTAGE, None);
+        if let Some(until) = run.finishing {
+            // Back to CSP and disabled; the run ends once every drive says so, so that an
+            // `Enable` right after it never reads a statusword from homing.
+            match m.first_not(DriveState::SwitchOnDisabled) {
+                None => step.next = Some(Mode::Disabled),
+                Some(joint) if self.now > until => {
+                    return Step::stop(StopReason::BringUp {
+                        step: "disable after homing",
+                        joint: Some(joint),
+                        drive: m.drives[joint],
+                    });
+                }
+                Some(_) => {}
+            }
+            return step;
+        }
         for j in 0..MANFRED_DOF {
             let stage = run.stages[j];
             if stage == Stage::Skip {
@@ -163,8 +186,8 @@ impl Inputs<'_> {
             }
         }
         if run.done() {
+            run.finishing = Some(self.now.saturating_add(run.disable_timeout));
             step.word = [cw::DISABLE_VOLTAGE; MANFRED_DOF];
-            step.next = Some(Mode::Disabled);
         }
         step
     }

@@ -493,7 +493,8 @@ impl Controller {
                 if joints.contains(&true) {
                     let timeout = self.options.enable_timeout;
                     let enablers = self.nodes.map(|n| Enabler::new(n, timeout));
-                    let run = homing::HomingRun::new(joints, enablers, self.homing_timeout, now);
+                    let run =
+                        homing::HomingRun::new(joints, enablers, self.homing_timeout, timeout, now);
                     self.set_mode(Mode::Homing { run });
                 }
             }

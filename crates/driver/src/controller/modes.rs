@@ -383,7 +383,7 @@ impl Controller {
             }
             Mode::Homing { run } => {
                 let step = inputs.homing(run);
-                if run.done() {
+                if matches!(step.next, Some(Mode::Disabled)) {
                     for (j, referenced) in self.state.referenced.iter_mut().enumerate() {
                         *referenced |= run.homes(j);
                     }

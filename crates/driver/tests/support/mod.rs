@@ -15,13 +15,24 @@ use driver::{
 };
 use sim::{PowerState, Simulator};
 
-/// config/arm/manfred.toml, the arm every test drives.
-pub fn config() -> ArmConfig {
+/// config/arm/manfred.toml as shipped: incremental encoders, unreferenced until `Home`.
+pub fn shipped_config() -> ArmConfig {
     ArmConfig::load(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../config/arm/manfred.toml"
     ))
     .unwrap()
+}
+
+/// config/arm/manfred.toml with absolute encoders, the arm every test drives but those of
+/// homing (`tests/homing.rs`): referenced from bring-up, so a test of anything else enables
+/// at once. The homing settings stay (and are written at bring-up).
+pub fn config() -> ArmConfig {
+    let mut config = shipped_config();
+    for j in &mut config.joints {
+        j.encoder = arm_model::Encoder::Absolute;
+    }
+    config
 }
 
 /// The drives' end of a co-simulation: the scripted drives or the simulated arm.
@@ -155,9 +166,22 @@ impl<D: Drives> Rig<D> {
         self.run_until(200, "bring-up", |r| r.phase() == Phase::Disabled)
     }
 
-    /// Bring-up, then enable to Holding; returns the cycles taken.
+    /// `Home`, until every joint is referenced and the arm disabled again; returns the
+    /// cycles taken (none when every joint is referenced already).
+    pub fn home(&mut self) -> usize {
+        if self.ctrl.state().referenced.iter().all(|&r| r) {
+            return 0;
+        }
+        self.request(ArmCommand::Home);
+        self.run_until(2000, "homing", |r| {
+            r.phase() == Phase::Disabled && r.ctrl.state().referenced.iter().all(|&r| r)
+        })
+    }
+
+    /// Bring-up, homing where a joint needs it, then enable to Holding; returns the cycles
+    /// taken.
     pub fn holding(&mut self) -> usize {
-        let up = self.up();
+        let up = self.up() + self.home();
         self.request(ArmCommand::Enable);
         up + self.run_until(100, "enable", |r| r.phase() == Phase::Holding)
     }
