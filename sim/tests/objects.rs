@@ -85,7 +85,11 @@ fn sdo_reads_of_the_listed_objects() {
             "{n}"
         );
         assert_eq!(rig.read_u16(n, a(0x603F, 0)), 0, "{n}");
-        assert_eq!(rig.read_u32(n, a(0x6502, 0)), 0x380, "{n} CSP, CSV, CST");
+        assert_eq!(
+            rig.read_u32(n, a(0x6502, 0)),
+            0x3A0,
+            "{n} homing, CSP, CSV, CST"
+        );
     }
 }
 
@@ -122,7 +126,7 @@ fn sdo_refusals_carry_the_right_abort_codes() {
         AbortCode::LengthMismatch
     );
     assert!(matches!(
-        rig.upload(n, a(0x6099, 0)),
+        rig.upload(n, a(0x6083, 0)),
         Err(SdoError::ServerAbort {
             code: AbortCode::NoObject,
             ..
@@ -156,6 +160,6 @@ fn eds_files_are_written_and_read_back() {
         // Read at another node id, the PDO identifiers follow it.
         let other = canopen::od::eds::read(&text, NodeId::new(42).unwrap()).unwrap();
         assert_eq!(other.get::<u32>(a(0x1800, 1)), Ok(0x4000_0180 + 42));
-        assert_eq!(other.get::<u32>(a(0x6502, 0)), Ok(0x380));
+        assert_eq!(other.get::<u32>(a(0x6502, 0)), Ok(0x3A0));
     }
 }

@@ -106,8 +106,9 @@ fn bring_up_writes_the_shared_conventions_to_every_drive() {
     let mut r = Rig::new();
     r.request(ArmCommand::BringUp);
     let cycles = r.run_until(200, "bring-up", |r| r.phase() == Phase::Disabled);
-    // One SDO round trip per cycle: 1 upload + 4 PDOs (8 + 8 + 10 + 10 writes) + 15 settings.
-    assert!(cycles < 60, "bring-up took {cycles} cycles");
+    // One SDO round trip per cycle: 1 upload + 4 PDOs (8 + 8 + 10 + 10 writes) + 15 settings
+    // + 5 homing objects.
+    assert!(cycles < 65, "bring-up took {cycles} cycles");
     let s = r.ctrl.state();
     assert_eq!(s.drives, [DriveState::SwitchOnDisabled; 6]);
     for (j, home) in HOME.iter().enumerate() {
@@ -203,6 +204,17 @@ fn bring_up_writes_the_settings_in_this_order_after_the_mapping() {
             ),
             (at(0x6065, 0), 13_038u32.to_le_bytes().to_vec()),
             (at(0x6066, 0), 20u16.to_le_bytes().to_vec()),
+            // The description's homing: method 34, 0.2 and 0.1 rad/s, 1 rad/s², the mark.
+            (at(0x6098, 0), vec![34]),
+            (at(0x6099, 1), (inc(0.2) as u32).to_le_bytes().to_vec()),
+            (at(0x6099, 2), (inc(0.1) as u32).to_le_bytes().to_vec()),
+            (at(0x609A, 0), (inc(1.0) as u32).to_le_bytes().to_vec()),
+            (
+                at(0x607C, 0),
+                (inc(jc.homing.as_ref().unwrap().offset) as i32)
+                    .to_le_bytes()
+                    .to_vec(),
+            ),
             (at(0x6060, 0), vec![8]),
             (at(0x60C2, 1), vec![4]),
             (at(0x60C2, 2), vec![(-3i8) as u8]),

@@ -36,6 +36,9 @@ pub enum Action {
     Reset,
     /// Enable the drives when disabled; disable them otherwise.
     ToggleEnable,
+    /// Home the joints whose encoders are not referenced (the arm disabled), so that it can
+    /// be enabled.
+    Home,
     /// Enter gravity-compensated teach mode, or leave it for hold.
     ToggleTeach,
     /// The enabling (deadman) key: teach mode floats while it is held (from press to release
@@ -78,6 +81,7 @@ pub const KEYS: &[(&str, &str)] = &[
     ("Space", "QUICK STOP (always)"),
     ("c", "clear quick stop / fault"),
     ("e", "enable / disable drives"),
+    ("h", "home: reference the joints (disabled)"),
     ("t", "teach mode on / off"),
     ("Enter", "enabling key: hold to float"),
     ("arrows", "sim, teach: jog hand x / z (enabling)"),
@@ -106,6 +110,7 @@ pub fn action_for(key: &KeyEvent) -> Option<Action> {
         KeyCode::Char('c') if ctrl => Action::Quit,
         KeyCode::Char('c') => Action::Reset,
         KeyCode::Char('e') => Action::ToggleEnable,
+        KeyCode::Char('h') => Action::Home,
         KeyCode::Char('t') => Action::ToggleTeach,
         KeyCode::Enter => Action::Enabling,
         KeyCode::Left => Action::Jog(JogDirection::XMinus),
@@ -620,6 +625,9 @@ impl App {
                     self.request(ArmCommand::Disable, "disable");
                 }
             },
+            Action::Home => {
+                self.request(ArmCommand::Home, "home");
+            }
             Action::ToggleTeach => match self.state.phase {
                 Phase::Teaching { .. } => {
                     self.request(ArmCommand::Hold, "hold");

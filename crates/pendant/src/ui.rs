@@ -4,7 +4,7 @@
 
 use std::f64::consts::PI;
 
-use arm_interface::{BusState, DriveState, Phase};
+use arm_interface::{BusState, DriveState, JointSet, Phase};
 use planner::Path;
 use ratatui::buffer::Buffer;
 use ratatui::layout::{Constraint, Layout, Rect};
@@ -79,6 +79,14 @@ impl App {
                 Style::new().red().bold(),
             )),
         }
+        // Joints without a position reference: enable is refused until they have homed.
+        let unreferenced = JointSet::where_flag(&self.state.referenced, false);
+        if phase != Phase::Offline && !unreferenced.is_empty() {
+            spans.push(Span::styled(
+                format!("  not referenced: {unreferenced} (h homes)"),
+                Style::new().yellow().bold(),
+            ));
+        }
         if let Phase::Teaching { floating } = phase {
             // The mode too: on a terminal without releases a tap floats for the grace.
             let keys = self.enabling.reports();
@@ -125,16 +133,24 @@ impl App {
             let margin = (q - l.lower).min(l.upper - q);
             let near = margin < 0.1 * (l.upper - l.lower).min(2.0 * PI);
             let drive = s.drives[i];
+            // `?`: counted from power-up, not referenced (homing sets it).
+            let unreferenced = s.phase != Phase::Offline && !s.referenced[i];
             Row::new(vec![
                 format!("q{}", i + 1),
-                format!("{:+8.2}°", q.to_degrees()),
+                format!(
+                    "{:+8.2}°{}",
+                    q.to_degrees(),
+                    if unreferenced { "?" } else { "" }
+                ),
                 format!("{:+6.2}", s.velocity[i]),
                 format!("{:+7.2}", s.torque[i]),
                 short_drive(drive).to_owned(),
                 limit_bar(q, l.lower, l.upper, 12),
                 format!("{:5.0}°", margin.to_degrees()),
             ])
-            .style(if near {
+            .style(if unreferenced {
+                Style::new().yellow()
+            } else if near {
                 Style::new().red()
             } else {
                 Style::new()

@@ -934,3 +934,63 @@ fn a_three_axis_space_shows_a_named_slice() {
         "the D map names its slice: {screen}"
     );
 }
+
+#[test]
+fn unreferenced_joints_show_enable_is_refused_naming_them_and_h_homes() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = config(dir.path());
+    let home =
+        Joints::from_column_slice(&[0.0, -1.2, 1.5, -1.9, -std::f64::consts::FRAC_PI_2, 0.0]);
+    let incremental =
+        arm_interface::JointSet::where_flag(&[false, true, false, false, true, false], true);
+    let arm = Arc::new(FakeArm::new(config.model.clone(), home).with_incremental(incremental));
+    let mut app = App::new(arm.clone(), None, config).unwrap();
+    let key = |app: &mut App, c: char| {
+        app.handle_event(&Event::Key(KeyEvent::new(
+            KeyCode::Char(c),
+            KeyModifiers::NONE,
+        )));
+        app.tick();
+    };
+    let screen = |app: &App| {
+        let mut t = Terminal::new(TestBackend::new(140, 40)).unwrap();
+        t.draw(|f| f.render_widget(app, f.area())).unwrap();
+        t.backend().to_string()
+    };
+    let log = |app: &App| {
+        app.log_lines()
+            .map(|l| l.text.clone())
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    app.tick();
+    assert_eq!(app.state().phase, Phase::Disabled);
+    let shown = screen(&app);
+    let status = shown.lines().next().unwrap();
+    assert!(
+        status.contains("not referenced: q2, q5 (h homes)"),
+        "{status}"
+    );
+    // The joint table marks the two positions as counted from power-up.
+    let marked: Vec<&str> = shown.lines().filter(|l| l.contains("°?")).collect();
+    assert_eq!(marked.len(), 2, "{shown}");
+    assert!(
+        marked[0].contains("q2") && marked[1].contains("q5"),
+        "{marked:?}"
+    );
+
+    key(&mut app, 'e');
+    assert_eq!(app.state().phase, Phase::Disabled);
+    assert!(
+        log(&app).contains("enable refused: q2, q5 not referenced: home them first"),
+        "{}",
+        log(&app)
+    );
+    key(&mut app, 'h');
+    assert_eq!(app.state().referenced, [true; 6]);
+    assert!(arm.requests().contains(&ArmCommand::Home));
+    let status = screen(&app).lines().next().unwrap().to_owned();
+    assert!(!status.contains("not referenced"), "{status}");
+    key(&mut app, 'e');
+    assert_eq!(app.state().phase, Phase::Holding);
+}
