@@ -9,7 +9,7 @@ use std::time::Duration;
 use arm_model::Joints;
 use clock::Clock;
 
-use crate::{ArmError, ArmState, Trajectory};
+use crate::{ArmError, ArmState, Phase, Trajectory};
 
 /// Settings of gravity-compensated teach mode.
 #[derive(Debug, Clone, PartialEq)]
@@ -186,4 +186,44 @@ pub fn wait_until(
         }
         std::thread::sleep(poll);
     }
+}
+
+/// Homes a brought-up, disabled arm whose joints are not all referenced
+/// ([`ArmCommand::Home`]) and waits on the wall clock until every joint is referenced and the
+/// arm is disabled again, so that `Enable` is admitted next; returns at once when every joint
+/// is referenced already (absolute encoders, or homed since bring-up). The one way a command
+/// or a test readies an arm with incremental encoders. A quick stop on the way is
+/// [`ArmError::Stopped`] (e.g. a homing timeout naming the joint), no end within `timeout`
+/// [`ArmError::Timeout`].
+pub fn home_if_needed(
+    arm: &dyn Arm,
+    clock: &dyn Clock,
+    timeout: Duration,
+    poll: Duration,
+) -> Result<ArmState, ArmError> {
+    let state = arm.state();
+    if state.referenced.iter().all(|&r| r) {
+        return Ok(state);
+    }
+    let id = arm.home()?;
+    let state = wait_until(arm, clock, timeout, poll, "homing", |s| {
+        let homed =
+            s.request == Some(id) && s.phase == Phase::Disabled && s.referenced.iter().all(|&r| r);
+        homed
+            || matches!(s.phase, Phase::QuickStopped { .. })
+            || s.last_refusal.is_some_and(|r| r.request == id)
+    })?;
+    if let Phase::QuickStopped { reason } = state.phase {
+        return Err(ArmError::Stopped {
+            what: "homing".to_owned(),
+            reason,
+        });
+    }
+    if let Some(refusal) = state.last_refusal.filter(|r| r.request == id) {
+        return Err(ArmError::Refused {
+            what: "homing".to_owned(),
+            why: refusal.to_string(),
+        });
+    }
+    Ok(state)
 }

@@ -45,6 +45,22 @@ pub enum ArmError {
         /// The phase of the last state seen, to tell a stuck bring-up from a stop.
         phase: Phase,
     },
+    /// The arm refused a request [`crate::home_if_needed`] made.
+    #[error("{what} refused: {why}")]
+    Refused {
+        /// The request (`"homing"`).
+        what: String,
+        /// The refusal as the arm states it.
+        why: String,
+    },
+    /// The arm quick-stopped while [`crate::home_if_needed`] waited for `what`.
+    #[error("{what} failed: the arm stopped: {reason}")]
+    Stopped {
+        /// What was waited for (`"homing"`).
+        what: String,
+        /// Why the arm stopped.
+        reason: crate::StopReason,
+    },
     /// [`crate::wait_until`] was called with a simulated clock, which only its owner moves:
     /// the wait could never end.
     #[error("cannot wait for {what} on a simulated clock from here; step the control loop instead")]

@@ -18,7 +18,7 @@ mod state;
 mod trajectory;
 
 pub use admission::{Situation, Standing, Verdict};
-pub use arm::{Arm, ArmCommand, RequestId, TeachParams, wait_until};
+pub use arm::{Arm, ArmCommand, RequestId, TeachParams, home_if_needed, wait_until};
 pub use bus::BusState;
 pub use clock::{Clock, SimClock, SystemClock};
 pub use error::ArmError;

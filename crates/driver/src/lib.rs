@@ -23,5 +23,5 @@ pub use error::DriverError;
 pub use arm_interface::{
     Arm, ArmCommand, ArmError, ArmState, BusState, DriveState, FakeArm, JointIndex, JointSet,
     Phase, Refusal, RequestId, SdoFailure, StopReason, TeachParams, TrackProgress, Trajectory,
-    TrajectoryError, TrajectoryPoint, admission, wait_until,
+    TrajectoryError, TrajectoryPoint, admission, home_if_needed, wait_until,
 };

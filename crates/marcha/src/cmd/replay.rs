@@ -10,7 +10,7 @@ use std::time::Duration;
 use anyhow::Context;
 use arm_model::{ArmCoordinates, ArmModel, Joints};
 use canopen::Clock;
-use driver::{Arm, ArmState, Phase, wait_until};
+use driver::{Arm, ArmState, JointSet, Phase, home_if_needed, wait_until};
 use planner::{Pacer, TimingLimits, stream};
 
 use super::plan::{Progress, ms, print_path, print_task, timed};
@@ -34,6 +34,12 @@ use arm_stack::ArmStack;
 /// nearest demonstration). Before anything moves, the command says what it is about to do
 /// (start, approach, goal, duration, peak tool speed) and asks y/N on stdin; `--yes` answers
 /// for scripts. Refused, the arm keeps holding where it is and the command exits non-zero.
+///
+/// Joints with incremental encoders (the arm description's `encoder`, always the case on the
+/// embedded simulated arm, which powers up with each run) are not referenced after bring-up,
+/// and the path can only be planned from a referenced pose: the command homes them first,
+/// before it plans and asks (each moves to its reference mark as its `[joints.homing]` says,
+/// 0.05 rad on the shipped description), and says so in what it prints before asking.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Task file (TOML).
@@ -67,6 +73,9 @@ pub struct Args {
 const BRING_UP_TIMEOUT: Duration = Duration::from_secs(10);
 /// How long enabling the drives may take before the command gives up.
 const ENABLE_TIMEOUT: Duration = Duration::from_secs(5);
+/// Beyond the longest `homing.timeout` of the description, how long homing may take (the
+/// drives' enabling, the disabling after it) before the command gives up.
+const HOMING_MARGIN: Duration = Duration::from_secs(5);
 /// How often the command looks at the arm's state.
 const POLL: Duration = Duration::from_millis(2);
 /// After the last setpoint, how long the drives get to settle before the tool is measured.
@@ -119,9 +128,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let arm = &stack.arm;
     let clock = &*stack.clock;
     arm.bring_up()?;
-    wait_for(arm, clock, BRING_UP_TIMEOUT, "bring-up", |s| {
+    let up = wait_for(arm, clock, BRING_UP_TIMEOUT, "bring-up", |s| {
         s.phase == Phase::Disabled
     })?;
+    let homed = JointSet::where_flag(&up.referenced, false);
+    if !homed.is_empty() {
+        progress.stage("homing (incremental encoders)");
+        let longest = config
+            .joints
+            .iter()
+            .filter_map(|j| j.homing.as_ref().map(|h| h.timeout))
+            .max()
+            .unwrap_or_default();
+        home_if_needed(arm, clock, longest + HOMING_MARGIN, POLL)?;
+    }
     arm.enable()?;
     let held = wait_for(arm, clock, ENABLE_TIMEOUT, "enable", |s| {
         s.phase == Phase::Holding
@@ -184,6 +204,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         coordinates(&columns, &arm_point)
     );
     println!("joints        {} rad", joints(&q_arm));
+    if !homed.is_empty() {
+        println!(
+            "homed         {homed}: incremental encoders, moved to their reference marks before planning"
+        );
+    }
     if let Some((a, t)) = &approach {
         let (axis, value) = a.outside;
         let s = &task.space;
