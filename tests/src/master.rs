@@ -10,7 +10,8 @@ use std::time::{Duration, Instant};
 use arm_model::{ArmConfig, ArmModel, Joints};
 use canopen::SystemClock;
 use driver::{
-    Arm, ArmState, CanopenArm, ControllerOptions, Phase, Trajectory, TrajectoryPoint, wait_until,
+    Arm, ArmState, CanopenArm, ControllerOptions, Phase, Trajectory, TrajectoryPoint,
+    home_if_needed, wait_until,
 };
 
 use crate::{E2eError, arm_config_path, vcan};
@@ -212,7 +213,8 @@ impl Master {
         })
     }
 
-    /// Bring-up, then enable: returns the first state holding the pose.
+    /// Bring-up, homing where a joint's encoder is incremental (`marcha sim` with the shipped
+    /// description: every joint), then enable: returns the first state holding the pose.
     pub fn bring_up_and_hold(&self, timeout: Duration) -> Result<ArmState, E2eError> {
         self.arm.bring_up().map_err(arm_err)?;
         self.wait("bring-up (phase disabled)", timeout, |s| {
@@ -222,6 +224,7 @@ impl Master {
             Phase::QuickStopped { reason } => Err(arm_err(format!("bring-up failed: {reason}"))),
             _ => Ok(s),
         })?;
+        home_if_needed(&*self.arm, &*self.clock, timeout, POLL).map_err(arm_err)?;
         self.arm.enable().map_err(arm_err)?;
         self.wait("enable (phase holding)", timeout, |s| {
             s.phase == Phase::Holding || matches!(s.phase, Phase::QuickStopped { .. })

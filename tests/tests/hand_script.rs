@@ -44,6 +44,13 @@ fn the_hand_takes_hold_in_teach_mode_pulls_and_lets_go_on_hold() {
 
     arm.bring_up().unwrap();
     wait("bring-up", &|s| s.phase == Phase::Disabled);
+    driver::home_if_needed(
+        &arm,
+        &*clock,
+        Duration::from_secs(30),
+        Duration::from_millis(2),
+    )
+    .unwrap();
     arm.enable().unwrap();
     wait("enable", &|s| s.phase == Phase::Holding);
     std::thread::sleep(Duration::from_millis(200));

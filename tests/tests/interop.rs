@@ -167,6 +167,10 @@ fn our_driver_brings_up_and_moves_a_third_party_drive() {
     );
     assert_eq!(name, "Marcha simulated servo drive");
 
+    // python-canopen's LocalNode drives run no homing: their positions count as absolute.
+    for j in &mut config.joints {
+        j.encoder = arm_model::Encoder::Absolute;
+    }
     config.bus.cycle_rate = PEER_CYCLE_RATE;
     config.recorder.sample_period = Duration::from_millis(40);
     config.heartbeat.drive_producer = Duration::from_millis(100);

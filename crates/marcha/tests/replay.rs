@@ -304,10 +304,18 @@ fn replay_says_what_it_will_do_and_a_refusal_leaves_the_arm_holding() {
             line(&stdout, "about to").contains("to the goal x 0.3500"),
             "{stdout}"
         );
-        assert!(line(&stdout, "joints").contains("q2 -1.5708"), "{stdout}");
+        // The embedded arm's incremental joints homed first, to their marks 0.05 rad above
+        // home, and the command said so before asking.
+        assert!(line(&stdout, "joints").contains("q2 -1.52"), "{stdout}");
+        assert!(
+            line(&stdout, "homed").contains("q1, q2, q3, q4, q5, q6: incremental encoders"),
+            "{stdout}"
+        );
         assert!(stdout.contains("Move the arm? [y/N]"), "{stdout}");
         assert!(
-            stderr.contains("replay not confirmed: the arm did not move and holds where it is"),
+            stderr.contains(
+                "replay not confirmed: the arm did not replay (it only homed q1, q2, q3, q4, q5, q6) and holds where it is"
+            ),
             "{stderr}"
         );
         // Nothing streamed.

@@ -264,6 +264,8 @@ fn the_simulated_arm_over_the_in_process_bus_reaches_the_goal() {
     };
     arm.bring_up().unwrap();
     wait("disabled", &|s| s.phase == Phase::Disabled);
+    // The shipped arm's incremental joints home first.
+    driver::home_if_needed(&arm, &*clock, Duration::from_secs(20), PERIOD).unwrap();
     arm.enable().unwrap();
     let held = wait("holding", &|s| s.phase == Phase::Holding);
 

@@ -266,8 +266,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     );
     if !args.yes && !confirmed()? {
+        if homed.is_empty() {
+            anyhow::bail!(
+                "replay not confirmed: the arm did not move and holds where it is (answer y, or pass --yes)"
+            );
+        }
         anyhow::bail!(
-            "replay not confirmed: the arm did not move and holds where it is (answer y, or pass --yes)"
+            "replay not confirmed: the arm did not replay (it only homed {homed}) and holds where it is (answer y, or pass --yes)"
         );
     }
 
