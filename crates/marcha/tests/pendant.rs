@@ -141,6 +141,7 @@ fn teach_record_learn_and_replay_from_another_pose() {
     let long = Duration::from_secs(30);
     t.wait_for("SPACE = QUICK STOP", long);
     t.wait_for("disabled", long);
+    home(&t, long);
     t.keys(&["e"]);
     t.wait_for("holding", long);
     t.keys(&["t"]);
@@ -244,6 +245,7 @@ fn a_pendant_killed_with_sigkill_leaves_its_samples_and_the_next_start_recovers_
     let t = Tmux::start_exec("kill", dir.path(), &args(&session));
     let long = Duration::from_secs(30);
     t.wait_for("disabled", long);
+    home(&t, long);
     t.keys(&["e"]);
     t.wait_for("holding", long);
     t.keys(&["t"]);
@@ -355,6 +357,14 @@ fn a_pendant_killed_with_sigkill_leaves_its_samples_and_the_next_start_recovers_
     assert_eq!(recovered, text, "a clean kill leaves nothing to trim");
 }
 
+/// Homes the embedded arm's incremental joints (`h`) and waits until the pendant says every
+/// joint is referenced, so that `e` enables.
+fn home(t: &Tmux, timeout: Duration) {
+    t.wait_for("not referenced: q1, q2, q3, q4, q5, q6 (h homes)", timeout);
+    t.keys(&["h"]);
+    t.wait_for("homed: every joint is referenced", timeout);
+}
+
 /// Holds Enter as a terminal without key releases reports it: one press, then auto-repeats
 /// from `delay` on at 30 Hz until `until` after the press. Returns when the last repeat was
 /// sent. Each key is sent at its time on the wall clock (send-keys takes a few ms).
@@ -399,6 +409,7 @@ fn in_teach_mode(tag: &str, dir: &Path, extra: &str) -> Tmux {
     let t = Tmux::start(tag, dir, &format!("{} {extra}", args(&session)));
     let long = Duration::from_secs(30);
     t.wait_for("disabled", long);
+    home(&t, long);
     t.keys(&["e"]);
     t.wait_for("holding", long);
     t.keys(&["t"]);
@@ -524,6 +535,7 @@ fn jogging_before_teach_neither_moves_the_hand_nor_yanks_the_arm_when_teach_star
         long,
     );
     let before = shown_tool(&t.screen());
+    home(&t, long);
     t.keys(&["e"]);
     t.wait_for("holding", long);
     t.keys(&["Up"; 5]);

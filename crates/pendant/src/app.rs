@@ -191,6 +191,8 @@ pub struct App {
     worker: Worker,
     last_phase: Phase,
     last_refusal: Option<Refusal>,
+    /// Every joint referenced, as last seen (its becoming so is logged).
+    all_referenced: bool,
     last_bus: BusState,
     next_demo: usize,
     /// The enabling keys down and how the terminal reports them.
@@ -270,6 +272,7 @@ impl App {
             worker,
             last_phase: state.phase,
             last_refusal: state.last_refusal,
+            all_referenced: state.referenced.iter().all(|&r| r),
             last_bus: state.bus,
             next_demo,
             enabling: EnablingKey::new(
@@ -487,6 +490,16 @@ impl App {
                 ));
             }
             self.last_phase = state.phase;
+        }
+        let all_referenced = state.referenced.iter().all(|&r| r);
+        if all_referenced != self.all_referenced {
+            self.all_referenced = all_referenced;
+            if all_referenced && state.phase != Phase::Offline {
+                self.log(
+                    Level::Info,
+                    "homed: every joint is referenced (e enables)".to_owned(),
+                );
+            }
         }
         if state.last_refusal != self.last_refusal {
             if let Some(r) = state.last_refusal {

@@ -988,6 +988,11 @@ fn unreferenced_joints_show_enable_is_refused_naming_them_and_h_homes() {
     );
     key(&mut app, 'h');
     assert_eq!(app.state().referenced, [true; 6]);
+    assert!(
+        log(&app).contains("homed: every joint is referenced (e enables)"),
+        "{}",
+        log(&app)
+    );
     assert!(arm.requests().contains(&ArmCommand::Home));
     let status = screen(&app).lines().next().unwrap().to_owned();
     assert!(!status.contains("not referenced"), "{status}");
