@@ -18,7 +18,9 @@ use arm_stack::ArmStack;
 /// machine and from any folder. Give
 /// `--iface can0` to drive a real arm, or `--iface vcan0` to drive `marcha sim` on vcan.
 ///
-/// Keys: Space quick stop (always), e enable/disable, t teach, Enter enabling key (hold),
+/// Keys: Space quick stop (always), h home (the shipped arm's encoders are incremental: the
+/// joints are not referenced, and e is refused, until they have homed), e enable/disable,
+/// t teach, Enter enabling key (hold),
 /// arrows jog the simulated hand (in teach mode), r record, x discard the last recording,
 /// l learn, [ ] aoi, { } sat, p preview, g replay, + - speed, s/o save/load, ? help, q quit.
 ///
