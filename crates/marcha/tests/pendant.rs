@@ -529,13 +529,14 @@ fn jogging_before_teach_neither_moves_the_hand_nor_yanks_the_arm_when_teach_star
     let t = Tmux::start("hand", dir.path(), &args(&session));
     let long = Duration::from_secs(30);
     t.wait_for("disabled", long);
+    // Homed first: before, the pose shown is counted from power-up.
+    home(&t, long);
     t.keys(&["Left"; 20]);
     t.wait_for(
         "jog: the hand moves the arm in teach mode only (t); it is disabled",
         long,
     );
     let before = shown_tool(&t.screen());
-    home(&t, long);
     t.keys(&["e"]);
     t.wait_for("holding", long);
     t.keys(&["Up"; 5]);

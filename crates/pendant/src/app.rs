@@ -191,8 +191,8 @@ pub struct App {
     worker: Worker,
     last_phase: Phase,
     last_refusal: Option<Refusal>,
-    /// Every joint referenced, as last seen (its becoming so is logged).
-    all_referenced: bool,
+    /// `h` asked the arm to home: the end of it is logged once every joint is referenced.
+    homing_requested: bool,
     last_bus: BusState,
     next_demo: usize,
     /// The enabling keys down and how the terminal reports them.
@@ -272,7 +272,7 @@ impl App {
             worker,
             last_phase: state.phase,
             last_refusal: state.last_refusal,
-            all_referenced: state.referenced.iter().all(|&r| r),
+            homing_requested: false,
             last_bus: state.bus,
             next_demo,
             enabling: EnablingKey::new(
@@ -491,18 +491,21 @@ impl App {
             }
             self.last_phase = state.phase;
         }
-        let all_referenced = state.referenced.iter().all(|&r| r);
-        if all_referenced != self.all_referenced {
-            self.all_referenced = all_referenced;
-            if all_referenced && state.phase != Phase::Offline {
-                self.log(
-                    Level::Info,
-                    "homed: every joint is referenced (e enables)".to_owned(),
-                );
-            }
+        if self.homing_requested
+            && state.phase == Phase::Disabled
+            && state.referenced.iter().all(|&r| r)
+        {
+            self.homing_requested = false;
+            self.log(
+                Level::Info,
+                "homed: every joint is referenced (e enables)".to_owned(),
+            );
         }
         if state.last_refusal != self.last_refusal {
             if let Some(r) = state.last_refusal {
+                if r.command == "home" {
+                    self.homing_requested = false;
+                }
                 self.log(Level::Warn, r.to_string());
             }
             self.last_refusal = state.last_refusal;
@@ -639,7 +642,7 @@ impl App {
                 }
             },
             Action::Home => {
-                self.request(ArmCommand::Home, "home");
+                self.homing_requested = self.request(ArmCommand::Home, "home");
             }
             Action::ToggleTeach => match self.state.phase {
                 Phase::Teaching { .. } => {
