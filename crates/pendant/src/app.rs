@@ -634,6 +634,12 @@ impl App {
                         "quick-stopped: clear it with c first".to_owned(),
                     );
                 }
+                Phase::BringingUp { step: "homing", .. } => {
+                    self.log(
+                        Level::Warn,
+                        "homing in progress: wait for it to end".to_owned(),
+                    );
+                }
                 Phase::BringingUp { .. } => {
                     self.log(Level::Warn, "still bringing the drives up".to_owned());
                 }
