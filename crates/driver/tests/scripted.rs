@@ -1411,3 +1411,35 @@ fn running_cycles_never_allocate() {
     r.request(ArmCommand::BringUp);
     assert!(count(&mut r, 5) > 0);
 }
+
+#[test]
+fn homing_cycles_never_allocate() {
+    // The shipped description (incremental encoders) on scripted drives, which enable but run
+    // no homing: the run stays in progress, sending mode 6 and bit 4, until its timeout.
+    let mut r = Rig::build(support::shipped_config(), |_, _, period| {
+        ScriptedArm::new(HOME, period)
+    });
+    r.up();
+    r.request(ArmCommand::Home);
+    let mut total = 0;
+    for _ in 0..200 {
+        let now = r.clock.now();
+        ALLOCATIONS.store(0, Ordering::Relaxed);
+        COUNTING.with(|c| c.set(true));
+        r.ctrl.cycle(&mut r.master, now);
+        COUNTING.with(|c| c.set(false));
+        total += ALLOCATIONS.load(Ordering::Relaxed);
+        r.arm.step(&mut r.drives_end, now);
+        r.clock.advance(r.period);
+    }
+    assert!(
+        matches!(r.phase(), Phase::BringingUp { step: "homing", .. }),
+        "{}",
+        r.phase()
+    );
+    assert_eq!(total, 0, "homing");
+    // The drives were enabled in homing mode with homing operation start.
+    let d = &r.arm.drives[0];
+    assert_eq!(d.applied1.mode, 6);
+    assert_eq!(d.applied1.controlword, 0x1F);
+}

@@ -306,7 +306,14 @@ fn replay_says_what_it_will_do_and_a_refusal_leaves_the_arm_holding() {
         );
         // The embedded arm's incremental joints homed first, to their marks 0.05 rad above
         // home, and the command said so before asking.
-        assert!(line(&stdout, "joints").contains("q2 -1.52"), "{stdout}");
+        let q2: f64 = line(&stdout, "joints")
+            .split_whitespace()
+            .skip_while(|w| *w != "q2")
+            .nth(1)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{stdout}"));
+        // Past the mark at -1.5208 by the stop from 0.1 rad/s at 1 rad/s² (5 mrad).
+        assert!((-1.5208..-1.51).contains(&q2), "{stdout}");
         assert!(
             line(&stdout, "homed").contains("q1, q2, q3, q4, q5, q6: incremental encoders"),
             "{stdout}"
