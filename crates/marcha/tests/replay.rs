@@ -310,7 +310,7 @@ fn replay_says_what_it_will_do_and_a_refusal_leaves_the_arm_holding() {
             .split_whitespace()
             .skip_while(|w| *w != "q2")
             .nth(1)
-            .and_then(|v| v.parse().ok())
+            .and_then(|v| v.trim_end_matches(',').parse().ok())
             .unwrap_or_else(|| panic!("{stdout}"));
         // Past the mark at -1.5208 by the stop from 0.1 rad/s at 1 rad/s² (5 mrad).
         assert!((-1.5208..-1.51).contains(&q2), "{stdout}");
