@@ -37,6 +37,9 @@ pub enum Action {
     Reset,
     /// Enable the drives when disabled; disable them otherwise.
     ToggleEnable,
+    /// Home the joints whose encoders are not referenced (the arm disabled), so that it can
+    /// be enabled.
+    Home,
     /// Enter gravity-compensated teach mode, or leave it for hold.
     ToggleTeach,
     /// The enabling (deadman) key: teach mode floats while it is held (from press to release
@@ -84,6 +87,7 @@ pub const KEYS: &[(&str, &str)] = &[
     ("Space", "QUICK STOP (always)"),
     ("c", "clear quick stop / fault"),
     ("e", "enable / disable drives"),
+    ("h", "home: reference the joints (disabled)"),
     ("t", "teach mode on / off"),
     ("Enter", "enabling key: hold to float"),
     ("arrows", "sim, teach: jog hand x / z (enabling)"),
@@ -114,6 +118,7 @@ pub fn action_for(key: &KeyEvent) -> Option<Action> {
         KeyCode::Char('c') if ctrl => Action::Quit,
         KeyCode::Char('c') => Action::Reset,
         KeyCode::Char('e') => Action::ToggleEnable,
+        KeyCode::Char('h') => Action::Home,
         KeyCode::Char('t') => Action::ToggleTeach,
         KeyCode::Enter => Action::Enabling,
         KeyCode::Left => Action::Jog(JogDirection::XMinus),
@@ -197,6 +202,8 @@ pub struct App {
     worker: Worker,
     last_phase: Phase,
     last_refusal: Option<Refusal>,
+    /// `h` asked the arm to home: the end of it is logged once every joint is referenced.
+    homing_requested: bool,
     last_bus: BusState,
     next_demo: usize,
     /// The enabling keys down and how the terminal reports them.
@@ -283,6 +290,7 @@ impl App {
             worker,
             last_phase: state.phase,
             last_refusal: state.last_refusal,
+            homing_requested: false,
             last_bus: state.bus,
             next_demo,
             enabling: EnablingKey::new(
@@ -510,8 +518,21 @@ impl App {
             }
             self.last_phase = state.phase;
         }
+        if self.homing_requested
+            && state.phase == Phase::Disabled
+            && state.referenced.iter().all(|&r| r)
+        {
+            self.homing_requested = false;
+            self.log(
+                Level::Info,
+                "homed: every joint is referenced (e enables)".to_owned(),
+            );
+        }
         if state.last_refusal != self.last_refusal {
             if let Some(r) = state.last_refusal {
+                if r.command == "home" {
+                    self.homing_requested = false;
+                }
                 self.log(Level::Warn, r.to_string());
             }
             self.last_refusal = state.last_refusal;
@@ -664,6 +685,12 @@ impl App {
                         "quick-stopped: clear it with c first".to_owned(),
                     );
                 }
+                Phase::BringingUp { step: "homing", .. } => {
+                    self.log(
+                        Level::Warn,
+                        "homing in progress: wait for it to end".to_owned(),
+                    );
+                }
                 Phase::BringingUp { .. } => {
                     self.log(Level::Warn, "still bringing the drives up".to_owned());
                 }
@@ -671,6 +698,9 @@ impl App {
                     self.request(ArmCommand::Disable, "disable");
                 }
             },
+            Action::Home => {
+                self.homing_requested = self.request(ArmCommand::Home, "home");
+            }
             Action::ToggleTeach => match self.state.phase {
                 Phase::Teaching { .. } => {
                     self.request(ArmCommand::Hold, "hold");
