@@ -294,6 +294,8 @@ fn on_the_simulated_arm_the_measured_tool_turns_as_demonstrated() {
     };
     arm.bring_up().unwrap();
     wait("disabled", &|s| s.phase == Phase::Disabled);
+    // The shipped arm's incremental joints home first.
+    driver::home_if_needed(&arm, &*clock, Duration::from_secs(20), PERIOD).unwrap();
     arm.enable().unwrap();
     let held = wait("holding", &|s| s.phase == Phase::Holding);
 
