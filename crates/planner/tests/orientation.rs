@@ -299,7 +299,9 @@ fn on_the_simulated_arm_the_measured_tool_turns_as_demonstrated() {
     arm.enable().unwrap();
     let held = wait("holding", &|s| s.phase == Phase::Holding);
 
-    let demo = Demo::new(&model, &config.home_position().unwrap());
+    // Demonstrated from where the homed arm stands (homing leaves it off `home`), so the
+    // measured turn is the demonstrated one, not a blend from another start.
+    let demo = Demo::new(&model, &held.position);
     let dir = tempfile::tempdir().unwrap();
     let task = demo.task(dir.path(), "orientation = \"demonstrated\"");
     let traj = replay(&model, &task, &held.setpoint, 1.0);
