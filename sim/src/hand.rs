@@ -179,6 +179,15 @@ pub enum HandTarget {
     /// a jog or a script has it now), or from the tool when the hand was off. The pendant's
     /// jog keys send it.
     Nudge(Vector3<f64>),
+    /// A push: takes hold of the tool where it is now, moves the point held by `by` (m)
+    /// over `over` (a smooth cosine ramp from rest to rest), then lets go. A test pushes the
+    /// tool off a replay with it.
+    Push {
+        /// How far the point held moves, m (root frame).
+        by: Vector3<f64>,
+        /// Over how long.
+        over: Duration,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -192,6 +201,12 @@ enum Mode {
     Jog {
         at: Vector3<f64>,
         velocity: Vector3<f64>,
+    },
+    Push {
+        from: Vector3<f64>,
+        by: Vector3<f64>,
+        start: Duration,
+        over: Duration,
     },
 }
 
@@ -228,6 +243,12 @@ impl Hand {
                 _ => Mode::Jog { at: tool, velocity },
             },
             HandTarget::Grip => Mode::Hold(tool),
+            HandTarget::Push { by, over } => Mode::Push {
+                from: tool,
+                by,
+                start: now,
+                over,
+            },
             HandTarget::Nudge(delta) => {
                 let from = match &self.mode {
                     Mode::Free => tool,
@@ -236,6 +257,7 @@ impl Hand {
                     Mode::Script { demo, start } => {
                         demo.sample(now.saturating_sub(*start).as_secs_f64()).0
                     }
+                    Mode::Push { from, by, .. } => from + by,
                 };
                 Mode::Hold(from + delta)
             }
@@ -277,7 +299,28 @@ impl Hand {
                 Some(demo.sample(now.saturating_sub(*start).as_secs_f64()))
             }
             Mode::Jog { at, velocity } => Some((*at, *velocity)),
+            Mode::Push {
+                from,
+                by,
+                start,
+                over,
+            } => {
+                let t = now.saturating_sub(*start).as_secs_f64();
+                let span = over.as_secs_f64();
+                if t >= span {
+                    None
+                } else {
+                    let s = std::f64::consts::PI * t / span;
+                    let at = from + by * (0.5 * (1.0 - s.cos()));
+                    let v = by * (0.5 * std::f64::consts::PI / span * s.sin());
+                    Some((at, v))
+                }
+            }
         };
+        if target.is_none() && matches!(self.mode, Mode::Push { .. }) {
+            // The push is over: the hand lets go.
+            self.mode = Mode::Free;
+        }
         self.target = target;
         let f = match target {
             None => Vector3::zeros(),
@@ -423,6 +466,30 @@ mod tests {
             Some(tool + step),
             "off: from the tool"
         );
+    }
+
+    #[test]
+    fn a_push_moves_the_point_held_smoothly_and_lets_go() {
+        let mut hand = Hand::new(HandParams::default());
+        let tool = Vector3::new(0.5, 0.0, 0.3);
+        let by = Vector3::new(0.0, 0.05, 0.0);
+        let ms = Duration::from_millis;
+        hand.set(HandTarget::Push { by, over: ms(500) }, ms(1000), tool);
+        assert!(hand.is_engaged());
+        assert_eq!(
+            hand.force_at(ms(1000), &tool, &Vector3::zeros()),
+            Vector3::zeros()
+        );
+        hand.force_at(ms(1250), &tool, &Vector3::zeros());
+        let (at, v) = hand.target().unwrap();
+        assert!((at - (tool + by * 0.5)).norm() < 1e-12, "{at}");
+        assert!((v.y - 0.05 * std::f64::consts::PI).abs() < 1e-9, "{v}");
+        assert!(hand.force().y > 0.0);
+        assert_eq!(
+            hand.force_at(ms(1500), &tool, &Vector3::zeros()),
+            Vector3::zeros()
+        );
+        assert!(!hand.is_engaged(), "let go at the end");
     }
 
     #[test]

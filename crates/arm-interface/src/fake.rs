@@ -140,11 +140,11 @@ impl FakeArm {
                     inner.state.position = point.position;
                     inner.state.velocity = point.velocity;
                     inner.state.setpoint = point.position;
-                    let progress = TrackProgress {
-                        request: inner.state.track.map(|p| p.request).unwrap_or_default(),
+                    let progress = TrackProgress::new(
+                        inner.state.track.map(|p| p.request).unwrap_or_default(),
                         index,
-                        len: trajectory.len(),
-                    };
+                        trajectory.len(),
+                    );
                     inner.state.track = Some(progress);
                     if progress.done() {
                         inner.state.phase = Phase::Holding;
@@ -213,11 +213,7 @@ impl Inner {
             ArmCommand::ReleaseEnabling => self.enabled_until = state.time,
             ArmCommand::Track(trajectory) => {
                 state.phase = Phase::Tracking;
-                state.track = Some(TrackProgress {
-                    request: id,
-                    index: 0,
-                    len: trajectory.len(),
-                });
+                state.track = Some(TrackProgress::new(id, 0, trajectory.len()));
                 self.track_started = state.time;
                 self.trajectory = Some(trajectory);
             }

@@ -25,6 +25,6 @@ pub use error::ArmError;
 pub use fake::FakeArm;
 pub use state::{
     ArmState, DriveState, JointIndex, JointSet, Phase, Refusal, SdoFailure, StopReason,
-    TrackProgress,
+    TrackProgress, TrackPush,
 };
 pub use trajectory::{Trajectory, TrajectoryError, TrajectoryPoint};

@@ -420,9 +420,38 @@ pub struct TrackProgress {
     pub index: usize,
     /// Number of setpoints in the trajectory.
     pub len: usize,
+    /// Whether a person pushed the tool off the trajectory (the driver's yield, see
+    /// [`TrackPush`]).
+    pub push: TrackPush,
+}
+
+/// A push during tracking. While [`TrackPush::Yielding`] the phase stays
+/// [`Phase::Tracking`] (the request is still in effect, no setpoint is streamed and the arm
+/// gives way under gravity compensation); [`TrackPush::Yielded`] ends the track, not as a
+/// fault: the arm holds where it was left, `index` is the last setpoint sent, and a replay
+/// plans again from there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TrackPush {
+    /// No push (or none yet).
+    #[default]
+    None,
+    /// The arm gives way to a push and has not come to rest yet.
+    Yielding,
+    /// The arm gave way to a push, came to rest (or yielded for its longest) and holds.
+    Yielded,
 }
 
 impl TrackProgress {
+    /// Progress of request `request` at setpoint `index` of `len`, no push.
+    pub fn new(request: RequestId, index: usize, len: usize) -> TrackProgress {
+        TrackProgress {
+            request,
+            index,
+            len,
+            push: TrackPush::None,
+        }
+    }
+
     /// 0 at the first setpoint, 1 at the last.
     pub fn fraction(&self) -> f64 {
         if self.len <= 1 {

@@ -80,6 +80,10 @@ pub struct ArmConfig {
     /// The `[safety]` table: limits a replay keeps to (absent: the reduced-speed defaults).
     #[serde(default)]
     pub safety: SafetyConfig,
+    /// The `[push]` table: when a replay yields to a person pushing the tool (absent: the
+    /// defaults of [`PushConfig`]).
+    #[serde(default)]
+    pub push: PushConfig,
     /// The drives, root to tool, in the URDF's joint order.
     pub joints: Vec<JointConfig>,
     #[serde(skip)]
@@ -114,6 +118,48 @@ impl Default for SafetyConfig {
 
 fn default_tool_speed() -> f64 {
     REDUCED_TOOL_SPEED
+}
+
+/// When a tracking arm yields to a push (`[push]`): the driver estimates each joint's
+/// external torque (the measured torque minus the arm model's inverse dynamics along the
+/// setpoints and the modelled friction) and, when one stays above its `torque` for `time`,
+/// stops streaming, lets the arm give way under gravity compensation with the teach
+/// damping, and ends the track once the arm has rested (every joint slower than
+/// `rest_speed` for `rest_time`) or after `max_time`, holding where it was left.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PushConfig {
+    /// Off: a push is resisted by the drives' position loops as before.
+    pub enabled: bool,
+    /// Per joint, N m: the external torque estimate above which the arm yields.
+    pub torque: Vec<f64>,
+    /// How long the estimate must stay above `torque` (a spike is not a push), s.
+    #[serde(deserialize_with = "seconds")]
+    pub time: Duration,
+    /// Every joint slower than this, rad/s, counts as at rest.
+    pub rest_speed: f64,
+    /// How long the arm must rest before the track ends, s.
+    #[serde(deserialize_with = "seconds")]
+    pub rest_time: Duration,
+    /// The longest the arm yields, s; then it holds where it is.
+    #[serde(deserialize_with = "seconds")]
+    pub max_time: Duration,
+    /// The tool's largest speed while yielding, m/s; faster quick-stops.
+    pub tool_speed_max: f64,
+}
+
+impl Default for PushConfig {
+    fn default() -> Self {
+        PushConfig {
+            enabled: true,
+            torque: vec![12.0, 12.0, 8.0, 2.5, 2.5, 2.5],
+            time: Duration::from_millis(20),
+            rest_speed: 0.02,
+            rest_time: Duration::from_millis(300),
+            max_time: Duration::from_secs(10),
+            tool_speed_max: 1.0,
+        }
+    }
 }
 
 /// The CAN bus the drives sit on (`[bus]`).
@@ -490,6 +536,43 @@ impl ArmConfig {
                     self.safety.tool_speed_max
                 ),
             ));
+        }
+
+        let p = &self.push;
+        if p.torque.len() != n {
+            return Err(doc.invalid(
+                &[F("push"), F("torque")],
+                format!("{} values for {n} joints", p.torque.len()),
+            ));
+        }
+        if let Some(bad) = p.torque.iter().find(|t| !positive(**t)) {
+            return Err(doc.invalid(
+                &[F("push"), F("torque")],
+                format!("{bad}: each must be a positive torque in N m"),
+            ));
+        }
+        for (field, v, unit) in [
+            ("rest_speed", p.rest_speed, "speed in rad/s"),
+            ("tool_speed_max", p.tool_speed_max, "speed in m/s"),
+        ] {
+            if !positive(v) {
+                return Err(doc.invalid(
+                    &[F("push"), F(field)],
+                    format!("{v}: must be a positive {unit}"),
+                ));
+            }
+        }
+        for (field, d) in [
+            ("time", p.time),
+            ("rest_time", p.rest_time),
+            ("max_time", p.max_time),
+        ] {
+            if d.is_zero() {
+                return Err(doc.invalid(
+                    &[F("push"), F(field)],
+                    "must be a positive time in s".to_owned(),
+                ));
+            }
         }
 
         // Teach and recorder.

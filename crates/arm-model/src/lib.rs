@@ -24,7 +24,9 @@ pub mod kin;
 mod model;
 pub mod scale;
 
-pub use config::{ArmConfig, ConfigError, JointConfig, REDUCED_TOOL_SPEED, SafetyConfig};
+pub use config::{
+    ArmConfig, ConfigError, JointConfig, PushConfig, REDUCED_TOOL_SPEED, SafetyConfig,
+};
 pub use coordinates::{ArmCoordinates, ArmCoordinatesError, Orientation, recorded_columns};
 pub use description::{ChainDescription, Inertial, JointDescription, UrdfError};
 pub use dynamics::{Dynamics, DynamicsError, Payload};

@@ -22,6 +22,6 @@ pub use error::DriverError;
 
 pub use arm_interface::{
     Arm, ArmCommand, ArmError, ArmState, BusState, DriveState, FakeArm, JointIndex, JointSet,
-    Phase, Refusal, RequestId, SdoFailure, StopReason, TeachParams, TrackProgress, Trajectory,
-    TrajectoryError, TrajectoryPoint, admission, wait_until,
+    Phase, Refusal, RequestId, SdoFailure, StopReason, TeachParams, TrackProgress, TrackPush,
+    Trajectory, TrajectoryError, TrajectoryPoint, admission, wait_until,
 };

@@ -560,3 +560,30 @@ fn the_drives_stop_when_the_master_dies() {
     // 0x1016 consumer time 150 ms after the last heartbeat (at most 50 ms before).
     assert!(k * 4 <= 150 + 8, "{k}");
 }
+
+#[test]
+fn zz_experiment_push_error() {
+    let mut r = Rig::new();
+    r.holding();
+    let tool = r.tool();
+    for (k, d) in [0.01, 0.02, 0.05].iter().enumerate() {
+        r.arm
+            .set_hand_target(HandTarget::Hold(tool + Vector3::new(0.0, *d, 0.0)));
+        let mut worst = Joints::zeros();
+        for i in 0..250 {
+            r.step();
+            let e = r.ctrl.state().setpoint - r.ctrl.state().position;
+            for j in 0..6 {
+                worst[j] = worst[j].max(e[j].abs());
+            }
+            if i % 25 == 0 {
+                println!("{k} {i} {:?} phase {}", e.as_slice(), r.phase());
+            }
+        }
+        println!(
+            "push {d}: worst {:?} moved {:?}",
+            worst.as_slice(),
+            r.tool() - tool
+        );
+    }
+}

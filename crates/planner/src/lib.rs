@@ -26,6 +26,7 @@ pub mod output;
 pub mod path;
 pub mod picture;
 pub mod plan;
+pub mod reactive;
 pub mod recorder;
 pub mod space;
 pub mod stream;
@@ -41,6 +42,9 @@ pub use fm2::Environment;
 pub use learn::{Learned, Stage, learn};
 pub use path::Path;
 pub use plan::{Plan, learn_only, learn_task, plan_task, task_goal};
+pub use reactive::{
+    Planned, ReactiveError, ReactiveEvent, ReactiveOptions, ReactiveReport, Replan, replay_reactive,
+};
 pub use space::{Axis, Space, Unit};
 pub use stream::{Pacer, StreamError, StreamReport, WallPacer, stream};
 pub use task::{Approach, Connect, LearningParams, Method, PathParams, ReplayParams, Task};

@@ -8,7 +8,9 @@
 
 use std::time::Duration;
 
-use arm_interface::{Arm, ArmError, ArmState, Clock, Phase, StopReason, TrackProgress, Trajectory};
+use arm_interface::{
+    Arm, ArmError, ArmState, Clock, Phase, StopReason, TrackProgress, TrackPush, Trajectory,
+};
 
 /// How streaming waits: the time on the arm's clock and a way to let time pass.
 pub trait Pacer {
@@ -73,8 +75,21 @@ pub enum StreamError {
         /// Setpoints in the trajectory.
         len: usize,
     },
+    /// A person pushed the tool off the trajectory: the arm gave way, came to rest and holds
+    /// where it was left (no fault; [`crate::reactive`] plans again from there).
+    #[error(
+        "the tool was pushed off the trajectory at setpoint {index} of {len}; the arm holds where it was left"
+    )]
+    Pushed {
+        /// 0-based index of the last setpoint sent before the push.
+        index: usize,
+        /// Setpoints in the trajectory.
+        len: usize,
+        /// The state that showed the arm holding after the push.
+        state: Box<ArmState>,
+    },
     /// The last setpoint was not done within the trajectory's duration plus a quarter plus
-    /// [`GRACE`].
+    /// [`GRACE`] (plus the time the arm spent giving way to a push).
     #[error("the trajectory was not done after {after:?} (setpoint {index} of {len})")]
     Timeout {
         /// Time waited on the pacer's clock since the request.
@@ -125,6 +140,8 @@ pub fn stream(
     let id = arm.track(trajectory).map_err(StreamError::Request)?;
     let mut last_progress: Option<TrackProgress> = None;
     let mut max_error: f64 = 0.0;
+    // Time the arm spent giving way to a push: it extends the deadline.
+    let mut yielded_for = Duration::ZERO;
     loop {
         let state = arm.state();
         if let Some(r) = state.last_refusal
@@ -137,6 +154,10 @@ pub fn stream(
         let ours = state.track.filter(|p| p.request == id);
         let index = ours.map_or(0, |p| p.index);
         match state.phase {
+            Phase::Tracking if ours.is_some_and(|p| p.push == TrackPush::Yielding) => {
+                // Giving way: the setpoint is a torque, and no deadline runs.
+                yielded_for += poll;
+            }
             Phase::Tracking => {
                 max_error = max_error.max((state.setpoint - state.position).amax());
             }
@@ -155,6 +176,13 @@ pub fn stream(
         if let Some(p) = ours
             && state.phase == Phase::Holding
         {
+            if p.push == TrackPush::Yielded {
+                return Err(StreamError::Pushed {
+                    index,
+                    len,
+                    state: Box::new(state),
+                });
+            }
             if p.done() {
                 return Ok(StreamReport {
                     duration: pacer.now().saturating_sub(started),
@@ -170,7 +198,7 @@ pub fn stream(
             });
         }
         let waited = pacer.now().saturating_sub(started);
-        if waited >= deadline {
+        if waited >= deadline + yielded_for {
             return Err(StreamError::Timeout {
                 after: waited,
                 index,

@@ -211,11 +211,7 @@ fn the_previous_trajectorys_end_does_not_pass_for_this_ones_before_the_loop_take
     .unwrap();
     assert_eq!(
         report.last.track,
-        Some(TrackProgress {
-            request: RequestId(3),
-            index: 0,
-            len: 1
-        })
+        Some(TrackProgress::new(RequestId(3), 0, 1))
     );
     assert_eq!(arm.inner.requests().len(), 3, "bring-up, enable, track");
 

@@ -27,6 +27,7 @@ mod bringup;
 mod modes;
 mod options;
 mod publish;
+mod push;
 mod receive;
 mod transmit;
 
@@ -43,6 +44,7 @@ use canopen::{CanBus, CanFrame};
 use self::bringup::{BringUp, ConfigStep, Ready};
 use self::modes::Mode;
 use self::publish::published;
+use self::push::PushSettings;
 use self::receive::Measurements;
 use self::transmit::TX_CAPACITY;
 use crate::admission::{self, Situation, Standing, Verdict};
@@ -99,6 +101,8 @@ pub struct Controller {
     process_data: ProcessDataWatch,
     following: FollowingErrorWatch,
     motion: MotionWatch,
+    /// The `[push]` thresholds and what yielding runs with.
+    push: PushSettings,
 
     life: Life,
     requests: VecDeque<(RequestId, ArmCommand)>,
@@ -223,6 +227,7 @@ impl Controller {
             process_data: ProcessDataWatch::new(options.stale_cycles),
             following: FollowingErrorWatch::new(window),
             motion: MotionWatch::new(lower, upper, vmax),
+            push: PushSettings::of(config),
             coulomb: joints_from(|i| jc[i].coulomb_friction),
             model,
             options,
@@ -409,7 +414,7 @@ impl Controller {
                 Mode::Enabling { .. } => Standing::Enabling,
                 Mode::Holding { .. } => Standing::Holding,
                 Mode::Teaching { .. } => Standing::Teaching,
-                Mode::Tracking { .. } => Standing::Tracking,
+                Mode::Tracking { .. } | Mode::Yielding { .. } => Standing::Tracking,
                 Mode::QuickStopped { .. } => Standing::QuickStopped,
                 Mode::Resetting { .. } => Standing::Resetting,
             },
@@ -497,14 +502,11 @@ impl Controller {
                 }
             }
             ArmCommand::Track(trajectory) => {
-                self.state.track = Some(TrackProgress {
-                    request: id,
-                    index: 0,
-                    len: trajectory.len(),
-                });
+                self.state.track = Some(TrackProgress::new(id, 0, trajectory.len()));
                 self.set_mode(Mode::Tracking {
                     trajectory,
                     index: 0,
+                    pushed_since: None,
                 });
             }
             ArmCommand::FaultReset => match &self.life {

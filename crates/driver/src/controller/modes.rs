@@ -8,11 +8,12 @@ use arm_model::{ArmModel, Joints, MANFRED_DOF};
 use canopen::cia402::cw;
 use canopen::cia402::master::{EnableError, EnableStep, Enabler};
 
+use super::push::{PushSettings, Yield, YieldStep, external_torque, pushed_joint};
 use super::receive::Measurements;
 use super::{Controller, ControllerOptions, Life, joints_from};
 use crate::drive_words::SW_FOLLOWING_ERROR;
 use crate::limits::{Demand, DemandMode, SetpointGuard};
-use crate::{DriveState, StopReason, TeachParams, TrackProgress, Trajectory};
+use crate::{DriveState, StopReason, TeachParams, TrackProgress, TrackPush, Trajectory};
 
 /// The running phase's modes. One lives inside the controller; the large variant is not
 /// boxed so that changing mode never allocates.
@@ -35,9 +36,17 @@ pub(super) enum Mode {
         enabled_until: Option<Duration>,
         hold: Option<Joints>,
     },
+    /// `pushed_since`: since when the external torque estimate has been above a joint's
+    /// `[push]` threshold, while it is.
     Tracking {
         trajectory: Trajectory,
         index: usize,
+        pushed_since: Option<Duration>,
+    },
+    /// A push took the arm off its trajectory: it gives way (gravity compensation with the
+    /// teach damping) until it rests, then holds; the track's request stays in effect.
+    Yielding {
+        y: Yield,
     },
     QuickStopped {
         reason: StopReason,
@@ -52,7 +61,10 @@ impl Mode {
     pub(super) fn powered(&self) -> bool {
         matches!(
             self,
-            Mode::Holding { .. } | Mode::Teaching { .. } | Mode::Tracking { .. }
+            Mode::Holding { .. }
+                | Mode::Teaching { .. }
+                | Mode::Tracking { .. }
+                | Mode::Yielding { .. }
         )
     }
 }
@@ -95,6 +107,7 @@ struct Inputs<'a> {
     /// Controlword sent last cycle, per drive.
     controlword: [u16; MANFRED_DOF],
     last_position_demand: Option<Joints>,
+    push: &'a PushSettings,
 }
 
 impl Inputs<'_> {
@@ -212,18 +225,7 @@ impl Inputs<'_> {
         let demand = match (floating, *hold) {
             (true, _) => {
                 *hold = None;
-                let smoothing = self.options.friction_smoothing;
-                let qd = m.velocity;
-                let friction = joints_from(|i| {
-                    params.friction_compensation * self.coulomb[i] * (qd[i] / smoothing).tanh()
-                });
-                let tau = self.gravity(&m.position) - params.damping.component_mul(&qd) + friction;
-                Demand {
-                    mode: DemandMode::Torque,
-                    position: m.position,
-                    velocity: Joints::zeros(),
-                    torque: tau,
-                }
+                self.floating(params)
             }
             (false, Some(q)) => self.position_demand(q, Joints::zeros()),
             (false, None) => {
@@ -235,14 +237,105 @@ impl Inputs<'_> {
         Step::all(cw::ENABLE_OPERATION, Some(demand))
     }
 
+    /// Gravity compensation with `params`' damping and friction compensation: the arm
+    /// floats (teach) or gives way (a push during tracking).
+    fn floating(&self, params: &TeachParams) -> Demand {
+        let m = &self.m;
+        let smoothing = self.options.friction_smoothing;
+        let qd = m.velocity;
+        let friction = joints_from(|i| {
+            params.friction_compensation * self.coulomb[i] * (qd[i] / smoothing).tanh()
+        });
+        let tau = self.gravity(&m.position) - params.damping.component_mul(&qd) + friction;
+        Demand {
+            mode: DemandMode::Torque,
+            position: m.position,
+            velocity: Joints::zeros(),
+            torque: tau,
+        }
+    }
+
+    /// Whether a push has lasted its `[push] time` by this cycle (the estimate is taken on
+    /// fresh measurements only, from the third setpoint on, when the one in force at the
+    /// measurement is known).
+    fn pushed(
+        &self,
+        trajectory: &Trajectory,
+        i: usize,
+        pushed_since: &mut Option<Duration>,
+    ) -> bool {
+        let m = &self.m;
+        if !self.push.enabled || i < 3 || !m.fresh.iter().chain(&m.fresh2).all(|&f| f) {
+            return false;
+        }
+        let points = trajectory.points();
+        // The setpoint in force when the measurement was sampled, two cycles back.
+        let (Some(a), Some(b)) = (points.get(i - 3), points.get(i - 2)) else {
+            return false;
+        };
+        let qdd = (b.velocity - a.velocity) / trajectory.period().as_secs_f64();
+        let external = external_torque(
+            self.model,
+            m,
+            &qdd,
+            self.push,
+            self.options.friction_smoothing,
+        );
+        if pushed_joint(&external, self.push).is_some() {
+            let since = *pushed_since.get_or_insert(self.now);
+            self.now.saturating_sub(since) >= self.push.time
+        } else {
+            *pushed_since = None;
+            false
+        }
+    }
+
+    /// One cycle of giving way to a push; ends in hold, the track marked yielded.
+    fn yielding(&self, y: &mut Yield, track: &mut Option<TrackProgress>) -> Step {
+        match y.step(self.now, self.model, &self.m, self.push) {
+            YieldStep::Give => {
+                Step::all(cw::ENABLE_OPERATION, Some(self.floating(&self.push.params)))
+            }
+            YieldStep::Hold => {
+                if let Some(track) = track {
+                    track.push = TrackPush::Yielded;
+                }
+                let hold = self.m.position;
+                Step {
+                    next: Some(Mode::Holding { hold }),
+                    ..Step::all(
+                        cw::ENABLE_OPERATION,
+                        Some(self.position_demand(hold, Joints::zeros())),
+                    )
+                }
+            }
+            YieldStep::Stop(reason) => Step::stop(reason),
+        }
+    }
+
     fn tracking(
         &self,
         trajectory: &Trajectory,
         index: &mut usize,
+        pushed_since: &mut Option<Duration>,
         track: &mut Option<TrackProgress>,
     ) -> Step {
         let points = trajectory.points();
         let i = (*index).min(points.len().saturating_sub(1));
+        if self.pushed(trajectory, i, pushed_since) {
+            if let Some(track) = track {
+                track.push = TrackPush::Yielding;
+            }
+            return Step {
+                next: Some(Mode::Yielding {
+                    y: Yield {
+                        since: self.now,
+                        rest_since: None,
+                    },
+                }),
+                ..Step::all(cw::ENABLE_OPERATION, Some(self.floating(&self.push.params)))
+            };
+        }
         let point = points.get(i).copied();
         if let Some(track) = track {
             track.index = i;
@@ -277,7 +370,10 @@ impl Controller {
         }
         let powered = mode.powered();
         let moving = powered || matches!(mode, Mode::Enabling { .. });
-        let floating = matches!(mode, Mode::Teaching { hold: None, .. });
+        let floating = matches!(
+            mode,
+            Mode::Teaching { hold: None, .. } | Mode::Yielding { .. }
+        );
         if let Some(r) = self.heartbeat.check(now) {
             self.raise(r);
         }
@@ -354,6 +450,7 @@ impl Controller {
             coulomb: &self.coulomb,
             controlword: self.controlword,
             last_position_demand: self.last_position_demand,
+            push: &self.push,
         };
         let Life::Running(mode) = &mut self.life else {
             return None;
@@ -369,9 +466,12 @@ impl Controller {
                 enabled_until,
                 hold,
             } => inputs.teaching(params, *enabled_until, hold),
-            Mode::Tracking { trajectory, index } => {
-                inputs.tracking(trajectory, index, &mut self.state.track)
-            }
+            Mode::Tracking {
+                trajectory,
+                index,
+                pushed_since,
+            } => inputs.tracking(trajectory, index, pushed_since, &mut self.state.track),
+            Mode::Yielding { y } => inputs.yielding(y, &mut self.state.track),
         };
         if let Some(n) = step.next {
             *mode = n;

@@ -30,7 +30,7 @@ impl Controller {
                 Mode::Teaching { hold, .. } => Phase::Teaching {
                     floating: hold.is_none(),
                 },
-                Mode::Tracking { .. } => Phase::Tracking,
+                Mode::Tracking { .. } | Mode::Yielding { .. } => Phase::Tracking,
                 Mode::QuickStopped { reason } => Phase::QuickStopped { reason: *reason },
                 Mode::Resetting { .. } => Phase::BringingUp {
                     step: "fault reset",
