@@ -11,7 +11,8 @@ use arm_model::{ArmConfig, Joints};
 use canopen::NodeId;
 use canopen::{CanBus, CanFrame, Clock};
 use driver::{
-    ArmCommand, BusState, DriveState, Phase, StopReason, TeachParams, Trajectory, TrajectoryPoint,
+    ArmCommand, BusState, DriveState, Phase, StopReason, TeachParams, TrackPush, Trajectory,
+    TrajectoryPoint,
 };
 use nalgebra::Vector3;
 use sim::{Fault, HandTarget, PowerState, SimConfig, Simulator};
@@ -561,29 +562,97 @@ fn the_drives_stop_when_the_master_dies() {
     assert!(k * 4 <= 150 + 8, "{k}");
 }
 
-#[test]
-fn zz_experiment_push_error() {
+// ---- a push while tracking ------------------------------------------------------------------
+
+/// Holding, then tracking a slow 4 s move, then the hand pushing the tool 50 mm along +y
+/// over 0.5 s from 1 s in; steps until the arm gives way. Returns the rig and the tool
+/// position at the push.
+fn pushed_while_tracking() -> (Rig, Vector3<f64>) {
     let mut r = Rig::new();
     r.holding();
+    let q0 = r.ctrl.state().setpoint;
+    let amplitude = Joints::from_row_slice(&[0.3, 0.1, -0.1, 0.0, 0.0, 0.0]);
+    r.request(ArmCommand::Track(smooth_move(q0, amplitude, 4.0, r.period)));
+    r.steps(250);
+    assert_eq!(r.phase(), Phase::Tracking);
+    assert_eq!(r.ctrl.state().track.unwrap().push, TrackPush::None);
     let tool = r.tool();
-    for (k, d) in [0.01, 0.02, 0.05].iter().enumerate() {
-        r.arm
-            .set_hand_target(HandTarget::Hold(tool + Vector3::new(0.0, *d, 0.0)));
-        let mut worst = Joints::zeros();
-        for i in 0..250 {
-            r.step();
-            let e = r.ctrl.state().setpoint - r.ctrl.state().position;
-            for j in 0..6 {
-                worst[j] = worst[j].max(e[j].abs());
-            }
-            if i % 25 == 0 {
-                println!("{k} {i} {:?} phase {}", e.as_slice(), r.phase());
-            }
+    r.arm.set_hand_target(HandTarget::Push {
+        by: Vector3::new(0.0, 0.05, 0.0),
+        over: Duration::from_millis(500),
+    });
+    r.run_until(100, "yielding", |r| {
+        r.ctrl.state().track.unwrap().push == TrackPush::Yielding
+    });
+    assert_eq!(r.phase(), Phase::Tracking, "a push is no fault");
+    (r, tool)
+}
+
+#[test]
+fn a_push_while_tracking_is_given_way_to_and_the_arm_holds_where_it_rests() {
+    let (mut r, tool) = pushed_while_tracking();
+    let n = r.run_until(1000, "the end of the yield", |r| {
+        r.phase() != Phase::Tracking
+    });
+    let s = *r.ctrl.state();
+    let track = s.track.unwrap();
+    assert_eq!(s.phase, Phase::Holding, "{:?}", r.stop_reason());
+    assert_eq!(track.push, TrackPush::Yielded);
+    assert!(!track.done(), "{track:?}");
+    let moved = r.tool() - tool;
+    println!(
+        "yield: gave way {:.1} mm (y {:.1} mm) and rested after {:.2} s",
+        moved.norm() * 1e3,
+        moved.y * 1e3,
+        n as f64 * r.period.as_secs_f64()
+    );
+    assert!(moved.y > 0.03, "the arm gave way by {moved:?}");
+    // And it holds there.
+    let held = r.tool();
+    r.steps(250);
+    assert!((r.tool() - held).norm() < 1e-3);
+    assert_eq!(r.phase(), Phase::Holding);
+}
+
+#[test]
+fn a_fault_while_giving_way_to_a_push_still_quick_stops() {
+    let (mut r, _) = pushed_while_tracking();
+    r.steps(25);
+    assert_eq!(r.ctrl.state().track.unwrap().push, TrackPush::Yielding);
+    let node = NodeId::new(r.config.joints[2].node_id).unwrap();
+    r.arm.inject(Fault::NodeDead(node)).unwrap();
+    r.run_until(50, "stop", |r| r.stop_reason().is_some());
+    assert!(
+        matches!(
+            r.stop_reason(),
+            Some(
+                StopReason::StaleProcessData { joint: 2, .. }
+                    | StopReason::HeartbeatLost { joint: 2, .. }
+            )
+        ),
+        "{:?}",
+        r.stop_reason()
+    );
+}
+
+#[test]
+fn a_tool_faster_than_a_yield_allows_quick_stops() {
+    let mut r = Rig::with(|c| c.push.tool_speed_max = 0.02, |_| {});
+    r.holding();
+    let q0 = r.ctrl.state().setpoint;
+    let amplitude = Joints::from_row_slice(&[0.3, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    r.request(ArmCommand::Track(smooth_move(q0, amplitude, 4.0, r.period)));
+    r.steps(250);
+    r.arm.set_hand_target(HandTarget::Push {
+        by: Vector3::new(0.0, 0.05, 0.0),
+        over: Duration::from_millis(500),
+    });
+    r.run_until(200, "stop", |r| r.stop_reason().is_some());
+    match r.stop_reason() {
+        Some(StopReason::LimitViolation { what, value, .. }) => {
+            assert!(what.contains("yielding"), "{what}");
+            assert!(value > 0.02);
         }
-        println!(
-            "push {d}: worst {:?} moved {:?}",
-            worst.as_slice(),
-            r.tool() - tool
-        );
+        other => panic!("{other:?}"),
     }
 }

@@ -11,7 +11,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 use arm_model::{ArmConfig, ArmCoordinates, ArmModel, Joints};
-use canopen::{InProcessBus, InProcessEndpoint, SimClock};
+use canopen::{Clock, InProcessBus, InProcessEndpoint, SimClock};
 use driver::{
     Arm, ArmCommand, ArmError, ArmState, Controller, ControllerOptions, Phase, RequestId,
     StopReason,
@@ -356,6 +356,7 @@ fn with_the_yield_off_the_drives_resist_the_push_and_no_replan_happens() {
     let worst = o
         .history
         .iter()
+        .filter(|s| s.phase == Phase::Tracking)
         .map(|s| {
             let t = s.tool.translation.vector;
             to_polyline([t.x, t.z], &o.demo)
