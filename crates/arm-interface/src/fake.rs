@@ -113,6 +113,28 @@ impl FakeArm {
         }
     }
 
+    /// A person pushes the tool to the pose `to` while the arm tracks: as the controller's
+    /// yield (the `[push]` table of the arm description), the track ends as
+    /// [`crate::TrackPush::Yielded`] and the arm holds at `to`. Returns whether the arm was
+    /// tracking (else nothing changes).
+    pub fn push(&self, to: Joints) -> bool {
+        let mut guard = self.lock();
+        let inner = &mut *guard;
+        if inner.state.phase != Phase::Tracking {
+            return false;
+        }
+        if let Some(track) = &mut inner.state.track {
+            track.push = crate::TrackPush::Yielded;
+        }
+        inner.trajectory = None;
+        inner.state.phase = Phase::Holding;
+        inner.state.position = to;
+        inner.state.setpoint = to;
+        inner.state.velocity = Joints::zeros();
+        inner.state.tool = self.model.tool_pose(&to);
+        true
+    }
+
     /// Advance the fake's time by `dt` and move the arm accordingly.
     pub fn step(&self, dt: Duration) {
         let mut guard = self.lock();

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use arm_interface::Clock;
-use arm_interface::{Arm, ArmCommand, ArmState, BusState, Phase, Refusal};
+use arm_interface::{Arm, ArmCommand, ArmState, BusState, Phase, Refusal, TrackPush};
 use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use planner::{Demonstration, LearningParams, Path, Plan};
 
@@ -179,6 +179,9 @@ pub struct App {
     /// Set: recordings are sampled on the driver's recording thread paced by this clock.
     record_clock: Option<Arc<dyn Clock>>,
     pub(crate) speed: f64,
+    /// Re-plans after pushes in the replay in progress (reactive replay), `None` when no
+    /// replay of the pendant's is running.
+    pub(crate) replans: Option<usize>,
     pub(crate) log: VecDeque<LogLine>,
     pub(crate) help: bool,
     pub(crate) quit: bool,
@@ -258,6 +261,7 @@ impl App {
             recorder: None,
             record_clock: None,
             speed: 0.5,
+            replans: None,
             log: VecDeque::new(),
             help: false,
             quit: false,
@@ -471,9 +475,15 @@ impl App {
                 }
                 p => self.info(format!("arm {p}")),
             }
-            if matches!(self.last_phase, Phase::Tracking)
+            let pushed = matches!(self.last_phase, Phase::Tracking)
+                && state.phase == Phase::Holding
+                && state.track.is_some_and(|t| t.push == TrackPush::Yielded);
+            if pushed && let Some(n) = self.replans {
+                self.replanned_after_push(n);
+            } else if matches!(self.last_phase, Phase::Tracking)
                 && let Some(t) = state.track
             {
+                self.replans = None;
                 self.info(format!(
                     "replay ended at {:.0} % ({} of {})",
                     t.fraction() * 100.0,
@@ -684,7 +694,10 @@ impl App {
                 self.relearn();
             }
             Action::Preview => self.preview(false),
-            Action::Replay => self.preview(true),
+            Action::Replay => {
+                self.replans = Some(0);
+                self.preview(true);
+            }
             Action::Speed(pct) => {
                 self.speed = (self.speed + f64::from(pct) / 100.0).clamp(0.1, 1.0);
                 self.speed = (self.speed * 10.0).round() / 10.0;
@@ -828,6 +841,28 @@ impl App {
         if !self.demos.is_empty() {
             self.learn();
         }
+    }
+
+    /// Reactive replay: the arm gave way to a push and holds where it was left; plan again
+    /// from there (a new descent of D) and go on, at most [`planner::reactive::MAX_REPLANS`]
+    /// times in one replay.
+    fn replanned_after_push(&mut self, done: usize) {
+        let t = self.state.track;
+        let at = t.map_or(0.0, |t| t.fraction() * 100.0);
+        if done >= planner::reactive::MAX_REPLANS {
+            self.replans = None;
+            self.log(
+                Level::Warn,
+                format!("replay pushed off its path {done} times: it stops here, holding"),
+            );
+            return;
+        }
+        self.replans = Some(done + 1);
+        self.info(format!(
+            "replay pushed off its path at {at:.0} %: re-plan {} from here",
+            done + 1
+        ));
+        self.preview(true);
     }
 
     fn preview(&mut self, replay: bool) {

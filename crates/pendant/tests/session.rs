@@ -934,3 +934,52 @@ fn a_three_axis_space_shows_a_named_slice() {
         "the D map names its slice: {screen}"
     );
 }
+
+#[test]
+fn a_push_during_a_replay_replans_from_where_the_arm_was_left() {
+    let mut r = rig();
+    record_demo(&mut r);
+    r.ch('l');
+    assert!(r.app.settle(Duration::from_secs(60)));
+    // From another pose, as a replay starts where the arm is.
+    r.teach_and_jog(KeyCode::Up, 40);
+    r.ch('t');
+    assert_eq!(r.app.state().phase, Phase::Holding);
+    r.ch('g');
+    assert!(r.app.settle(Duration::from_secs(60)));
+    assert_eq!(r.app.state().phase, Phase::Tracking, "{}", r.log());
+    let Some(ArmCommand::Track(first)) = r.arm.requests().last().cloned() else {
+        panic!("no track request")
+    };
+    r.run(first.len() / 2);
+    // The operator pushes the tool: the arm gives way and holds where it is left.
+    let mut to = r.app.state().position;
+    to[1] += 0.03;
+    assert!(r.arm.push(to));
+    r.run(1);
+    assert!(
+        r.log().contains("replay pushed off its path at")
+            && r.log().contains("re-plan 1 from here"),
+        "{}",
+        r.log()
+    );
+    assert!(r.app.settle(Duration::from_secs(60)));
+    assert_eq!(r.app.state().phase, Phase::Tracking, "{}", r.log());
+    let Some(ArmCommand::Track(again)) = r.arm.requests().last().cloned() else {
+        panic!("no second track request")
+    };
+    assert_eq!(
+        again.first().position,
+        to,
+        "the re-plan starts where the push left the arm"
+    );
+    r.run(again.len() + 1);
+    assert_eq!(r.app.state().phase, Phase::Holding);
+    let (x, z) = r.x_z();
+    let goal = [0.62, 0.08];
+    assert!(
+        ((x - goal[0]).powi(2) + (z - goal[1]).powi(2)).sqrt() < 0.003,
+        "ended at {x}, {z}"
+    );
+    assert!(r.log().contains("replay ended at 100 %"), "{}", r.log());
+}

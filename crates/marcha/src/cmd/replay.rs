@@ -11,7 +11,7 @@ use anyhow::Context;
 use arm_model::{ArmCoordinates, ArmModel, Joints};
 use canopen::Clock;
 use driver::{Arm, ArmState, Phase, wait_until};
-use planner::{Pacer, TimingLimits, stream};
+use planner::{Pacer, Planned, ReactiveEvent, ReactiveOptions, TimingLimits, stream};
 
 use super::plan::{Progress, ms, print_path, print_task, timed};
 use arm_stack::ArmStack;
@@ -34,6 +34,11 @@ use arm_stack::ArmStack;
 /// nearest demonstration). Before anything moves, the command says what it is about to do
 /// (start, approach, goal, duration, peak tool speed) and asks y/N on stdin; `--yes` answers
 /// for scripts. Refused, the arm keeps holding where it is and the command exits non-zero.
+///
+/// The replay is reactive unless `--no-reactive`: when someone pushes the tool off the path
+/// (the arm description's `[push]` table says what counts as a push), the arm gives way,
+/// comes to rest, and the replay plans again from there (a new descent of D) and goes on to
+/// the goal; each re-plan is printed. Faults still quick-stop.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Task file (TOML).
@@ -61,6 +66,10 @@ pub struct Args {
     /// task file's folder tree (by `..`, an absolute path or a symbolic link).
     #[arg(long)]
     pub allow_outside_task: bool,
+    /// A push that moves the tool off the path ends the replay, the arm holding where it
+    /// was left, instead of a re-plan from there (the default: reactive replay).
+    #[arg(long)]
+    pub no_reactive: bool,
 }
 
 /// How long bring-up may take before the command gives up.
@@ -274,11 +283,62 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         });
         report.context("the approach failed")?;
     }
-    let report = stream(arm, trajectory, &mut pacer, POLL, &mut |p, state| {
-        bar.set_position((approach_points + p.index) as u64 + 1);
-        let commanded = model.tool_position(&state.setpoint);
-        tool_error = tool_error.max((commanded - state.tool.translation.vector).norm());
-    });
+    // A push re-plans from the pose the arm holds where the push left it.
+    let mut replan =
+        |state: &ArmState| -> Result<Planned, Box<dyn std::error::Error + Send + Sync>> {
+            let q = state.setpoint;
+            let here = ArmCoordinates::new(&model, &columns, &q)?.to_space(&q);
+            let (path, _) = planner::margin::path_from(&task, &plan, &here)?;
+            let trajectory = planner::trajectory_from_path(
+                &model,
+                &task.space,
+                &path,
+                &q,
+                &limits,
+                period,
+                args.speed,
+            )?;
+            Ok(Planned {
+                path_length: path.length(),
+                trajectory,
+            })
+        };
+    let options = ReactiveOptions {
+        reactive: !args.no_reactive,
+        ..ReactiveOptions::new(POLL)
+    };
+    let mut offset = approach_points;
+    let report = planner::replay_reactive(
+        arm,
+        trajectory,
+        &mut replan,
+        &mut pacer,
+        options,
+        &mut |event| match event {
+            ReactiveEvent::Progress(p, state) => {
+                bar.set_position((offset + p.index) as u64 + 1);
+                if p.push == driver::TrackPush::None {
+                    let commanded = model.tool_position(&state.setpoint);
+                    tool_error = tool_error.max((commanded - state.tool.translation.vector).norm());
+                }
+            }
+            ReactiveEvent::Replanned(r) => {
+                bar.suspend(|| {
+                    println!(
+                        "pushed        the tool was pushed {:.1} mm off the path; re-plan {}: {:.1} {} to the goal, {} setpoints",
+                        r.pushed_by * 1e3,
+                        r.count,
+                        r.path_length * 1e3,
+                        if task.space.unit() == planner::Unit::Metre { "mm" } else { "mrad" },
+                        r.setpoints
+                    )
+                });
+                offset = 0;
+                bar.set_length(r.setpoints as u64);
+                bar.set_position(0);
+            }
+        },
+    );
     bar.finish_and_clear();
     let report = report.context("replay failed")?;
 
@@ -292,6 +352,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         report.max_following_error * 1e3,
         tool_error * 1e3
     );
+    if !report.replans.is_empty() {
+        println!(
+            "re-planned    {} time(s) after a push (reactive replay)",
+            report.replans.len()
+        );
+    }
     println!(
         "goal          {}; tool at {}: {:.2} {} from the goal",
         coordinates(&columns, &goal),
