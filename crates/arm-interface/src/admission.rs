@@ -122,6 +122,7 @@ pub fn name(command: &ArmCommand) -> &'static str {
         ArmCommand::RefreshEnabling => "refresh enabling",
         ArmCommand::ReleaseEnabling => "release enabling",
         ArmCommand::Track(_) => "track",
+        ArmCommand::SetOverride(_) => "set override",
         ArmCommand::QuickStop => "quick stop",
         ArmCommand::FaultReset => "fault reset",
     }
@@ -133,6 +134,13 @@ pub fn name(command: &ArmCommand) -> &'static str {
 pub fn check(command: &ArmCommand, bus: BusState) -> Result<(), ArmError> {
     match command {
         ArmCommand::Teach(params) => check_teach_params(params),
+        ArmCommand::SetOverride(value) => {
+            if (0.0..=1.0).contains(value) {
+                Ok(())
+            } else {
+                Err(ArmError::Override { value: *value })
+            }
+        }
         ArmCommand::Enable | ArmCommand::Home => match bus_refusal(bus) {
             None => Ok(()),
             Some(_) => Err(ArmError::BusDegraded {
@@ -238,6 +246,10 @@ pub fn admit(command: &ArmCommand, at: &Situation) -> Verdict {
                 Verdict::Admit
             }
         }
+        ArmCommand::SetOverride(_) => match at.standing {
+            S::Tracking => Verdict::Admit,
+            _ => Verdict::Moot,
+        },
         ArmCommand::FaultReset => match at.standing {
             S::QuickStopped | S::Failed => Verdict::Admit,
             _ => Verdict::Moot,

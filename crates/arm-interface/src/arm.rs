@@ -83,6 +83,12 @@ pub enum ArmCommand {
     /// Stream a timed joint trajectory, one setpoint per control cycle, starting at the
     /// trajectory's first point (which must be the current pose within the jump limit).
     Track(Trajectory),
+    /// The speed override of the trajectory being tracked, in `0..=1`: its playback time is
+    /// scaled, so the arm moves along the same path at this fraction of the timed speed;
+    /// `0` pauses on the path (the arm holds there, still tracking) and a later value
+    /// resumes. The loop ramps the rate so the joints' acceleration limits hold. Every track
+    /// starts at 1; moot when not tracking; a value outside `0..=1` is an error at the call.
+    SetOverride(f64),
     /// Stop every joint at once (CiA 402 quick stop). Always accepted.
     QuickStop,
     /// Clear a fault or a quick stop; the drives come back disabled.
@@ -141,6 +147,10 @@ pub trait Arm: Send + Sync {
     /// [`ArmCommand::Track`].
     fn track(&self, trajectory: Trajectory) -> Result<RequestId, ArmError> {
         self.request(ArmCommand::Track(trajectory))
+    }
+    /// [`ArmCommand::SetOverride`].
+    fn set_override(&self, rate: f64) -> Result<RequestId, ArmError> {
+        self.request(ArmCommand::SetOverride(rate))
     }
     /// [`ArmCommand::QuickStop`].
     fn quick_stop(&self) -> Result<RequestId, ArmError> {

@@ -39,7 +39,7 @@ pub struct ConformanceError {
 pub type Check = fn(&mut dyn Rig) -> Result<(), String>;
 
 /// Every check, by name.
-pub const CHECKS: [(&str, Check); 11] = [
+pub const CHECKS: [(&str, Check); 12] = [
     ("ids increase in the order requests are made", ids_increase),
     (
         "an admitted request is the one in effect",
@@ -71,6 +71,10 @@ pub const CHECKS: [(&str, Check); 11] = [
     (
         "a released enabling key holds at once",
         release_enabling_holds,
+    ),
+    (
+        "a speed override is checked at the call, moot outside a track, pauses and resumes one",
+        override_pauses_and_resumes,
     ),
 ];
 
@@ -360,4 +364,55 @@ fn release_enabling_holds(rig: &mut dyn Rig) -> Result<(), String> {
     let s = rig.arm().state();
     expect("phase", s.phase, Phase::Teaching { floating: false })?;
     expect("request in effect", s.request, Some(teach))
+}
+
+fn override_pauses_and_resumes(rig: &mut dyn Rig) -> Result<(), String> {
+    for bad in [1.5, -0.1, f64::NAN] {
+        match rig.arm().set_override(bad) {
+            Err(ArmError::Override { .. }) => {}
+            other => {
+                return Err(format!(
+                    "override {bad}: expected an Override error, got {other:?}"
+                ));
+            }
+        }
+    }
+    holding(rig)?;
+    let before = rig.arm().state().request;
+    request(rig.arm().set_override(0.5), "override while holding")?;
+    for _ in 0..3 {
+        rig.cycle();
+    }
+    let s = rig.arm().state();
+    expect("phase after a moot override", s.phase, Phase::Holding)?;
+    expect("refusal", s.last_refusal, None)?;
+    expect("request in effect", s.request, before)?;
+    let t = trajectory(rig, 0.0, 400)?;
+    let id = request(rig.arm().track(t), "track")?;
+    settle(rig, "tracking", |s| {
+        s.phase == Phase::Tracking && s.track.is_some_and(|p| p.request == id && p.index >= 5)
+    })?;
+    request(rig.arm().set_override(0.0), "pause")?;
+    // The controller ramps the rate down within a quarter second; the fake at once.
+    settle(rig, "paused", |s| s.track.is_some_and(|p| p.rate == 0.0))?;
+    let paused = rig.arm().state().track.ok_or("no progress")?;
+    for _ in 0..50 {
+        rig.cycle();
+    }
+    let s = rig.arm().state();
+    expect("phase while paused", s.phase, Phase::Tracking)?;
+    expect(
+        "progress while paused",
+        s.track.map(|p| p.index),
+        Some(paused.index),
+    )?;
+    expect("request in effect while paused", s.request, Some(id))?;
+    if paused.done() {
+        return Err(format!("paused at the end already: {paused:?}"));
+    }
+    request(rig.arm().set_override(1.0), "resume")?;
+    settle(rig, "the end after the resume", |s| {
+        s.phase == Phase::Holding && s.track.is_some_and(|p| p.request == id && p.done())
+    })?;
+    Ok(())
 }

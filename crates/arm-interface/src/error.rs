@@ -24,6 +24,13 @@ pub enum ArmError {
         /// `driver::REQUEST_CAPACITY` on a controller driven directly).
         capacity: usize,
     },
+    /// [`ArmCommand::SetOverride`](crate::ArmCommand::SetOverride) outside `0..=1`; checked
+    /// at the call, so it is never queued.
+    #[error("speed override {value}: must lie in 0..=1 (0 pauses, 1 is the timed speed)")]
+    Override {
+        /// The value asked for.
+        value: f64,
+    },
     /// [`ArmCommand::Teach`](crate::ArmCommand::Teach) with parameters the loop must not run
     /// with; checked at the call, so it is never queued.
     #[error("teach parameters: {field} {problem}")]

@@ -21,7 +21,10 @@ struct Inner {
     teach: Option<TeachParams>,
     enabled_until: Duration,
     trajectory: Option<Trajectory>,
-    track_started: Duration,
+    /// Trajectory time played so far, s (the override scales it).
+    track_time: f64,
+    /// The override in force (the fake changes it at once).
+    rate: f64,
     hand_velocity: Joints,
     requests: Vec<ArmCommand>,
     /// The id given to the last request.
@@ -60,7 +63,8 @@ impl FakeArm {
                 teach: None,
                 enabled_until: Duration::ZERO,
                 trajectory: None,
-                track_started: Duration::ZERO,
+                track_time: 0.0,
+                rate: 1.0,
                 hand_velocity: Joints::zeros(),
                 requests: Vec::new(),
                 last_id: RequestId::default(),
@@ -155,18 +159,21 @@ impl FakeArm {
             }
             Phase::Tracking => {
                 if let Some(trajectory) = &inner.trajectory {
-                    let elapsed = now.saturating_sub(inner.track_started);
-                    let index = (elapsed.as_nanos() / trajectory.period().as_nanos().max(1))
-                        .min(trajectory.len() as u128 - 1) as usize;
+                    inner.track_time += dt.as_secs_f64() * inner.rate;
+                    let steps = inner.track_time / trajectory.period().as_secs_f64().max(1e-9);
+                    // The setpoint due now (a hair of slack against rounding at rate 1).
+                    let index =
+                        ((steps + 1e-6).floor().max(0.0) as usize).min(trajectory.len() - 1);
                     let point = trajectory.points()[index];
                     inner.state.position = point.position;
-                    inner.state.velocity = point.velocity;
+                    inner.state.velocity = point.velocity * inner.rate;
                     inner.state.setpoint = point.position;
-                    let progress = TrackProgress::new(
+                    let mut progress = TrackProgress::new(
                         inner.state.track.map(|p| p.request).unwrap_or_default(),
                         index,
                         trajectory.len(),
                     );
+                    progress.rate = inner.rate;
                     inner.state.track = Some(progress);
                     if progress.done() {
                         inner.state.phase = Phase::Holding;
@@ -236,8 +243,15 @@ impl Inner {
             ArmCommand::Track(trajectory) => {
                 state.phase = Phase::Tracking;
                 state.track = Some(TrackProgress::new(id, 0, trajectory.len()));
-                self.track_started = state.time;
+                self.track_time = 0.0;
+                self.rate = 1.0;
                 self.trajectory = Some(trajectory);
+            }
+            ArmCommand::SetOverride(rate) => {
+                self.rate = rate;
+                if let Some(track) = &mut state.track {
+                    track.rate = rate;
+                }
             }
             ArmCommand::QuickStop => {
                 // As the controller: a stop before bring-up is a failed bring-up, whose
@@ -308,7 +322,9 @@ impl Arm for FakeArm {
             Verdict::Admit => {
                 if !matches!(
                     command,
-                    ArmCommand::RefreshEnabling | ArmCommand::ReleaseEnabling
+                    ArmCommand::RefreshEnabling
+                        | ArmCommand::ReleaseEnabling
+                        | ArmCommand::SetOverride(_)
                 ) {
                     inner.state.request = Some(id);
                 }

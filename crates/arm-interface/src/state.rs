@@ -420,6 +420,9 @@ pub struct TrackProgress {
     pub index: usize,
     /// Number of setpoints in the trajectory.
     pub len: usize,
+    /// The playback rate in force: 1 as timed, 0 paused on the path; it ramps to the last
+    /// [`crate::ArmCommand::SetOverride`] (each track starts at 1).
+    pub rate: f64,
     /// Whether a person pushed the tool off the trajectory (the driver's yield, see
     /// [`TrackPush`]).
     pub push: TrackPush,
@@ -448,6 +451,7 @@ impl TrackProgress {
             request,
             index,
             len,
+            rate: 1.0,
             push: TrackPush::None,
         }
     }
@@ -502,7 +506,7 @@ pub struct ArmState {
     /// The last request the control loop refused, if any, for the operator's log.
     pub last_refusal: Option<Refusal>,
     /// The request in effect: the last one the control loop admitted (enabling refreshes
-    /// and releases aside), whose effect `phase` shows or followed from. `None` before any.
+    /// and releases and speed overrides aside), whose effect `phase` shows or followed from. `None` before any.
     pub request: Option<RequestId>,
     /// Each joint's position reference: `true` for an absolute encoder, or for an
     /// incremental one once [`crate::ArmCommand::Home`] referenced it since bring-up.

@@ -63,8 +63,13 @@ pub enum Action {
     Preview,
     /// Path from the current pose, streamed to the arm.
     Replay,
-    /// Change the speed override by this many percent (kept in 10 % to 100 %, in 10 % steps).
+    /// Change the speed override by this many percent (kept in 10 % to 100 %, in 10 % steps);
+    /// during a replay it also scales the running trajectory (up to the speed it was timed
+    /// at).
     Speed(i32),
+    /// Pause the running replay on its path, or resume it (re-planned from where the arm is
+    /// when it was moved in teach mode meanwhile).
+    PauseReplay,
     /// Show or hide the key overlay (`?`, F1); while it is shown, any other bound key only
     /// hides it, except the quick stop, which still acts.
     ToggleHelp,
@@ -90,7 +95,8 @@ pub const KEYS: &[(&str, &str)] = &[
     ("{ }", "sat -/+ 0.05 (relearns)"),
     ("p", "preview path from here"),
     ("g", "replay from here"),
-    ("+ -", "speed override +/- 10 %"),
+    ("+ -", "speed override +/- 10 % (also a running replay)"),
+    ("b", "pause / resume the replay"),
     ("?", "this help"),
     ("q", "quit"),
 ];
@@ -127,6 +133,7 @@ pub fn action_for(key: &KeyEvent) -> Option<Action> {
         KeyCode::Char('g') => Action::Replay,
         KeyCode::Char('+') | KeyCode::Char('=') => Action::Speed(10),
         KeyCode::Char('-') => Action::Speed(-10),
+        KeyCode::Char('b') => Action::PauseReplay,
         KeyCode::Char('?') | KeyCode::F(1) => Action::ToggleHelp,
         KeyCode::Char('q') => Action::Quit,
         _ => return None,
@@ -182,6 +189,11 @@ pub struct App {
     /// Re-plans after pushes in the replay in progress (reactive replay), `None` when no
     /// replay of the pendant's is running.
     pub(crate) replans: Option<usize>,
+    /// The running replay is paused (its override at 0), or was when it was left for teach.
+    pub(crate) paused: bool,
+    /// The speed the running replay was timed at, and the override it plays at.
+    pub(crate) replay_speed: f64,
+    pub(crate) replay_override: f64,
     pub(crate) log: VecDeque<LogLine>,
     pub(crate) help: bool,
     pub(crate) quit: bool,
@@ -262,6 +274,9 @@ impl App {
             record_clock: None,
             speed: 0.5,
             replans: None,
+            paused: false,
+            replay_speed: 0.5,
+            replay_override: 1.0,
             log: VecDeque::new(),
             help: false,
             quit: false,
@@ -483,7 +498,9 @@ impl App {
             } else if matches!(self.last_phase, Phase::Tracking)
                 && let Some(t) = state.track
             {
-                self.replans = None;
+                if !self.paused {
+                    self.replans = None;
+                }
                 self.info(format!(
                     "replay ended at {:.0} % ({} of {})",
                     t.fraction() * 100.0,
@@ -570,6 +587,9 @@ impl App {
                 }
                 self.preview = Some(path);
                 if replay {
+                    self.replay_speed = self.speed;
+                    self.replay_override = 1.0;
+                    self.paused = false;
                     if self.request(ArmCommand::Track(trajectory), "replay") {
                         self.info(format!(
                             "replay: {len:.3} along the path, {secs:.1} s at {:.0} % speed",
@@ -701,7 +721,20 @@ impl App {
             Action::Speed(pct) => {
                 self.speed = (self.speed + f64::from(pct) / 100.0).clamp(0.1, 1.0);
                 self.speed = (self.speed * 10.0).round() / 10.0;
+                if self.replaying() {
+                    self.replay_override = (self.speed / self.replay_speed).min(1.0);
+                    if !self.paused {
+                        self.request(ArmCommand::SetOverride(self.replay_override), "override");
+                    }
+                    self.info(format!(
+                        "replay override {:.0} % of its timing ({:.0} % speed{})",
+                        self.replay_override * 100.0,
+                        self.replay_speed * self.replay_override * 100.0,
+                        if self.paused { ", on resume" } else { "" }
+                    ));
+                }
             }
+            Action::PauseReplay => self.pause_or_resume(),
             Action::ToggleHelp => self.help = !self.help,
             Action::Quit => self.quit = true,
         }
@@ -840,6 +873,42 @@ impl App {
     fn relearn(&mut self) {
         if !self.demos.is_empty() {
             self.learn();
+        }
+    }
+
+    /// A replay of this pendant's is streaming.
+    fn replaying(&self) -> bool {
+        self.replans.is_some() && self.state.phase == Phase::Tracking
+    }
+
+    fn pause_or_resume(&mut self) {
+        match (self.state.phase, self.paused) {
+            (Phase::Tracking, false) if self.replans.is_some() => {
+                if self.request(ArmCommand::SetOverride(0.0), "pause") {
+                    self.paused = true;
+                    self.info("replay paused: the arm stops on its path (b resumes)".to_owned());
+                }
+            }
+            (Phase::Tracking, true) => {
+                if self.request(ArmCommand::SetOverride(self.replay_override), "resume") {
+                    self.paused = false;
+                    self.info(format!(
+                        "replay resumed at {:.0} % of its timing",
+                        self.replay_override * 100.0
+                    ));
+                }
+            }
+            (Phase::Holding, true) if self.replans.is_some() => {
+                // Left for teach while paused: the arm may be anywhere now.
+                self.paused = false;
+                self.info("replay resumed: re-planned from where the arm is".to_owned());
+                self.preview(true);
+            }
+            (phase, true) => self.log(
+                Level::Warn,
+                format!("resume needs the arm holding (t off) or the paused replay; it is {phase}"),
+            ),
+            (_, false) => self.log(Level::Warn, "no replay to pause".to_owned()),
         }
     }
 

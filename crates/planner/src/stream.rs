@@ -89,7 +89,8 @@ pub enum StreamError {
         state: Box<ArmState>,
     },
     /// The last setpoint was not done within the trajectory's duration plus a quarter plus
-    /// [`GRACE`] (plus the time the arm spent giving way to a push).
+    /// [`GRACE`] (plus the time the arm spent giving way to a push or slowed by the speed
+    /// override).
     #[error("the trajectory was not done after {after:?} (setpoint {index} of {len})")]
     Timeout {
         /// Time waited on the pacer's clock since the request.
@@ -140,8 +141,9 @@ pub fn stream(
     let id = arm.track(trajectory).map_err(StreamError::Request)?;
     let mut last_progress: Option<TrackProgress> = None;
     let mut max_error: f64 = 0.0;
-    // Time the arm spent giving way to a push: it extends the deadline.
-    let mut yielded_for = Duration::ZERO;
+    // Time the arm spent giving way to a push, and what a speed override below 1 (or a
+    // pause) held the playback back by: both extend the deadline.
+    let mut slack = Duration::ZERO;
     loop {
         let state = arm.state();
         if let Some(r) = state.last_refusal
@@ -156,9 +158,12 @@ pub fn stream(
         match state.phase {
             Phase::Tracking if ours.is_some_and(|p| p.push == TrackPush::Yielding) => {
                 // Giving way: the setpoint is a torque, and no deadline runs.
-                yielded_for += poll;
+                slack += poll;
             }
             Phase::Tracking => {
+                if let Some(p) = ours {
+                    slack += poll.mul_f64((1.0 - p.rate).clamp(0.0, 1.0));
+                }
                 max_error = max_error.max((state.setpoint - state.position).amax());
             }
             Phase::QuickStopped { reason } => {
@@ -198,7 +203,7 @@ pub fn stream(
             });
         }
         let waited = pacer.now().saturating_sub(started);
-        if waited >= deadline + yielded_for {
+        if waited >= deadline + slack {
             return Err(StreamError::Timeout {
                 after: waited,
                 index,

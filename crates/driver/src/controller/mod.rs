@@ -26,6 +26,7 @@
 mod bringup;
 mod modes;
 mod options;
+mod playback;
 mod publish;
 mod push;
 mod receive;
@@ -43,6 +44,7 @@ use canopen::{CanBus, CanFrame};
 
 use self::bringup::{BringUp, ConfigStep, Ready};
 use self::modes::Mode;
+use self::playback::Playback;
 use self::publish::published;
 use self::push::PushSettings;
 use self::receive::Measurements;
@@ -110,6 +112,8 @@ pub struct Controller {
     last_id: RequestId,
     /// Each joint's velocity limit (rad/s), for where a trajectory may start.
     velocity_max: Joints,
+    /// Each joint's acceleration limit (rad/s²), for the speed override's ramps.
+    acceleration_max: Joints,
     master_heartbeat: Option<HeartbeatProducer>,
     tx: Vec<CanFrame>,
     measured: Measurements,
@@ -242,6 +246,7 @@ impl Controller {
             requests: VecDeque::with_capacity(REQUEST_CAPACITY),
             last_id: RequestId::default(),
             velocity_max: vmax,
+            acceleration_max: joints_from(|i| jc[i].acceleration_max),
             master_heartbeat: None,
             tx: Vec::with_capacity(TX_CAPACITY),
             measured: Measurements::none(),
@@ -450,7 +455,7 @@ impl Controller {
         }
         if !matches!(
             command,
-            ArmCommand::RefreshEnabling | ArmCommand::ReleaseEnabling
+            ArmCommand::RefreshEnabling | ArmCommand::ReleaseEnabling | ArmCommand::SetOverride(_)
         ) {
             self.state.request = Some(id);
         }
@@ -503,11 +508,14 @@ impl Controller {
             }
             ArmCommand::Track(trajectory) => {
                 self.state.track = Some(TrackProgress::new(id, 0, trajectory.len()));
-                self.set_mode(Mode::Tracking {
-                    trajectory,
-                    index: 0,
-                    pushed_since: None,
-                });
+                let playback = Playback::new(trajectory, &self.acceleration_max);
+                self.set_mode(Mode::Tracking { playback });
+            }
+            ArmCommand::SetOverride(rate) => {
+                if let Life::Running(Mode::Tracking { playback }) = &mut self.life {
+                    playback.set_override(rate);
+                }
+                // While giving way to a push there is nothing to scale: moot.
             }
             ArmCommand::FaultReset => match &self.life {
                 Life::Failed(_) => self.life = Life::Offline,

@@ -8,12 +8,13 @@ use arm_model::{ArmModel, Joints, MANFRED_DOF};
 use canopen::cia402::cw;
 use canopen::cia402::master::{EnableError, EnableStep, Enabler};
 
+use super::playback::Playback;
 use super::push::{PushSettings, Yield, YieldStep, external_torque, pushed_joint};
 use super::receive::Measurements;
 use super::{Controller, ControllerOptions, Life, joints_from};
 use crate::drive_words::SW_FOLLOWING_ERROR;
 use crate::limits::{Demand, DemandMode, SetpointGuard};
-use crate::{DriveState, StopReason, TeachParams, TrackProgress, TrackPush, Trajectory};
+use crate::{DriveState, StopReason, TeachParams, TrackProgress, TrackPush};
 
 /// The running phase's modes. One lives inside the controller; the large variant is not
 /// boxed so that changing mode never allocates.
@@ -36,12 +37,9 @@ pub(super) enum Mode {
         enabled_until: Option<Duration>,
         hold: Option<Joints>,
     },
-    /// `pushed_since`: since when the external torque estimate has been above a joint's
-    /// `[push]` threshold, while it is.
+    /// A trajectory played back at the speed override (see `playback`).
     Tracking {
-        trajectory: Trajectory,
-        index: usize,
-        pushed_since: Option<Duration>,
+        playback: Playback,
     },
     /// A push took the arm off its trajectory: it gives way (gravity compensation with the
     /// teach damping) until it rests, then holds; the track's request stays in effect.
@@ -258,22 +256,15 @@ impl Inputs<'_> {
     /// Whether a push has lasted its `[push] time` by this cycle (the estimate is taken on
     /// fresh measurements only, from the third setpoint on, when the one in force at the
     /// measurement is known).
-    fn pushed(
-        &self,
-        trajectory: &Trajectory,
-        i: usize,
-        pushed_since: &mut Option<Duration>,
-    ) -> bool {
+    fn pushed(&self, playback: &mut Playback) -> bool {
         let m = &self.m;
-        if !self.push.enabled || i < 3 || !m.fresh.iter().chain(&m.fresh2).all(|&f| f) {
+        if !self.push.enabled || !m.fresh.iter().chain(&m.fresh2).all(|&f| f) {
             return false;
         }
-        let points = trajectory.points();
-        // The setpoint in force when the measurement was sampled, two cycles back.
-        let (Some(a), Some(b)) = (points.get(i - 3), points.get(i - 2)) else {
+        let Some(qdd) = playback.measured_setpoint_acceleration() else {
             return false;
         };
-        let qdd = (b.velocity - a.velocity) / trajectory.period().as_secs_f64();
+        let pushed_since = &mut playback.pushed_since;
         let external = external_torque(
             self.model,
             m,
@@ -313,16 +304,8 @@ impl Inputs<'_> {
         }
     }
 
-    fn tracking(
-        &self,
-        trajectory: &Trajectory,
-        index: &mut usize,
-        pushed_since: &mut Option<Duration>,
-        track: &mut Option<TrackProgress>,
-    ) -> Step {
-        let points = trajectory.points();
-        let i = (*index).min(points.len().saturating_sub(1));
-        if self.pushed(trajectory, i, pushed_since) {
+    fn tracking(&self, playback: &mut Playback, track: &mut Option<TrackProgress>) -> Step {
+        if self.pushed(playback) {
             if let Some(track) = track {
                 track.push = TrackPush::Yielding;
             }
@@ -336,19 +319,20 @@ impl Inputs<'_> {
                 ..Step::all(cw::ENABLE_OPERATION, Some(self.floating(&self.push.params)))
             };
         }
-        let point = points.get(i).copied();
-        if let Some(track) = track {
-            track.index = i;
-        }
-        *index = i + 1;
-        match point {
-            Some(p) => Step {
-                next: (*index >= points.len()).then_some(Mode::Holding { hold: p.position }),
-                ..Step::all(
-                    cw::ENABLE_OPERATION,
-                    Some(self.position_demand(p.position, p.velocity)),
-                )
-            },
+        match playback.advance() {
+            Some(p) => {
+                if let Some(track) = track {
+                    track.index = p.index;
+                    track.rate = playback.rate();
+                }
+                Step {
+                    next: p.done.then_some(Mode::Holding { hold: p.position }),
+                    ..Step::all(
+                        cw::ENABLE_OPERATION,
+                        Some(self.position_demand(p.position, p.velocity)),
+                    )
+                }
+            }
             None => Step {
                 next: Some(Mode::Holding {
                     hold: self.last_position_demand.unwrap_or(self.m.position),
@@ -466,11 +450,7 @@ impl Controller {
                 enabled_until,
                 hold,
             } => inputs.teaching(params, *enabled_until, hold),
-            Mode::Tracking {
-                trajectory,
-                index,
-                pushed_since,
-            } => inputs.tracking(trajectory, index, pushed_since, &mut self.state.track),
+            Mode::Tracking { playback } => inputs.tracking(playback, &mut self.state.track),
             Mode::Yielding { y } => inputs.yielding(y, &mut self.state.track),
         };
         if let Some(n) = step.next {
