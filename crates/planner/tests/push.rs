@@ -45,6 +45,8 @@ struct Inner {
     push_at: Option<(Duration, Option<Vector3<f64>>)>,
     /// The push as given.
     pushed: Option<(Duration, Vector3<f64>)>,
+    /// Speed overrides to send (sim time, rate), the earliest first, each once the arm tracks.
+    overrides: Vec<(Duration, f64)>,
 }
 
 struct Lockstep(Mutex<Inner>);
@@ -74,6 +76,7 @@ impl Lockstep {
             history: Vec::new(),
             push_at: None,
             pushed: None,
+            overrides: Vec::new(),
         }))
     }
 
@@ -106,6 +109,13 @@ impl Lockstep {
             });
             i.pushed = Some((now, by));
             i.push_at = None;
+        }
+        if let Some(&(at, rate)) = i.overrides.first()
+            && now >= at
+            && s.phase == Phase::Tracking
+        {
+            i.ctrl.request(ArmCommand::SetOverride(rate)).unwrap();
+            i.overrides.remove(0);
         }
         i.history.push(s);
     }
@@ -208,6 +218,16 @@ fn pushed_replay(
     push_after: Option<(Duration, Option<Vector3<f64>>)>,
     reactive: bool,
 ) -> Outcome {
+    replay_on_sim(config, push_after, &[], reactive)
+}
+
+/// As [`pushed_replay`], with speed overrides at these times into the replay.
+fn replay_on_sim(
+    config: &ArmConfig,
+    push_after: Option<(Duration, Option<Vector3<f64>>)>,
+    overrides: &[(Duration, f64)],
+    reactive: bool,
+) -> Outcome {
     let model = ArmModel::from_config(config).unwrap();
     let arm = Lockstep::new(config);
     arm.request(ArmCommand::BringUp).unwrap();
@@ -231,6 +251,7 @@ fn pushed_replay(
     let first = plan_from(&home).unwrap();
     let now = arm.state().time;
     arm.0.lock().unwrap().push_at = push_after.map(|(after, by)| (now + after, by));
+    arm.0.lock().unwrap().overrides = overrides.iter().map(|&(t, r)| (now + t, r)).collect();
     let mut options = ReactiveOptions::new(period);
     options.reactive = reactive;
     let result = replay_reactive(
@@ -367,4 +388,66 @@ fn with_the_yield_off_the_drives_resist_the_push_and_no_replan_happens() {
         worst * 1e3
     );
     assert!(worst < 0.01, "{worst}");
+}
+
+#[test]
+fn a_replay_at_half_override_takes_twice_as_long() {
+    let config = config();
+    let full = replay_on_sim(&config, None, &[], true);
+    let half = replay_on_sim(&config, None, &[(Duration::ZERO, 0.5)], true);
+    let (full, half) = (full.result.unwrap(), half.result.unwrap());
+    let ratio = half.duration.as_secs_f64() / full.duration.as_secs_f64();
+    println!(
+        "override: {:?} at 100 %, {:?} at 50 %: ratio {ratio:.3}",
+        full.duration, half.duration
+    );
+    assert!((ratio - 2.0).abs() < 0.2, "ratio {ratio}");
+    assert_eq!(half.last.track.map(|p| p.rate), Some(0.5));
+}
+
+#[test]
+fn a_pause_stops_the_arm_on_its_path_and_the_resume_reaches_the_goal() {
+    let config = config();
+    let s = Duration::from_secs_f64;
+    let o = replay_on_sim(&config, None, &[(s(1.0), 0.0), (s(3.0), 1.0)], true);
+    let report = o.result.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(quick_stops(&o.history), vec![]);
+    let start = o
+        .history
+        .iter()
+        .find(|s| s.phase == Phase::Tracking)
+        .unwrap()
+        .time;
+    // Paused from 1 s in (the ramp takes at most 0.25 s) until the resume at 3 s.
+    let paused: Vec<&ArmState> = o
+        .history
+        .iter()
+        .filter(|x| x.time >= start + s(1.5) && x.time < start + s(3.0))
+        .collect();
+    let speed = paused.iter().map(|x| x.velocity.amax()).fold(0.0, f64::max);
+    let off_path = paused
+        .iter()
+        .map(|x| {
+            let t = x.tool.translation.vector;
+            to_polyline([t.x, t.z], &o.demo)
+        })
+        .fold(0.0, f64::max);
+    let miss = (o.final_tool.x - o.goal[0]).hypot(o.final_tool.z - o.goal[1]);
+    println!(
+        "pause: joints at most {:.2} mrad/s while paused, {:.1} mm from the demonstration; \
+         replay {:?}; goal missed by {:.2} mm",
+        speed * 1e3,
+        off_path * 1e3,
+        report.duration,
+        miss * 1e3
+    );
+    assert!(paused.iter().all(|x| x.phase == Phase::Tracking));
+    assert!(speed < 0.01, "{speed} rad/s while paused");
+    assert!(off_path < 0.01, "{off_path} m off the path while paused");
+    assert!(miss < 1e-3, "{miss}");
+    assert!(
+        report.duration > s(2.0),
+        "the pause took time: {:?}",
+        report.duration
+    );
 }
