@@ -95,7 +95,7 @@ pub const KEYS: &[(&str, &str)] = &[
     ("{ }", "sat -/+ 0.05 (relearns)"),
     ("p", "preview path from here"),
     ("g", "replay from here"),
-    ("+ -", "speed override +/- 10 % (also a running replay)"),
+    ("+ -", "speed +/- 10 % (a replay too)"),
     ("b", "pause / resume the replay"),
     ("?", "this help"),
     ("q", "quit"),

@@ -983,3 +983,64 @@ fn a_push_during_a_replay_replans_from_where_the_arm_was_left() {
     );
     assert!(r.log().contains("replay ended at 100 %"), "{}", r.log());
 }
+
+#[test]
+fn b_pauses_and_resumes_a_replay_and_the_speed_keys_scale_it() {
+    let mut r = rig();
+    record_demo(&mut r);
+    r.ch('l');
+    assert!(r.app.settle(Duration::from_secs(60)));
+    r.teach_and_jog(KeyCode::Up, 40);
+    r.ch('t');
+    r.ch('b');
+    assert!(r.log().contains("no replay to pause"), "{}", r.log());
+    r.ch('g');
+    assert!(r.app.settle(Duration::from_secs(60)));
+    assert_eq!(r.app.state().phase, Phase::Tracking, "{}", r.log());
+    r.run(20);
+    // Slower: the running replay at 80 % of its timing (40 % of 50 %).
+    r.ch('-');
+    assert_eq!(
+        r.arm.requests().last(),
+        Some(&ArmCommand::SetOverride(0.8)),
+        "{}",
+        r.log()
+    );
+    assert!(
+        r.log().contains("replay override 80 % of its timing"),
+        "{}",
+        r.log()
+    );
+    // Pause: the progress stands still while the arm tracks.
+    r.ch('b');
+    assert_eq!(r.arm.requests().last(), Some(&ArmCommand::SetOverride(0.0)));
+    let at = r.app.state().track.unwrap().index;
+    r.run(50);
+    assert_eq!(r.app.state().phase, Phase::Tracking);
+    assert_eq!(r.app.state().track.unwrap().index, at, "paused");
+    // Resume at the override set.
+    r.ch('b');
+    assert_eq!(r.arm.requests().last(), Some(&ArmCommand::SetOverride(0.8)));
+    r.run(20);
+    assert!(r.app.state().track.unwrap().index > at);
+    // Paused, moved in teach, resumed: a re-plan from the new pose.
+    r.ch('b');
+    r.ch('t');
+    r.teach_and_jog(KeyCode::Left, 10);
+    r.ch('t');
+    assert_eq!(r.app.state().phase, Phase::Holding);
+    let here = r.app.state().position;
+    r.ch('b');
+    assert!(
+        r.log()
+            .contains("replay resumed: re-planned from where the arm is"),
+        "{}",
+        r.log()
+    );
+    assert!(r.app.settle(Duration::from_secs(60)));
+    assert_eq!(r.app.state().phase, Phase::Tracking, "{}", r.log());
+    let Some(ArmCommand::Track(again)) = r.arm.requests().last().cloned() else {
+        panic!("no track request after the resume")
+    };
+    assert_eq!(again.first().position, here);
+}
