@@ -43,7 +43,8 @@ pub use learn::{Learned, Stage, learn};
 pub use path::Path;
 pub use plan::{Plan, learn_only, learn_task, plan_task, task_goal};
 pub use reactive::{
-    Planned, ReactiveError, ReactiveEvent, ReactiveOptions, ReactiveReport, Replan, replay_reactive,
+    Planned, ReactiveError, ReactiveEvent, ReactiveOptions, ReactiveReport, Replan, ReplanError,
+    replay_reactive,
 };
 pub use space::{Axis, Space, Unit};
 pub use stream::{Pacer, StreamError, StreamReport, WallPacer, stream};

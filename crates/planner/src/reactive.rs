@@ -69,6 +69,9 @@ impl ReactiveOptions {
     }
 }
 
+/// What a re-plan may fail with: the planner's or the timing's own error.
+pub type ReplanError = Box<dyn std::error::Error + Send + Sync>;
+
 /// The default bound on re-plans in one replay.
 pub const MAX_REPLANS: usize = 20;
 
@@ -86,7 +89,7 @@ pub enum ReactiveError {
         count: usize,
         /// The planner's error.
         #[source]
-        source: Box<dyn std::error::Error + Send + Sync>,
+        source: ReplanError,
     },
     /// The tool was pushed more often than [`ReactiveOptions::max_replans`].
     #[error("the tool was pushed off the path {max} times; the replay stops here, holding")]
@@ -116,7 +119,7 @@ pub struct ReactiveReport {
 pub fn replay_reactive(
     arm: &dyn Arm,
     first: Trajectory,
-    replan: &mut dyn FnMut(&ArmState) -> Result<Planned, Box<dyn std::error::Error + Send + Sync>>,
+    replan: &mut dyn FnMut(&ArmState) -> Result<Planned, ReplanError>,
     pacer: &mut dyn Pacer,
     options: ReactiveOptions,
     events: &mut dyn FnMut(ReactiveEvent<'_>),

@@ -239,7 +239,7 @@ fn replay_on_sim(
     let limits = TimingLimits::from_config(config).unwrap();
     let period = arm.0.lock().unwrap().ctrl.period();
     let columns: Vec<String> = task.space.axes().iter().map(|a| a.name.clone()).collect();
-    let mut plan_from = |q: &Joints| -> Result<Planned, Box<dyn std::error::Error + Send + Sync>> {
+    let plan_from = |q: &Joints| -> Result<Planned, planner::ReplanError> {
         let space = ArmCoordinates::new(&model, &columns, q)?;
         let path = plan.path_from(&space.to_space(q), &task.path)?;
         let trajectory = trajectory_from_path(&model, &task.space, &path, q, &limits, period, 1.0)?;

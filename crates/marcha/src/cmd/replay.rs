@@ -284,25 +284,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         report.context("the approach failed")?;
     }
     // A push re-plans from the pose the arm holds where the push left it.
-    let mut replan =
-        |state: &ArmState| -> Result<Planned, Box<dyn std::error::Error + Send + Sync>> {
-            let q = state.setpoint;
-            let here = ArmCoordinates::new(&model, &columns, &q)?.to_space(&q);
-            let (path, _) = planner::margin::path_from(&task, &plan, &here)?;
-            let trajectory = planner::trajectory_from_path(
-                &model,
-                &task.space,
-                &path,
-                &q,
-                &limits,
-                period,
-                args.speed,
-            )?;
-            Ok(Planned {
-                path_length: path.length(),
-                trajectory,
-            })
-        };
+    let mut replan = |state: &ArmState| -> Result<Planned, planner::ReplanError> {
+        let q = state.setpoint;
+        let here = ArmCoordinates::new(&model, &columns, &q)?.to_space(&q);
+        let (path, _) = planner::margin::path_from(&task, &plan, &here)?;
+        let trajectory = planner::trajectory_from_path(
+            &model,
+            &task.space,
+            &path,
+            &q,
+            &limits,
+            period,
+            args.speed,
+        )?;
+        Ok(Planned {
+            path_length: path.length(),
+            trajectory,
+        })
+    };
     let options = ReactiveOptions {
         reactive: !args.no_reactive,
         ..ReactiveOptions::new(POLL)
