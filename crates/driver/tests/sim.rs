@@ -225,6 +225,8 @@ fn track_follows_a_trajectory_within_a_stated_error() {
     assert!(worst < 5e-3, "worst tracking error {worst} rad");
     assert!(final_error < 1e-3, "final error {final_error} rad");
     assert!(r.ctrl.state().track.unwrap().done());
+    // A fast move's own dynamics are not taken for a push.
+    assert_eq!(r.ctrl.state().track.unwrap().push, TrackPush::None);
 }
 
 /// Joint 1 (the vertical pan axis, no gravity torque) from rest to `speed` over `ramp_time`
@@ -612,6 +614,30 @@ fn a_push_while_tracking_is_given_way_to_and_the_arm_holds_where_it_rests() {
     r.steps(250);
     assert!((r.tool() - held).norm() < 1e-3);
     assert_eq!(r.phase(), Phase::Holding);
+}
+
+#[test]
+fn a_yield_holds_after_its_longest_time_even_while_the_hand_still_pushes() {
+    let mut r = Rig::with(|c| c.push.max_time = Duration::from_millis(100), |_| {});
+    r.holding();
+    let q0 = r.ctrl.state().setpoint;
+    let amplitude = Joints::from_row_slice(&[0.3, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    r.request(ArmCommand::Track(smooth_move(q0, amplitude, 4.0, r.period)));
+    r.steps(250);
+    let tool = r.tool();
+    // A hand that keeps pulling 50 mm away.
+    r.arm
+        .set_hand_target(HandTarget::Hold(tool + Vector3::new(0.0, 0.05, 0.0)));
+    r.run_until(100, "yielding", |r| {
+        r.ctrl.state().track.unwrap().push == TrackPush::Yielding
+    });
+    let n = r.run_until(100, "the end of the yield", |r| {
+        r.phase() != Phase::Tracking
+    });
+    assert_eq!(r.phase(), Phase::Holding, "{:?}", r.stop_reason());
+    assert_eq!(r.ctrl.state().track.unwrap().push, TrackPush::Yielded);
+    let secs = n as f64 * r.period.as_secs_f64();
+    assert!((0.09..=0.11).contains(&secs), "held after {secs} s");
 }
 
 #[test]
