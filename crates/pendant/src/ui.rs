@@ -406,11 +406,20 @@ impl App {
             (Some(t), Phase::Tracking) => (
                 t.fraction(),
                 format!(
-                    "replay {:.0} % ({}/{})  speed {:.0} %",
+                    "replay {:.0} % ({}/{})  speed {:.0} %{}",
                     t.fraction() * 100.0,
                     t.index + 1,
                     t.len,
-                    self.speed * 100.0
+                    self.speed * 100.0,
+                    if t.push == arm_interface::TrackPush::Yielding {
+                        "  giving way to a push".to_owned()
+                    } else if self.paused && t.rate == 0.0 {
+                        "  PAUSED (b resumes)".to_owned()
+                    } else if t.rate < 1.0 {
+                        format!("  playing at {:.0} % of its timing", t.rate * 100.0)
+                    } else {
+                        String::new()
+                    }
                 ),
             ),
             (Some(t), _) => (

@@ -1018,6 +1018,7 @@ fn b_pauses_and_resumes_a_replay_and_the_speed_keys_scale_it() {
     r.run(50);
     assert_eq!(r.app.state().phase, Phase::Tracking);
     assert_eq!(r.app.state().track.unwrap().index, at, "paused");
+    assert!(r.screen(140, 40).contains("PAUSED (b resumes)"));
     // Resume at the override set.
     r.ch('b');
     assert_eq!(r.arm.requests().last(), Some(&ArmCommand::SetOverride(0.8)));
