@@ -21,7 +21,10 @@ struct Inner {
     teach: Option<TeachParams>,
     enabled_until: Duration,
     trajectory: Option<Trajectory>,
-    track_started: Duration,
+    /// Trajectory time played so far, s (the override scales it).
+    track_time: f64,
+    /// The override in force (the fake changes it at once).
+    rate: f64,
     hand_velocity: Joints,
     requests: Vec<ArmCommand>,
     /// The id given to the last request.
@@ -64,7 +67,8 @@ impl FakeArm {
                 teach: None,
                 enabled_until: Duration::ZERO,
                 trajectory: None,
-                track_started: Duration::ZERO,
+                track_time: 0.0,
+                rate: 1.0,
                 hand_velocity: Joints::zeros(),
                 requests: Vec::new(),
                 last_id: RequestId::default(),
@@ -118,6 +122,28 @@ impl FakeArm {
         }
     }
 
+    /// A person pushes the tool to the pose `to` while the arm tracks: as the controller's
+    /// yield (the `[push]` table of the arm description), the track ends as
+    /// [`crate::TrackPush::Yielded`] and the arm holds at `to`. Returns whether the arm was
+    /// tracking (else nothing changes).
+    pub fn push(&self, to: Joints) -> bool {
+        let mut guard = self.lock();
+        let inner = &mut *guard;
+        if inner.state.phase != Phase::Tracking {
+            return false;
+        }
+        if let Some(track) = &mut inner.state.track {
+            track.push = crate::TrackPush::Yielded;
+        }
+        inner.trajectory = None;
+        inner.state.phase = Phase::Holding;
+        inner.state.position = to;
+        inner.state.setpoint = to;
+        inner.state.velocity = Joints::zeros();
+        inner.state.tool = self.model.tool_pose(&to);
+        true
+    }
+
     /// Advance the fake's time by `dt` and move the arm accordingly.
     pub fn step(&self, dt: Duration) {
         let mut guard = self.lock();
@@ -138,18 +164,21 @@ impl FakeArm {
             }
             Phase::Tracking => {
                 if let Some(trajectory) = &inner.trajectory {
-                    let elapsed = now.saturating_sub(inner.track_started);
-                    let index = (elapsed.as_nanos() / trajectory.period().as_nanos().max(1))
-                        .min(trajectory.len() as u128 - 1) as usize;
+                    inner.track_time += dt.as_secs_f64() * inner.rate;
+                    let steps = inner.track_time / trajectory.period().as_secs_f64().max(1e-9);
+                    // The setpoint due now (a hair of slack against rounding at rate 1).
+                    let index =
+                        ((steps + 1e-6).floor().max(0.0) as usize).min(trajectory.len() - 1);
                     let point = trajectory.points()[index];
                     inner.state.position = point.position;
-                    inner.state.velocity = point.velocity;
+                    inner.state.velocity = point.velocity * inner.rate;
                     inner.state.setpoint = point.position;
-                    let progress = TrackProgress {
-                        request: inner.state.track.map(|p| p.request).unwrap_or_default(),
+                    let mut progress = TrackProgress::new(
+                        inner.state.track.map(|p| p.request).unwrap_or_default(),
                         index,
-                        len: trajectory.len(),
-                    };
+                        trajectory.len(),
+                    );
+                    progress.rate = inner.rate;
                     inner.state.track = Some(progress);
                     if progress.done() {
                         inner.state.phase = Phase::Holding;
@@ -218,13 +247,16 @@ impl Inner {
             ArmCommand::ReleaseEnabling => self.enabled_until = state.time,
             ArmCommand::Track(trajectory) => {
                 state.phase = Phase::Tracking;
-                state.track = Some(TrackProgress {
-                    request: id,
-                    index: 0,
-                    len: trajectory.len(),
-                });
-                self.track_started = state.time;
+                state.track = Some(TrackProgress::new(id, 0, trajectory.len()));
+                self.track_time = 0.0;
+                self.rate = 1.0;
                 self.trajectory = Some(trajectory);
+            }
+            ArmCommand::SetOverride(rate) => {
+                self.rate = rate;
+                if let Some(track) = &mut state.track {
+                    track.rate = rate;
+                }
             }
             ArmCommand::QuickStop => {
                 // As the controller: a stop before bring-up is a failed bring-up, whose
@@ -302,7 +334,9 @@ impl Arm for FakeArm {
             Verdict::Admit => {
                 if !matches!(
                     command,
-                    ArmCommand::RefreshEnabling | ArmCommand::ReleaseEnabling
+                    ArmCommand::RefreshEnabling
+                        | ArmCommand::ReleaseEnabling
+                        | ArmCommand::SetOverride(_)
                 ) {
                     inner.state.request = Some(id);
                 }

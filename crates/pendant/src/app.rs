@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use arm_interface::Clock;
-use arm_interface::{Arm, ArmCommand, ArmState, BusState, Phase, Refusal};
+use arm_interface::{Arm, ArmCommand, ArmState, BusState, Phase, Refusal, TrackPush};
 use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use planner::{Demonstration, LearningParams, Path, Plan};
 
@@ -70,10 +70,15 @@ pub enum Action {
     Preview,
     /// Path from the current pose, streamed to the arm.
     Replay,
-    /// Change the speed override by this many percent (kept in 10 % to 100 %, in 10 % steps).
+    /// Change the speed override by this many percent (kept in 10 % to 100 %, in 10 % steps);
+    /// during a replay it also scales the running trajectory (up to the speed it was timed
+    /// at).
     Speed(i32),
     /// Open the payload input (`w`): the tool's load, which the arm's g(q) counts.
     Payload,
+    /// Pause the running replay on its path, or resume it (re-planned from where the arm is
+    /// when it was moved in teach mode meanwhile).
+    PauseReplay,
     /// Show or hide the key overlay (`?`, F1); while it is shown, any other bound key only
     /// hides it, except the quick stop, which still acts.
     ToggleHelp,
@@ -101,7 +106,8 @@ pub const KEYS: &[(&str, &str)] = &[
     ("( )", "forget -/+ 0.1 (old demos weigh less)"),
     ("p", "preview path from here"),
     ("g", "replay from here"),
-    ("+ -", "speed override +/- 10 %"),
+    ("+ -", "speed +/- 10 % (a replay too)"),
+    ("b", "pause / resume the replay"),
     ("w", "set the payload (kg[, x, y, z mm])"),
     ("?", "this help"),
     ("q", "quit"),
@@ -143,6 +149,7 @@ pub fn action_for(key: &KeyEvent) -> Option<Action> {
         KeyCode::Char('+') | KeyCode::Char('=') => Action::Speed(10),
         KeyCode::Char('-') => Action::Speed(-10),
         KeyCode::Char('w') => Action::Payload,
+        KeyCode::Char('b') => Action::PauseReplay,
         KeyCode::Char('?') | KeyCode::F(1) => Action::ToggleHelp,
         KeyCode::Char('q') => Action::Quit,
         _ => return None,
@@ -195,6 +202,14 @@ pub struct App {
     /// Set: recordings are sampled on the driver's recording thread paced by this clock.
     record_clock: Option<Arc<dyn Clock>>,
     pub(crate) speed: f64,
+    /// Re-plans after pushes in the replay in progress (reactive replay), `None` when no
+    /// replay of the pendant's is running.
+    pub(crate) replans: Option<usize>,
+    /// The running replay is paused (its override at 0), or was when it was left for teach.
+    pub(crate) paused: bool,
+    /// The speed the running replay was timed at, and the override it plays at.
+    pub(crate) replay_speed: f64,
+    pub(crate) replay_override: f64,
     pub(crate) log: VecDeque<LogLine>,
     pub(crate) help: bool,
     pub(crate) quit: bool,
@@ -283,6 +298,10 @@ impl App {
             recorder: None,
             record_clock: None,
             speed: 0.5,
+            replans: None,
+            paused: false,
+            replay_speed: 0.5,
+            replay_override: 1.0,
             log: VecDeque::new(),
             help: false,
             quit: false,
@@ -506,9 +525,17 @@ impl App {
                 }
                 p => self.info(format!("arm {p}")),
             }
-            if matches!(self.last_phase, Phase::Tracking)
+            let pushed = matches!(self.last_phase, Phase::Tracking)
+                && state.phase == Phase::Holding
+                && state.track.is_some_and(|t| t.push == TrackPush::Yielded);
+            if pushed && let Some(n) = self.replans {
+                self.replanned_after_push(n);
+            } else if matches!(self.last_phase, Phase::Tracking)
                 && let Some(t) = state.track
             {
+                if !self.paused {
+                    self.replans = None;
+                }
                 self.info(format!(
                     "replay ended at {:.0} % ({} of {})",
                     t.fraction() * 100.0,
@@ -632,6 +659,9 @@ impl App {
                 }
                 self.preview = Some(path);
                 if replay {
+                    self.replay_speed = self.speed;
+                    self.replay_override = 1.0;
+                    self.paused = false;
                     if self.request(ArmCommand::Track(trajectory), "replay") {
                         self.info(format!(
                             "replay: {len:.3} along the path, {secs:.1} s at {:.0} % speed",
@@ -785,14 +815,30 @@ impl App {
                 self.relearn();
             }
             Action::Preview => self.preview(false),
-            Action::Replay => self.preview(true),
+            Action::Replay => {
+                self.replans = Some(0);
+                self.preview(true);
+            }
             Action::Speed(pct) => {
                 self.speed = (self.speed + f64::from(pct) / 100.0).clamp(0.1, 1.0);
                 self.speed = (self.speed * 10.0).round() / 10.0;
+                if self.replaying() {
+                    self.replay_override = (self.speed / self.replay_speed).min(1.0);
+                    if !self.paused {
+                        self.request(ArmCommand::SetOverride(self.replay_override), "override");
+                    }
+                    self.info(format!(
+                        "replay override {:.0} % of its timing ({:.0} % speed{})",
+                        self.replay_override * 100.0,
+                        self.replay_speed * self.replay_override * 100.0,
+                        if self.paused { ", on resume" } else { "" }
+                    ));
+                }
             }
             Action::Payload => {
                 self.payload_input = Some(PayloadInput::new(&self.state.payload));
             }
+            Action::PauseReplay => self.pause_or_resume(),
             Action::ToggleHelp => self.help = !self.help,
             Action::Quit => self.quit = true,
         }
@@ -963,6 +1009,64 @@ impl App {
         if !self.demos.is_empty() {
             self.learn();
         }
+    }
+
+    /// A replay of this pendant's is streaming.
+    fn replaying(&self) -> bool {
+        self.replans.is_some() && self.state.phase == Phase::Tracking
+    }
+
+    fn pause_or_resume(&mut self) {
+        match (self.state.phase, self.paused) {
+            (Phase::Tracking, false) if self.replans.is_some() => {
+                if self.request(ArmCommand::SetOverride(0.0), "pause") {
+                    self.paused = true;
+                    self.info("replay paused: the arm stops on its path (b resumes)".to_owned());
+                }
+            }
+            (Phase::Tracking, true) => {
+                if self.request(ArmCommand::SetOverride(self.replay_override), "resume") {
+                    self.paused = false;
+                    self.info(format!(
+                        "replay resumed at {:.0} % of its timing",
+                        self.replay_override * 100.0
+                    ));
+                }
+            }
+            (Phase::Holding, true) if self.replans.is_some() => {
+                // Left for teach while paused: the arm may be anywhere now.
+                self.paused = false;
+                self.info("replay resumed: re-planned from where the arm is".to_owned());
+                self.preview(true);
+            }
+            (phase, true) => self.log(
+                Level::Warn,
+                format!("resume needs the arm holding (t off) or the paused replay; it is {phase}"),
+            ),
+            (_, false) => self.log(Level::Warn, "no replay to pause".to_owned()),
+        }
+    }
+
+    /// Reactive replay: the arm gave way to a push and holds where it was left; plan again
+    /// from there (a new descent of D) and go on, at most [`planner::reactive::MAX_REPLANS`]
+    /// times in one replay.
+    fn replanned_after_push(&mut self, done: usize) {
+        let t = self.state.track;
+        let at = t.map_or(0.0, |t| t.fraction() * 100.0);
+        if done >= planner::reactive::MAX_REPLANS {
+            self.replans = None;
+            self.log(
+                Level::Warn,
+                format!("replay pushed off its path {done} times: it stops here, holding"),
+            );
+            return;
+        }
+        self.replans = Some(done + 1);
+        self.info(format!(
+            "replay pushed off its path at {at:.0} %: re-plan {} from here",
+            done + 1
+        ));
+        self.preview(true);
     }
 
     fn preview(&mut self, replay: bool) {

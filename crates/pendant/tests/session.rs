@@ -1204,3 +1204,114 @@ fn unreferenced_joints_show_enable_is_refused_naming_them_and_h_homes() {
     key(&mut app, 'e');
     assert_eq!(app.state().phase, Phase::Holding);
 }
+
+#[test]
+fn a_push_during_a_replay_replans_from_where_the_arm_was_left() {
+    let mut r = rig();
+    record_demo(&mut r);
+    r.ch('l');
+    assert!(r.app.settle(Duration::from_secs(60)));
+    // From another pose, as a replay starts where the arm is.
+    r.teach_and_jog(KeyCode::Up, 40);
+    r.ch('t');
+    assert_eq!(r.app.state().phase, Phase::Holding);
+    r.ch('g');
+    assert!(r.app.settle(Duration::from_secs(60)));
+    assert_eq!(r.app.state().phase, Phase::Tracking, "{}", r.log());
+    let Some(ArmCommand::Track(first)) = r.arm.requests().last().cloned() else {
+        panic!("no track request")
+    };
+    r.run(first.len() / 2);
+    // The operator pushes the tool: the arm gives way and holds where it is left.
+    let mut to = r.app.state().position;
+    to[1] += 0.03;
+    assert!(r.arm.push(to));
+    r.run(1);
+    assert!(
+        r.log().contains("replay pushed off its path at")
+            && r.log().contains("re-plan 1 from here"),
+        "{}",
+        r.log()
+    );
+    assert!(r.app.settle(Duration::from_secs(60)));
+    assert_eq!(r.app.state().phase, Phase::Tracking, "{}", r.log());
+    let Some(ArmCommand::Track(again)) = r.arm.requests().last().cloned() else {
+        panic!("no second track request")
+    };
+    assert_eq!(
+        again.first().position,
+        to,
+        "the re-plan starts where the push left the arm"
+    );
+    r.run(again.len() + 1);
+    assert_eq!(r.app.state().phase, Phase::Holding);
+    let (x, z) = r.x_z();
+    let goal = [0.62, 0.08];
+    assert!(
+        ((x - goal[0]).powi(2) + (z - goal[1]).powi(2)).sqrt() < 0.003,
+        "ended at {x}, {z}"
+    );
+    assert!(r.log().contains("replay ended at 100 %"), "{}", r.log());
+}
+
+#[test]
+fn b_pauses_and_resumes_a_replay_and_the_speed_keys_scale_it() {
+    let mut r = rig();
+    record_demo(&mut r);
+    r.ch('l');
+    assert!(r.app.settle(Duration::from_secs(60)));
+    r.teach_and_jog(KeyCode::Up, 40);
+    r.ch('t');
+    r.ch('b');
+    assert!(r.log().contains("no replay to pause"), "{}", r.log());
+    r.ch('g');
+    assert!(r.app.settle(Duration::from_secs(60)));
+    assert_eq!(r.app.state().phase, Phase::Tracking, "{}", r.log());
+    r.run(20);
+    // Slower: the running replay at 80 % of its timing (40 % of 50 %).
+    r.ch('-');
+    assert_eq!(
+        r.arm.requests().last(),
+        Some(&ArmCommand::SetOverride(0.8)),
+        "{}",
+        r.log()
+    );
+    assert!(
+        r.log().contains("replay override 80 % of its timing"),
+        "{}",
+        r.log()
+    );
+    // Pause: the progress stands still while the arm tracks.
+    r.ch('b');
+    assert_eq!(r.arm.requests().last(), Some(&ArmCommand::SetOverride(0.0)));
+    let at = r.app.state().track.unwrap().index;
+    r.run(50);
+    assert_eq!(r.app.state().phase, Phase::Tracking);
+    assert_eq!(r.app.state().track.unwrap().index, at, "paused");
+    assert!(r.screen(140, 40).contains("PAUSED (b resumes)"));
+    // Resume at the override set.
+    r.ch('b');
+    assert_eq!(r.arm.requests().last(), Some(&ArmCommand::SetOverride(0.8)));
+    r.run(20);
+    assert!(r.app.state().track.unwrap().index > at);
+    // Paused, moved in teach, resumed: a re-plan from the new pose.
+    r.ch('b');
+    r.ch('t');
+    r.teach_and_jog(KeyCode::Left, 10);
+    r.ch('t');
+    assert_eq!(r.app.state().phase, Phase::Holding);
+    let here = r.app.state().position;
+    r.ch('b');
+    assert!(
+        r.log()
+            .contains("replay resumed: re-planned from where the arm is"),
+        "{}",
+        r.log()
+    );
+    assert!(r.app.settle(Duration::from_secs(60)));
+    assert_eq!(r.app.state().phase, Phase::Tracking, "{}", r.log());
+    let Some(ArmCommand::Track(again)) = r.arm.requests().last().cloned() else {
+        panic!("no track request after the resume")
+    };
+    assert_eq!(again.first().position, here);
+}

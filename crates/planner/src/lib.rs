@@ -27,6 +27,7 @@ pub mod output;
 pub mod path;
 pub mod picture;
 pub mod plan;
+pub mod reactive;
 pub mod recorder;
 pub mod space;
 pub mod stream;
@@ -43,6 +44,10 @@ pub use learn::{Learned, Stage, learn};
 pub use orientation::OrientationModel;
 pub use path::Path;
 pub use plan::{Plan, learn_only, learn_task, plan_task, task_goal};
+pub use reactive::{
+    Planned, ReactiveError, ReactiveEvent, ReactiveOptions, ReactiveReport, Replan, ReplanError,
+    replay_reactive,
+};
 pub use space::{Axis, Space, Unit};
 pub use stream::{Pacer, StreamError, StreamReport, WallPacer, stream};
 pub use task::{

@@ -8,7 +8,9 @@
 
 use std::time::Duration;
 
-use arm_interface::{Arm, ArmError, ArmState, Clock, Phase, StopReason, TrackProgress, Trajectory};
+use arm_interface::{
+    Arm, ArmError, ArmState, Clock, Phase, StopReason, TrackProgress, TrackPush, Trajectory,
+};
 
 /// How streaming waits: the time on the arm's clock and a way to let time pass.
 pub trait Pacer {
@@ -73,8 +75,22 @@ pub enum StreamError {
         /// Setpoints in the trajectory.
         len: usize,
     },
+    /// A person pushed the tool off the trajectory: the arm gave way, came to rest and holds
+    /// where it was left (no fault; [`crate::reactive`] plans again from there).
+    #[error(
+        "the tool was pushed off the trajectory at setpoint {index} of {len}; the arm holds where it was left"
+    )]
+    Pushed {
+        /// 0-based index of the last setpoint sent before the push.
+        index: usize,
+        /// Setpoints in the trajectory.
+        len: usize,
+        /// The state that showed the arm holding after the push.
+        state: Box<ArmState>,
+    },
     /// The last setpoint was not done within the trajectory's duration plus a quarter plus
-    /// [`GRACE`].
+    /// [`GRACE`] (plus the time the arm spent giving way to a push or slowed by the speed
+    /// override).
     #[error("the trajectory was not done after {after:?} (setpoint {index} of {len})")]
     Timeout {
         /// Time waited on the pacer's clock since the request.
@@ -125,6 +141,9 @@ pub fn stream(
     let id = arm.track(trajectory).map_err(StreamError::Request)?;
     let mut last_progress: Option<TrackProgress> = None;
     let mut max_error: f64 = 0.0;
+    // Time the arm spent giving way to a push, and what a speed override below 1 (or a
+    // pause) held the playback back by: both extend the deadline.
+    let mut slack = Duration::ZERO;
     loop {
         let state = arm.state();
         if let Some(r) = state.last_refusal
@@ -137,7 +156,14 @@ pub fn stream(
         let ours = state.track.filter(|p| p.request == id);
         let index = ours.map_or(0, |p| p.index);
         match state.phase {
+            Phase::Tracking if ours.is_some_and(|p| p.push == TrackPush::Yielding) => {
+                // Giving way: the setpoint is a torque, and no deadline runs.
+                slack += poll;
+            }
             Phase::Tracking => {
+                if let Some(p) = ours {
+                    slack += poll.mul_f64((1.0 - p.rate).clamp(0.0, 1.0));
+                }
                 max_error = max_error.max((state.setpoint - state.position).amax());
             }
             Phase::QuickStopped { reason } => {
@@ -155,6 +181,13 @@ pub fn stream(
         if let Some(p) = ours
             && state.phase == Phase::Holding
         {
+            if p.push == TrackPush::Yielded {
+                return Err(StreamError::Pushed {
+                    index,
+                    len,
+                    state: Box::new(state),
+                });
+            }
             if p.done() {
                 return Ok(StreamReport {
                     duration: pacer.now().saturating_sub(started),
@@ -170,7 +203,7 @@ pub fn stream(
             });
         }
         let waited = pacer.now().saturating_sub(started);
-        if waited >= deadline {
+        if waited >= deadline + slack {
             return Err(StreamError::Timeout {
                 after: waited,
                 index,

@@ -27,7 +27,9 @@ mod bringup;
 mod homing;
 mod modes;
 mod options;
+mod playback;
 mod publish;
+mod push;
 mod receive;
 mod teach_speed;
 mod transmit;
@@ -44,7 +46,9 @@ use canopen::{CanBus, CanFrame};
 
 use self::bringup::{BringUp, ConfigStep, Ready};
 use self::modes::Mode;
+use self::playback::Playback;
 use self::publish::published;
+use self::push::PushSettings;
 use self::receive::Measurements;
 use self::teach_speed::ToolSpeedGuard;
 use self::transmit::TX_CAPACITY;
@@ -104,6 +108,8 @@ pub struct Controller {
     motion: MotionWatch,
     /// The tool's speed while floating in teach mode (`[safety] tool_speed_max`).
     tool_speed: ToolSpeedGuard,
+    /// The `[push]` thresholds and what yielding runs with.
+    push: PushSettings,
 
     life: Life,
     requests: VecDeque<(RequestId, ArmCommand)>,
@@ -111,6 +117,8 @@ pub struct Controller {
     last_id: RequestId,
     /// Each joint's velocity limit (rad/s), for where a trajectory may start.
     velocity_max: Joints,
+    /// Each joint's acceleration limit (rad/s²), for the speed override's ramps.
+    acceleration_max: Joints,
     master_heartbeat: Option<HeartbeatProducer>,
     tx: Vec<CanFrame>,
     measured: Measurements,
@@ -262,6 +270,7 @@ impl Controller {
                 options.tool_speed_stop_ratio,
                 options.tool_speed_stop_after,
             ),
+            push: PushSettings::of(config),
             coulomb: joints_from(|i| jc[i].coulomb_friction),
             model,
             options,
@@ -276,6 +285,7 @@ impl Controller {
             requests: VecDeque::with_capacity(REQUEST_CAPACITY),
             last_id: RequestId::default(),
             velocity_max: vmax,
+            acceleration_max: joints_from(|i| jc[i].acceleration_max),
             master_heartbeat: None,
             tx: Vec::with_capacity(TX_CAPACITY),
             measured: Measurements::none(),
@@ -458,7 +468,7 @@ impl Controller {
                 Mode::Enabling { .. } => Standing::Enabling,
                 Mode::Holding { .. } => Standing::Holding,
                 Mode::Teaching { .. } => Standing::Teaching,
-                Mode::Tracking { .. } => Standing::Tracking,
+                Mode::Tracking { .. } | Mode::Yielding { .. } => Standing::Tracking,
                 Mode::QuickStopped { .. } => Standing::QuickStopped,
                 Mode::Resetting { .. } => Standing::Resetting,
                 Mode::Homing { .. } => Standing::Homing,
@@ -496,7 +506,7 @@ impl Controller {
         }
         if !matches!(
             command,
-            ArmCommand::RefreshEnabling | ArmCommand::ReleaseEnabling
+            ArmCommand::RefreshEnabling | ArmCommand::ReleaseEnabling | ArmCommand::SetOverride(_)
         ) {
             self.state.request = Some(id);
         }
@@ -556,15 +566,15 @@ impl Controller {
                 }
             }
             ArmCommand::Track(trajectory) => {
-                self.state.track = Some(TrackProgress {
-                    request: id,
-                    index: 0,
-                    len: trajectory.len(),
-                });
-                self.set_mode(Mode::Tracking {
-                    trajectory,
-                    index: 0,
-                });
+                self.state.track = Some(TrackProgress::new(id, 0, trajectory.len()));
+                let playback = Playback::new(trajectory, &self.acceleration_max);
+                self.set_mode(Mode::Tracking { playback });
+            }
+            ArmCommand::SetOverride(rate) => {
+                if let Life::Running(Mode::Tracking { playback }) = &mut self.life {
+                    playback.set_override(rate);
+                }
+                // While giving way to a push there is nothing to scale: moot.
             }
             ArmCommand::FaultReset => match &self.life {
                 Life::Failed(_) => self.life = Life::Offline,

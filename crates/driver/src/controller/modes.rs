@@ -9,12 +9,14 @@ use canopen::cia402::cw;
 use canopen::cia402::master::{EnableError, EnableStep, Enabler};
 
 use super::homing::HomingRun;
+use super::playback::Playback;
+use super::push::{PushSettings, Yield, YieldStep, external_torque, pushed_joint};
 use super::receive::Measurements;
 use super::teach_speed::{Guarded, ToolSpeedGuard};
 use super::{Controller, ControllerOptions, Life, joints_from};
 use crate::drive_words::SW_FOLLOWING_ERROR;
 use crate::limits::{Demand, DemandMode, SetpointGuard};
-use crate::{DriveState, StopReason, TeachParams, TrackProgress, Trajectory};
+use crate::{DriveState, StopReason, TeachParams, TrackProgress, TrackPush};
 
 /// The running phase's modes. One lives inside the controller; the large variant is not
 /// boxed so that changing mode never allocates.
@@ -37,9 +39,14 @@ pub(super) enum Mode {
         enabled_until: Option<Duration>,
         hold: Option<Joints>,
     },
+    /// A trajectory played back at the speed override (see `playback`).
     Tracking {
-        trajectory: Trajectory,
-        index: usize,
+        playback: Playback,
+    },
+    /// A push took the arm off its trajectory: it gives way (gravity compensation with the
+    /// teach damping) until it rests, then holds; the track's request stays in effect.
+    Yielding {
+        y: Yield,
     },
     QuickStopped {
         reason: StopReason,
@@ -58,7 +65,10 @@ impl Mode {
     pub(super) fn powered(&self) -> bool {
         matches!(
             self,
-            Mode::Holding { .. } | Mode::Teaching { .. } | Mode::Tracking { .. }
+            Mode::Holding { .. }
+                | Mode::Teaching { .. }
+                | Mode::Tracking { .. }
+                | Mode::Yielding { .. }
         )
     }
 }
@@ -104,6 +114,7 @@ pub(super) struct Inputs<'a> {
     /// Controlword sent last cycle, per drive.
     controlword: [u16; MANFRED_DOF],
     last_position_demand: Option<Joints>,
+    push: &'a PushSettings,
 }
 
 impl Inputs<'_> {
@@ -231,20 +242,9 @@ impl Inputs<'_> {
                     Guarded::Resist(tau) => tau,
                     Guarded::Stop(reason) => return Step::stop(reason),
                 };
-                let smoothing = self.options.friction_smoothing;
-                let qd = m.velocity;
-                let friction = joints_from(|i| {
-                    params.friction_compensation * self.coulomb[i] * (qd[i] / smoothing).tanh()
-                });
-                let tau = self.gravity(&m.position) - params.damping.component_mul(&qd)
-                    + friction
-                    + resist;
-                Demand {
-                    mode: DemandMode::Torque,
-                    position: m.position,
-                    velocity: Joints::zeros(),
-                    torque: tau,
-                }
+                let mut demand = self.floating(params);
+                demand.torque += resist;
+                demand
             }
             (false, Some(q)) => self.position_demand(q, Joints::zeros()),
             (false, None) => {
@@ -256,27 +256,104 @@ impl Inputs<'_> {
         Step::all(cw::ENABLE_OPERATION, Some(demand))
     }
 
-    fn tracking(
-        &self,
-        trajectory: &Trajectory,
-        index: &mut usize,
-        track: &mut Option<TrackProgress>,
-    ) -> Step {
-        let points = trajectory.points();
-        let i = (*index).min(points.len().saturating_sub(1));
-        let point = points.get(i).copied();
-        if let Some(track) = track {
-            track.index = i;
+    /// Gravity compensation with `params`' damping and friction compensation: the arm
+    /// floats (teach) or gives way (a push during tracking).
+    fn floating(&self, params: &TeachParams) -> Demand {
+        let m = &self.m;
+        let smoothing = self.options.friction_smoothing;
+        let qd = m.velocity;
+        let friction = joints_from(|i| {
+            params.friction_compensation * self.coulomb[i] * (qd[i] / smoothing).tanh()
+        });
+        let tau = self.gravity(&m.position) - params.damping.component_mul(&qd) + friction;
+        Demand {
+            mode: DemandMode::Torque,
+            position: m.position,
+            velocity: Joints::zeros(),
+            torque: tau,
         }
-        *index = i + 1;
-        match point {
-            Some(p) => Step {
-                next: (*index >= points.len()).then_some(Mode::Holding { hold: p.position }),
-                ..Step::all(
-                    cw::ENABLE_OPERATION,
-                    Some(self.position_demand(p.position, p.velocity)),
-                )
-            },
+    }
+
+    /// Whether a push has lasted its `[push] time` by this cycle (the estimate is taken on
+    /// fresh measurements only, from the third setpoint on, when the one in force at the
+    /// measurement is known).
+    fn pushed(&self, playback: &mut Playback) -> bool {
+        let m = &self.m;
+        if !self.push.enabled || !m.fresh.iter().chain(&m.fresh2).all(|&f| f) {
+            return false;
+        }
+        let Some(qdd) = playback.measured_setpoint_acceleration() else {
+            return false;
+        };
+        let pushed_since = &mut playback.pushed_since;
+        let external = external_torque(
+            self.model,
+            m,
+            &qdd,
+            self.push,
+            self.options.friction_smoothing,
+        );
+        if pushed_joint(&external, self.push).is_some() {
+            let since = *pushed_since.get_or_insert(self.now);
+            self.now.saturating_sub(since) >= self.push.time
+        } else {
+            *pushed_since = None;
+            false
+        }
+    }
+
+    /// One cycle of giving way to a push; ends in hold, the track marked yielded.
+    fn yielding(&self, y: &mut Yield, track: &mut Option<TrackProgress>) -> Step {
+        match y.step(self.now, self.model, &self.m, self.push) {
+            YieldStep::Give => {
+                Step::all(cw::ENABLE_OPERATION, Some(self.floating(&self.push.params)))
+            }
+            YieldStep::Hold => {
+                if let Some(track) = track {
+                    track.push = TrackPush::Yielded;
+                }
+                let hold = self.m.position;
+                Step {
+                    next: Some(Mode::Holding { hold }),
+                    ..Step::all(
+                        cw::ENABLE_OPERATION,
+                        Some(self.position_demand(hold, Joints::zeros())),
+                    )
+                }
+            }
+            YieldStep::Stop(reason) => Step::stop(reason),
+        }
+    }
+
+    fn tracking(&self, playback: &mut Playback, track: &mut Option<TrackProgress>) -> Step {
+        if self.pushed(playback) {
+            if let Some(track) = track {
+                track.push = TrackPush::Yielding;
+            }
+            return Step {
+                next: Some(Mode::Yielding {
+                    y: Yield {
+                        since: self.now,
+                        rest_since: None,
+                    },
+                }),
+                ..Step::all(cw::ENABLE_OPERATION, Some(self.floating(&self.push.params)))
+            };
+        }
+        match playback.advance() {
+            Some(p) => {
+                if let Some(track) = track {
+                    track.index = p.index;
+                    track.rate = playback.rate();
+                }
+                Step {
+                    next: p.done.then_some(Mode::Holding { hold: p.position }),
+                    ..Step::all(
+                        cw::ENABLE_OPERATION,
+                        Some(self.position_demand(p.position, p.velocity)),
+                    )
+                }
+            }
             None => Step {
                 next: Some(Mode::Holding {
                     hold: self.last_position_demand.unwrap_or(self.m.position),
@@ -298,7 +375,10 @@ impl Controller {
         }
         let powered = mode.powered();
         let moving = powered || matches!(mode, Mode::Enabling { .. });
-        let floating = matches!(mode, Mode::Teaching { hold: None, .. });
+        let floating = matches!(
+            mode,
+            Mode::Teaching { hold: None, .. } | Mode::Yielding { .. }
+        );
         if let Some(r) = self.heartbeat.check(now) {
             self.raise(r);
         }
@@ -375,6 +455,7 @@ impl Controller {
             coulomb: &self.coulomb,
             controlword: self.controlword,
             last_position_demand: self.last_position_demand,
+            push: &self.push,
         };
         let Life::Running(mode) = &mut self.life else {
             return None;
@@ -390,9 +471,8 @@ impl Controller {
                 enabled_until,
                 hold,
             } => inputs.teaching(params, *enabled_until, hold, &mut self.tool_speed),
-            Mode::Tracking { trajectory, index } => {
-                inputs.tracking(trajectory, index, &mut self.state.track)
-            }
+            Mode::Tracking { playback } => inputs.tracking(playback, &mut self.state.track),
+            Mode::Yielding { y } => inputs.yielding(y, &mut self.state.track),
             Mode::Homing { run } => {
                 let step = inputs.homing(run);
                 if matches!(step.next, Some(Mode::Disabled)) {
