@@ -9,7 +9,7 @@
 
 use std::time::Duration;
 
-use arm_model::{ArmConfig, ArmModel, Joints};
+use arm_model::{ArmConfig, ArmModel};
 use arm_stack::ArmStack;
 use canopen::Clock;
 use driver::{Arm, Phase, wait_until};
@@ -34,14 +34,6 @@ fn the_hand_takes_hold_in_teach_mode_pulls_and_lets_go_on_hold() {
         .unwrap_or_else(|e| panic!("{e}"))
     };
 
-    let home = Joints::from_row_slice(&config.home);
-    let p0 = model.tool_position(&home);
-    let p1 = p0 + Vector3::new(0.08, 0.0, -0.05);
-    let demo = Demonstration::new(vec![0.0, 1.0], vec![p0, p1]).unwrap();
-    handle
-        .script_hand(HandScript::new(demo, HandStart::Teach))
-        .unwrap();
-
     arm.bring_up().unwrap();
     wait("bring-up", &|s| s.phase == Phase::Disabled);
     driver::home_if_needed(
@@ -52,7 +44,16 @@ fn the_hand_takes_hold_in_teach_mode_pulls_and_lets_go_on_hold() {
     )
     .unwrap();
     arm.enable().unwrap();
-    wait("enable", &|s| s.phase == Phase::Holding);
+    let held = wait("enable", &|s| s.phase == Phase::Holding);
+    // The demonstration starts where the homed arm holds the tool (homing leaves it off
+    // `home`): a hand that took hold elsewhere would yank the tool, and the teach mode's
+    // tool-speed guard would stop the arm.
+    let p0 = model.tool_position(&held.position);
+    let p1 = p0 + Vector3::new(0.08, 0.0, -0.05);
+    let demo = Demonstration::new(vec![0.0, 1.0], vec![p0, p1]).unwrap();
+    handle
+        .script_hand(HandScript::new(demo, HandStart::Teach))
+        .unwrap();
     std::thread::sleep(Duration::from_millis(200));
     assert_eq!(
         handle.hand_script(),

@@ -324,7 +324,7 @@ impl fmt::Display for StopReason {
             } => {
                 write!(
                     f,
-                    "tool speed {:.0} mm/s in teach mode, beyond the limit {:.0} mm/s",
+                    "tool speed {:.0} mm/s in hand guiding, beyond the limit {:.0} mm/s",
                     speed * 1e3,
                     limit * 1e3
                 )?;

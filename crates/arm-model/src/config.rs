@@ -119,7 +119,7 @@ pub struct SafetyConfig {
 impl Default for SafetyConfig {
     fn default() -> Self {
         SafetyConfig {
-            tool_speed_max: REDUCED_TOOL_SPEED,
+            tool_speed_max: 1.0,
         }
     }
 }
@@ -176,7 +176,9 @@ pub struct PushConfig {
     /// The longest the arm yields, s; then it holds where it is.
     #[serde(deserialize_with = "seconds")]
     pub max_time: Duration,
-    /// The tool's largest speed while yielding, m/s; faster quick-stops.
+    /// The tool's largest speed while yielding, m/s; faster quick-stops at once. Below it the
+    /// teach mode's graded guard of `[safety] tool_speed_max` (250 mm/s unless raised) acts
+    /// as in hand guiding: resisted above the limit, stopped well above it or for long.
     pub tool_speed_max: f64,
 }
 
@@ -189,7 +191,7 @@ impl Default for PushConfig {
             rest_speed: 0.02,
             rest_time: Duration::from_millis(300),
             max_time: Duration::from_secs(10),
-            tool_speed_max: 1.0,
+            tool_speed_max: REDUCED_TOOL_SPEED,
         }
     }
 }

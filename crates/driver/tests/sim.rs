@@ -625,9 +625,13 @@ fn a_yield_holds_after_its_longest_time_even_while_the_hand_still_pushes() {
     r.request(ArmCommand::Track(smooth_move(q0, amplitude, 4.0, r.period)));
     r.steps(250);
     let tool = r.tool();
-    // A hand that keeps pulling 50 mm away.
-    r.arm
-        .set_hand_target(HandTarget::Hold(tool + Vector3::new(0.0, 0.05, 0.0)));
+    // A hand that pushes 50 mm over half a second, still pushing when the yield's 0.1 s are
+    // over (a yank would be stopped by the tool-speed guard, as in hand guiding).
+    let _ = tool;
+    r.arm.set_hand_target(HandTarget::Push {
+        by: Vector3::new(0.0, 0.05, 0.0),
+        over: Duration::from_millis(500),
+    });
     r.run_until(100, "yielding", |r| {
         r.ctrl.state().track.unwrap().push == TrackPush::Yielding
     });
@@ -638,6 +642,30 @@ fn a_yield_holds_after_its_longest_time_even_while_the_hand_still_pushes() {
     assert_eq!(r.ctrl.state().track.unwrap().push, TrackPush::Yielded);
     let secs = n as f64 * r.period.as_secs_f64();
     assert!((0.09..=0.11).contains(&secs), "held after {secs} s");
+}
+
+#[test]
+fn a_yank_while_giving_way_is_stopped_by_the_hand_guiding_speed_limit() {
+    // Giving way to a push is hand guiding: the teach mode's tool-speed guard holds. A hand
+    // that jumps 50 mm away pulls the tool at about 400 mm/s, beyond 1.6 times the 250 mm/s
+    // limit but below the yield's own 1 m/s cap.
+    let mut r = Rig::new();
+    r.holding();
+    let q0 = r.ctrl.state().setpoint;
+    let amplitude = Joints::from_row_slice(&[0.3, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    r.request(ArmCommand::Track(smooth_move(q0, amplitude, 4.0, r.period)));
+    r.steps(250);
+    let tool = r.tool();
+    r.arm
+        .set_hand_target(HandTarget::Hold(tool + Vector3::new(0.0, 0.05, 0.0)));
+    r.run_until(300, "a stop", |r| r.phase() != Phase::Tracking);
+    match r.stop_reason() {
+        Some(StopReason::ToolSpeed { speed, limit, .. }) => {
+            assert!((limit - 0.25).abs() < 1e-12);
+            assert!(speed > 1.6 * limit && speed < 1.0, "{speed}");
+        }
+        other => panic!("{other:?}"),
+    }
 }
 
 #[test]

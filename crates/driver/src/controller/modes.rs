@@ -303,12 +303,26 @@ impl Inputs<'_> {
     }
 
     /// One cycle of giving way to a push; ends in hold, the track marked yielded.
-    fn yielding(&self, y: &mut Yield, track: &mut Option<TrackProgress>) -> Step {
+    /// Giving way to a push is hand guiding: the teach mode's tool-speed guard holds here too.
+    fn yielding(
+        &self,
+        y: &mut Yield,
+        track: &mut Option<TrackProgress>,
+        tool_speed: &mut ToolSpeedGuard,
+    ) -> Step {
+        let resist =
+            match tool_speed.check(self.now, self.model, &self.m.position, &self.m.velocity) {
+                Guarded::Resist(tau) => tau,
+                Guarded::Stop(reason) => return Step::stop(reason),
+            };
         match y.step(self.now, self.model, &self.m, self.push) {
             YieldStep::Give => {
-                Step::all(cw::ENABLE_OPERATION, Some(self.floating(&self.push.params)))
+                let mut demand = self.floating(&self.push.params);
+                demand.torque += resist;
+                Step::all(cw::ENABLE_OPERATION, Some(demand))
             }
             YieldStep::Hold => {
+                tool_speed.reset();
                 if let Some(track) = track {
                     track.push = TrackPush::Yielded;
                 }
@@ -471,8 +485,12 @@ impl Controller {
                 enabled_until,
                 hold,
             } => inputs.teaching(params, *enabled_until, hold, &mut self.tool_speed),
-            Mode::Tracking { playback } => inputs.tracking(playback, &mut self.state.track),
-            Mode::Yielding { y } => inputs.yielding(y, &mut self.state.track),
+            Mode::Tracking { playback } => {
+                // A yield starts with a clean record of the tool's speed.
+                self.tool_speed.reset();
+                inputs.tracking(playback, &mut self.state.track)
+            }
+            Mode::Yielding { y } => inputs.yielding(y, &mut self.state.track, &mut self.tool_speed),
             Mode::Homing { run } => {
                 let step = inputs.homing(run);
                 if matches!(step.next, Some(Mode::Disabled)) {

@@ -201,7 +201,7 @@ mod tests {
                 Guarded::Stop(r) => r.to_string(),
                 _ => String::new(),
             },
-            "tool speed 300 mm/s in teach mode, beyond the limit 250 mm/s for 0.50 s"
+            "tool speed 300 mm/s in hand guiding, beyond the limit 250 mm/s for 0.50 s"
         );
         // Dropping below the limit forgets the excess.
         let mut g = guard();
