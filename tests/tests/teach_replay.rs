@@ -46,12 +46,19 @@ fn teach_learn_and_replay_through_real_frames() {
     let (goal, _) = task.goal().expect("default.toml names its goal");
     let aoi = task.learning.as_ref().expect("a [learning] table").aoi;
 
-    // The scripted demonstration: from the tool at home, over the table's box, to the goal,
-    // in the XZ plane at home's y (a quadratic Bezier, DEMO_SECONDS long, 50 points/s).
+    // The scripted demonstration: from the tool where the homed arm holds it, over the
+    // table's box, to the goal, in the XZ plane at that y (a quadratic Bezier, DEMO_SECONDS
+    // long, 50 points/s). Homing (method 34) leaves each joint at its index mark plus the
+    // stop from the zero-search speed, v² / 2a: the hand takes hold there, not at `home`,
+    // or it would yank the tool and the teach mode's tool-speed guard would stop the arm.
     let config = arm_model::ArmConfig::load(e2e::arm_config_path()).unwrap();
     let model = arm_model::ArmModel::from_config(&config).unwrap();
-    let home = Joints::from_row_slice(&config.home);
-    let p0 = model.tool_position(&home);
+    let homed = Joints::from_iterator(config.joints.iter().zip(&config.home).map(|(j, &h)| {
+        j.homing.as_ref().map_or(h, |m| {
+            m.offset + m.zero_speed * m.zero_speed / (2.0 * m.acceleration)
+        })
+    }));
+    let p0 = model.tool_position(&homed);
     let p2 = nalgebra::Vector3::new(goal[0], p0.y, goal[1]);
     let p1 = nalgebra::Vector3::new(0.5 * (p0.x + p2.x), p0.y, p0.z.max(p2.z) + 0.05);
     let hand_csv = dir.path().join("hand.csv");
@@ -176,10 +183,10 @@ fn teach_learn_and_replay_through_real_frames() {
 
     // Another start: 2.5 cm off the demonstration's start (x + 2 cm, z - 1.5 cm).
     let held = master.arm.state();
-    let ik = ArmCoordinates::new(&model, &columns, &home).unwrap();
+    let ik = ArmCoordinates::new(&model, &columns, &homed).unwrap();
     let first = demo.first().to_vec();
     let other = [first[0] + 0.02, first[1] - 0.015];
-    let q_other = ik.from_space(&other, &home).unwrap();
+    let q_other = ik.from_space(&other, &homed).unwrap();
     let to_start = ok(joint_move(
         &held.setpoint,
         &q_other,
