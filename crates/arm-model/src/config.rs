@@ -119,7 +119,7 @@ pub struct SafetyConfig {
 impl Default for SafetyConfig {
     fn default() -> Self {
         SafetyConfig {
-            tool_speed_max: 1.0,
+            tool_speed_max: REDUCED_TOOL_SPEED,
         }
     }
 }
@@ -191,7 +191,7 @@ impl Default for PushConfig {
             rest_speed: 0.02,
             rest_time: Duration::from_millis(300),
             max_time: Duration::from_secs(10),
-            tool_speed_max: REDUCED_TOOL_SPEED,
+            tool_speed_max: 1.0,
         }
     }
 }
