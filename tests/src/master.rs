@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use arm_model::{ArmConfig, ArmModel, Joints};
 use canopen::SystemClock;
 use driver::{
-    Arm, ArmState, CanopenArm, ControllerOptions, Phase, Trajectory, TrajectoryPoint,
+    Arm, ArmState, CanopenArm, ControllerOptions, Phase, TrackPush, Trajectory, TrajectoryPoint,
     home_if_needed, wait_until,
 };
 
@@ -263,12 +263,23 @@ impl Master {
         let s = self.wait("the trajectory's end", timeout, |s| {
             matches!(s.phase, Phase::QuickStopped { .. })
                 || (s.phase != Phase::Tracking
-                    && s.track.is_some_and(|t| t.request == id && t.done()))
+                    && s.track.is_some_and(|t| {
+                        t.request == id && (t.done() || t.push == TrackPush::Yielded)
+                    }))
                 || s.last_refusal.is_some_and(|r| r.request == id)
         })?;
         match s.phase {
             Phase::QuickStopped { reason } => {
                 Err(arm_err(format!("stopped while tracking: {reason}")))
+            }
+            _ if s
+                .track
+                .is_some_and(|t| t.request == id && t.push == TrackPush::Yielded && !t.done()) =>
+            {
+                Err(arm_err(format!(
+                    "the track ended yielding to a push at setpoint {:?} (the external-torque estimate of [push])",
+                    s.track.map(|t| (t.index, t.len))
+                )))
             }
             _ if s.track.is_none_or(|t| t.request != id) => Err(arm_err(format!(
                 "the trajectory was not taken: {:?}",
