@@ -128,11 +128,7 @@ impl OrientationModel {
         match task.replay.orientation {
             ToolOrientation::Hold => Ok(None),
             ToolOrientation::Demonstrated => {
-                let weights = match &task.learning {
-                    Some(l) => l.weights(task.demonstrations.len()),
-                    None => vec![1.0; task.demonstrations.len()],
-                };
-                OrientationModel::weighted(&task.demonstrations, &weights)?
+                OrientationModel::weighted(&task.demonstrations, &task.demonstration_weights())?
                     .map(Some)
                     .ok_or_else(|| task.orientation_error(Problem::NoOrientationToFollow))
             }

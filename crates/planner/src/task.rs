@@ -240,6 +240,16 @@ impl Task {
         raw.check(&at, base, containment)
     }
 
+    /// The weight of each of the task's demonstrations, in their order
+    /// ([`LearningParams::weights`]; all 1 without a `[learning]` table).
+    pub fn demonstration_weights(&self) -> Vec<f64> {
+        let n = self.demonstrations.len();
+        match &self.learning {
+            Some(l) => l.weights(n),
+            None => vec![1.0; n],
+        }
+    }
+
     /// The goal: the task's `goal`, or else the mean of the demonstrations' last points,
     /// weighted by their [`LearningParams::weights`] (a retaught goal moves with the new
     /// demonstrations).
@@ -250,10 +260,7 @@ impl Task {
         if self.demonstrations.is_empty() {
             return None;
         }
-        let weights = match &self.learning {
-            Some(l) => l.weights(self.demonstrations.len()),
-            None => vec![1.0; self.demonstrations.len()],
-        };
+        let weights = self.demonstration_weights();
         let n = self.space.ndim();
         let mut mean = vec![0.0; n];
         let mut total = 0.0;
