@@ -359,6 +359,12 @@ impl Simulator {
             *lock = self.config.brakes && !powered;
         }
         let h = dt.as_secs_f64();
+        for (d, f) in self.drives.iter_mut().zip(&self.faults) {
+            // A dead node's dictionary stands still, its last reading with it.
+            if !f.dead {
+                d.integrate_torque(h);
+            }
+        }
         self.tau_ext = Joints::zeros();
         if self.hand.is_engaged() {
             let q = *self.plant.q();

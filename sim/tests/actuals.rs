@@ -41,7 +41,7 @@ fn check(rig: &Rig, when: &str) {
         );
         assert_eq!(
             od.get::<i16>(obj::TORQUE_ACTUAL),
-            Ok(s.torque_to_drive(d.torque())),
+            Ok(s.torque_to_drive(d.torque_actual())),
             "{at}"
         );
         assert_eq!(od.get::<u16>(obj::ERROR_CODE), Ok(d.error_code()), "{at}");

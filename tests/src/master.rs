@@ -277,8 +277,10 @@ impl Master {
                 .is_some_and(|t| t.request == id && t.push == TrackPush::Yielded && !t.done()) =>
             {
                 Err(arm_err(format!(
-                    "the track ended yielding to a push at setpoint {:?} (the external-torque estimate of [push])",
-                    s.track.map(|t| (t.index, t.len))
+                    "the track ended yielding to a push at setpoint {:?} (the external-torque \
+                     estimate of [push] lasted at {:.0} % of its threshold)",
+                    s.track.map(|t| (t.index, t.len)),
+                    s.track.map_or(0.0, |t| t.push_estimate_peak) * 1e2
                 )))
             }
             _ if s.track.is_none_or(|t| t.request != id) => Err(arm_err(format!(

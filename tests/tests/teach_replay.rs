@@ -79,13 +79,7 @@ fn teach_learn_and_replay_through_real_frames() {
         &["--hand".into(), hand, "--hand-start".into(), "teach".into()],
         Duration::from_secs(30),
     ));
-    // The yield to a push is off here: this test is about teach, learning and replay through
-    // real frames, and over vcan in the emulated guest the external-torque estimate the yield
-    // rests on fires during the replay without any push (found 2026-12-24; the estimate
-    // aligns setpoints and measurements for the in-process latency). The push is tested on
-    // the in-process bus (`crates/planner/tests/push.rs`, `crates/driver/tests/sim.rs`).
-    let mut master_config = config.clone();
-    master_config.push.enabled = false;
+    let master_config = config.clone();
     let master = ok(Master::start_with(
         master_config,
         e2e::master::Watchdogs::TOLERANT,
@@ -229,6 +223,9 @@ fn teach_learn_and_replay_through_real_frames() {
     let states = log.finish();
     let end = master.arm.state();
     assert_eq!(end.phase, Phase::Holding, "holding at the goal");
+    // The push yield is on: how close the replay's own dynamics, over these frames and this
+    // machine's timing, came to being taken for a push (1 = a push).
+    let push_peak = end.track.map_or(0.0, |t| t.push_estimate_peak);
     drop(master);
     ok(sim.stop(Duration::from_secs(20)));
 
@@ -260,7 +257,8 @@ fn teach_learn_and_replay_through_real_frames() {
     println!(
         "replay on {}: {:.2} s from {:.1} mm off the demonstration's start; end error {:.2} mm \
          (limit 5 mm); distance to the demonstration max {:.1} mm (aoi {:.0} mm), median {:.1} mm; \
-         tracking error mm: {tracking}",
+         tracking error mm: {tracking}; the external-torque estimate peaked at {:.0} % of the \
+         push threshold",
         vcan::place(),
         duration.as_secs_f64(),
         planner::path::distance(&start, &first) * 1e3,
@@ -268,6 +266,12 @@ fn teach_learn_and_replay_through_real_frames() {
         to_demo.max * 1e3,
         aoi * 1e3,
         to_demo.median * 1e3,
+        push_peak * 1e2,
+    );
+    assert!(
+        push_peak > 0.0 && push_peak < 0.5,
+        "the external-torque estimate peaked at {:.0} % of the push threshold",
+        push_peak * 1e2
     );
     assert!(end_error < 0.005, "end error {:.2} mm", end_error * 1e3);
     assert!(

@@ -465,6 +465,11 @@ pub struct TrackProgress {
     /// Whether a person pushed the tool off the trajectory (the driver's yield, see
     /// [`TrackPush`]).
     pub push: TrackPush,
+    /// The largest external-torque estimate of this track so far, as a fraction of its
+    /// joint's push threshold (`[push] torque`): 1 is a push (once it lasts `[push] time`).
+    /// How close the trajectory's own dynamics, and the bus's timing, came to being taken
+    /// for one; 0 where nothing estimates it (the push yield off, or an arm without one).
+    pub push_estimate_peak: f64,
 }
 
 /// A push during tracking. While [`TrackPush::Yielding`] the phase stays
@@ -492,6 +497,7 @@ impl TrackProgress {
             len,
             rate: 1.0,
             push: TrackPush::None,
+            push_estimate_peak: 0.0,
         }
     }
 

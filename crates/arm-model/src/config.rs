@@ -152,9 +152,13 @@ impl PayloadConfig {
 /// is a unit slip (mm for m), not a tool.
 pub const PAYLOAD_COM_MAX: f64 = 1.0;
 
+/// Most control cycles `[push] time` may span (0.25 s at the shipped 250 Hz): the driver
+/// keeps that many estimates in a fixed ring, and a person's push is told well within it.
+pub const PUSH_TIME_MAX_CYCLES: usize = 62;
+
 /// When a tracking arm yields to a push (`[push]`): the driver estimates each joint's
-/// external torque (the measured torque minus the arm model's inverse dynamics along the
-/// setpoints and the modelled friction) and, when one stays above its `torque` for `time`,
+/// external torque (a momentum observer: the measured torque against the arm model's
+/// dynamics and the modelled friction) and, when one stays above its `torque` for `time`,
 /// stops streaming, lets the arm give way under gravity compensation with the teach
 /// damping, and ends the track once the arm has rested (every joint slower than
 /// `rest_speed` for `rest_time`) or after `max_time`, holding where it was left.
@@ -187,7 +191,7 @@ impl Default for PushConfig {
         PushConfig {
             enabled: true,
             torque: vec![12.0, 12.0, 8.0, 2.5, 2.5, 2.5],
-            time: Duration::from_millis(20),
+            time: Duration::from_millis(50),
             rest_speed: 0.02,
             rest_time: Duration::from_millis(300),
             max_time: Duration::from_secs(10),
@@ -613,6 +617,17 @@ impl ArmConfig {
                     "must be a positive time in s".to_owned(),
                 ));
             }
+        }
+        let cycles = p.time.as_secs_f64() * self.bus.cycle_rate;
+        if cycles > PUSH_TIME_MAX_CYCLES as f64 {
+            return Err(doc.invalid(
+                &[F("push"), F("time")],
+                format!(
+                    "{} s is {cycles:.0} control cycles at {} Hz; at most {PUSH_TIME_MAX_CYCLES}",
+                    p.time.as_secs_f64(),
+                    self.bus.cycle_rate
+                ),
+            ));
         }
 
         // Teach and recorder.

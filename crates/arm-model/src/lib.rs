@@ -26,8 +26,8 @@ mod model;
 pub mod scale;
 
 pub use config::{
-    ArmConfig, ConfigError, JointConfig, PAYLOAD_COM_MAX, PayloadConfig, PushConfig,
-    REDUCED_TOOL_SPEED, SafetyConfig,
+    ArmConfig, ConfigError, JointConfig, PAYLOAD_COM_MAX, PUSH_TIME_MAX_CYCLES, PayloadConfig,
+    PushConfig, REDUCED_TOOL_SPEED, SafetyConfig,
 };
 pub use coordinates::{
     ArmCoordinates, ArmCoordinatesError, ORIENTATION_COLUMNS, Orientation, recorded_columns,

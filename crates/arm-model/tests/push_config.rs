@@ -31,6 +31,7 @@ fn the_shipped_push_table_is_read_and_an_absent_one_is_the_default() {
     assert!(c.push.enabled);
     assert_eq!(c.push.torque, vec![12.0, 12.0, 8.0, 2.5, 2.5, 2.5]);
     assert_eq!(c.push.rest_time, Duration::from_millis(300));
+    assert_eq!(c.push.time, Duration::from_millis(50));
     let start = text.find("[push]").unwrap();
     let end = start + text[start..].find("[[joints]]").unwrap();
     let without = format!("{}{}", &text[..start], &text[end..]);
@@ -53,6 +54,8 @@ fn bad_push_values_name_the_line_and_field() {
         ),
         ("rest_speed = 0.02", "rest_speed = 0.0", "push.rest_speed"),
         ("max_time = 10.0", "max_time = 0.0", "push.max_time"),
+        // 0.5 s is 125 control cycles at 250 Hz: beyond the driver's ring of estimates.
+        ("time = 0.05 ", "time = 0.5 ", "push.time"),
         (
             "tool_speed_max = 1.0 #",
             "tool_speed_max = -1.0 #",

@@ -63,9 +63,14 @@ const HOME: [f64; 6] = [0.0, -1.2, 1.5, -1.9, -1.57, 0.3];
 type Rig = support::Rig<ScriptedArm>;
 
 impl Rig {
-    /// The controller and six scripted drives at [`HOME`].
+    /// The controller and six scripted drives at [`HOME`]. The yield to a push is off: the
+    /// scripted drives follow each setpoint at once, with no dynamics behind their torque, so
+    /// the external-torque estimate would read a ramp's start as a blow (the push is tested
+    /// on the simulated arm, `tests/sim.rs`).
     fn new() -> Rig {
-        Rig::build(config(), |_, _, period| ScriptedArm::new(HOME, period))
+        let mut config = config();
+        config.push.enabled = false;
+        Rig::build(config, |_, _, period| ScriptedArm::new(HOME, period))
     }
 }
 

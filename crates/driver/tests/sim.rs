@@ -647,9 +647,10 @@ fn a_yield_holds_after_its_longest_time_even_while_the_hand_still_pushes() {
 #[test]
 fn a_yank_while_giving_way_is_stopped_by_the_hand_guiding_speed_limit() {
     // Giving way to a push is hand guiding: the teach mode's tool-speed guard holds. A hand
-    // that jumps 50 mm away pulls the tool at about 400 mm/s, beyond 1.6 times the 250 mm/s
-    // limit but below the yield's own 1 m/s cap.
+    // that jumps 80 mm away pulls the tool faster than 1.6 times the 250 mm/s limit but
+    // below the yield's own 1 m/s cap (a 50 mm jump reached 389 mm/s, just short).
     let mut r = Rig::new();
+
     r.holding();
     let q0 = r.ctrl.state().setpoint;
     let amplitude = Joints::from_row_slice(&[0.3, 0.0, 0.0, 0.0, 0.0, 0.0]);
@@ -657,14 +658,26 @@ fn a_yank_while_giving_way_is_stopped_by_the_hand_guiding_speed_limit() {
     r.steps(250);
     let tool = r.tool();
     r.arm
-        .set_hand_target(HandTarget::Hold(tool + Vector3::new(0.0, 0.05, 0.0)));
-    r.run_until(300, "a stop", |r| r.phase() != Phase::Tracking);
+        .set_hand_target(HandTarget::Hold(tool + Vector3::new(0.0, 0.08, 0.0)));
+    let mut fastest: f64 = 0.0;
+    let mut last = r.tool();
+    for _ in 0..300 {
+        r.step();
+        fastest = fastest.max((r.tool() - last).norm() / r.period.as_secs_f64());
+        last = r.tool();
+        if r.phase() != Phase::Tracking {
+            break;
+        }
+    }
     match r.stop_reason() {
         Some(StopReason::ToolSpeed { speed, limit, .. }) => {
             assert!((limit - 0.25).abs() < 1e-12);
             assert!(speed > 1.6 * limit && speed < 1.0, "{speed}");
         }
-        other => panic!("{other:?}"),
+        other => panic!(
+            "{other:?}: {:?}, the tool at most {fastest:.3} m/s",
+            r.ctrl.state().track
+        ),
     }
 }
 

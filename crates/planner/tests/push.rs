@@ -47,6 +47,62 @@ struct Inner {
     pushed: Option<(Duration, Vector3<f64>)>,
     /// Speed overrides to send (sim time, rate), the earliest first, each once the arm tracks.
     overrides: Vec<(Duration, f64)>,
+    /// Timing as in the emulated vcan guest, or lockstep (`None`).
+    timing: Option<GuestTiming>,
+}
+
+/// The timing the vcan suite's QEMU guest gives the loop (tests/vcan), on simulated time.
+/// There the SYNC period is off its 4 ms by a median 0.08 ms, p99 1-2 ms, at most 2.4 ms
+/// (the bus test's figures), and `marcha sim` overran its loop about 3 times a second. Here:
+/// each cycle starts off its 4 ms by up to `small` either way, and with `big_chance` by up
+/// to `big`; each frame takes `latency` to reach the other end; the simulated arm handles its
+/// frames when it gets to run (it ticks every `tick`, and with `stall_chance` a cycle has it
+/// descheduled for up to `stall`); its physics runs at 500 Hz, as in the suite.
+#[derive(Debug, Clone, Copy)]
+struct GuestTiming {
+    seed: u64,
+    small: Duration,
+    big: Duration,
+    big_chance: f64,
+    latency: Duration,
+    tick: Duration,
+    stall: Duration,
+    stall_chance: f64,
+}
+
+impl GuestTiming {
+    fn qemu() -> GuestTiming {
+        GuestTiming {
+            seed: 0x9e37_79b9_7f4a_7c15,
+            small: Duration::from_micros(200),
+            big: Duration::from_micros(2400),
+            big_chance: 0.03,
+            latency: Duration::from_micros(300),
+            tick: Duration::from_micros(250),
+            stall: Duration::from_micros(3000),
+            stall_chance: 0.02,
+        }
+    }
+
+    /// The guest on a loaded host (other builds on its two cores): the simulated arm is
+    /// descheduled in one cycle of ten, for up to 12 ms, and a late cycle up to 6 ms off.
+    fn loaded_qemu() -> GuestTiming {
+        GuestTiming {
+            big: Duration::from_micros(6000),
+            big_chance: 0.05,
+            stall: Duration::from_micros(12_000),
+            stall_chance: 0.1,
+            ..GuestTiming::qemu()
+        }
+    }
+
+    /// A uniform draw in [0, 1) (xorshift64*).
+    fn draw(&mut self) -> f64 {
+        self.seed ^= self.seed >> 12;
+        self.seed ^= self.seed << 25;
+        self.seed ^= self.seed >> 27;
+        (self.seed.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+    }
 }
 
 struct Lockstep(Mutex<Inner>);
@@ -61,12 +117,19 @@ impl Arm for Lockstep {
 }
 
 impl Lockstep {
-    fn new(config: &ArmConfig) -> Lockstep {
+    fn with_timing(config: &ArmConfig, timing: Option<GuestTiming>) -> Lockstep {
         let model = ArmModel::from_config(config).unwrap();
         let ctrl = Controller::new(config, model.clone(), ControllerOptions::default()).unwrap();
-        let sim = Simulator::new(SimConfig::from_arm(config, &model).unwrap(), &model).unwrap();
+        let mut sim_config = SimConfig::from_arm(config, &model).unwrap();
+        if timing.is_some() {
+            sim_config.physics_period = Duration::from_millis(2);
+        }
+        let sim = Simulator::new(sim_config, &model).unwrap();
         let clock = SimClock::new();
         let bus = InProcessBus::new(clock.clone());
+        if let Some(t) = timing {
+            bus.set_latency(t.latency);
+        }
         Lockstep(Mutex::new(Inner {
             ctrl,
             sim,
@@ -77,6 +140,7 @@ impl Lockstep {
             push_at: None,
             pushed: None,
             overrides: Vec::new(),
+            timing,
         }))
     }
 
@@ -85,9 +149,37 @@ impl Lockstep {
         let i = &mut *g;
         let now = i.clock.now();
         i.ctrl.cycle(&mut i.master, now);
-        i.sim.step(&mut i.drives, now).unwrap();
         let period = i.ctrl.period();
-        i.clock.advance(period);
+        match &mut i.timing {
+            None => {
+                i.sim.step(&mut i.drives, now).unwrap();
+                i.clock.advance(period);
+            }
+            Some(t) => {
+                // The next cycle starts off its 4 ms by up to `jitter` either way; meanwhile
+                // the simulated arm runs every `tick`, but not while it is descheduled.
+                let most = if t.draw() < t.big_chance {
+                    t.big
+                } else {
+                    t.small
+                };
+                let off = (2.0 * t.draw() - 1.0) * most.as_secs_f64();
+                let next = now + Duration::from_secs_f64((period.as_secs_f64() + off).max(0.0005));
+                let stalled_until = if t.draw() < t.stall_chance {
+                    now + t.stall.mul_f64(t.draw())
+                } else {
+                    now
+                };
+                let tick = t.tick;
+                while i.clock.now() + tick <= next {
+                    i.clock.advance(tick);
+                    if i.clock.now() >= stalled_until {
+                        i.sim.step(&mut i.drives, i.clock.now()).unwrap();
+                    }
+                }
+                i.clock.advance(next - i.clock.now());
+            }
+        }
         let s = *i.ctrl.state();
         if let Some((at, by)) = i.push_at
             && now >= at
@@ -228,8 +320,19 @@ fn replay_on_sim(
     overrides: &[(Duration, f64)],
     reactive: bool,
 ) -> Outcome {
+    replay_timed(config, push_after, overrides, reactive, None)
+}
+
+/// As [`replay_on_sim`], with the loop's timing `timing` (lockstep when `None`).
+fn replay_timed(
+    config: &ArmConfig,
+    push_after: Option<(f64, Option<Vector3<f64>>)>,
+    overrides: &[(Duration, f64)],
+    reactive: bool,
+    timing: Option<GuestTiming>,
+) -> Outcome {
     let model = ArmModel::from_config(config).unwrap();
-    let arm = Lockstep::new(config);
+    let arm = Lockstep::with_timing(config, timing);
     arm.request(ArmCommand::BringUp).unwrap();
     arm.run_until(500, "bring-up", |s| s.phase == Phase::Disabled);
     // The shipped arm's incremental joints home first.
@@ -293,6 +396,14 @@ fn replay_on_sim(
         demo,
         aoi: task.learning.as_ref().unwrap().aoi,
     }
+}
+
+/// The largest external-torque estimate published, as a fraction of its threshold.
+fn estimate_peak(history: &[ArmState]) -> f64 {
+    history
+        .iter()
+        .filter_map(|s| s.track.map(|t| t.push_estimate_peak))
+        .fold(0.0, f64::max)
 }
 
 fn quick_stops(history: &[ArmState]) -> Vec<StopReason> {
@@ -402,6 +513,13 @@ fn a_replay_at_half_override_takes_twice_as_long() {
     let config = config();
     let full = replay_on_sim(&config, None, &[], true);
     let half = replay_on_sim(&config, None, &[(Duration::ZERO, 0.5)], true);
+    // On the in-process bus, in lockstep, the estimate stays far below a push.
+    let peak = estimate_peak(&full.history);
+    println!(
+        "lockstep: the external torque estimate peaked at {:.0} % of its threshold",
+        peak * 1e2
+    );
+    assert!(peak > 0.0 && peak < 0.5, "{peak}");
     let (full, half) = (full.result.unwrap(), half.result.unwrap());
     let ratio = half.duration.as_secs_f64() / full.duration.as_secs_f64();
     println!(
@@ -457,4 +575,79 @@ fn a_pause_stops_the_arm_on_its_path_and_the_resume_reaches_the_goal() {
         "the pause took time: {:?}",
         report.duration
     );
+}
+
+#[test]
+fn under_the_emulated_guests_timing_a_replay_is_not_taken_for_a_push() {
+    let config = config();
+    let o = replay_timed(&config, None, &[], true, Some(GuestTiming::qemu()));
+    let report = o.result.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(quick_stops(&o.history), vec![], "no quick stop");
+    let miss = (o.final_tool.x - o.goal[0]).hypot(o.final_tool.z - o.goal[1]);
+    let peak = estimate_peak(&o.history);
+    println!(
+        "guest timing: {} re-plan(s), goal missed by {:.2} mm, replay {:?}; the external \
+         torque estimate peaked at {:.0} % of its threshold",
+        report.replans.len(),
+        miss * 1e3,
+        report.duration,
+        peak * 1e2
+    );
+    assert!(
+        report.replans.is_empty(),
+        "{} re-plans",
+        report.replans.len()
+    );
+    // The highest estimate that lasted `[push] time`: measured 3 %. (The first version of
+    // the estimate, inverse dynamics with the setpoints' acceleration, re-planned 3 times
+    // here without a push.)
+    assert!(peak > 0.0 && peak < 0.5, "{peak}");
+    assert!(miss < 1e-3, "the tool ends {miss} m from the goal");
+}
+
+#[test]
+fn on_a_loaded_emulated_guest_a_replay_is_not_taken_for_a_push() {
+    let config = config();
+    let o = replay_timed(&config, None, &[], true, Some(GuestTiming::loaded_qemu()));
+    let report = o.result.unwrap_or_else(|e| panic!("{e}"));
+    let peak = estimate_peak(&o.history);
+    println!(
+        "loaded guest timing: {} re-plan(s), quick stops {:?}; the external torque estimate \
+         peaked at {:.0} % of its threshold",
+        report.replans.len(),
+        quick_stops(&o.history),
+        peak * 1e2
+    );
+    assert!(
+        report.replans.is_empty(),
+        "{} re-plans",
+        report.replans.len()
+    );
+    // Measured: 34 % (199 % with the observer integrating over every interval however
+    // mistimed, and 20 ms for `[push] time`).
+    assert!(peak < 0.7, "{peak}");
+}
+
+#[test]
+fn under_the_emulated_guests_timing_a_push_is_still_given_way_to() {
+    let config = config();
+    let o = replay_timed(
+        &config,
+        Some((0.3, None)),
+        &[],
+        true,
+        Some(GuestTiming::qemu()),
+    );
+    let report = o.result.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(quick_stops(&o.history), vec![], "no quick stop");
+    let miss = (o.final_tool.x - o.goal[0]).hypot(o.final_tool.z - o.goal[1]);
+    println!(
+        "guest timing, pushed: {} re-plan(s), pushed by {:.1} mm, goal missed by {:.2} mm",
+        report.replans.len(),
+        report.replans.first().map_or(0.0, |r| r.pushed_by) * 1e3,
+        miss * 1e3,
+    );
+    assert!(!report.replans.is_empty(), "no re-plan");
+    assert!(report.replans[0].pushed_by > 0.03);
+    assert!(miss < 1e-3, "the tool ends {miss} m from the goal");
 }

@@ -249,6 +249,11 @@ pub struct Drive {
     integral: f64,
     limit_active: bool,
     torque: f64,
+    /// The motor torque integrated since the last SYNC, N m s, over `torque_span` s: 0x6077
+    /// reports its mean, as a drive's filtered current measurement does (a single substep's
+    /// torque would alias the position loop's ripple between two SYNCs).
+    torque_sum: f64,
+    torque_span: f64,
     demand: f64,
     last_control: Option<Duration>,
     /// What the dictionary holds in [`ACTUAL_ENTRIES`], as last written; `None` when it may
@@ -313,6 +318,8 @@ impl Drive {
             integral: 0.0,
             limit_active: false,
             torque: 0.0,
+            torque_sum: 0.0,
+            torque_span: 0.0,
             demand: config.start[joint],
             last_control: None,
             written: None,
@@ -349,6 +356,23 @@ impl Drive {
     pub fn torque(&self) -> f64 {
         self.torque
     }
+    /// Counts the last substep's motor torque, applied for `h` s, into the mean 0x6077
+    /// reports at the next SYNC.
+    pub fn integrate_torque(&mut self, h: f64) {
+        self.torque_sum += self.torque * h;
+        self.torque_span += h;
+    }
+
+    /// The motor torque's mean since the last SYNC (the last substep's before any), N m:
+    /// what 0x6077 reports.
+    pub fn torque_actual(&self) -> f64 {
+        if self.torque_span > 0.0 {
+            self.torque_sum / self.torque_span
+        } else {
+            self.torque
+        }
+    }
+
     /// Position demand of the last substep, rad.
     pub fn demand(&self) -> f64 {
         self.demand
@@ -465,6 +489,11 @@ impl Drive {
                     if *from == NmtState::Operational && *to != NmtState::Operational =>
                 {
                     lost.get_or_insert(EMCY_COMMUNICATION);
+                }
+                // The TPDOs of this SYNC have been sampled: the torque's mean starts anew.
+                NodeEvent::Sync { .. } => {
+                    self.torque_sum = 0.0;
+                    self.torque_span = 0.0;
                 }
                 NodeEvent::HeartbeatLost { .. } => lost = Some(emcy::code::HEARTBEAT),
                 NodeEvent::ResetApplication => self.reset_application(now, m),
@@ -1071,7 +1100,7 @@ impl Drive {
         let new = Actuals {
             position: m.increments,
             velocity: m.velocity_increments,
-            torque: s.torque_to_drive(self.torque),
+            torque: s.torque_to_drive(self.torque_actual()),
             demand,
             following_error: demand.saturating_sub(m.increments),
             error_code: self.psm.error_code(),

@@ -10,7 +10,7 @@ use canopen::cia402::master::{EnableError, EnableStep, Enabler};
 
 use super::homing::HomingRun;
 use super::playback::Playback;
-use super::push::{PushSettings, Yield, YieldStep, external_torque, pushed_joint};
+use super::push::{PushSettings, Yield, YieldStep, push_ratio};
 use super::receive::Measurements;
 use super::teach_speed::{Guarded, ToolSpeedGuard};
 use super::{Controller, ControllerOptions, Life, joints_from};
@@ -274,32 +274,27 @@ impl Inputs<'_> {
         }
     }
 
-    /// Whether a push has lasted its `[push] time` by this cycle (the estimate is taken on
-    /// fresh measurements only, from the third setpoint on, when the one in force at the
-    /// measurement is known).
-    fn pushed(&self, playback: &mut Playback) -> bool {
-        let m = &self.m;
-        if !self.push.enabled || !m.fresh.iter().chain(&m.fresh2).all(|&f| f) {
+    /// Whether a push has lasted its `[push] time` by this cycle: the momentum observer's
+    /// estimate, taken on fresh measurements, above a joint's threshold for all of that time.
+    /// The highest such sustained estimate goes into the track's progress.
+    fn pushed(&self, playback: &mut Playback, track: &mut Option<TrackProgress>) -> bool {
+        if !self.push.enabled {
             return false;
         }
-        let Some(qdd) = playback.measured_setpoint_acceleration() else {
+        let Some(external) = playback
+            .observer
+            .update(self.now, self.model, &self.m, self.push)
+        else {
             return false;
         };
-        let pushed_since = &mut playback.pushed_since;
-        let external = external_torque(
-            self.model,
-            m,
-            &qdd,
-            self.push,
-            self.options.friction_smoothing,
-        );
-        if pushed_joint(&external, self.push).is_some() {
-            let since = *pushed_since.get_or_insert(self.now);
-            self.now.saturating_sub(since) >= self.push.time
-        } else {
-            *pushed_since = None;
-            false
+        let ratio = push_ratio(&external, self.push);
+        let Some(sustained) = playback.sustained.update(self.now, ratio, self.push.time) else {
+            return false;
+        };
+        if let Some(track) = track {
+            track.push_estimate_peak = track.push_estimate_peak.max(sustained);
         }
+        sustained > 1.0
     }
 
     /// One cycle of giving way to a push; ends in hold, the track marked yielded.
@@ -340,7 +335,7 @@ impl Inputs<'_> {
     }
 
     fn tracking(&self, playback: &mut Playback, track: &mut Option<TrackProgress>) -> Step {
-        if self.pushed(playback) {
+        if self.pushed(playback, track) {
             if let Some(track) = track {
                 track.push = TrackPush::Yielding;
             }

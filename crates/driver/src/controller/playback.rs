@@ -5,10 +5,9 @@
 //! ramp is bounded: its own share of a joint's acceleration, `rate_dot * v`, stays within
 //! half the joint's `acceleration_max` at the trajectory's peak speed of that joint.
 
-use std::time::Duration;
-
 use arm_model::{Joints, MANFRED_DOF};
 
+use super::push::{MomentumObserver, Sustained};
 use crate::Trajectory;
 
 /// The fastest the rate changes, per second (a pause from full speed in 0.25 s at most).
@@ -27,12 +26,10 @@ pub(super) struct Playback {
     target: f64,
     /// The largest rate change per cycle.
     slew: f64,
-    /// The velocity setpoints sent, newest first, and how many (up to 3).
-    sent_velocity: [Joints; 3],
-    sent: usize,
-    /// Since when the external torque estimate has been above a joint's `[push]`
-    /// threshold, while it is.
-    pub(super) pushed_since: Option<Duration>,
+    /// The external torque estimate a push is told by.
+    pub(super) observer: MomentumObserver,
+    /// The estimate over the last `[push] time`.
+    pub(super) sustained: Sustained,
 }
 
 /// One cycle's setpoint.
@@ -50,7 +47,8 @@ impl Playback {
     /// A playback of `trajectory` at rate 1, its ramps bounded by each joint's
     /// `acceleration_max` (rad/s²).
     pub(super) fn new(trajectory: Trajectory, acceleration_max: &Joints) -> Playback {
-        let dt = trajectory.period().as_secs_f64();
+        let period = trajectory.period();
+        let dt = period.as_secs_f64();
         let mut peak = Joints::zeros();
         for p in trajectory.points() {
             peak = peak.zip_map(&p.velocity, |a, v| a.max(v.abs()));
@@ -66,9 +64,8 @@ impl Playback {
             rate: 1.0,
             target: 1.0,
             slew: per_second * dt,
-            sent_velocity: [Joints::zeros(); 3],
-            sent: 0,
-            pushed_since: None,
+            observer: MomentumObserver::new(period),
+            sustained: Sustained::default(),
         }
     }
 
@@ -95,8 +92,6 @@ impl Playback {
         let done = i == last;
         self.rate += (self.target - self.rate).clamp(-self.slew, self.slew);
         self.time = (self.time + self.rate).min(last as f64);
-        self.sent_velocity = [velocity, self.sent_velocity[0], self.sent_velocity[1]];
-        self.sent = (self.sent + 1).min(3);
         Some(Sample {
             index: i,
             position,
@@ -104,18 +99,12 @@ impl Playback {
             done,
         })
     }
-
-    /// The setpoints' acceleration where the measurement drained now was sampled (the
-    /// velocity setpoints sent two and three cycles back), once three have been sent.
-    pub(super) fn measured_setpoint_acceleration(&self) -> Option<Joints> {
-        (self.sent >= 3).then(|| {
-            (self.sent_velocity[1] - self.sent_velocity[2]) / self.trajectory.period().as_secs_f64()
-        })
-    }
 }
 
 #[cfg(test)]
 mod tests {
+    use std::time::Duration;
+
     use super::*;
     use crate::TrajectoryPoint;
 
