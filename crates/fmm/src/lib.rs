@@ -23,6 +23,7 @@
 
 #![warn(missing_docs)]
 
+mod blocks;
 mod edt;
 mod error;
 pub mod grid;
@@ -115,6 +116,17 @@ pub enum Solver {
     /// 200^3 speed 1: 468 / 3482 / 5733. Second order sweep / Fast Marching: 144 / 1132,
     /// 244 / 1792, 592 / 5748 (1.20x, 1.22x and 1.26x the first-order sweep).
     Sweep,
+    /// Block sweeping (see `blocks.rs`): the grid cut into blocks of about 512 cells (8^3
+    /// in 3-D), taken from a priority queue in the order the wave reaches them, each swept
+    /// like [`Solver::Sweep`] until none of its cells is unlocked. Pays where the rays
+    /// bend many times (obstacles, speeds spread over orders of magnitude: the learned maps
+    /// of the planner), which costs a whole-grid sweep many passes.
+    ///
+    /// First order: the same solution as [`Solver::FastMarching`] up to rounding, with the
+    /// bound of [`Solver::Untidy`] (`1e-12 max(|T_fmm|, 1)`, same unreachable cells),
+    /// tested on the same maps and in the property tests. Second order runs
+    /// [`Solver::Sweep`]'s second-order solve.
+    Blocks,
 }
 
 impl std::str::FromStr for Solver {
@@ -126,6 +138,7 @@ impl std::str::FromStr for Solver {
             "fmm" | "fast-marching" => Ok(Solver::FastMarching),
             "untidy" => Ok(Solver::Untidy),
             "sweep" => Ok(Solver::Sweep),
+            "blocks" => Ok(Solver::Blocks),
             _ => Err(UnknownSolver {
                 name: s.to_string(),
                 known: Solver::NAMES,
@@ -138,7 +151,7 @@ impl Solver {
     /// The canonical name of each solver, in variant order, for help texts and
     /// [`UnknownSolver`]; [`Solver::from_str`](std::str::FromStr) also takes `fast-marching`
     /// for `fmm`.
-    pub const NAMES: &'static [&'static str] = &["fmm", "untidy", "sweep"];
+    pub const NAMES: &'static [&'static str] = &["fmm", "untidy", "sweep", "blocks"];
 }
 
 /// A solver name that [`Solver`] does not know.
@@ -348,7 +361,7 @@ fn solve_dim<const D: usize, T, S: Speed>(
     // The label-correcting solver reads neighbour times without looking at their state,
     // so it keeps its times padded (infinite on the padding) and unpads them at the end.
     let padded = match (opts.solver, opts.order) {
-        (Solver::Sweep, _) | (Solver::Untidy, Order::First) => true,
+        (Solver::Sweep | Solver::Blocks, _) | (Solver::Untidy, Order::First) => true,
         (Solver::FastMarching, _) | (Solver::Untidy, Order::Second) => false,
     };
     let mut t = vec![f64::INFINITY; if padded { st.plen } else { grid.len() }];
@@ -381,7 +394,10 @@ fn solve_dim<const D: usize, T, S: Speed>(
             (Solver::Sweep, Order::First) => {
                 sweep::sweep::<D, false, S>(&st, &mut state, &mut t, speed, queue)
             }
-            (Solver::Sweep, Order::Second) => {
+            (Solver::Blocks, Order::First) => {
+                blocks::blocks::<D, S>(&st, &mut state, &mut t, speed, queue)
+            }
+            (Solver::Sweep | Solver::Blocks, Order::Second) => {
                 sweep::sweep::<D, true, S>(&st, &mut state, &mut t, speed, queue)
             }
             _ => untidy::untidy::<D, S>(&st, &mut state, &mut t, speed, queue),

@@ -21,7 +21,7 @@ pub(crate) trait Queue {
 
 /// Order-preserving map of f64 onto u64 (total order, negative times included).
 #[inline(always)]
-fn key(t: f64) -> u64 {
+pub(crate) fn key(t: f64) -> u64 {
     let b = t.to_bits();
     if b >> 63 == 1 { !b } else { b | (1 << 63) }
 }

@@ -368,7 +368,7 @@ fn bound_cases() -> Vec<(Vec<usize>, Grid<f64>, Vec<Source>)> {
 fn untidy_and_sweep_match_fast_marching_within_their_bound() {
     for (k, (shape, speed, sources)) in bound_cases().into_iter().enumerate() {
         let fm = solve(&speed, &sources, &Options::default()).unwrap();
-        for solver in [Solver::Untidy, Solver::Sweep] {
+        for solver in [Solver::Untidy, Solver::Sweep, Solver::Blocks] {
             let un = solve(&speed, &sources, &opts(Order::First, solver)).unwrap();
             let diff = max_rel_diff(&fm, &un);
             assert!(diff <= 1e-12, "{solver:?} case {k} {shape:?}: {diff}");
@@ -399,7 +399,7 @@ fn untidy_handles_extreme_speed_ratios_and_late_sources() {
         },
     ];
     let fm = solve(&speed, &sources, &Options::default()).unwrap();
-    for solver in [Solver::Untidy, Solver::Sweep] {
+    for solver in [Solver::Untidy, Solver::Sweep, Solver::Blocks] {
         let un = solve(&speed, &sources, &opts(Order::First, solver)).unwrap();
         assert!(max_rel_diff(&fm, &un) <= 1e-12, "{solver:?}");
         assert_eq!(un.get(&[50, 40]), Some(&1e7));
@@ -470,4 +470,51 @@ fn second_order_sweep_is_independent_of_tie_order() {
     let fm = solve(&speed, &sources, &opts(Order::Second, Solver::FastMarching)).unwrap();
     let v = fm.data()[2];
     assert!((v - want).abs() < 1e-12 || (v - 20.0).abs() < 1e-12, "{v}");
+}
+
+/// A maze: walls across the first axis every `corridor` cells, each with a door at
+/// alternating ends of the second axis (the wave winds through every corridor), and a
+/// walled-off pocket in the last corridor that must stay unreachable.
+fn maze(shape: &[usize], corridor: usize) -> Grid<f64> {
+    let mut g = random_map(shape, &[1.0], 0.0, 7);
+    let strides = g.strides().to_vec();
+    let (n0, n1) = (shape[0], shape[1]);
+    for (i, f) in g.data_mut().iter_mut().enumerate() {
+        let (r, c) = (i / strides[0], (i / strides[1]) % n1);
+        let wall = r % corridor == corridor - 1 && r + 1 < n0;
+        let door_right = (r / corridor) % 2 == 0;
+        let door = if door_right { c + 3 >= n1 } else { c < 3 };
+        // A box round cell (n0 - 3, n1 / 2) on the first two axes.
+        let pocket_wall = (n0 - 5..=n0 - 1).contains(&r)
+            && (n1 / 2 - 2..=n1 / 2 + 2).contains(&c)
+            && (r == n0 - 5 || r == n0 - 1 || c == n1 / 2 - 2 || c == n1 / 2 + 2);
+        if (wall && !door) || pocket_wall {
+            *f = 0.0;
+        }
+    }
+    g
+}
+
+#[test]
+fn block_solver_matches_fast_marching_in_mazes() {
+    // Blocks of 16^2 and 8^3 cells: the corridors cross many of them, backwards too.
+    for shape in [vec![70usize, 50], vec![30, 27, 20]] {
+        let speed = maze(&shape, 6);
+        let sources = [Source::at(&vec![0; shape.len()])];
+        let fm = solve(&speed, &sources, &Options::default()).unwrap();
+        let bl = solve(&speed, &sources, &opts(Order::First, Solver::Blocks)).unwrap();
+        let diff = max_rel_diff(&fm, &bl);
+        assert!(diff <= 1e-12, "{shape:?}: {diff}");
+        // The pocket's inside is unreachable, the far end of the maze is reached.
+        let mut inside = vec![shape[0] - 3, shape[1] / 2];
+        inside.resize(shape.len(), 0);
+        assert_eq!(bl.get(&inside), Some(&f64::INFINITY), "{shape:?}");
+        let mut far = vec![shape[0] - 1, 0];
+        far.resize(shape.len(), 0);
+        let t_far = *bl.get(&far).unwrap();
+        assert!(
+            t_far.is_finite() && t_far > 3.0 * shape[0] as f64,
+            "{shape:?}: {t_far}"
+        );
+    }
 }

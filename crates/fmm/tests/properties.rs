@@ -70,7 +70,12 @@ fn problem(
 fn all_options() -> Vec<Options> {
     let mut v = Vec::new();
     for order in [Order::First, Order::Second] {
-        for solver in [Solver::FastMarching, Solver::Untidy, Solver::Sweep] {
+        for solver in [
+            Solver::FastMarching,
+            Solver::Untidy,
+            Solver::Sweep,
+            Solver::Blocks,
+        ] {
             v.push(Options { order, solver });
         }
     }
@@ -136,7 +141,7 @@ fn check_all(p: &Problem) -> Result<(), TestCaseError> {
         }
     }
     // The documented bounds against exact Fast Marching of the same order: 1e-12 relative
-    // for first order (Untidy, Sweep), 1e-11 for second order (Sweep; Untidy runs exact
+    // for first order (Untidy, Sweep, Blocks), 1e-11 for second order (Sweep; Untidy runs exact
     // second-order Fast Marching).
     for (order, solves) in &by_order {
         let bound = if *order == Order::First { 1e-12 } else { 1e-11 };
@@ -167,6 +172,17 @@ proptest! {
 
     #[test]
     fn properties_hold_on_larger_planes(p in problem(2..=2, 20..60)) {
+        check_all(&p)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    /// Grids of several blocks of `Solver::Blocks` (8^3 cells each in 3-D): the wave
+    /// crosses block faces in every direction, walls included.
+    #[test]
+    fn properties_hold_across_blocks_in_three_axes(p in problem(3..=3, 9..26)) {
         check_all(&p)?;
     }
 }
