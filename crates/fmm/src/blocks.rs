@@ -50,14 +50,19 @@ struct Blocks<const D: usize> {
     pending: Vec<u32>,
     /// Key of the block's live queue entry (infinite when it has none).
     best: Vec<f64>,
+    /// Per block, the faces its unlocked cells were reached through since it was last
+    /// swept: bit `2d` from the lower side of axis `d`, bit `2d + 1` from the upper side.
+    faces: Vec<u16>,
     queue: BinaryHeap<Reverse<(u64, usize)>>,
 }
 
 impl<const D: usize> Blocks<D> {
-    /// One more unlocked cell in block `b`, by a neighbour of time `v`.
+    /// One more unlocked cell in block `b`, by a neighbour of time `v` across face `face`
+    /// (see [`Blocks::faces`]).
     #[inline(always)]
-    fn wake(&mut self, b: usize, v: f64) {
+    fn wake(&mut self, b: usize, v: f64, face: u16) {
         self.pending[b] += 1;
+        self.faces[b] |= face;
         if v < self.best[b] {
             self.best[b] = v;
             self.queue.push(Reverse((key(v), b)));
@@ -102,7 +107,7 @@ fn unlock_around<const D: usize>(
         if state[q] == LOCKED && t[q] > v {
             state[q] = UNLOCKED;
             if c[d] == 0 {
-                blocks.wake(b - blocks.strides[d], v);
+                blocks.wake(b - blocks.strides[d], v, 2 << (2 * d));
             } else {
                 here += 1;
             }
@@ -111,7 +116,7 @@ fn unlock_around<const D: usize>(
         if state[q] == LOCKED && t[q] > v {
             state[q] = UNLOCKED;
             if c[d] + 1 == e[d] {
-                blocks.wake(b + blocks.strides[d], v);
+                blocks.wake(b + blocks.strides[d], v, 1 << (2 * d));
             } else {
                 here += 1;
             }
@@ -145,6 +150,7 @@ pub(crate) fn blocks<const D: usize, S: Speed>(
         strides,
         pending: vec![0; n_blocks],
         best: vec![f64::INFINITY; n_blocks],
+        faces: vec![0; n_blocks],
         queue: BinaryHeap::new(),
     };
 
@@ -174,7 +180,6 @@ pub(crate) fn blocks<const D: usize, S: Speed>(
         }
     }
 
-    let mut dirs: usize = 0;
     while let Some(Reverse((k, b))) = blocks.queue.pop() {
         if key(blocks.best[b]) != k {
             continue;
@@ -183,12 +188,13 @@ pub(crate) fn blocks<const D: usize, S: Speed>(
         if blocks.pending[b] == 0 {
             continue;
         }
-        sweep_block(st, &mut blocks, state, t, speed, b, &mut dirs);
+        sweep_block(st, &mut blocks, state, t, speed, b);
     }
 }
 
-/// Sweeps block `b` in the axis orderings in turn (continuing from `dirs`) until none of
-/// its cells is unlocked.
+/// Sweeps block `b` until none of its cells is unlocked: first in the axis ordering that
+/// runs away from the faces the wave came in through (on each axis, backwards when it came
+/// through the upper face only), then in the others in turn.
 fn sweep_block<const D: usize, S: Speed>(
     st: &Stencil<D>,
     blocks: &mut Blocks<D>,
@@ -196,7 +202,6 @@ fn sweep_block<const D: usize, S: Speed>(
     t: &mut [f64],
     speed: S,
     b: usize,
-    dirs: &mut usize,
 ) {
     let side = blocks.side;
     // The block's first cell and extent per axis.
@@ -211,9 +216,16 @@ fn sweep_block<const D: usize, S: Speed>(
     }
     let mut pending = blocks.pending[b];
     let n = e[D - 1];
+    let faces = blocks.faces[b];
+    blocks.faces[b] = 0;
+    let first = (0..D).fold(0usize, |dir, d| {
+        let f = faces >> (2 * d) & 3;
+        dir | usize::from(f == 2) << d
+    });
+    let mut pass = 0usize;
     while pending > 0 {
-        let dir = *dirs;
-        *dirs = (*dirs + 1) % (1 << D);
+        let dir = first ^ (pass % (1 << D));
+        pass += 1;
         let back = dir >> (D - 1) & 1 == 1;
         // Odometer over the block's rows (every axis but the last), in this pass's order.
         let mut idx = [0usize; D];
