@@ -162,7 +162,7 @@ def main():
 
     # Every solver `marcha solve --solver` knows, per order (untidy runs exact Fast Marching
     # at second order, so it is not timed twice).
-    configs = [(1, "fmm"), (1, "untidy"), (1, "sweep"), (2, "fmm"), (2, "sweep")]
+    configs = [(1, "fmm"), (1, "untidy"), (1, "sweep"), (1, "blocks"), (2, "fmm"), (2, "sweep")]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         tiny = os.path.join(tmp, "tiny.npy")

@@ -127,6 +127,10 @@ pub enum Solver {
     /// tested on the same maps and in the property tests. Second order runs
     /// [`Solver::Sweep`]'s second-order solve.
     Blocks,
+    /// The fastest of the exact solvers for the map's number of axes and the order, by
+    /// the measurements of `tests/bench/fmm-vs-scikit-fmm.sh` (see [`Solver::resolve`]).
+    /// Within the bound of the solver it picks.
+    Auto,
 }
 
 impl std::str::FromStr for Solver {
@@ -139,6 +143,7 @@ impl std::str::FromStr for Solver {
             "untidy" => Ok(Solver::Untidy),
             "sweep" => Ok(Solver::Sweep),
             "blocks" => Ok(Solver::Blocks),
+            "auto" => Ok(Solver::Auto),
             _ => Err(UnknownSolver {
                 name: s.to_string(),
                 known: Solver::NAMES,
@@ -148,10 +153,24 @@ impl std::str::FromStr for Solver {
 }
 
 impl Solver {
+    /// The solver [`Solver::Auto`] stands for on a grid of `ndim` axes at `order` (any
+    /// other solver stands for itself): [`Solver::Blocks`] at first order from 3 axes up
+    /// (learned box3d map at 200^3: 715 ms CPU against 2816 for the sweep and 3094 for
+    /// the untidy queue, `examples/probe.rs`), [`Solver::Sweep`] otherwise (in 2-D the
+    /// sweep's passes over whole rows beat the blocks' bookkeeping; second order has no
+    /// block solver).
+    pub fn resolve(self, ndim: usize, order: Order) -> Solver {
+        match self {
+            Solver::Auto if order == Order::First && ndim >= 3 => Solver::Blocks,
+            Solver::Auto => Solver::Sweep,
+            other => other,
+        }
+    }
+
     /// The canonical name of each solver, in variant order, for help texts and
     /// [`UnknownSolver`]; [`Solver::from_str`](std::str::FromStr) also takes `fast-marching`
     /// for `fmm`.
-    pub const NAMES: &'static [&'static str] = &["fmm", "untidy", "sweep", "blocks"];
+    pub const NAMES: &'static [&'static str] = &["fmm", "untidy", "sweep", "blocks", "auto"];
 }
 
 /// A solver name that [`Solver`] does not know.
@@ -358,11 +377,15 @@ fn solve_dim<const D: usize, T, S: Speed>(
 ) -> Vec<f64> {
     let st = Stencil::<D>::new(grid);
     let mut state = st.states(|i| if blocked(i) { BLOCKED } else { FAR });
+    let opts = &Options {
+        solver: opts.solver.resolve(D, opts.order),
+        ..*opts
+    };
     // The label-correcting solver reads neighbour times without looking at their state,
     // so it keeps its times padded (infinite on the padding) and unpads them at the end.
     let padded = match (opts.solver, opts.order) {
         (Solver::Sweep | Solver::Blocks, _) | (Solver::Untidy, Order::First) => true,
-        (Solver::FastMarching, _) | (Solver::Untidy, Order::Second) => false,
+        (Solver::FastMarching | Solver::Auto, _) | (Solver::Untidy, Order::Second) => false,
     };
     let mut t = vec![f64::INFINITY; if padded { st.plen } else { grid.len() }];
     let at = |p: usize, i: usize| if padded { p } else { i };

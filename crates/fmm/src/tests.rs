@@ -484,10 +484,11 @@ fn maze(shape: &[usize], corridor: usize) -> Grid<f64> {
         let wall = r % corridor == corridor - 1 && r + 1 < n0;
         let door_right = (r / corridor) % 2 == 0;
         let door = if door_right { c + 3 >= n1 } else { c < 3 };
-        // A box round cell (n0 - 3, n1 / 2) on the first two axes.
-        let pocket_wall = (n0 - 5..=n0 - 1).contains(&r)
+        // A box round cell (n0 - 3, n1 / 2) on the first two axes (the last row stays
+        // open, so the corridor goes on beneath it).
+        let pocket_wall = (n0 - 5..=n0 - 2).contains(&r)
             && (n1 / 2 - 2..=n1 / 2 + 2).contains(&c)
-            && (r == n0 - 5 || r == n0 - 1 || c == n1 / 2 - 2 || c == n1 / 2 + 2);
+            && (r == n0 - 5 || r == n0 - 2 || c == n1 / 2 - 2 || c == n1 / 2 + 2);
         if (wall && !door) || pocket_wall {
             *f = 0.0;
         }
@@ -516,5 +517,25 @@ fn block_solver_matches_fast_marching_in_mazes() {
             t_far.is_finite() && t_far > 3.0 * shape[0] as f64,
             "{shape:?}: {t_far}"
         );
+    }
+}
+
+#[test]
+fn auto_runs_the_solver_it_resolves_to() {
+    assert_eq!(Solver::Auto.resolve(3, Order::First), Solver::Blocks);
+    assert_eq!(Solver::Auto.resolve(2, Order::First), Solver::Sweep);
+    assert_eq!(Solver::Auto.resolve(3, Order::Second), Solver::Sweep);
+    assert_eq!(Solver::Untidy.resolve(3, Order::First), Solver::Untidy);
+    for (shape, order) in [
+        (vec![30usize, 27, 20], Order::First),
+        (vec![70, 50], Order::First),
+        (vec![30, 27, 20], Order::Second),
+    ] {
+        let speed = maze(&shape, 6);
+        let sources = [Source::at(&vec![0; shape.len()])];
+        let auto = solve(&speed, &sources, &opts(order, Solver::Auto)).unwrap();
+        let picked = Solver::Auto.resolve(shape.len(), order);
+        let direct = solve(&speed, &sources, &opts(order, picked)).unwrap();
+        assert_eq!(auto, direct, "{shape:?} {order:?}");
     }
 }

@@ -25,12 +25,11 @@ pub struct Args {
     /// Order of the upwind finite differences.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
     pub order: u8,
-    /// Solver: `sweep` (the default), `untidy` or `fmm`. At first order all three give Fast
-    /// Marching's times within `1e-12 max(|T|, 1)` per cell (`fmm::Solver`). The locked
-    /// sweep is the fastest on every 2-D map and at speed 1 in 3-D in tests/bench/; on a
-    /// learned 3-D map, whose rays wind, `untidy` can be faster. Fast Marching is the
-    /// reference.
-    #[arg(long, value_name = "NAME", default_value = "sweep")]
+    /// Solver: `auto` (the default: `blocks` at first order from 3 axes up, `sweep`
+    /// otherwise, the fastest in tests/bench/), `blocks`, `sweep`, `untidy` or `fmm`. At
+    /// first order all of them give Fast Marching's times within `1e-12 max(|T|, 1)` per
+    /// cell (`fmm::Solver`). Fast Marching is the reference.
+    #[arg(long, value_name = "NAME", default_value = "auto")]
     pub solver: String,
     /// Cell size, the same on every axis.
     #[arg(long, value_name = "H", default_value_t = 1.0)]
