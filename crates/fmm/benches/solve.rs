@@ -50,6 +50,7 @@ fn bench_solvers(c: &mut Criterion) {
         ("fmm order 1", Order::First, Solver::FastMarching),
         ("untidy order 1", Order::First, Solver::Untidy),
         ("sweep order 1", Order::First, Solver::Sweep),
+        ("blocks order 1", Order::First, Solver::Blocks),
         ("fmm order 2", Order::Second, Solver::FastMarching),
         ("sweep order 2", Order::Second, Solver::Sweep),
     ];
@@ -93,5 +94,63 @@ fn bench_distance(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_solvers, bench_distance);
+/// A map like the planner's learned W of `box3d.toml` (`method = "paper"`), at 100^3: a
+/// ball and a post (blocked, grown by the robot's radius), the speed the distance to them
+/// saturated (FM²'s first wave), 0.012 at the obstacles' skin up to 0.89.
+fn learned_like(n: usize) -> Grid<f64> {
+    let h = 0.4 / n as f64;
+    let mut mask = Grid::new(&[n, n, n], &[h], false).unwrap_or_else(|e| unreachable_grid(&e));
+    let mut blocked = vec![false; n * n * n];
+    for (i, m) in mask.data_mut().iter_mut().enumerate() {
+        let (x, y, z) = (
+            (i / (n * n)) as f64 * h,
+            (i / n % n) as f64 * h,
+            (i % n) as f64 * h,
+        );
+        let r: f64 = 0.01;
+        let ball = (x - 0.2).powi(2) + (y - 0.2).powi(2) + (z - 0.2).powi(2) < (0.07 + r).powi(2);
+        let post =
+            (0.30 - r..0.35 + r).contains(&x) && (0.05 - r..0.10 + r).contains(&y) && z < 0.30 + r;
+        let edge = [x, y, z].iter().any(|&c| c < r || c > 0.4 - r - h);
+        *m = ball || post;
+        blocked[i] = ball || post || edge;
+    }
+    let d = distance(&mask, DistanceMethod::ExactEdt).unwrap_or_else(|e| {
+        eprintln!("benchmark map: {e}");
+        std::process::exit(1)
+    });
+    let mut w = d.map(|&d| (0.012 + 0.878 * (d / 0.1).min(1.0)).min(0.89));
+    for (v, &b) in w.data_mut().iter_mut().zip(&blocked) {
+        if b {
+            *v = 0.0;
+        }
+    }
+    w
+}
+
+fn bench_learned(c: &mut Criterion) {
+    let mut group = c.benchmark_group("learned");
+    group.sample_size(10);
+    group.warm_up_time(Duration::from_millis(500));
+    group.measurement_time(Duration::from_secs(3));
+    let speed = learned_like(100);
+    // From the goal of `box3d.toml`, (0.35, 0.35, 0.35).
+    let sources = [Source::at(&[87, 87, 87])];
+    for (label, solver) in [
+        ("untidy", Solver::Untidy),
+        ("sweep", Solver::Sweep),
+        ("blocks", Solver::Blocks),
+    ] {
+        let opts = Options {
+            order: Order::First,
+            solver,
+        };
+        group.bench_function(format!("100^3 learned-like / {label} order 1"), |b| {
+            b.iter(|| solve(black_box(&speed), &sources, &opts))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_solvers, bench_distance, bench_learned);
 criterion_main!(benches);

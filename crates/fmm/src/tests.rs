@@ -482,7 +482,7 @@ fn maze(shape: &[usize], corridor: usize) -> Grid<f64> {
     for (i, f) in g.data_mut().iter_mut().enumerate() {
         let (r, c) = (i / strides[0], (i / strides[1]) % n1);
         let wall = r % corridor == corridor - 1 && r + 1 < n0;
-        let door_right = (r / corridor) % 2 == 0;
+        let door_right = (r / corridor).is_multiple_of(2);
         let door = if door_right { c + 3 >= n1 } else { c < 3 };
         // A box round cell (n0 - 3, n1 / 2) on the first two axes (the last row stays
         // open, so the corridor goes on beneath it).
