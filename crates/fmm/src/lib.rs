@@ -154,14 +154,16 @@ impl std::str::FromStr for Solver {
 
 impl Solver {
     /// The solver [`Solver::Auto`] stands for on a grid of `ndim` axes at `order` (any
-    /// other solver stands for itself): [`Solver::Blocks`] at first order from 3 axes up
-    /// (learned box3d map at 200^3: 715 ms CPU against 2816 for the sweep and 3094 for
-    /// the untidy queue, `examples/probe.rs`), [`Solver::Sweep`] otherwise (in 2-D the
-    /// sweep's passes over whole rows beat the blocks' bookkeeping; second order has no
-    /// block solver).
+    /// other solver stands for itself): [`Solver::Blocks`] at first order from 2 axes up,
+    /// [`Solver::Sweep`] otherwise (second order has no block solver). Measured side by
+    /// side (`tests/bench/fmm-vs-scikit-fmm.sh --only learned`, solve ms, loaded machine):
+    /// learned box3d W at 200^3 blocks 1529 / sweep 4962 / untidy 4265; learned fig10 W at
+    /// 2000^2 blocks 427 / sweep 663; `examples/probe.rs` (CPU ms) 2000^2 smooth field
+    /// from a corner 188 / 236, but the 2000^2 maze 122 / 105 (the one map measured where
+    /// the sweep wins).
     pub fn resolve(self, ndim: usize, order: Order) -> Solver {
         match self {
-            Solver::Auto if order == Order::First && ndim >= 3 => Solver::Blocks,
+            Solver::Auto if order == Order::First && ndim >= 2 => Solver::Blocks,
             Solver::Auto => Solver::Sweep,
             other => other,
         }

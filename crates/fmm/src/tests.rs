@@ -523,7 +523,8 @@ fn block_solver_matches_fast_marching_in_mazes() {
 #[test]
 fn auto_runs_the_solver_it_resolves_to() {
     assert_eq!(Solver::Auto.resolve(3, Order::First), Solver::Blocks);
-    assert_eq!(Solver::Auto.resolve(2, Order::First), Solver::Sweep);
+    assert_eq!(Solver::Auto.resolve(2, Order::First), Solver::Blocks);
+    assert_eq!(Solver::Auto.resolve(1, Order::First), Solver::Sweep);
     assert_eq!(Solver::Auto.resolve(3, Order::Second), Solver::Sweep);
     assert_eq!(Solver::Untidy.resolve(3, Order::First), Solver::Untidy);
     for (shape, order) in [

@@ -120,9 +120,9 @@ fn the_default_solver_is_the_sweep_and_agrees_with_fast_marching() {
         fmm::npy::read_npy(&out).unwrap()
     };
     let default = run(None);
-    // The default is `auto`, which is the sweep on a 2-D map.
+    // The default is `auto`, which is the block solver at first order on a 2-D map.
     assert_eq!(default.data(), run(Some("auto")).data());
-    assert_eq!(default.data(), run(Some("sweep")).data());
+    assert_eq!(default.data(), run(Some("blocks")).data());
     let reference = run(Some("fmm"));
     for (a, b) in default.data().iter().zip(reference.data()) {
         if b.is_infinite() {

@@ -25,8 +25,8 @@ pub struct Args {
     /// Order of the upwind finite differences.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
     pub order: u8,
-    /// Solver: `auto` (the default: `blocks` at first order from 3 axes up, `sweep`
-    /// otherwise, the fastest in tests/bench/), `blocks`, `sweep`, `untidy` or `fmm`. At
+    /// Solver: `auto` (the default: `blocks` at first order from 2 axes up, `sweep`
+    /// otherwise, the fastest on the learned maps in tests/bench/), `blocks`, `sweep`, `untidy` or `fmm`. At
     /// first order all of them give Fast Marching's times within `1e-12 max(|T|, 1)` per
     /// cell (`fmm::Solver`). Fast Marching is the reference.
     #[arg(long, value_name = "NAME", default_value = "auto")]
