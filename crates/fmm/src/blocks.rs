@@ -4,12 +4,14 @@
 //!
 //! Why: on the maps users make (a learned speed map with obstacles, speeds spread over two
 //! orders of magnitude) the rays bend many times, so a sweep over the whole grid needs many
-//! passes, most of them correcting times a wrong-side pass set (measured on box3d's learned
-//! W at 200^3: see the figures on `Solver::Blocks`); a queue of cells (untidy, Fast
+//! passes, most of them correcting times a wrong-side pass set (figures on
+//! `Solver::resolve`); a queue of cells (untidy, Fast
 //! Marching) visits them in the right order but waits on memory at every visit, its 3-D
 //! front being far larger than the caches. A block holds its times, states and speeds in a
 //! few kilobytes, so its passes run from the first-level cache, and the queue of blocks keeps
-//! the passes to the blocks the wave is crossing.
+//! the passes to the blocks the wave is crossing. On box3d's learned W at 200^3: 1.43
+//! sweeps a block, 2.9 passes a sweep, 1.95 updates a free cell (4.8 when every block
+//! cycled the orderings from the same one instead of starting away from its entry faces).
 //!
 //! Exactness: every update is the monotone Godunov update from all neighbours (the one Fast
 //! Marching uses), times only decrease, a cell is unlocked whenever a neighbour's time
