@@ -9,7 +9,7 @@
 //! Marching) visits them in the right order but waits on memory at every visit, its 3-D
 //! front being far larger than the caches. A block holds its times, states and speeds in a
 //! few kilobytes, so its passes run from the first-level cache, and the queue of blocks keeps
-//! the passes to the blocks the wave is crossing. On box3d's learned W at 200^3: 1.43
+//! the passes to the blocks the wave is crossing. On box3d's learned W at 200^3: 1.33
 //! sweeps a block, 2.9 passes a sweep, 1.95 updates a free cell (4.8 when every block
 //! cycled the orderings from the same one instead of starting away from its entry faces).
 //!
