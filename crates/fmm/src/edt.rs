@@ -5,6 +5,7 @@
 /// Squared distance per cell in `f`, on input 0 at feature cells and infinity elsewhere;
 /// transformed in place, axis by axis. `shape`, `strides` and `cell` describe the C-order
 /// layout.
+#[cfg(test)]
 pub(crate) fn squared_edt(f: &mut [f64], shape: &[usize], strides: &[usize], cell: &[f64]) {
     transform(f, None, shape, strides, cell);
 }
@@ -22,12 +23,91 @@ pub(crate) fn squared_edt_nearest(
     transform(f, Some(nearest), shape, strides, cell);
 }
 
+/// [`squared_edt`] of a mask (`true` = feature cell), allocated here: the first axis's pass
+/// is two scans of the grid in memory order (forward and backward along axis 0, keeping the
+/// last feature's index per line) instead of the lower envelope over strided lines, then the
+/// other axes as in [`squared_edt`].
+///
+/// Bit for bit the same values: on a line of zeros and infinities the envelope gives
+/// `h0^2 d d` with `d` the cell count to the nearest feature (as f64, exact), which is what
+/// the scans compute. Strided lines along axis 0 touch a new page at every cell (the 2-D
+/// 2000 x 2000 grid's distance map: one TLB miss a cell, twice); the scans do not.
+///
+/// With `root` the values are the distances instead (the square root taken as the last
+/// axis's pass writes them, not in a pass of its own).
+pub(crate) fn squared_edt_of_mask(
+    mask: &[bool],
+    shape: &[usize],
+    strides: &[usize],
+    cell: &[f64],
+    root: bool,
+) -> Vec<f64> {
+    let len = mask.len();
+    let n0 = shape.first().copied().unwrap_or(0);
+    let slab = strides.first().copied().unwrap_or(1).max(1);
+    const NONE: usize = usize::MAX;
+    let mut f = vec![f64::INFINITY; len];
+    let mut last = vec![NONE; slab];
+    // Forward: the count to the last feature at or before each cell along axis 0.
+    for i in 0..n0 {
+        let row = &mask[i * slab..(i + 1) * slab];
+        let out = &mut f[i * slab..(i + 1) * slab];
+        for ((o, &m), l) in out.iter_mut().zip(row).zip(last.iter_mut()) {
+            if m {
+                *l = i;
+            }
+            if *l != NONE {
+                *o = (i - *l) as f64;
+            }
+        }
+    }
+    // Backward: the nearer of that and the next feature after it, squared and scaled.
+    let h2 = cell.first().map_or(1.0, |h| h * h);
+    last.fill(NONE);
+    for i in (0..n0).rev() {
+        let row = &mask[i * slab..(i + 1) * slab];
+        let out = &mut f[i * slab..(i + 1) * slab];
+        for ((o, &m), l) in out.iter_mut().zip(row).zip(last.iter_mut()) {
+            if m {
+                *l = i;
+            }
+            if *l != NONE {
+                *o = o.min((*l - i) as f64);
+            }
+            if o.is_finite() {
+                *o = h2 * *o * *o;
+            }
+        }
+    }
+    if shape.len() > 1 {
+        transform_from(&mut f, None, shape, strides, cell, 1, root);
+    } else if root {
+        for v in &mut f {
+            *v = v.sqrt();
+        }
+    }
+    f
+}
+
 fn transform(
+    f: &mut [f64],
+    nearest: Option<&mut [usize]>,
+    shape: &[usize],
+    strides: &[usize],
+    cell: &[f64],
+) {
+    transform_from(f, nearest, shape, strides, cell, 0, false);
+}
+
+/// The transform along the axes `first..`; with `root` the last axis writes square roots.
+fn transform_from(
     f: &mut [f64],
     mut nearest: Option<&mut [usize]>,
     shape: &[usize],
     strides: &[usize],
     cell: &[f64],
+    first: usize,
+    root: bool,
 ) {
     let nmax = shape.iter().copied().max().unwrap_or(0);
     let mut line = vec![0.0; nmax];
@@ -37,7 +117,7 @@ fn transform(
     let mut v = vec![0usize; nmax];
     let mut z = vec![0.0; nmax + 1];
     let len = f.len();
-    for axis in 0..shape.len() {
+    for axis in first..shape.len() {
         let n = shape[axis];
         let s = strides[axis];
         let h2 = cell[axis] * cell[axis];
@@ -48,8 +128,14 @@ fn transform(
                 line[k] = f[start + k * s];
             }
             envelope(&line[..n], h2, &mut out[..n], &mut arg[..n], &mut v, &mut z);
-            for k in 0..n {
-                f[start + k * s] = out[k];
+            if root && axis + 1 == shape.len() {
+                for k in 0..n {
+                    f[start + k * s] = out[k].sqrt();
+                }
+            } else {
+                for k in 0..n {
+                    f[start + k * s] = out[k];
+                }
             }
             if let Some(near) = nearest.as_deref_mut() {
                 for k in 0..n {
@@ -175,6 +261,47 @@ mod tests {
                 assert!(features.contains(&(fr, fc)), "({r},{c}) -> {}", near[i]);
                 let to = brute(&[(fr, fc)], r, c, h);
                 assert!((to - f[i]).abs() < 1e-9, "({r},{c}) {to} {}", f[i]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_mask_transform_equals_the_envelope_bit_for_bit() {
+        // 1 to 4 axes, uneven cells, sparse and dense features, none at all, a feature
+        // only at the ends of axis 0.
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) as usize
+        };
+        let cases: [(&[usize], &[f64]); 5] = [
+            (&[17], &[0.3]),
+            (&[13, 9], &[0.7, 0.3]),
+            (&[1, 12], &[0.25, 0.5]),
+            (&[6, 7, 5], &[0.1, 0.2, 0.15]),
+            (&[4, 3, 5, 6], &[1.0, 0.5, 2.0, 0.25]),
+        ];
+        for (shape, cell) in cases {
+            let len: usize = shape.iter().product();
+            let mut strides = vec![1; shape.len()];
+            for a in (0..shape.len() - 1).rev() {
+                strides[a] = strides[a + 1] * shape[a + 1];
+            }
+            for density in [0, 1, 5, 50, 100] {
+                let mask: Vec<bool> = (0..len).map(|_| next() % 100 < density).collect();
+                let mut want: Vec<f64> = mask
+                    .iter()
+                    .map(|&m| if m { 0.0 } else { f64::INFINITY })
+                    .collect();
+                squared_edt(&mut want, shape, &strides, cell);
+                let got = squared_edt_of_mask(&mask, shape, &strides, cell, false);
+                let roots = squared_edt_of_mask(&mask, shape, &strides, cell, true);
+                for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                    assert_eq!(g.to_bits(), w.to_bits(), "{shape:?} {density}% cell {i}");
+                    assert_eq!(roots[i].to_bits(), w.sqrt().to_bits(), "{shape:?} cell {i}");
+                }
             }
         }
     }

@@ -212,15 +212,13 @@ pub fn distance(mask: &Grid<bool>, method: DistanceMethod) -> Result<Grid<f64>, 
             Ok(Grid::from_vec(mask.shape(), mask.cell(), t)?)
         }
         DistanceMethod::ExactEdt => {
-            let mut f: Vec<f64> = mask
-                .data()
-                .iter()
-                .map(|&m| if m { 0.0 } else { f64::INFINITY })
-                .collect();
-            edt::squared_edt(&mut f, mask.shape(), mask.strides(), mask.cell());
-            for v in &mut f {
-                *v = v.sqrt();
-            }
+            let f = edt::squared_edt_of_mask(
+                mask.data(),
+                mask.shape(),
+                mask.strides(),
+                mask.cell(),
+                true,
+            );
             Ok(Grid::from_vec(mask.shape(), mask.cell(), f)?)
         }
     }
