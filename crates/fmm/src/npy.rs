@@ -111,8 +111,6 @@ const NPY_LIMIT: ReadLimit = ReadLimit {
     what: "a .npy file",
 };
 
-type Data<R> = std::io::Chain<Cursor<Vec<u8>>, R>;
-
 /// Opens a file under the input policy: the reader and the file's length.
 fn open_file(path: &Path) -> Result<(Input, u64), NpyError> {
     let input = fileio::input::open(path, NPY_LIMIT)?;
@@ -129,7 +127,7 @@ fn open<R: Read>(
     path: &Path,
     accept: &[&str],
     expected: &'static str,
-) -> Result<(npyz::NpyFile<Data<R>>, Vec<usize>), NpyError> {
+) -> Result<(Header<R>, Vec<usize>), NpyError> {
     let format = |reason: String| NpyError::Format {
         path: path.to_path_buf(),
         reason,
@@ -175,7 +173,8 @@ fn open<R: Read>(
         )));
     }
     head.extend_from_slice(&header);
-    let npy = npyz::NpyFile::new(Cursor::new(head).chain(input)).map_err(|e| {
+    // npyz parses the header alone; the data is read in one piece by [`read_bulk`].
+    let npy = npyz::NpyFile::new(Cursor::new(head)).map_err(|e| {
         if e.kind() == std::io::ErrorKind::InvalidData
             || e.kind() == std::io::ErrorKind::UnexpectedEof
         {
@@ -238,7 +237,13 @@ fn open<R: Read>(
             )));
         }
     }
-    Ok((npy, shape))
+    Ok((Header { npy, data: input }, shape))
+}
+
+/// A checked header and the reader at the first byte of the data.
+struct Header<R> {
+    npy: npyz::NpyFile<Cursor<Vec<u8>>>,
+    data: R,
 }
 
 /// The numbers of the header's `'shape': (...)` tuple, when it can be read as such.
@@ -261,11 +266,11 @@ fn read_exact(input: &mut impl Read, buf: &mut [u8], path: &Path) -> Result<(), 
         .map_err(|e| NpyError::Input(fileio::input::error_of(path, e)))
 }
 
-fn read_vec<T: npyz::Deserialize, R: Read>(
-    path: &Path,
-    npy: npyz::NpyFile<Data<R>>,
-) -> Result<Vec<T>, NpyError> {
-    npy.into_vec::<T>().map_err(|e| {
+/// Reads `count` items of `width` bytes into `buf` in one `read_exact` (no per-element
+/// decoding: the values are the file's bytes, reordered after when the file's byte order is
+/// not the machine's).
+fn read_bulk<R: Read>(path: &Path, mut data: R, buf: &mut [u8]) -> Result<(), NpyError> {
+    data.read_exact(buf).map_err(|e| {
         if e.kind() == std::io::ErrorKind::UnexpectedEof {
             NpyError::Format {
                 path: path.to_path_buf(),
@@ -301,7 +306,7 @@ fn grid_from<R: Read>(
     path: &Path,
     cell: &[f64],
 ) -> Result<Grid<f64>, NpyError> {
-    let (npy, shape) = open(input, len, path, &["<f8", ">f8"], "float64 (<f8)")?;
+    let (header, shape) = open(input, len, path, &["<f8", ">f8"], "float64 (<f8)")?;
     let cell_err = |source| NpyError::Cell {
         path: path.to_path_buf(),
         shape: shape.iter().map(|&n| n as u64).collect(),
@@ -314,7 +319,14 @@ fn grid_from<R: Read>(
             got: cell.len(),
         }));
     }
-    let data = read_vec::<f64, _>(path, npy)?;
+    let big_endian = header.npy.dtype().descr().contains(">f8");
+    let mut data = vec![0.0f64; header.npy.len() as usize];
+    read_bulk(path, header.data, bytemuck::cast_slice_mut(&mut data))?;
+    if big_endian != cfg!(target_endian = "big") {
+        for v in &mut data {
+            *v = f64::from_bits(v.to_bits().swap_bytes());
+        }
+    }
     Grid::from_vec(&shape, cell, data).map_err(|source| match source {
         GridError::CellCount { .. } | GridError::BadCell { .. } => cell_err(source),
         _ => NpyError::Shape {
@@ -338,8 +350,11 @@ pub fn read_npy_mask(path: impl AsRef<Path>) -> Result<Grid<bool>, NpyError> {
 }
 
 fn mask_from<R: Read>(input: R, len: u64, path: &Path) -> Result<Grid<bool>, NpyError> {
-    let (npy, shape) = open(input, len, path, &["|b1"], "bool (|b1)")?;
-    let data = read_vec::<bool, _>(path, npy)?;
+    let (header, shape) = open(input, len, path, &["|b1"], "bool (|b1)")?;
+    let mut bytes = vec![0u8; header.npy.len() as usize];
+    read_bulk(path, header.data, &mut bytes)?;
+    // NumPy writes 0 and 1; any other byte is read as true, as npyz reads it.
+    let data: Vec<bool> = bytes.iter().map(|&b| b != 0).collect();
     Grid::from_vec(&shape, &[1.0], data).map_err(|source| NpyError::Shape {
         path: path.to_path_buf(),
         shape: shape.iter().map(|&n| n as u64).collect(),
@@ -358,17 +373,39 @@ pub fn write_npy(path: impl AsRef<Path>, grid: &Grid<f64>) -> Result<(), NpyErro
     Ok(())
 }
 
-/// Writes a grid as a little-endian f64 `.npy` array in C order into `out`.
+/// Writes a grid as a little-endian f64 `.npy` array in C order into `out`: the header
+/// (format 1.0, padded to 64 bytes as NumPy pads it), then the values' bytes in one write
+/// on a little-endian machine (converted in chunks on a big-endian one).
 pub fn write_npy_to(out: &mut impl Write, grid: &Grid<f64>) -> std::io::Result<()> {
-    use npyz::WriterBuilder;
-    let shape: Vec<u64> = grid.shape().iter().map(|&n| n as u64).collect();
-    let mut writer = npyz::WriteOptions::new()
-        .default_dtype()
-        .shape(&shape)
-        .writer(out)
-        .begin_nd()?;
-    writer.extend(grid.data().iter().copied())?;
-    writer.finish()
+    let dims: Vec<String> = grid.shape().iter().map(|n| n.to_string()).collect();
+    let shape = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+    while !(10 + header.len() + 1).is_multiple_of(64) {
+        header.push(' ');
+    }
+    header.push('\n');
+    let len = u16::try_from(header.len()).map_err(|_| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "a shape too long for a .npy 1.0 header",
+        )
+    })?;
+    out.write_all(b"\x93NUMPY\x01\x00")?;
+    out.write_all(&len.to_le_bytes())?;
+    out.write_all(header.as_bytes())?;
+    if cfg!(target_endian = "little") {
+        out.write_all(bytemuck::cast_slice(grid.data()))
+    } else {
+        for chunk in grid.data().chunks(1 << 13) {
+            let bytes: Vec<u8> = chunk.iter().flat_map(|v| v.to_le_bytes()).collect();
+            out.write_all(&bytes)?;
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

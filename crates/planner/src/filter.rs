@@ -18,9 +18,6 @@ pub fn gaussian(g: &mut Grid<f64>, sigma: f64) {
     let shape = g.shape().to_vec();
     let strides = g.strides().to_vec();
     let cells = g.cell().to_vec();
-    let nmax = shape.iter().copied().max().unwrap_or(0);
-    let mut line = vec![0.0; nmax];
-    let mut out = vec![0.0; nmax];
     let len = g.len();
     let data = g.data_mut();
     for axis in 0..shape.len() {
@@ -36,23 +33,72 @@ pub fn gaussian(g: &mut Grid<f64>, sigma: f64) {
         let kernel: Vec<f64> = (0..=r)
             .map(|i| (-((i as f64) * (i as f64)) / (2.0 * s * s)).exp())
             .collect();
-        for start in (0..len).step_by(n * st).flat_map(|b| b..b + st) {
-            for k in 0..n {
-                line[k] = data[start + k * st];
+        let starts = (0..len).step_by(n * st).flat_map(|b| b..b + st);
+        smooth_lines(data, starts, n, st, r, &kernel);
+    }
+}
+
+/// Lines smoothed together: their cells side by side, so that the sums of [`gaussian`] run
+/// in independent lanes (one cell's sum is a chain of dependent additions) and a strided
+/// axis is read a run of neighbouring cells at a time instead of one cell a cache line.
+const LANES: usize = 16;
+
+/// Smooths the lines of `n` cells `st` apart starting at `starts` with the half `kernel`
+/// (`r + 1` weights), renormalised over the cells that exist. Each cell's sums (values and
+/// weights) add the same terms in the same order as one line at a time would (ascending
+/// cell), so the result does not depend on how lines are grouped.
+fn smooth_lines(
+    data: &mut [f64],
+    mut starts: impl Iterator<Item = usize>,
+    n: usize,
+    st: usize,
+    r: usize,
+    kernel: &[f64],
+) {
+    // The weights' sum away from the ends, where it is the same for every cell.
+    let inner: f64 = (0..=2 * r).map(|j| kernel[j.abs_diff(r)]).sum();
+    let mut buf = vec![0.0; n * LANES];
+    let mut out = vec![0.0; n * LANES];
+    let mut group = [0usize; LANES];
+    loop {
+        let mut w = 0;
+        for s in starts.by_ref().take(LANES) {
+            group[w] = s;
+            w += 1;
+        }
+        if w == 0 {
+            return;
+        }
+        for k in 0..n {
+            let row = &mut buf[k * LANES..k * LANES + w];
+            for (b, &s) in row.iter_mut().zip(&group[..w]) {
+                *b = data[s + k * st];
             }
-            for (i, o) in out[..n].iter_mut().enumerate() {
-                let lo = i.saturating_sub(r);
-                let hi = (i + r).min(n - 1);
-                let (mut acc, mut wsum) = (0.0, 0.0);
-                for (j, &v) in line[lo..=hi].iter().enumerate() {
-                    let w = kernel[(lo + j).abs_diff(i)];
-                    acc += w * v;
-                    wsum += w;
+        }
+        for i in 0..n {
+            let lo = i.saturating_sub(r);
+            let hi = (i + r).min(n - 1);
+            let wsum = if i >= r && i + r < n {
+                inner
+            } else {
+                (lo..=hi).map(|j| kernel[j.abs_diff(i)]).sum()
+            };
+            let mut acc = [0.0; LANES];
+            for j in lo..=hi {
+                let wj = kernel[j.abs_diff(i)];
+                let row = &buf[j * LANES..(j + 1) * LANES];
+                for (a, &v) in acc.iter_mut().zip(row) {
+                    *a += wj * v;
                 }
-                *o = acc / wsum;
             }
-            for k in 0..n {
-                data[start + k * st] = out[k];
+            for (o, a) in out[i * LANES..(i + 1) * LANES].iter_mut().zip(acc) {
+                *o = a / wsum;
+            }
+        }
+        for k in 0..n {
+            let row = &out[k * LANES..k * LANES + w];
+            for (&o, &s) in row.iter().zip(&group[..w]) {
+                data[s + k * st] = o;
             }
         }
     }
@@ -117,6 +163,62 @@ mod tests {
         let peak = 1.0 / k.iter().sum::<f64>();
         assert!((g.data()[20] - peak).abs() < 1e-12);
         assert!((g.data()[22] - peak * (-0.5f64).exp()).abs() < 1e-12);
+    }
+
+    /// The filter one line at a time, as it was written first: the reference the grouped
+    /// lines must equal bit for bit.
+    fn gaussian_line_by_line(g: &mut Grid<f64>, sigma: f64) {
+        let shape = g.shape().to_vec();
+        let strides = g.strides().to_vec();
+        let cells = g.cell().to_vec();
+        let len = g.len();
+        let data = g.data_mut();
+        for axis in 0..shape.len() {
+            let s = sigma / cells[axis];
+            let (n, st) = (shape[axis], strides[axis]);
+            let r = (3.0 * s).ceil().min(n.saturating_sub(1) as f64) as usize;
+            let kernel: Vec<f64> = (0..=r)
+                .map(|i| (-((i as f64) * (i as f64)) / (2.0 * s * s)).exp())
+                .collect();
+            for start in (0..len).step_by(n * st).flat_map(|b| b..b + st) {
+                let line: Vec<f64> = (0..n).map(|k| data[start + k * st]).collect();
+                for i in 0..n {
+                    let lo = i.saturating_sub(r);
+                    let hi = (i + r).min(n - 1);
+                    let (mut acc, mut wsum) = (0.0, 0.0);
+                    for (j, &v) in line[lo..=hi].iter().enumerate() {
+                        let w = kernel[(lo + j).abs_diff(i)];
+                        acc += w * v;
+                        wsum += w;
+                    }
+                    data[start + i * st] = acc / wsum;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn grouped_lines_equal_one_line_at_a_time_bit_for_bit() {
+        // Line counts that are and are not multiples of the group, kernels shorter and
+        // longer than the axes, uneven cells.
+        for (shape, cell, sigma) in [
+            (vec![37usize], vec![0.1], 0.25),
+            (vec![19, 23], vec![0.1, 0.05], 0.3),
+            (vec![5, 40], vec![1.0, 0.2], 1.7),
+            (vec![9, 17, 21], vec![0.02, 0.03, 0.01], 0.05),
+        ] {
+            let len: usize = shape.iter().product();
+            let values: Vec<f64> = (0..len)
+                .map(|i| ((i * 7919) % 1013) as f64 / 1013.0)
+                .collect();
+            let mut g = Grid::from_vec(&shape, &cell, values).unwrap();
+            let mut want = g.clone();
+            gaussian(&mut g, sigma);
+            gaussian_line_by_line(&mut want, sigma);
+            for (a, b) in g.data().iter().zip(want.data()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "{shape:?} sigma {sigma}");
+            }
+        }
     }
 
     #[test]

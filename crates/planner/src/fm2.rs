@@ -63,26 +63,37 @@ impl Environment {
         walls: bool,
         robot_radius: f64,
     ) -> Result<Environment, PlanError> {
-        let mut d = fmm::distance(&raw, DistanceMethod::ExactEdt)?;
-        if walls {
-            min_with_walls(space, &mut d);
-        }
+        let d = fmm::distance(&raw, DistanceMethod::ExactEdt)?;
+        drop(raw);
+        // Two passes over the distance map: the walls and the radius (and the largest
+        // clearance) in the first, the blocked cells and the scaling in the second.
         let mut clearance = d.into_vec();
-        let mut max: f64 = 0.0;
-        for c in &mut clearance {
+        let radius_off = |c: &mut f64, max: &mut f64| {
             *c -= robot_radius;
-            if *c > max {
-                max = *c;
+            if *c > *max {
+                *max = *c;
+            }
+        };
+        let mut max: f64 = 0.0;
+        if walls {
+            with_walls(space, &mut clearance, |c, wall| {
+                *c = c.min(wall);
+                radius_off(c, &mut max);
+            });
+        } else {
+            for c in &mut clearance {
+                radius_off(c, &mut max);
             }
         }
-        let blocked: Vec<bool> = clearance.iter().map(|&c| c <= 0.0).collect();
         // max is infinite only when nothing is an obstacle: uniform speed 1.
         let scale = if max.is_finite() && max > 0.0 {
             1.0 / max
         } else {
             0.0
         };
+        let mut blocked = Vec::with_capacity(clearance.len());
         for c in &mut clearance {
+            blocked.push(*c <= 0.0);
             *c = if *c <= 0.0 {
                 0.0
             } else if scale > 0.0 {
@@ -184,6 +195,12 @@ pub fn second_wave(space: &Space, w: &Grid<f64>, goal: &[f64]) -> Result<Grid<f6
 
 /// `d = min(d, distance to the walls)` for every cell (see the module documentation).
 pub(crate) fn min_with_walls(space: &Space, d: &mut Grid<f64>) {
+    with_walls(space, d.data_mut(), |v, wall| *v = v.min(wall));
+}
+
+/// Calls `f` with each cell's value in `data` (C order on `space`) and its distance to the
+/// walls.
+fn with_walls(space: &Space, data: &mut [f64], mut f: impl FnMut(&mut f64, f64)) {
     let shape = space.shape().to_vec();
     let cell = space.cell().to_vec();
     let n = shape.len();
@@ -193,7 +210,6 @@ pub(crate) fn min_with_walls(space: &Space, d: &mut Grid<f64>) {
     let along: Vec<f64> = (0..row)
         .map(|k| ((k + 1) as f64).min((row - k) as f64) * cell[last])
         .collect();
-    let data = d.data_mut();
     let mut start = 0;
     for_each_row(&shape, |prefix| {
         let mut across = f64::INFINITY;
@@ -202,7 +218,7 @@ pub(crate) fn min_with_walls(space: &Space, d: &mut Grid<f64>) {
             across = across.min(((i + 1) as f64).min((shape[a] - i) as f64) * cell[a]);
         }
         for (v, &w) in data[start..start + row].iter_mut().zip(&along) {
-            *v = v.min(w.min(across));
+            f(v, w.min(across));
         }
         start += row;
     });

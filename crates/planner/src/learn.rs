@@ -134,20 +134,39 @@ pub fn learn(
     }
 
     // Steps 2 and 3, on the box around Wp that the area of influence can reach.
-    let (dilated, wp_map) = influence(space, &wp, params, progress)?;
+    let (dilated, wp_map, (lo, local_map)) = influence(space, &wp, params, progress)?;
 
     // Steps 4 and 5.
     progress(Stage::Combine);
-    // W capped at `sat` (`Environment::capped`) in the same pass, not as a map of its own.
+    // W capped at `sat` (`Environment::capped`) in the same pass, not as a map of its own;
+    // the area of influence is 0 outside its box, where `min(W, sat) + 0` is `min(W, sat)`
+    // (at most 1), so it is added on the box alone.
     let blocked = env.blocked().data();
-    let combined = env
+    let mut combined: Vec<f64> = env
         .w()
         .data()
         .iter()
-        .zip(wp_map.data())
         .zip(blocked)
-        .map(|((&w, &p), &b)| if b { 0.0 } else { (w.min(sat) + p).min(1.0) })
+        .map(|(&w, &b)| if b { 0.0 } else { w.min(sat) })
         .collect();
+    let n = space.ndim();
+    let strides = space.strides();
+    let row = local_map.shape()[n - 1];
+    let mut rows = local_map.data().chunks_exact(row);
+    crate::fm2::for_each_row(local_map.shape(), |prefix| {
+        let d: usize = (0..n - 1)
+            .map(|a| (prefix[a] + lo[a]) * strides[a])
+            .sum::<usize>()
+            + lo[n - 1];
+        if let Some(src) = rows.next() {
+            for ((c, &p), &b) in combined[d..d + row].iter_mut().zip(src).zip(&blocked[d..]) {
+                if !b {
+                    *c = (*c + p).min(1.0);
+                }
+            }
+        }
+    });
+    drop(local_map);
     let mut w = Grid::from_vec(space.shape(), space.cell(), combined)?;
 
     // Step 6.
@@ -215,7 +234,7 @@ fn influence(
     wp: &Grid<bool>,
     params: &LearningParams,
     progress: &mut dyn FnMut(Stage),
-) -> Result<(Grid<bool>, Grid<f64>), PlanError> {
+) -> Result<(Grid<bool>, Grid<f64>, BoxMap), PlanError> {
     let n = space.ndim();
     let shape = space.shape();
     let marked = wp
@@ -256,8 +275,13 @@ fn influence(
     paste(&mut dilated, lo, &local_dilated);
     let mut wp_map = space.grid(0.0)?;
     paste(&mut wp_map, lo, &local_map);
-    Ok((dilated, wp_map))
+    let mut corner = [0; MAX_DIM];
+    corner[..n].copy_from_slice(lo);
+    Ok((dilated, wp_map, (corner, local_map)))
 }
+
+/// The area-of-influence map on its box and the box's first cell.
+type BoxMap = ([usize; MAX_DIM], Grid<f64>);
 
 /// Step 2: the cells whose distance to a `true` cell of `wp` is at most `aoi`, exactly as
 /// thresholding `fmm::distance(wp, ExactEdt)` at `aoi` decides them.
@@ -600,7 +624,7 @@ mod tests {
             }
             mark(&space, &mut wp, &points[0]);
             let p = params(aoi);
-            let (dilated, map) = influence(&space, &wp, &p, &mut |_| {}).unwrap();
+            let (dilated, map, _) = influence(&space, &wp, &p, &mut |_| {}).unwrap();
             let (want_dilated, want_map) = influence_on_the_whole_grid(&wp, &p);
             assert_eq!(dilated, want_dilated, "aoi {aoi}");
             assert!(dilated.data().contains(&true));
