@@ -449,6 +449,29 @@ mod tests {
     }
 
     #[test]
+    fn writes_numpys_layout_and_reads_both_byte_orders() {
+        // The bytes NumPy's `np.save` writes for these arrays (1-D and 3-D), header padded
+        // to 64 bytes: the values are copied out whole, not element by element.
+        let values = [0.25, -1.0, f64::INFINITY, 3.5, 1e-300, 7.0];
+        for (shape, literal) in [(vec![6usize], "(6,)"), (vec![1, 2, 3], "(1, 2, 3)")] {
+            let g = Grid::from_vec(&shape, &[1.0], values.to_vec()).unwrap();
+            let mut out = Vec::new();
+            write_npy_to(&mut out, &g).unwrap();
+            let dict = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {literal}, }}");
+            assert_eq!(out, npy_bytes(&dict, &f64_payload(&values)), "{shape:?}");
+            let back = parse_npy_with_cell(&out, Path::new("m.npy"), &[1.0]).unwrap();
+            assert_eq!(back.data(), g.data());
+        }
+        let big: Vec<u8> = values.iter().flat_map(|v| v.to_be_bytes()).collect();
+        let bytes = npy_bytes(
+            "{'descr': '>f8', 'fortran_order': False, 'shape': (2, 3), }",
+            &big,
+        );
+        let back = parse_npy_with_cell(&bytes, Path::new("b.npy"), &[1.0]).unwrap();
+        assert_eq!(back.data(), &values);
+    }
+
+    #[test]
     fn reads_a_hand_made_file_and_a_mask() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("s.npy");

@@ -85,6 +85,18 @@ impl Plan {
         }
     }
 
+    /// [`Plan::learned`] consuming what was learned: its W (and metric) move into the plan
+    /// and the intermediate maps are freed before the second wave runs, so they are not
+    /// held beside its times (for callers that draw no pictures of the learning steps:
+    /// 10 bytes a cell and more in 3-D).
+    pub fn from_learned(space: &Space, learned: Learned, goal: &[f64]) -> Result<Plan, PlanError> {
+        let Learned { w, metric, .. } = learned;
+        match metric {
+            Some(m) => Plan::with_metric(space, w, m, goal),
+            None => Plan::new(space, w, goal),
+        }
+    }
+
     /// The plan with the tool's orientation to follow along its paths (`None`: hold it), as
     /// [`OrientationModel::for_task`] gives it: every path then carries the orientation at
     /// each point ([`Path::orientations`]), which [`crate::trajectory_from_path`] steers the
@@ -223,4 +235,31 @@ pub fn learn_only(
         return Err(task.learning_error(Problem::NoDemonstrations).into());
     }
     learn(env, &task.demonstrations, params, progress)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn from_learned_plans_what_take_learned_plans() {
+        let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../config/tasks/fig7-aoi10.toml");
+        let task = Task::load(&file).unwrap();
+        let env = Environment::from_task(&task).unwrap();
+        let goal = task_goal(&task, &env).unwrap();
+        let mut kept = learn_only(&task, &env, &mut |_| {}).unwrap();
+        let taken = Plan::take_learned(&task.space, &mut kept, &goal).unwrap();
+        let learned = learn_only(&task, &env, &mut |_| {}).unwrap();
+        let consumed = Plan::from_learned(&task.space, learned, &goal).unwrap();
+        assert_eq!(consumed.w(), taken.w());
+        assert_eq!(consumed.d(), taken.d());
+        assert!(
+            consumed
+                .d()
+                .data()
+                .iter()
+                .any(|d| d.is_finite() && *d > 0.0)
+        );
+    }
 }

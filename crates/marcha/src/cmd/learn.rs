@@ -63,6 +63,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     progress.stage("first wave (obstacles and walls)");
     let (env, t_first) = timed(|| planner::Environment::from_task(&task))?;
+    let learned_maps: Option<planner::Learned>;
     let (mut learned, t_learn) = timed(|| {
         planner::learn_only(&task, &env, &mut |stage| match stage {
             planner::Stage::Connect { done, total } => {
@@ -77,7 +78,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     })?;
     progress.stage("second wave (from the goal)");
     let goal = planner::task_goal(&task, &env)?;
-    let (plan, t_second) = timed(|| planner::Plan::take_learned(&task.space, &mut learned, &goal))?;
+    // The first wave's maps are not needed past the goal's check: freed before the second
+    // wave, the largest stage, as (without pictures) are the learning steps' maps.
+    drop(env);
+    let (plan, t_second) = if args.no_maps {
+        let (plan, t) = timed(|| planner::Plan::from_learned(&task.space, learned, &goal))?;
+        learned_maps = None;
+        (plan, t)
+    } else {
+        let (plan, t) = timed(|| planner::Plan::take_learned(&task.space, &mut learned, &goal))?;
+        learned_maps = Some(learned);
+        (plan, t)
+    };
     let mut paths = Vec::with_capacity(starts.len());
     let mut times = Vec::with_capacity(starts.len());
     let mut escapes = Vec::with_capacity(starts.len());
@@ -100,7 +112,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &args.out,
         &Outputs {
             plan: &plan,
-            learned: Some(&learned),
+            learned: learned_maps.as_ref(),
             demos: &task.demonstrations,
             paths: &paths,
             streamlines: &streamlines,
