@@ -63,7 +63,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     progress.stage("first wave (obstacles and walls)");
     let (env, t_first) = timed(|| planner::Environment::from_task(&task))?;
-    let learned_maps: Option<planner::Learned>;
     let (mut learned, t_learn) = timed(|| {
         planner::learn_only(&task, &env, &mut |stage| match stage {
             planner::Stage::Connect { done, total } => {
@@ -81,14 +80,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // The first wave's maps are not needed past the goal's check: freed before the second
     // wave, the largest stage, as (without pictures) are the learning steps' maps.
     drop(env);
-    let (plan, t_second) = if args.no_maps {
+    let (plan, learned_maps, t_second) = if args.no_maps {
         let (plan, t) = timed(|| planner::Plan::from_learned(&task.space, learned, &goal))?;
-        learned_maps = None;
-        (plan, t)
+        (plan, None, t)
     } else {
         let (plan, t) = timed(|| planner::Plan::take_learned(&task.space, &mut learned, &goal))?;
-        learned_maps = Some(learned);
-        (plan, t)
+        (plan, Some(learned), t)
     };
     let mut paths = Vec::with_capacity(starts.len());
     let mut times = Vec::with_capacity(starts.len());
