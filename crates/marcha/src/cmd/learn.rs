@@ -77,7 +77,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     })?;
     progress.stage("second wave (from the goal)");
     let goal = planner::task_goal(&task, &env)?;
-    let (plan, t_second) = timed(|| planner::Plan::take_learned(&task.space, &mut learned, &goal))?;
+    // The first wave's maps are not needed past the goal's check: freed before the second
+    // wave, the largest stage, as (without pictures) are the learning steps' maps.
+    drop(env);
+    let (plan, learned_maps, t_second) = if args.no_maps {
+        let (plan, t) = timed(|| planner::Plan::from_learned(&task.space, learned, &goal))?;
+        (plan, None, t)
+    } else {
+        let (plan, t) = timed(|| planner::Plan::take_learned(&task.space, &mut learned, &goal))?;
+        (plan, Some(learned), t)
+    };
     let mut paths = Vec::with_capacity(starts.len());
     let mut times = Vec::with_capacity(starts.len());
     let mut escapes = Vec::with_capacity(starts.len());
@@ -100,7 +109,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &args.out,
         &Outputs {
             plan: &plan,
-            learned: Some(&learned),
+            learned: learned_maps.as_ref(),
             demos: &task.demonstrations,
             paths: &paths,
             streamlines: &streamlines,
