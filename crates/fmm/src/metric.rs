@@ -40,65 +40,82 @@ use crate::{MAX_DIM, Source, check_sources};
 /// Relative improvement below which a cell is not re-entered into the heap.
 pub const RELATIVE_TOL: f64 = 1e-3;
 
-/// A symmetric positive definite matrix `M` per cell of a grid, packed as the upper
-/// triangle row by row (`m00, m01, .., m0n, m11, ..`), and optionally a drift vector `ω`
-/// per cell: a step `v` from the sources outwards costs `|v|_M + ⟨ω, v⟩` (a Randers
+/// A symmetric positive definite matrix `M` per cell of a grid and optionally a drift vector
+/// `ω` per cell: a step `v` from the sources outwards costs `|v|_M + ⟨ω, v⟩` (a Randers
 /// metric, cheaper against `ω` than along it; `|ω|_M⁻¹ < 1` keeps every cost positive). A
 /// cell can instead be impassable.
+///
+/// Stored compactly, 16 bytes a cell whatever the dimension: each cell holds `α`, `β`, `γ`
+/// (`f32`) and the index of a *direction* `(T, u)` in a table shared by the cells, and
+/// `M = α I + β T`, `ω = γ u`. FM Learning's `flow` metric is of this form with one table
+/// entry per demonstrated cell ([`Metric::add_direction`], [`Metric::set_directed`]); away
+/// from the demonstrations `β = 0` and the solver's update needs no tensor at all. A matrix
+/// of any other form ([`Metric::set`], [`Metric::set_drift`]) gets a table entry of its own
+/// (`k + n` f64), kept exactly.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Metric {
     layout: Grid<()>,
-    /// Entries per cell: `n (n + 1) / 2`.
+    /// Entries per packed tensor: `n (n + 1) / 2`.
     k: usize,
-    data: Vec<f64>,
-    /// `n` entries per cell once a drift has been set, all zero until then.
-    drift: Vec<f64>,
-    blocked: Vec<bool>,
+    cells: Vec<Coeffs>,
+    /// The direction table: per entry `T` (packed, `k` entries) then `u` (`n` entries).
+    dirs: Vec<f64>,
+    /// True once a drift has been set on some cell.
+    has_drift: bool,
 }
+
+/// One cell of a [`Metric`]: `M = α I + β T_dir`, `ω = γ u_dir`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Coeffs {
+    alpha: f32,
+    beta: f32,
+    gamma: f32,
+    dir: u32,
+}
+
+/// [`Coeffs::dir`] of a cell without a direction (`M = α I`, no drift).
+const NO_DIR: u32 = u32::MAX;
+/// [`Coeffs::dir`] of an impassable cell.
+const BLOCKED: u32 = u32::MAX - 1;
 
 impl Metric {
     /// The Euclidean metric (`M = I`, speed 1 in every direction) on `shape` with `cell`.
     pub fn identity(shape: &[usize], cell: &[f64]) -> Result<Metric, GridError> {
         let layout = Grid::new(shape, cell, ())?;
         let n = layout.ndim();
-        let k = packed_len(n);
-        let mut unit = vec![0.0; k];
-        for a in 0..n {
-            unit[packed(n, a, a)] = 1.0;
-        }
         let cells = layout.len();
         let mut data = Vec::new();
-        data.try_reserve_exact(cells * k)
+        data.try_reserve_exact(cells)
             .map_err(|_| GridError::OutOfMemory {
                 shape: shape.to_vec(),
             })?;
-        for _ in 0..cells {
-            data.extend_from_slice(&unit);
-        }
+        data.resize(
+            cells,
+            Coeffs {
+                alpha: 1.0,
+                beta: 0.0,
+                gamma: 0.0,
+                dir: NO_DIR,
+            },
+        );
         Ok(Metric {
             layout,
-            k,
-            data,
-            drift: Vec::new(),
-            blocked: vec![false; cells],
+            k: packed_len(n),
+            cells: data,
+            dirs: Vec::new(),
+            has_drift: false,
         })
     }
 
     /// The isotropic metric of a speed map: `M = I / F^2`, impassable where `F = 0`.
     pub fn isotropic(speed: &Grid<f64>) -> Result<Metric, SolveError> {
         let mut m = Metric::identity(speed.shape(), speed.cell())?;
-        let n = m.ndim();
-        let mut t = vec![0.0; m.k];
         for (i, &f) in speed.data().iter().enumerate() {
             if f == 0.0 {
                 m.block(i);
                 continue;
             }
-            t.fill(0.0);
-            for a in 0..n {
-                t[packed(n, a, a)] = 1.0 / (f * f);
-            }
-            m.set(i, &t)?;
+            m.set_directed(i, 1.0 / (f * f), 0.0, None, 0.0)?;
         }
         Ok(m)
     }
@@ -137,33 +154,146 @@ impl Metric {
     pub fn layout(&self) -> &Grid<()> {
         &self.layout
     }
+    /// Entries of the direction table ([`Metric::add_direction`] and the cells
+    /// [`Metric::set`] or [`Metric::set_drift`] gave one of their own).
+    pub fn directions(&self) -> usize {
+        self.dirs.len() / (self.k + self.ndim())
+    }
 
-    /// Sets the packed upper triangle of cell `flat` (`n (n + 1) / 2` entries). Refuses a
-    /// matrix that is not symmetric positive definite with finite entries, naming the cell.
+    /// Adds a direction `(T, u)` to the table for [`Metric::set_directed`]: `t` a packed
+    /// symmetric positive semi-definite matrix (`n (n + 1) / 2` entries), `u` a vector (`n`).
+    /// Refuses non-finite entries (naming no cell: none uses it yet, `cell` is empty).
+    pub fn add_direction(&mut self, t: &[f64], u: &[f64]) -> Result<u32, SolveError> {
+        let n = self.ndim();
+        let bad = || SolveError::BadMetric { cell: Vec::new() };
+        if t.len() != self.k || u.len() != n || t.iter().chain(u).any(|v| !v.is_finite()) {
+            return Err(bad());
+        }
+        let index = u32::try_from(self.directions())
+            .ok()
+            .filter(|&i| i < BLOCKED)
+            .ok_or_else(bad)?;
+        self.dirs.extend_from_slice(t);
+        self.dirs.extend_from_slice(u);
+        Ok(index)
+    }
+
+    /// Sets cell `flat` to `M = α I + β T`, `ω = γ u` for the direction `dir`
+    /// ([`Metric::add_direction`]; `None`: `M = α I` and no drift). The coefficients are
+    /// kept as `f32` (a relative `6e-8`, far below the solver's [`RELATIVE_TOL`]). Refuses,
+    /// naming the cell, an `M` that is not positive definite, non-finite coefficients, an
+    /// unknown direction, or a drift with `|ω|_M⁻¹ >= 1`.
+    pub fn set_directed(
+        &mut self,
+        flat: usize,
+        alpha: f64,
+        beta: f64,
+        dir: Option<u32>,
+        gamma: f64,
+    ) -> Result<(), SolveError> {
+        let n = self.ndim();
+        let bad = || SolveError::BadMetric {
+            cell: self.layout.index_of(flat),
+        };
+        let dir = match dir {
+            Some(d) if (d as usize) < self.directions() => d,
+            Some(_) => return Err(bad()),
+            None => NO_DIR,
+        };
+        if flat >= self.len() || ![alpha, beta, gamma].iter().all(|v| v.is_finite()) {
+            return Err(bad());
+        }
+        let old = self.cells[flat];
+        self.cells[flat] = Coeffs {
+            alpha: alpha as f32,
+            beta: if dir == NO_DIR { 0.0 } else { beta as f32 },
+            gamma: if dir == NO_DIR { 0.0 } else { gamma as f32 },
+            dir,
+        };
+        let c = self.cells[flat];
+        let ok = if c.beta == 0.0 {
+            // M = α I: positive definite for α > 0, and |ω|²_M⁻¹ = |ω|² / α.
+            let drift: f64 = self
+                .drift_of(flat)
+                .map_or(0.0, |w| w[..n].iter().map(|v| v * v).sum());
+            c.alpha > 0.0 && c.alpha.is_finite() && drift / f64::from(c.alpha) < 1.0
+        } else {
+            cholesky(n, &self.tensor(flat)).is_some() && self.drift_bounded(flat)
+        };
+        if !ok {
+            self.cells[flat] = old;
+            return Err(bad());
+        }
+        if gamma != 0.0 && dir != NO_DIR {
+            self.has_drift = true;
+        }
+        Ok(())
+    }
+
+    /// True unless cell `flat` has a drift with `|ω|_M⁻¹ >= 1` (or not a number).
+    fn drift_bounded(&self, flat: usize) -> bool {
+        let n = self.ndim();
+        let Some(omega) = self.drift_of(flat) else {
+            return true;
+        };
+        let mut raised = [0.0; MAX_DIM];
+        if !self.raise(flat, &omega[..n], &mut raised[..n]) {
+            return false;
+        }
+        let dual: f64 = (0..n).map(|a| omega[a] * raised[a]).sum();
+        !dual.is_nan() && dual < 1.0
+    }
+
+    /// Sets the packed upper triangle of cell `flat` (`n (n + 1) / 2` entries), keeping its
+    /// drift. Refuses a matrix that is not symmetric positive definite with finite entries,
+    /// naming the cell. A multiple of `I` on a cell without drift is stored as `α` alone;
+    /// any other matrix gets a table entry of its own.
     pub fn set(&mut self, flat: usize, upper: &[f64]) -> Result<(), SolveError> {
+        let n = self.ndim();
         let bad = || SolveError::BadMetric {
             cell: self.layout.index_of(flat),
         };
         if upper.len() != self.k || flat >= self.len() {
             return Err(bad());
         }
-        if upper.iter().any(|v| !v.is_finite()) || cholesky(self.ndim(), upper).is_none() {
+        if upper.iter().any(|v| !v.is_finite()) || cholesky(n, upper).is_none() {
             return Err(bad());
         }
-        self.data[flat * self.k..(flat + 1) * self.k].copy_from_slice(upper);
-        self.blocked[flat] = false;
+        let omega = self.drift_of(flat);
+        let scalar = (0..n).all(|i| {
+            (i..n).all(|j| upper[packed(n, i, j)] == if i == j { upper[0] } else { 0.0 })
+        });
+        if scalar && omega.is_none() {
+            return self.set_directed(flat, upper[0], 0.0, None, 0.0);
+        }
+        let u = omega.unwrap_or([0.0; MAX_DIM]);
+        let dir = self
+            .add_direction(upper, &u[..n])
+            .map_err(|_| SolveError::BadMetric {
+                cell: self.layout.index_of(flat),
+            })?;
+        let gamma = if omega.is_some() { 1.0 } else { 0.0 };
+        self.cells[flat] = Coeffs {
+            alpha: 0.0,
+            beta: 1.0,
+            gamma,
+            dir,
+        };
         Ok(())
     }
 
     /// Sets the drift `ω` of cell `flat` (`n` entries, after its matrix: the bound depends on
-    /// it). Refuses a non-finite `ω` or one with `|ω|_M⁻¹ >= 1` (some step would cost
-    /// nothing or less), naming the cell.
+    /// it), giving the cell a table entry of its own. Refuses a non-finite `ω` or one with
+    /// `|ω|_M⁻¹ >= 1` (some step would cost nothing or less), naming the cell.
     pub fn set_drift(&mut self, flat: usize, omega: &[f64]) -> Result<(), SolveError> {
         let n = self.ndim();
         let bad = || SolveError::BadMetric {
             cell: self.layout.index_of(flat),
         };
         if omega.len() != n || flat >= self.len() || omega.iter().any(|v| !v.is_finite()) {
+            return Err(bad());
+        }
+        if self.is_blocked(flat) {
             return Err(bad());
         }
         let mut raised = [0.0; MAX_DIM];
@@ -174,46 +304,85 @@ impl Metric {
         if dual.is_nan() || dual >= 1.0 {
             return Err(bad());
         }
-        if self.drift.is_empty() {
-            let mut zeros = Vec::new();
-            zeros
-                .try_reserve_exact(self.len() * n)
-                .map_err(|_| GridError::OutOfMemory {
-                    shape: self.shape().to_vec(),
-                })?;
-            zeros.resize(self.len() * n, 0.0);
-            self.drift = zeros;
-        }
-        self.drift[flat * n..(flat + 1) * n].copy_from_slice(omega);
+        let m = self.tensor(flat);
+        let dir = self
+            .add_direction(&m[..self.k], omega)
+            .map_err(|_| SolveError::BadMetric {
+                cell: self.layout.index_of(flat),
+            })?;
+        self.cells[flat] = Coeffs {
+            alpha: 0.0,
+            beta: 1.0,
+            gamma: 1.0,
+            dir,
+        };
+        self.has_drift = true;
         Ok(())
     }
 
-    /// The drift `ω` of cell `flat`, `None` where none was ever set on this metric.
-    pub fn drift(&self, flat: usize) -> Option<&[f64]> {
+    /// The drift `ω` of cell `flat` (`n` entries used), `None` where none was ever set on
+    /// this metric (zero on the cells without one once a drift was set somewhere).
+    pub fn drift(&self, flat: usize) -> Option<[f64; MAX_DIM]> {
+        if !self.has_drift || flat >= self.len() {
+            return None;
+        }
+        Some(self.drift_of(flat).unwrap_or([0.0; MAX_DIM]))
+    }
+
+    /// The drift of cell `flat` if it has a nonzero `γ`.
+    fn drift_of(&self, flat: usize) -> Option<[f64; MAX_DIM]> {
         let n = self.ndim();
-        self.drift.get(flat * n..(flat + 1) * n)
+        let c = self.cells.get(flat)?;
+        if c.gamma == 0.0 || c.dir >= BLOCKED {
+            return None;
+        }
+        let at = c.dir as usize * (self.k + n) + self.k;
+        let mut out = [0.0; MAX_DIM];
+        for (o, u) in out.iter_mut().zip(&self.dirs[at..at + n]) {
+            *o = f64::from(c.gamma) * u;
+        }
+        Some(out)
     }
 
     /// Makes cell `flat` impassable.
     pub fn block(&mut self, flat: usize) {
-        if let Some(b) = self.blocked.get_mut(flat) {
-            *b = true;
+        if let Some(c) = self.cells.get_mut(flat) {
+            c.dir = BLOCKED;
+            c.gamma = 0.0;
         }
     }
 
     /// True if cell `flat` is impassable (or past the end).
     pub fn is_blocked(&self, flat: usize) -> bool {
-        self.blocked.get(flat).copied().unwrap_or(true)
+        self.cells.get(flat).is_none_or(|c| c.dir == BLOCKED)
     }
 
-    /// The packed upper triangle of cell `flat`.
-    pub fn tensor(&self, flat: usize) -> &[f64] {
-        &self.data[flat * self.k..(flat + 1) * self.k]
+    /// The packed upper triangle of cell `flat` (`n (n + 1) / 2` entries used; the identity
+    /// on a blocked cell or past the end).
+    pub fn tensor(&self, flat: usize) -> [f64; MAX_PACKED] {
+        let n = self.ndim();
+        let mut m = [0.0; MAX_PACKED];
+        let Some(c) = self.cells.get(flat).filter(|c| c.dir != BLOCKED) else {
+            for a in 0..n {
+                m[packed(n, a, a)] = 1.0;
+            }
+            return m;
+        };
+        if c.dir != NO_DIR && c.beta != 0.0 {
+            let at = c.dir as usize * (self.k + n);
+            for (o, t) in m.iter_mut().zip(&self.dirs[at..at + self.k]) {
+                *o = f64::from(c.beta) * t;
+            }
+        }
+        for a in 0..n {
+            m[packed(n, a, a)] += f64::from(c.alpha);
+        }
+        m
     }
 
     /// `vᵀ M v` at cell `flat`: the squared cost of the step `v` (length units).
     pub fn quadratic(&self, flat: usize, v: &[f64]) -> f64 {
-        quad(self.ndim(), self.tensor(flat), v, v)
+        quad(self.ndim(), &self.tensor(flat), v, v)
     }
 
     /// The direction of fastest descent of a function with gradient `g` at cell `flat` under
@@ -224,7 +393,7 @@ impl Metric {
         if self.is_blocked(flat) {
             return false;
         }
-        let Some(l) = cholesky(n, self.tensor(flat)) else {
+        let Some(l) = cholesky(n, &self.tensor(flat)) else {
             return false;
         };
         // L y = g, then Lᵀ x = y.
@@ -450,11 +619,11 @@ impl Buckets {
             .push((cell, time));
     }
 
-    /// The earliest bucket's entries, sorted by cell.
-    fn pop(&mut self) -> Option<Vec<(usize, f64)>> {
-        let (_, mut cells) = self.map.pop_first()?;
+    /// The earliest bucket's lower edge (a time) and entries, sorted by cell.
+    fn pop(&mut self) -> Option<(f64, Vec<(usize, f64)>)> {
+        let (b, mut cells) = self.map.pop_first()?;
         cells.sort_unstable_by_key(|e| e.0);
-        Some(cells)
+        Some((self.origin + b as f64 * self.width, cells))
     }
 
     fn recycle(&mut self, mut cells: Vec<(usize, f64)>) {
@@ -473,8 +642,9 @@ const NEAR_BLOCKED: u8 = 4;
 /// Every cell within the stencil's reach lies inside the grid: neighbours by flat offsets.
 const INTERIOR: u8 = 8;
 
-/// Entries of the packed upper triangle for [`MAX_DIM`] axes.
-const MAX_PACKED: usize = MAX_DIM * (MAX_DIM + 1) / 2;
+/// Entries of the packed upper triangle for [`MAX_DIM`] axes: the length of
+/// [`Metric::tensor`]'s array.
+pub const MAX_PACKED: usize = MAX_DIM * (MAX_DIM + 1) / 2;
 
 /// Coefficients `q` with `uᵀ M v = Σ q_p m_p` over the packed entries `m_p` of a symmetric
 /// `M`: the stencil's vectors are fixed, so each quadratic form of an update is one dot
@@ -504,6 +674,9 @@ struct Side {
     b: usize,
     rr: [f64; MAX_PACKED],
     pr: [f64; MAX_PACKED],
+    /// `rᵀr` and `e_aᵀr`: the forms of `M = I`.
+    rr_iso: f64,
+    pr_iso: f64,
 }
 
 /// An offset as [`solve_metric`] uses it: flat steps and the coefficients of its forms.
@@ -514,6 +687,8 @@ struct Prepared {
     box_deltas: Vec<isize>,
     /// Coefficients of `e_aᵀ M e_a`.
     aa: [f64; MAX_PACKED],
+    /// `e_aᵀ e_a`.
+    aa_iso: f64,
     sides: Vec<Side>,
 }
 
@@ -538,6 +713,8 @@ fn prepare(n: usize, strides: &[usize], offs: &[Offset]) -> Vec<Prepared> {
                         b,
                         rr: bilinear(n, &r[..n], &r[..n]),
                         pr: bilinear(n, pa, &r[..n]),
+                        rr_iso: (0..n).map(|k| r[k] * r[k]).sum(),
+                        pr_iso: (0..n).map(|k| pa[k] * r[k]).sum(),
                     }
                 })
                 .collect();
@@ -545,6 +722,7 @@ fn prepare(n: usize, strides: &[usize], offs: &[Offset]) -> Vec<Prepared> {
                 delta: flat(&oa.steps),
                 box_deltas: oa.box_steps.iter().map(flat).collect(),
                 aa: bilinear(n, pa, pa),
+                aa_iso: pa.iter().map(|v| v * v).sum(),
                 sides,
             }
         })
@@ -560,7 +738,7 @@ fn bucket_width(metric: &Metric) -> f64 {
     let cell = metric.cell();
     let mut least = f64::INFINITY;
     for f in 0..metric.len() {
-        if metric.blocked[f] {
+        if metric.is_blocked(f) {
             continue;
         }
         let m = metric.tensor(f);
@@ -575,8 +753,54 @@ fn bucket_width(metric: &Metric) -> f64 {
 /// Arrival times under `metric` from `sources` (each keeps its time exactly). Unreachable
 /// and impassable cells get `f64::INFINITY`. Errors as [`crate::solve`] for the sources.
 pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, SolveError> {
+    solve_metric_until(metric, sources, &[])
+}
+
+/// Relative margin above the targets' largest time past which [`solve_metric_until`]
+/// stops, on top of [`UNTIL_STEPS`] stencil steps.
+pub const UNTIL_RELATIVE: f64 = 2.0 * RELATIVE_TOL;
+/// Stencil steps (the dearest step of a target cell, drift included) past the targets'
+/// largest time after which [`solve_metric_until`] stops.
+pub const UNTIL_STEPS: f64 = 4.0;
+
+/// [`solve_metric`] that stops early once the cells `targets` (flat indices; the starts a
+/// caller will descend from) are settled: when every queued time exceeds the targets'
+/// largest time `T` by [`UNTIL_RELATIVE`] `T` plus [`UNTIL_STEPS`] of the targets' dearest
+/// stencil step. An update that lowers a cell from a neighbour later in time is bounded by
+/// that neighbour's step, so the cells at or below `T` (every cell a descent from a target
+/// visits) and their stencil neighbours have their fixed-point times; cells above are
+/// upper bounds or `f64::INFINITY`. This is a margin measured to hold (test
+/// `stopping_early_keeps_the_times_below_the_targets`), not a proof: the label correction
+/// is not causal. With no targets, or any target blocked, unreachable or outside the grid,
+/// it is [`solve_metric`] (the whole grid).
+pub fn solve_metric_until(
+    metric: &Metric,
+    sources: &[Source],
+    targets: &[usize],
+) -> Result<Grid<f64>, SolveError> {
     let layout = &metric.layout;
     let starts = check_sources(layout, sources, |i| metric.is_blocked(i))?;
+    let targets = if targets.iter().all(|&f| !metric.is_blocked(f)) {
+        targets
+    } else {
+        &[]
+    };
+    // The dearest single step of any target cell.
+    let dearest = targets
+        .iter()
+        .map(|&f| {
+            let m = metric.tensor(f);
+            let omega = metric.drift(f).unwrap_or([0.0; MAX_DIM]);
+            offsets(layout.ndim(), layout.cell())
+                .iter()
+                .map(|o| {
+                    let e = &o.vec[..layout.ndim()];
+                    let lean: f64 = e.iter().zip(&omega).map(|(a, b)| a * b).sum();
+                    quad(layout.ndim(), &m, e, e).sqrt() + lean.abs()
+                })
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max);
     let n = layout.ndim();
     let k = metric.k;
     let shape = layout.shape();
@@ -592,7 +816,7 @@ pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, So
         if (0..n).all(|a| idx[a] >= reach && idx[a] + reach < shape[a]) {
             *s |= INTERIOR;
         }
-        if metric.blocked[f] {
+        if metric.is_blocked(f) {
             *s |= IMPASSABLE;
         }
     }
@@ -612,7 +836,7 @@ pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, So
     // hold a blocked cell, so only there are the boxes checked.
     let r = reach as i8;
     let around = box_between(n, &[2 * r; MAX_DIM]);
-    for f in (0..layout.len()).filter(|&f| metric.blocked[f]) {
+    for f in (0..layout.len()).filter(|&f| metric.is_blocked(f)) {
         layout.unravel(f, &mut idx[..n]);
         let mut corner = [0i8; MAX_DIM];
         corner[..n].fill(-r);
@@ -647,11 +871,18 @@ pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, So
     for (_, i, _) in &starts {
         queue.push(*i, t[*i]);
     }
-    let tensors = &metric.data;
-    let drift = &metric.drift;
+    let cells = &metric.cells;
+    let dirs = &metric.dirs;
+    let entry = k + n;
     let mut cidx = [0usize; MAX_DIM];
     let mut xidx = [0usize; MAX_DIM];
-    while let Some(batch) = queue.pop() {
+    while let Some((floor, batch)) = queue.pop() {
+        if !targets.is_empty() {
+            let level = targets.iter().map(|&f| t[f]).fold(0.0, f64::max);
+            if floor > level * (1.0 + UNTIL_RELATIVE) + UNTIL_STEPS * dearest {
+                break;
+            }
+        }
         for &(c, tc) in &batch {
             if tc > t[c] {
                 continue; // stale
@@ -725,13 +956,36 @@ pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, So
                 if behind && count == 0 {
                     continue;
                 }
-                let m = &tensors[x * k..(x + 1) * k];
-                let caa = dot(&pa.aa, m);
+                // M = α I + β T, ω = γ u: where β = 0 (isotropic, away from the
+                // demonstrations) the forms are α times the stencil's own, no tensor read.
+                let cx = cells[x];
+                let (alpha, beta, gamma) = (
+                    f64::from(cx.alpha),
+                    f64::from(cx.beta),
+                    f64::from(cx.gamma),
+                );
+                let dir = if cx.dir < BLOCKED {
+                    &dirs[cx.dir as usize * entry..(cx.dir as usize + 1) * entry]
+                } else {
+                    &[][..]
+                };
+                let form = |iso: f64, q: &[f64; MAX_PACKED]| -> f64 {
+                    if beta == 0.0 {
+                        alpha * iso
+                    } else {
+                        alpha * iso + beta * dot(q, &dir[..k])
+                    }
+                };
+                let caa = form(pa.aa_iso, &pa.aa);
                 // The wave steps from `x + e` to `x`, so `-e`: the drift's share `-<ω, e>` of the
                 // step is linear in λ and moves into the end times.
-                let omega = drift.get(x * n..(x + 1) * n);
-                let lean =
-                    |e: &[f64]| omega.map_or(0.0, |w| -(0..n).map(|i| w[i] * e[i]).sum::<f64>());
+                let lean = |e: &[f64]| {
+                    if gamma == 0.0 {
+                        0.0
+                    } else {
+                        -gamma * (0..n).map(|i| dir[k + i] * e[i]).sum::<f64>()
+                    }
+                };
                 let ta = tc + lean(&oa.vec[..n]);
                 let mut best = if behind {
                     f64::INFINITY
@@ -741,7 +995,13 @@ pub fn solve_metric(metric: &Metric, sources: &[Source]) -> Result<Grid<f64>, So
                 for &(si, tb) in &ends[..count] {
                     let side = &pa.sides[si];
                     let tb = tb + lean(&offs[side.b].vec[..n]);
-                    let v = segment_min(ta, tb, dot(&side.rr, m), dot(&side.pr, m), caa);
+                    let v = segment_min(
+                        ta,
+                        tb,
+                        form(side.rr_iso, &side.rr),
+                        form(side.pr_iso, &side.pr),
+                        caa,
+                    );
                     best = best.min(v);
                 }
                 if best < t[x] - RELATIVE_TOL * best.abs() {
@@ -1066,7 +1326,7 @@ mod tests {
                     }
                     let pa = &oa.vec[..n];
                     let ta = t[a] + lean(pa);
-                    let caa = quad(n, mt, pa, pa);
+                    let caa = quad(n, &mt, pa, pa);
                     best = best.min(ta + caa.sqrt());
                     for &bi in &oa.adjacent {
                         let ob = &offs[bi];
@@ -1081,8 +1341,8 @@ mod tests {
                         best = best.min(segment_min(
                             ta,
                             tb,
-                            quad(n, mt, &r, &r),
-                            quad(n, mt, pa, &r),
+                            quad(n, &mt, &r, &r),
+                            quad(n, &mt, pa, &r),
                             caa,
                         ));
                     }
@@ -1175,6 +1435,156 @@ mod tests {
                 "{shape:?} kappa {kappa}: worst {worst} mean {}",
                 sum / reached as f64
             );
+        }
+    }
+
+    /// [`varied`] in the compact form FM Learning's `flow` metric takes: a direction table
+    /// (each entry a unit direction's `u uᵀ` and `u`), every cell `α I + β T` with `γ u`, and
+    /// one cell in three isotropic (`β = 0`) with or without drift.
+    fn varied_directed(shape: &[usize], kappa: f64, seed: u64) -> Metric {
+        let n = shape.len();
+        let mut m = Metric::identity(shape, &[0.05]).unwrap();
+        let mut dirs = Vec::new();
+        for j in 0..7 {
+            let angle = 0.9 * j as f64;
+            let mut u = [angle.cos(), angle.sin(), 0.0];
+            if n == 3 {
+                u = [angle.cos() * 0.8, angle.sin() * 0.8, 0.6];
+            }
+            let mut t = vec![0.0; packed_len(n)];
+            for a in 0..n {
+                for b in a..n {
+                    t[packed(n, a, b)] = u[a] * u[b];
+                }
+            }
+            dirs.push((m.add_direction(&t, &u[..n]).unwrap(), u));
+        }
+        let mut seed = seed;
+        let mut idx = vec![0; n];
+        for f in 0..m.len() {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            m.layout().unravel(f, &mut idx);
+            if (seed >> 33).is_multiple_of(9) && idx.iter().all(|&i| i != 3) {
+                m.block(f);
+                continue;
+            }
+            let (d, _) = dirs[(idx[0] / 4 + idx[1] / 5) % dirs.len()];
+            let along = 0.1 + 0.9 * ((seed >> 40) % 100) as f64 / 100.0;
+            let (ia, ic) = (1.0 / (along * along), 25.0 / (along * along));
+            // |ω|_M⁻¹ = kappa along u (unit): the fast speed is `along`; where isotropic,
+            // |γ u|² / ic = kappa².
+            match (seed >> 50) % 3 {
+                0 => m
+                    .set_directed(f, ic, 0.0, Some(d), kappa * ic.sqrt())
+                    .unwrap(),
+                1 => m.set_directed(f, ic, 0.0, None, 0.0).unwrap(),
+                _ => m
+                    .set_directed(f, ic, ia - ic, Some(d), kappa / along)
+                    .unwrap(),
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn the_compact_form_reaches_the_schemes_fixed_point() {
+        // As `label_correction_reaches_the_schemes_fixed_point`, on the compact form: the
+        // solver's isotropic shortcut (`β = 0`: no tensor read) against the brute force on
+        // the composed tensors.
+        for (shape, kappa) in [
+            (vec![37usize, 41], 0.6),
+            (vec![14, 15, 13], 0.6),
+            (vec![14, 15, 13], 0.0),
+        ] {
+            let m = varied_directed(&shape, kappa, 7);
+            assert_eq!(m.directions(), 7);
+            let t = solve_metric(&m, &[Source::at(&vec![3; shape.len()])]).unwrap();
+            let exact = fixed_point(&m, &vec![3; shape.len()]);
+            let (mut worst, mut sum, mut reached) = (0.0f64, 0.0, 0usize);
+            for (got, want) in t.data().iter().zip(&exact) {
+                assert_eq!(got.is_finite(), want.is_finite(), "{shape:?}");
+                if !want.is_finite() || *want == 0.0 {
+                    continue;
+                }
+                assert!(*got >= want - 1e-12 * want, "{shape:?}: {got} below {want}");
+                let e = (got - want) / want;
+                worst = worst.max(e);
+                sum += e;
+                reached += 1;
+            }
+            assert!(reached > shape.iter().product::<usize>() / 2);
+            assert!(
+                worst < 3e-3 && sum / (reached as f64) < 2e-4,
+                "{shape:?} kappa {kappa}: worst {worst} mean {}",
+                sum / reached as f64
+            );
+        }
+    }
+
+    #[test]
+    fn compact_cells_compose_and_are_checked() {
+        let mut m = Metric::identity(&[3, 3], &[1.0]).unwrap();
+        let d = m.add_direction(&[1.0, 0.0, 0.0], &[1.0, 0.0]).unwrap();
+        m.set_directed(4, 2.0, 3.0, Some(d), 0.5).unwrap();
+        assert_eq!(&m.tensor(4)[..3], &[5.0, 0.0, 2.0]);
+        assert_eq!(&m.drift(4).unwrap()[..2], &[0.5, 0.0]);
+        assert_eq!(&m.drift(0).unwrap()[..2], &[0.0, 0.0]);
+        // |ω|_M⁻¹ = 0.5 / sqrt 5 < 1; 3 / sqrt 5 > 1 is refused and leaves the cell as it was.
+        assert_eq!(
+            m.set_directed(4, 2.0, 3.0, Some(d), 3.0),
+            Err(SolveError::BadMetric { cell: vec![1, 1] })
+        );
+        assert_eq!(&m.tensor(4)[..3], &[5.0, 0.0, 2.0]);
+        assert!(m.set_directed(4, -1.0, 0.0, None, 0.0).is_err());
+        assert!(m.set_directed(4, 1.0, 0.0, Some(9), 0.0).is_err());
+        assert!(m.set_directed(4, f64::NAN, 0.0, None, 0.0).is_err());
+        assert!(m.add_direction(&[1.0, f64::INFINITY, 0.0], &[0.0, 0.0]).is_err());
+        // Isotropic with drift: |ω|² / α.
+        assert!(m.set_directed(1, 4.0, 0.0, Some(d), 1.9).is_ok());
+        assert!(m.set_directed(1, 4.0, 0.0, Some(d), 2.1).is_err());
+        // A general tensor keeps the drift set before it.
+        m.set_drift(0, &[0.2, 0.1]).unwrap();
+        m.set(0, &[2.0, 0.5, 1.0]).unwrap();
+        assert_eq!(&m.tensor(0)[..3], &[2.0, 0.5, 1.0]);
+        assert_eq!(&m.drift(0).unwrap()[..2], &[0.2, 0.1]);
+        m.block(0);
+        assert!(m.is_blocked(0) && m.drift(0).is_some_and(|w| w[0] == 0.0));
+    }
+
+    #[test]
+    fn stopping_early_keeps_the_times_below_the_targets() {
+        for (shape, kappa) in [(vec![61usize, 57], 0.6), (vec![24, 23, 22], 0.6)] {
+            let n = shape.len();
+            let m = varied_directed(&shape, kappa, 11);
+            let source = Source::at(&vec![3; n]);
+            let full = solve_metric(&m, std::slice::from_ref(&source)).unwrap();
+            // A target a third of the way across.
+            let mut idx: Vec<usize> = shape.iter().map(|s| s / 3).collect();
+            while m.is_blocked(m.layout().flat_index(&idx).unwrap()) {
+                idx[0] += 1;
+            }
+            let target = m.layout().flat_index(&idx).unwrap();
+            let early = solve_metric_until(&m, std::slice::from_ref(&source), &[target]).unwrap();
+            let level = full.data()[target];
+            assert!(level.is_finite());
+            let (mut same, mut cut) = (0usize, 0usize);
+            for (e, f) in early.data().iter().zip(full.data()) {
+                if *f <= level {
+                    assert_eq!(e, f, "{shape:?}: below the target's {level}");
+                    same += 1;
+                } else if e != f {
+                    cut += 1;
+                }
+                assert!(e >= f);
+            }
+            // It did stop early: many cells past the target are left above their times.
+            assert!(same > 50 && cut > full.len() / 10, "{shape:?}: {same} {cut}");
+            // A blocked target: the whole grid.
+            let blocked = (0..m.len()).find(|&f| m.is_blocked(f)).unwrap();
+            let whole = solve_metric_until(&m, &[source.clone()], &[blocked]).unwrap();
+            assert_eq!(whole.data(), full.data());
         }
     }
 

@@ -238,11 +238,13 @@ pub(crate) fn learn(
     paste(&mut wp_map, lo, &tube);
 
     progress(Stage::Combine);
+    // M = ic I + (ia - ic) T, ω = c u: one direction table entry `(T, u)` per demonstrated
+    // cell that is some cell's nearest, each cell its three coefficients and an index.
     let mut metric = Metric::identity(shape, space.cell())?;
     let k = packed_len(n);
     let mut t = vec![0.0; k];
-    let mut m = vec![0.0; k];
     let (mut u, mut raised) = ([0.0; MAX_DIM], [0.0; MAX_DIM]);
+    let mut table: HashMap<usize, u32> = HashMap::new();
     let mut w = space.grid(0.0)?;
     let floor = env.w().data();
     // Cells of the box: their tube value and nearest demonstrated cell.
@@ -269,36 +271,35 @@ pub(crate) fn learn(
         };
         w.data_mut()[f] = along;
         let (ia, ic) = (1.0 / (along * along), 1.0 / (across * across));
-        m.fill(0.0);
-        for a in 0..n {
-            m[packed(n, a, a)] = ic;
-        }
         let near = match in_box[f] {
             usize::MAX => usize::MAX,
             l => near_local.get(l).map_or(usize::MAX, |&g| global(g)),
         };
-        if ia != ic && near != usize::MAX {
-            directions.tensor(near, &mut t);
-            for (mi, ti) in m.iter_mut().zip(&t) {
-                *mi += (ia - ic) * ti;
-            }
+        if near == usize::MAX {
+            metric.set_directed(f, ic, 0.0, None, 0.0)?;
+            continue;
         }
-        metric.set(f, &m)?;
-        if near != usize::MAX {
-            // The wave runs from the goal, against the demonstrations: its step `-u` must be
-            // the cheap one, so `ω` points along the heading `u`.
-            directions.heading(near, &mut u[..n]);
-            let agree = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
-            if agree > 0.0 && metric.raise(f, &u[..n], &mut raised[..n]) {
-                let dual: f64 = (0..n).map(|a| u[a] * raised[a]).sum::<f64>().sqrt();
-                // Forgetting weighs the drift down with the tube: an old demonstration's
-                // pull must not outlast its lane.
-                let c = DRIFT * agree * directions.weight(near) / dual;
-                for v in u.iter_mut().take(n) {
-                    *v *= c;
-                }
-                metric.set_drift(f, &u[..n])?;
+        let dir = match table.get(&near) {
+            Some(&d) => d,
+            None => {
+                directions.tensor(near, &mut t);
+                directions.heading(near, &mut u[..n]);
+                let d = metric.add_direction(&t, &u[..n])?;
+                table.insert(near, d);
+                d
             }
+        };
+        metric.set_directed(f, ic, ia - ic, Some(dir), 0.0)?;
+        // The wave runs from the goal, against the demonstrations: its step `-u` must be
+        // the cheap one, so `ω` points along the heading `u`.
+        directions.heading(near, &mut u[..n]);
+        let agree = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if agree > 0.0 && metric.raise(f, &u[..n], &mut raised[..n]) {
+            let dual: f64 = (0..n).map(|a| u[a] * raised[a]).sum::<f64>().sqrt();
+            // Forgetting weighs the drift down with the tube: an old demonstration's pull
+            // must not outlast its lane.
+            let c = DRIFT * agree * directions.weight(near) / dual;
+            metric.set_directed(f, ic, ia - ic, Some(dir), c)?;
         }
     }
     Ok(Learned {

@@ -46,12 +46,42 @@ impl Plan {
         metric: Metric,
         goal: &[f64],
     ) -> Result<Plan, PlanError> {
+        Plan::with_metric_until(space, w, metric, goal, &[])
+    }
+
+    /// [`Plan::with_metric`] for descents from `starts` only: the second wave stops once
+    /// they are settled ([`fmm::solve_metric_until`]), so D is the fixed point's at and below
+    /// their times and an upper bound (or infinite) above: good for paths from `starts`,
+    /// not for pictures, streamlines or other starts. A start outside the space or on an
+    /// impassable cell (one a descent escapes the margin from), or none, runs the whole
+    /// wave.
+    pub fn with_metric_until(
+        space: &Space,
+        w: Grid<f64>,
+        metric: Metric,
+        goal: &[f64],
+        starts: &[Vec<f64>],
+    ) -> Result<Plan, PlanError> {
         let idx = space
             .cell_index(goal)
             .ok_or_else(|| PlanError::GoalOutside {
                 point: goal.to_vec(),
             })?;
-        let d = fmm::solve_metric(&metric, &[Source::at(&idx)])?;
+        let strides = space.strides();
+        let targets: Option<Vec<usize>> = starts
+            .iter()
+            .map(|s| {
+                space
+                    .cell_index(s)
+                    .filter(|_| s.len() == space.ndim())
+                    .map(|c| c.iter().zip(&strides).map(|(i, st)| i * st).sum())
+            })
+            .collect();
+        let d = fmm::solve_metric_until(
+            &metric,
+            &[Source::at(&idx)],
+            targets.as_deref().unwrap_or(&[]),
+        )?;
         Ok(Plan {
             space: space.clone(),
             w,
@@ -71,7 +101,7 @@ impl Plan {
         }
     }
 
-    /// [`Plan::learned`] without a copy of the metric, the largest map (9 f64 a cell in 3-D):
+    /// [`Plan::learned`] without a copy of the metric, the largest map (16 bytes a cell):
     /// moves it out of `learned`, whose `metric` is `None` afterwards (on an error too); its
     /// other maps stay for the pictures.
     pub fn take_learned(
@@ -79,8 +109,20 @@ impl Plan {
         learned: &mut Learned,
         goal: &[f64],
     ) -> Result<Plan, PlanError> {
+        Plan::take_learned_until(space, learned, goal, &[])
+    }
+
+    /// [`Plan::take_learned`] for descents from `starts` only: with a metric the second
+    /// wave stops once they are settled ([`Plan::with_metric_until`]); without one (the
+    /// paper's isotropic map) it is the whole wave.
+    pub fn take_learned_until(
+        space: &Space,
+        learned: &mut Learned,
+        goal: &[f64],
+        starts: &[Vec<f64>],
+    ) -> Result<Plan, PlanError> {
         match learned.metric.take() {
-            Some(m) => Plan::with_metric(space, learned.w.clone(), m, goal),
+            Some(m) => Plan::with_metric_until(space, learned.w.clone(), m, goal, starts),
             None => Plan::new(space, learned.w.clone(), goal),
         }
     }

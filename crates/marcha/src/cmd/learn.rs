@@ -42,6 +42,10 @@ pub struct Args {
     /// path; at fine cells the maps and pictures cost more than planning).
     #[arg(long)]
     pub no_maps: bool,
+    /// With `--no-maps`: run the whole second wave anyway (by default the flow learner's
+    /// wave stops once the starts are settled; the paths are the same).
+    #[arg(long)]
+    pub whole_wave: bool,
 }
 
 /// Loads the task (and its demonstrations), learns, plans from each `--start` (or from the
@@ -77,7 +81,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     })?;
     progress.stage("second wave (from the goal)");
     let goal = planner::task_goal(&task, &env)?;
-    let (plan, t_second) = timed(|| planner::Plan::take_learned(&task.space, &mut learned, &goal))?;
+    // Without maps only the paths from `starts` are wanted: the flow learner's second wave
+    // stops once they are settled (`--whole-wave` keeps the whole D).
+    let until: &[Vec<f64>] = if args.no_maps && !args.whole_wave {
+        &starts
+    } else {
+        &[]
+    };
+    let (plan, t_second) = timed(|| {
+        planner::Plan::take_learned_until(&task.space, &mut learned, &goal, until)
+    })?;
     let mut paths = Vec::with_capacity(starts.len());
     let mut times = Vec::with_capacity(starts.len());
     let mut escapes = Vec::with_capacity(starts.len());
@@ -163,6 +176,7 @@ mod tests {
             out: dir.path().to_path_buf(),
             allow_outside_task: false,
             no_maps: false,
+            whole_wave: false,
         })
         .unwrap();
         for f in [
@@ -190,6 +204,7 @@ mod tests {
             out: dir.path().to_path_buf(),
             allow_outside_task: false,
             no_maps: true,
+            whole_wave: false,
         })
         .unwrap();
         let mut names: Vec<String> = std::fs::read_dir(dir.path())
