@@ -18,6 +18,10 @@
 //!    demonstrations cross, `T` is the mean of their directions and the metric is less
 //!    directed. Outside the tubes `M = I / min(W, sat)²`, the saturated FM² map.
 //!
+//! The metric is stored in [`Metric`]'s compact form: one direction `(T, u)` per
+//! demonstrated cell that is some cell's nearest, each cell `M = α I + β T`, `ω = γ u`
+//! (16 bytes a cell).
+//!
 //! The second wave is [`fmm::solve_metric`] on `M`, and the descent follows the metric's
 //! direction of steepest descent `M⁻¹ ∇D` ([`crate::descent`]). Obstacles (and the cells the
 //! robot radius blocks) are impassable cells of `M`; `smoothing` smooths the tube profile
