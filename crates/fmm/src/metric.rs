@@ -260,9 +260,8 @@ impl Metric {
             return Err(bad());
         }
         let omega = self.drift_of(flat);
-        let scalar = (0..n).all(|i| {
-            (i..n).all(|j| upper[packed(n, i, j)] == if i == j { upper[0] } else { 0.0 })
-        });
+        let scalar = (0..n)
+            .all(|i| (i..n).all(|j| upper[packed(n, i, j)] == if i == j { upper[0] } else { 0.0 }));
         if scalar && omega.is_none() {
             return self.set_directed(flat, upper[0], 0.0, None, 0.0);
         }
@@ -959,11 +958,8 @@ pub fn solve_metric_until(
                 // M = α I + β T, ω = γ u: where β = 0 (isotropic, away from the
                 // demonstrations) the forms are α times the stencil's own, no tensor read.
                 let cx = cells[x];
-                let (alpha, beta, gamma) = (
-                    f64::from(cx.alpha),
-                    f64::from(cx.beta),
-                    f64::from(cx.gamma),
-                );
+                let (alpha, beta, gamma) =
+                    (f64::from(cx.alpha), f64::from(cx.beta), f64::from(cx.gamma));
                 let dir = if cx.dir < BLOCKED {
                     &dirs[cx.dir as usize * entry..(cx.dir as usize + 1) * entry]
                 } else {
@@ -1540,7 +1536,10 @@ mod tests {
         assert!(m.set_directed(4, -1.0, 0.0, None, 0.0).is_err());
         assert!(m.set_directed(4, 1.0, 0.0, Some(9), 0.0).is_err());
         assert!(m.set_directed(4, f64::NAN, 0.0, None, 0.0).is_err());
-        assert!(m.add_direction(&[1.0, f64::INFINITY, 0.0], &[0.0, 0.0]).is_err());
+        assert!(
+            m.add_direction(&[1.0, f64::INFINITY, 0.0], &[0.0, 0.0])
+                .is_err()
+        );
         // Isotropic with drift: |ω|² / α.
         assert!(m.set_directed(1, 4.0, 0.0, Some(d), 1.9).is_ok());
         assert!(m.set_directed(1, 4.0, 0.0, Some(d), 2.1).is_err());
@@ -1580,7 +1579,10 @@ mod tests {
                 assert!(e >= f);
             }
             // It did stop early: many cells past the target are left above their times.
-            assert!(same > 50 && cut > full.len() / 10, "{shape:?}: {same} {cut}");
+            assert!(
+                same > 50 && cut > full.len() / 10,
+                "{shape:?}: {same} {cut}"
+            );
             // A blocked target: the whole grid.
             let blocked = (0..m.len()).find(|&f| m.is_blocked(f)).unwrap();
             let whole = solve_metric_until(&m, &[source.clone()], &[blocked]).unwrap();

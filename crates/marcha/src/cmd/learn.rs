@@ -88,9 +88,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         &[]
     };
-    let (plan, t_second) = timed(|| {
-        planner::Plan::take_learned_until(&task.space, &mut learned, &goal, until)
-    })?;
+    let (plan, t_second) =
+        timed(|| planner::Plan::take_learned_until(&task.space, &mut learned, &goal, until))?;
     let mut paths = Vec::with_capacity(starts.len());
     let mut times = Vec::with_capacity(starts.len());
     let mut escapes = Vec::with_capacity(starts.len());
