@@ -1585,7 +1585,7 @@ mod tests {
             );
             // A blocked target: the whole grid.
             let blocked = (0..m.len()).find(|&f| m.is_blocked(f)).unwrap();
-            let whole = solve_metric_until(&m, &[source.clone()], &[blocked]).unwrap();
+            let whole = solve_metric_until(&m, std::slice::from_ref(&source), &[blocked]).unwrap();
             assert_eq!(whole.data(), full.data());
         }
     }
