@@ -42,6 +42,10 @@ pub struct Args {
     /// path; at fine cells the maps and pictures cost more than planning).
     #[arg(long)]
     pub no_maps: bool,
+    /// With `--no-maps`: run the whole second wave anyway (by default the flow learner's
+    /// wave stops once the starts are settled; the paths are the same).
+    #[arg(long)]
+    pub whole_wave: bool,
 }
 
 /// Loads the task (and its demonstrations), learns, plans from each `--start` (or from the
@@ -78,10 +82,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     progress.stage("second wave (from the goal)");
     let goal = planner::task_goal(&task, &env)?;
     // The first wave's maps are not needed past the goal's check: freed before the second
-    // wave, the largest stage, as (without pictures) are the learning steps' maps.
+    // wave, the largest stage, as (without pictures) are the learning steps' maps. Without
+    // maps only the paths from `starts` are wanted: the flow learner's second wave stops once
+    // they are settled (`--whole-wave` keeps the whole D).
     drop(env);
     let (plan, learned_maps, t_second) = if args.no_maps {
-        let (plan, t) = timed(|| planner::Plan::from_learned(&task.space, learned, &goal))?;
+        let until: &[Vec<f64>] = if args.whole_wave { &[] } else { &starts };
+        let (plan, t) = timed(|| planner::Plan::from_learned(&task.space, learned, &goal, until))?;
         (plan, None, t)
     } else {
         let (plan, t) = timed(|| planner::Plan::take_learned(&task.space, &mut learned, &goal))?;
@@ -172,6 +179,7 @@ mod tests {
             out: dir.path().to_path_buf(),
             allow_outside_task: false,
             no_maps: false,
+            whole_wave: false,
         })
         .unwrap();
         for f in [
@@ -199,6 +207,7 @@ mod tests {
             out: dir.path().to_path_buf(),
             allow_outside_task: false,
             no_maps: true,
+            whole_wave: false,
         })
         .unwrap();
         let mut names: Vec<String> = std::fs::read_dir(dir.path())
