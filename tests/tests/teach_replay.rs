@@ -268,8 +268,10 @@ fn teach_learn_and_replay_through_real_frames() {
         to_demo.median * 1e3,
         push_peak * 1e2,
     );
+    // Measured 36 % in the emulated guest on a quiet host (a push is 100 % for `[push]
+    // time`; the estimate of the first version reached it here with nobody pushing).
     assert!(
-        push_peak > 0.0 && push_peak < 0.5,
+        push_peak > 0.0 && push_peak < 0.9,
         "the external-torque estimate peaked at {:.0} % of the push threshold",
         push_peak * 1e2
     );

@@ -300,7 +300,7 @@ mod tests {
         let mut kept = learn_only(&task, &env, &mut |_| {}).unwrap();
         let taken = Plan::take_learned(&task.space, &mut kept, &goal).unwrap();
         let learned = learn_only(&task, &env, &mut |_| {}).unwrap();
-        let consumed = Plan::from_learned(&task.space, learned, &goal).unwrap();
+        let consumed = Plan::from_learned(&task.space, learned, &goal, &[]).unwrap();
         assert_eq!(consumed.w(), taken.w());
         assert_eq!(consumed.d(), taken.d());
         assert!(
