@@ -9,6 +9,9 @@ use std::time::Duration;
 
 use crate::E2eError;
 
+/// Linux's "no such process": what reading a thread's `schedstat` gives while it exits.
+const ESRCH: i32 = 3;
+
 /// CPU time and run-queue wait of one process so far.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct SchedTimes {
@@ -26,8 +29,13 @@ impl SchedTimes {
             let path = dir.join("schedstat");
             let text = match std::fs::read_to_string(&path) {
                 Ok(t) => t,
-                // The thread ended since the listing.
-                Err(e) if e.kind() == io::ErrorKind::NotFound => continue,
+                // The thread ended since the listing: gone (ENOENT), or ending while read
+                // (ESRCH, which std has no kind for).
+                Err(e)
+                    if e.kind() == io::ErrorKind::NotFound || e.raw_os_error() == Some(ESRCH) =>
+                {
+                    continue;
+                }
                 Err(source) => {
                     return Err(E2eError::Io {
                         path,
