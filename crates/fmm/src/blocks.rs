@@ -24,7 +24,7 @@ use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 use crate::queue::key;
-use crate::stencil::{FAR, Speed, Stencil, solve_quadratic};
+use crate::stencil::{FAR, Speed, Stencil, godunov};
 
 /// A cell with nothing new to learn from its neighbours.
 const LOCKED: u8 = FAR;
@@ -70,18 +70,6 @@ impl<const D: usize> Blocks<D> {
             self.queue.push(Reverse((key(v), b)));
         }
     }
-}
-
-/// First-order Godunov upwind time of interior cell `p` from all its neighbours, read from
-/// the padded times (the padding and impassable cells hold infinity).
-#[inline(always)]
-fn godunov<const D: usize>(st: &Stencil<D>, t: &[f64], p: usize, slowness: f64) -> f64 {
-    let mut c = [0.0; D];
-    for (d, cd) in c.iter_mut().enumerate() {
-        let ps = st.pstrides[d];
-        *cd = t[p - ps].min(t[p + ps]);
-    }
-    solve_quadratic(c, st.w1, st.h, slowness, st.iso1.as_ref())
 }
 
 /// Unlocks the locked neighbours of padded cell `p` (local coordinates `c` in block `b` of

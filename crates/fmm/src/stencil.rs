@@ -238,6 +238,18 @@ impl Speed for Uniform {
     }
 }
 
+/// First-order Godunov upwind time of interior cell `p` from all its neighbours, read from
+/// the padded times (the padding and impassable cells hold infinity).
+#[inline(always)]
+pub(crate) fn godunov<const D: usize>(st: &Stencil<D>, t: &[f64], p: usize, slowness: f64) -> f64 {
+    let mut c = [0.0; D];
+    for (d, cd) in c.iter_mut().enumerate() {
+        let ps = st.pstrides[d];
+        *cd = t[p - ps].min(t[p + ps]);
+    }
+    solve_quadratic(c, st.w1, st.h, slowness, st.iso1.as_ref())
+}
+
 /// Solves `sum_d w_d (T - c_d)^2 = s^2` over the axes whose `c_d` lie below `T`, where
 /// `w_d = 1 / h_d^2` (first order) or `9 / (4 h_d^2)` (second order), `h_d` the cell size
 /// and `s` the slowness.

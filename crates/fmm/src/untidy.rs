@@ -13,7 +13,7 @@
 //! the last bit). With `delta` below the smallest time step between neighbours, few cells
 //! are visited twice.
 
-use crate::stencil::{BLOCKED, FROZEN, SOURCE, Speed, Stencil, TRIAL, solve_quadratic};
+use crate::stencil::{BLOCKED, FROZEN, SOURCE, Speed, Stencil, TRIAL, godunov};
 
 /// A source that has been processed: fixed, never queued again (the source bit kept, so
 /// one test sees padding, walls and sources).
@@ -22,18 +22,6 @@ const FIXED: u8 = SOURCE | 1;
 /// Most buckets in the ring. Speed ratios beyond what this covers widen the buckets instead
 /// (more cells visited twice, same result).
 const MAX_BUCKETS: usize = 1 << 16;
-
-/// First-order Godunov upwind time of interior cell `p` from all its neighbours, read from
-/// the padded times (the padding and impassable cells hold infinity).
-#[inline(always)]
-fn godunov<const D: usize>(st: &Stencil<D>, t: &[f64], p: usize, slowness: f64) -> f64 {
-    let mut c = [0.0; D];
-    for (d, cd) in c.iter_mut().enumerate() {
-        let ps = st.pstrides[d];
-        *cd = t[p - ps].min(t[p + ps]);
-    }
-    solve_quadratic(c, st.w1, st.h, slowness, st.iso1.as_ref())
-}
 
 /// Label-correcting bucket solve. `state` and `t` are padded (`t` infinite on padding and
 /// impassable cells); `sources` are (padded, unpadded) indices of cells in state
