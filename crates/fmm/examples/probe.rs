@@ -3,7 +3,9 @@
 //! every solver alike; prints the median wall and CPU time (this thread's) of each solve
 //! and the largest relative difference from the first solver:
 //! `cargo run --release -p fmm --features npy --example probe -- W.npy CELL I,J[,K] SOLVERS [ROUNDS]`,
-//! SOLVERS comma-separated names `Solver::from_str` knows.
+//! SOLVERS comma-separated names `Solver::from_str` knows, each optionally `@N` to run on a
+//! pool of N threads (`blocks@1,blocks@2`: the block solver's thread scaling). CPU time is
+//! the process's, all threads.
 
 use std::time::Instant;
 
@@ -20,10 +22,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .split(',')
         .map(str::parse)
         .collect::<Result<_, _>>()?;
-    let solvers: Vec<Solver> = args[3]
-        .split(',')
-        .map(str::parse)
-        .collect::<Result<_, _>>()?;
+    let mut solvers: Vec<(Solver, usize)> = Vec::new();
+    for spec in args[3].split(',') {
+        let (name, threads) = spec.split_once('@').unwrap_or((spec, "0"));
+        solvers.push((name.parse()?, threads.parse()?));
+    }
+    let pools = solvers
+        .iter()
+        .map(|&(_, n)| rayon::ThreadPoolBuilder::new().num_threads(n).build())
+        .collect::<Result<Vec<_>, _>>()?;
     let rounds: usize = args.get(4).map_or(Ok(3), |s| s.parse())?;
     let sources = [Source::at(&source)];
     let mut wall = vec![Vec::new(); solvers.len()];
@@ -31,14 +38,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut first: Option<fmm::Grid<f64>> = None;
     let mut diff = vec![0.0f64; solvers.len()];
     for _ in 0..rounds {
-        for (k, &solver) in solvers.iter().enumerate() {
+        for (k, &(solver, _)) in solvers.iter().enumerate() {
             let opts = Options {
                 order: Order::First,
                 solver,
             };
             let start = Instant::now();
             let c0 = cpu_ns();
-            let t = solve(&speed, &sources, &opts)?;
+            let t = pools[k].install(|| solve(&speed, &sources, &opts))?;
             cpu[k].push((cpu_ns() - c0) as f64 * 1e-6);
             wall[k].push(start.elapsed().as_secs_f64() * 1e3);
             match &first {
@@ -56,13 +63,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
     }
-    for (k, solver) in solvers.iter().enumerate() {
+    for (k, (solver, _)) in solvers.iter().enumerate() {
         let med = |v: &mut Vec<f64>| {
             v.sort_by(f64::total_cmp);
             v[v.len() / 2]
         };
         println!(
-            "{solver:?}: median wall {:.1} ms, cpu {:.1} ms (cpu runs {:.1?}), max rel diff {:.1e}",
+            "{solver:?}@{}: median wall {:.1} ms, cpu {:.1} ms (cpu runs {:.1?}), max rel diff {:.1e}",
+            pools[k].current_num_threads(),
             med(&mut wall[k]),
             med(&mut cpu[k]),
             cpu[k],
@@ -72,10 +80,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// Time this thread has spent on a CPU (Linux), so runs on a shared machine compare fairly.
+/// Time the process's threads have spent on a CPU (Linux), so runs on a shared machine
+/// compare fairly.
 fn cpu_ns() -> u64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
-        .unwrap_or(0)
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return 0;
+    };
+    tasks
+        .flatten()
+        .filter_map(|task| std::fs::read_to_string(task.path().join("schedstat")).ok())
+        .filter_map(|s| {
+            s.split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<u64>().ok())
+        })
+        .sum()
 }

@@ -126,6 +126,15 @@ pub enum Solver {
     /// bound of [`Solver::Untidy`] (`1e-12 max(|T_fmm|, 1)`, same unreachable cells),
     /// tested on the same maps and in the property tests. Second order runs
     /// [`Solver::Sweep`]'s second-order solve.
+    ///
+    /// Threads: the blocks are shared out over the threads of the current rayon pool (all
+    /// cores unless the caller installs a smaller pool, or `RAYON_NUM_THREADS` says
+    /// otherwise), never two blocks that share a face at once. The times equal the
+    /// one-thread solve's to the last bit in almost every run; the order of the updates can
+    /// round a few cells an ulp apart (measured at most 1.1e-16 relative, tested below
+    /// 1e-15). On the learned W of box3d at 200^3 (`examples/probe.rs`, quiet 2-core
+    /// machine, medians of 4): 1 thread 622 ms, 2 threads 344 ms wall (1.8x) for 615-630 ms
+    /// of CPU either way; on fig10's at 2000^2, 129 and 69 ms.
     Blocks,
     /// The fastest of the exact solvers for the map's number of axes and the order, by
     /// the measurements of `tests/bench/fmm-vs-scikit-fmm.sh` (see [`Solver::resolve`]).
@@ -418,7 +427,7 @@ fn solve_dim<const D: usize, T, S: Speed>(
                 sweep::sweep::<D, false, S>(&st, &mut state, &mut t, speed, queue)
             }
             (Solver::Blocks, Order::First) => {
-                blocks::blocks::<D, S>(&st, &mut state, &mut t, speed, queue)
+                t = blocks::blocks::<D, S>(&st, std::mem::take(&mut state), t, speed, queue);
             }
             (Solver::Sweep | Solver::Blocks, Order::Second) => {
                 sweep::sweep::<D, true, S>(&st, &mut state, &mut t, speed, queue)

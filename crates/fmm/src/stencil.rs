@@ -8,6 +8,9 @@
 //! arrays (times, speed) is `i ± stride`; an unpadded neighbour index is only used after its
 //! state byte says it is an interior cell.
 
+use std::sync::atomic::AtomicU64;
+use std::sync::atomic::Ordering::Relaxed;
+
 use crate::grid::Grid;
 
 /// Not reached yet.
@@ -188,7 +191,7 @@ impl<const D: usize> Stencil<D> {
 }
 
 /// The speed seen by a solver: a field, or one value everywhere (distance maps).
-pub(crate) trait Speed: Copy {
+pub(crate) trait Speed: Copy + Sync {
     /// `1 / F` at unpadded cell `i`.
     fn slowness(&self, i: usize) -> f64;
     /// The smallest slowness anywhere (`1 / F_max`): bounds how soon a wave can arrive.
@@ -238,14 +241,41 @@ impl Speed for Uniform {
     }
 }
 
+/// Padded times a first-order update reads: plain, or shared between the block solver's
+/// threads (each time an `f64`'s bits, read and written with relaxed atomics, which compile
+/// to plain loads and stores).
+pub(crate) trait Times {
+    /// The time of padded cell `p`.
+    fn time(&self, p: usize) -> f64;
+}
+
+impl Times for [f64] {
+    #[inline(always)]
+    fn time(&self, p: usize) -> f64 {
+        self[p]
+    }
+}
+
+impl Times for [AtomicU64] {
+    #[inline(always)]
+    fn time(&self, p: usize) -> f64 {
+        f64::from_bits(self[p].load(Relaxed))
+    }
+}
+
 /// First-order Godunov upwind time of interior cell `p` from all its neighbours, read from
 /// the padded times (the padding and impassable cells hold infinity).
 #[inline(always)]
-pub(crate) fn godunov<const D: usize>(st: &Stencil<D>, t: &[f64], p: usize, slowness: f64) -> f64 {
+pub(crate) fn godunov<const D: usize, T: Times + ?Sized>(
+    st: &Stencil<D>,
+    t: &T,
+    p: usize,
+    slowness: f64,
+) -> f64 {
     let mut c = [0.0; D];
     for (d, cd) in c.iter_mut().enumerate() {
         let ps = st.pstrides[d];
-        *cd = t[p - ps].min(t[p + ps]);
+        *cd = t.time(p - ps).min(t.time(p + ps));
     }
     solve_quadratic(c, st.w1, st.h, slowness, st.iso1.as_ref())
 }

@@ -520,6 +520,55 @@ fn block_solver_matches_fast_marching_in_mazes() {
     }
 }
 
+/// Runs `f` on a rayon pool of `n` threads.
+fn on_threads<R: Send>(n: usize, f: impl FnOnce() -> R + Send) -> R {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+#[test]
+fn block_solver_gives_the_same_times_on_any_number_of_threads() {
+    // Grids of hundreds of blocks, so that two and three threads sweep blocks side by side,
+    // wakes cross between them and some blocks wait for a busy neighbour.
+    let cases = [
+        (
+            random_map(&[300, 260], &[1.0, 0.5], 0.2, 11),
+            vec![vec![0, 0], vec![150, 130]],
+        ),
+        (maze(&[200, 150], 6), vec![vec![0, 0]]),
+        (
+            random_map(&[48, 40, 36], &[1.0; 3], 0.25, 5),
+            vec![vec![47, 0, 20]],
+        ),
+        (maze(&[40, 36, 30], 5), vec![vec![0, 0, 0]]),
+    ];
+    for (mut speed, at) in cases {
+        for c in &at {
+            *speed.get_mut(c).unwrap() = 0.5;
+        }
+        let sources: Vec<Source> = at.iter().map(|c| Source::at(c)).collect();
+        let o = opts(Order::First, Solver::Blocks);
+        let fm = solve(&speed, &sources, &Options::default()).unwrap();
+        let one = on_threads(1, || solve(&speed, &sources, &o)).unwrap();
+        assert!(max_rel_diff(&fm, &one) <= 1e-12, "{:?}", speed.shape());
+        for n in [2, 3] {
+            for _ in 0..3 {
+                let many = on_threads(n, || solve(&speed, &sources, &o)).unwrap();
+                // Equal to the last bit but for rounding in the order of the updates
+                // (measured: a few cells an ulp off in one run of several).
+                let diff = max_rel_diff(&one, &many);
+                assert!(diff <= 1e-15, "{:?} on {n} threads: {diff}", speed.shape());
+                let reached = |g: &Grid<f64>| g.data().iter().filter(|t| t.is_finite()).count();
+                assert_eq!(reached(&one), reached(&many), "{:?}", speed.shape());
+            }
+        }
+    }
+    assert!(crate::blocks::PEAK_ACTIVE.load(std::sync::atomic::Ordering::Relaxed) >= 2);
+}
+
 #[test]
 fn auto_runs_the_solver_it_resolves_to() {
     assert_eq!(Solver::Auto.resolve(3, Order::First), Solver::Blocks);
@@ -534,9 +583,10 @@ fn auto_runs_the_solver_it_resolves_to() {
     ] {
         let speed = maze(&shape, 6);
         let sources = [Source::at(&vec![0; shape.len()])];
-        let auto = solve(&speed, &sources, &opts(order, Solver::Auto)).unwrap();
+        // One thread: two threads may round a few cells differently from run to run.
+        let auto = on_threads(1, || solve(&speed, &sources, &opts(order, Solver::Auto))).unwrap();
         let picked = Solver::Auto.resolve(shape.len(), order);
-        let direct = solve(&speed, &sources, &opts(order, picked)).unwrap();
+        let direct = on_threads(1, || solve(&speed, &sources, &opts(order, picked))).unwrap();
         assert_eq!(auto, direct, "{shape:?} {order:?}");
     }
 }

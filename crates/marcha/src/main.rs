@@ -5,6 +5,9 @@
 
 mod cmd;
 
+use std::num::NonZeroUsize;
+
+use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 
 /// Teach a robot arm by hand, then have it replay, generalise and improve what it was shown.
@@ -23,8 +26,30 @@ use clap::{Parser, Subcommand};
     max_term_width = 100
 )]
 struct Cli {
+    /// Threads for learning and the waves (default: every core, or `RAYON_NUM_THREADS`; the
+    /// pendant leaves one core to the arm's control loop and simulator).
+    #[arg(long, global = true, value_name = "N")]
+    threads: Option<NonZeroUsize>,
     #[command(subcommand)]
     command: Command,
+}
+
+/// Sizes the pool the fmm and planner crates share their work over: `threads` when given,
+/// else rayon's default (`RAYON_NUM_THREADS`, or every core), less one core for the pendant.
+fn start_pool(threads: Option<NonZeroUsize>, command: &Command) -> anyhow::Result<()> {
+    let n = match threads {
+        Some(n) => n.get(),
+        None if std::env::var_os("RAYON_NUM_THREADS").is_some() => 0,
+        None if matches!(command, Command::Pendant(_)) => {
+            std::thread::available_parallelism().map_or(1, |n| n.get().saturating_sub(1).max(1))
+        }
+        None => 0,
+    };
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .thread_name(|i| format!("marcha-work-{i}"))
+        .build_global()
+        .context("starting the worker threads (--threads)")
 }
 
 #[derive(Debug, Subcommand)]
@@ -39,14 +64,14 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    let result = start_pool(cli.threads, &cli.command).and_then(|()| match cli.command {
         Command::Pendant(args) => cmd::pendant::run(args),
         Command::Sim(args) => cmd::sim::run(args),
         Command::Learn(args) => cmd::learn::run(args),
         Command::Plan(args) => cmd::plan::run(args),
         Command::Replay(args) => cmd::replay::run(args),
         Command::Solve(args) => cmd::solve::run(args),
-    };
+    });
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {

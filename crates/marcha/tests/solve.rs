@@ -83,8 +83,8 @@ fn solves_a_grid_and_prints_the_time() {
 }
 
 #[test]
-fn the_default_solver_is_the_sweep_and_agrees_with_fast_marching() {
-    // A map with a wall and varying speed: the default must be the locked sweep (bit for
+fn the_default_solver_is_the_block_solver_and_agrees_with_fast_marching() {
+    // A map with a wall and varying speed: the default must be the block solver (bit for
     // bit) and within the documented bound of Fast Marching.
     let dir = tempfile::tempdir().unwrap();
     let speed = dir.path().join("speed.npy");
@@ -184,4 +184,56 @@ fn every_bad_input_gets_a_clear_error() {
     bad_cell.push("--cell=-1".to_string());
     check(bad_cell, "--cell -1");
     assert!(!Path::new(&out).exists(), "a failed solve wrote its output");
+}
+
+#[test]
+fn threads_share_the_wave_and_give_the_same_times() {
+    // 200 x 150 cells: 130 blocks of the block solver, enough for two threads.
+    let dir = tempfile::tempdir().unwrap();
+    let speed = dir.path().join("speed.npy");
+    let (rows, cols) = (200, 150);
+    let values: Vec<f64> = (0..rows * cols)
+        .map(|f| {
+            let (r, c) = (f / cols, f % cols);
+            if r == 100 && c > 10 {
+                0.0
+            } else {
+                0.1 + 0.9 * ((r as f64 * 0.13).sin() * (c as f64 * 0.07).cos()).abs()
+            }
+        })
+        .collect();
+    f64_npy(&speed, &format!("({rows}, {cols})"), &values, "<f8", false);
+    let run = |threads: &str| {
+        let out = dir.path().join(format!("t-{threads}.npy"));
+        let o = Command::new(env!("CARGO_BIN_EXE_marcha"))
+            .args(["--threads", threads, "solve", "--speed"])
+            .arg(&speed)
+            .args(["--source", "190,140", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        fmm::npy::read_npy(&out).unwrap()
+    };
+    let one = run("1");
+    let two = run("2");
+    for (a, b) in one.data().iter().zip(two.data()) {
+        if a.is_infinite() {
+            assert!(b.is_infinite());
+        } else {
+            assert!((a - b).abs() <= 1e-15 * a.abs().max(1.0), "{a} {b}");
+        }
+    }
+    assert!(one.data()[0].is_finite() && one.data()[0] > 1.0);
+    // No threads is a usage error that names the option.
+    let o = Command::new(env!("CARGO_BIN_EXE_marcha"))
+        .args(["solve", "--threads", "0", "--speed"])
+        .arg(&speed)
+        .args(["--source", "1,1", "--out"])
+        .arg(dir.path().join("t0.npy"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("--threads"), "{err}");
+    assert!(!dir.path().join("t0.npy").exists());
 }
