@@ -168,8 +168,8 @@ impl Schedule {
     }
 
     /// The earliest queued block that may be swept now, marked busy, with its unlocked
-    /// cells and entry faces.
-    fn take<const D: usize>(&mut self, lay: &Layout<D>) -> Option<(usize, u32, u16)> {
+    /// cells and entry faces; none while the earliest is keyed above `limit`.
+    fn take<const D: usize>(&mut self, lay: &Layout<D>, limit: u64) -> Option<(usize, u32, u16)> {
         let mut deferred = std::mem::take(&mut self.deferred);
         let found = loop {
             let Some(Reverse((k, b))) = self.queue.pop() else {
@@ -181,6 +181,10 @@ impl Schedule {
             if self.pending[b] == 0 {
                 self.best[b] = f64::INFINITY;
                 continue;
+            }
+            if k > limit {
+                deferred.push(Reverse((k, b)));
+                break None;
             }
             if !self.free(lay, b) {
                 deferred.push(Reverse((k, b)));
@@ -282,16 +286,31 @@ fn unlock_around<const D: usize>(
     here
 }
 
+/// Where a solve may stop: once every queued block is keyed above the largest time of the
+/// padded cells `cells` plus `margin`.
+///
+/// Why that is enough: an update lowers a cell only through a neighbour lowered since the
+/// cell's last update, and the upwind update uses a neighbour only if the new time lies
+/// above it. So a sweep woken at time `k` makes only times at or above `k`, and once every
+/// queued block is keyed above `L` (none being swept), no cell at or below `L` can drop any
+/// more: those times are the whole solve's, bit for bit on one thread (tested).
+pub(crate) struct Stop {
+    pub cells: Vec<usize>,
+    pub margin: f64,
+}
+
 /// Block solve on the current rayon pool's threads. `state` and `t` are padded (`t`
 /// infinite on padding and impassable cells, `state` `BLOCKED` there); `sources` are
 /// (padded, unpadded) indices of cells in state `SOURCE` with their times set; every other
-/// passable cell is [`FAR`]. Returns the padded times.
+/// passable cell is [`FAR`]. Returns the padded times; with `stop`, those above its level
+/// are upper bounds or infinite.
 pub(crate) fn blocks<const D: usize, S: Speed>(
     st: &Stencil<D>,
     state: Vec<u8>,
     t: Vec<f64>,
     speed: S,
     sources: Vec<(usize, usize)>,
+    stop: Option<&Stop>,
 ) -> Vec<f64> {
     let side = side(D);
     let counts: [usize; D] = std::array::from_fn(|d| st.shape[d].div_ceil(side));
@@ -360,7 +379,7 @@ pub(crate) fn blocks<const D: usize, S: Speed>(
         }
     }
 
-    let work = || worker(st, &shared, &cells, speed);
+    let work = || worker(st, &shared, &cells, speed, stop);
     if threads > 1 {
         rayon::scope(|scope| {
             for _ in 1..threads {
@@ -378,18 +397,27 @@ pub(crate) fn blocks<const D: usize, S: Speed>(
 }
 
 /// One thread's loop: take the earliest block that may be swept, sweep it, hand it back;
-/// wait while every queued block touches one being swept; end when no block is queued and
-/// none is being swept.
+/// wait while every queued block touches one being swept; end when no block is queued (or
+/// none below `stop`'s level) and none is being swept.
 fn worker<const D: usize, S: Speed>(
     st: &Stencil<D>,
     shared: &Shared<D>,
     cells: &Cells<'_>,
     speed: S,
+    stop: Option<&Stop>,
 ) {
     let mut wakes = Vec::new();
     let mut s = shared.lock();
     loop {
-        if let Some((b, pending, faces)) = s.take(&shared.lay) {
+        let limit = stop.map_or(u64::MAX, |stop| {
+            let latest = stop
+                .cells
+                .iter()
+                .map(|&p| cells.time(p))
+                .fold(0.0, f64::max);
+            key(latest + stop.margin)
+        });
+        if let Some((b, pending, faces)) = s.take(&shared.lay, limit) {
             drop(s);
             let claim = Claim {
                 shared,

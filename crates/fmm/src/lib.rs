@@ -226,6 +226,28 @@ pub fn solve(
     sources: &[Source],
     opts: &Options,
 ) -> Result<Grid<f64>, SolveError> {
+    solve_until(speed, sources, opts, &[])
+}
+
+/// Cell steps (of the dearest neighbour of a target) past the targets' largest time after
+/// which [`solve_until`] stops.
+pub const UNTIL_CELL_STEPS: f64 = 4.0;
+
+/// [`solve`] for a caller that will only descend from the cells `targets` (flat indices):
+/// with [`Solver::Blocks`] (or `Auto` resolving to it) the solve stops once no queued time
+/// lies below the targets' largest time `T` plus [`UNTIL_CELL_STEPS`] steps of the
+/// slowest cell around them (their `3^n` neighbourhood). Every cell at or below `T` (all a
+/// descent from a target visits) and the targets' neighbours then hold the whole solve's
+/// times, bit for bit on one thread (the block solver's wave is causal: see `blocks.rs`);
+/// cells above are upper bounds or `f64::INFINITY`, so the result is not for pictures or
+/// other starts. With no targets, any target blocked or outside the grid, or another
+/// solver, it is [`solve`].
+pub fn solve_until(
+    speed: &Grid<f64>,
+    sources: &[Source],
+    opts: &Options,
+    targets: &[usize],
+) -> Result<Grid<f64>, SolveError> {
     let (f_min, f_max) = check_speed(speed)?;
     let starts = check_sources(speed, sources, |i| speed.data()[i] == 0.0)?;
     let field = Field {
@@ -234,7 +256,9 @@ pub fn solve(
         f_min,
     };
     let blocked = |i: usize| speed.data()[i] == 0.0;
-    let t = by_dim(speed, field, blocked, &starts, opts);
+    let usable = targets.iter().all(|&i| i < speed.len() && !blocked(i));
+    let targets = if usable { targets } else { &[] };
+    let t = by_dim(speed, field, blocked, &starts, opts, targets);
     Ok(Grid::from_vec(speed.shape(), speed.cell(), t)?)
 }
 
@@ -251,7 +275,7 @@ pub fn distance(mask: &Grid<bool>, method: DistanceMethod) -> Result<Grid<f64>, 
                 .map(|(i, _)| (mask.index_of(i), i, 0.0))
                 .collect();
             let opts = Options::default();
-            let t = by_dim(mask, Uniform(1.0), |_| false, &starts, &opts);
+            let t = by_dim(mask, Uniform(1.0), |_| false, &starts, &opts, &[]);
             Ok(Grid::from_vec(mask.shape(), mask.cell(), t)?)
         }
         DistanceMethod::ExactEdt => {
@@ -364,16 +388,17 @@ fn by_dim<T, S: Speed>(
     blocked: impl Fn(usize) -> bool,
     starts: &[(Vec<usize>, usize, f64)],
     opts: &Options,
+    targets: &[usize],
 ) -> Vec<f64> {
     match grid.ndim() {
-        1 => solve_dim::<1, T, S>(grid, speed, blocked, starts, opts),
-        2 => solve_dim::<2, T, S>(grid, speed, blocked, starts, opts),
-        3 => solve_dim::<3, T, S>(grid, speed, blocked, starts, opts),
-        4 => solve_dim::<4, T, S>(grid, speed, blocked, starts, opts),
-        5 => solve_dim::<5, T, S>(grid, speed, blocked, starts, opts),
-        6 => solve_dim::<6, T, S>(grid, speed, blocked, starts, opts),
-        7 => solve_dim::<7, T, S>(grid, speed, blocked, starts, opts),
-        _ => solve_dim::<8, T, S>(grid, speed, blocked, starts, opts),
+        1 => solve_dim::<1, T, S>(grid, speed, blocked, starts, opts, targets),
+        2 => solve_dim::<2, T, S>(grid, speed, blocked, starts, opts, targets),
+        3 => solve_dim::<3, T, S>(grid, speed, blocked, starts, opts, targets),
+        4 => solve_dim::<4, T, S>(grid, speed, blocked, starts, opts, targets),
+        5 => solve_dim::<5, T, S>(grid, speed, blocked, starts, opts, targets),
+        6 => solve_dim::<6, T, S>(grid, speed, blocked, starts, opts, targets),
+        7 => solve_dim::<7, T, S>(grid, speed, blocked, starts, opts, targets),
+        _ => solve_dim::<8, T, S>(grid, speed, blocked, starts, opts, targets),
     }
 }
 
@@ -383,6 +408,7 @@ fn solve_dim<const D: usize, T, S: Speed>(
     blocked: impl Fn(usize) -> bool,
     starts: &[(Vec<usize>, usize, f64)],
     opts: &Options,
+    targets: &[usize],
 ) -> Vec<f64> {
     let st = Stencil::<D>::new(grid);
     let mut state = st.states(|i| if blocked(i) { BLOCKED } else { FAR });
@@ -427,7 +453,10 @@ fn solve_dim<const D: usize, T, S: Speed>(
                 sweep::sweep::<D, false, S>(&st, &mut state, &mut t, speed, queue)
             }
             (Solver::Blocks, Order::First) => {
-                t = blocks::blocks::<D, S>(&st, std::mem::take(&mut state), t, speed, queue);
+                let stop =
+                    (!targets.is_empty()).then(|| until(grid, &st, speed, &blocked, targets));
+                let state = std::mem::take(&mut state);
+                t = blocks::blocks::<D, S>(&st, state, t, speed, queue, stop.as_ref());
             }
             (Solver::Sweep | Solver::Blocks, Order::Second) => {
                 sweep::sweep::<D, true, S>(&st, &mut state, &mut t, speed, queue)
@@ -454,6 +483,45 @@ fn solve_dim<const D: usize, T, S: Speed>(
         }
     }
     t
+}
+
+/// The block solver's stop for `targets` (see [`solve_until`]): their padded cells, and
+/// [`UNTIL_CELL_STEPS`] steps of the largest cell size at the slowest passable slowness in
+/// their `3^D` neighbourhoods.
+fn until<const D: usize, T, S: Speed>(
+    grid: &Grid<T>,
+    st: &Stencil<D>,
+    speed: S,
+    blocked: impl Fn(usize) -> bool,
+    targets: &[usize],
+) -> blocks::Stop {
+    let h = grid.cell().iter().copied().fold(0.0, f64::max);
+    let mut slowest = 0.0f64;
+    let mut cells = Vec::with_capacity(targets.len());
+    for &i in targets {
+        let idx = grid.index_of(i);
+        cells.push(st.padded(&idx));
+        for k in 0..3usize.pow(D as u32) {
+            let mut f = 0;
+            let mut rest = k;
+            let mut inside = true;
+            for (d, &at) in idx.iter().enumerate() {
+                let c = (at + rest % 3).checked_sub(1);
+                rest /= 3;
+                match c {
+                    Some(c) if c < st.shape[d] => f += c * st.strides[d],
+                    _ => inside = false,
+                }
+            }
+            if inside && !blocked(f) {
+                slowest = slowest.max(speed.slowness(f));
+            }
+        }
+    }
+    blocks::Stop {
+        cells,
+        margin: UNTIL_CELL_STEPS * h * slowest,
+    }
 }
 
 #[cfg(test)]

@@ -570,6 +570,84 @@ fn block_solver_gives_the_same_times_on_any_number_of_threads() {
 }
 
 #[test]
+fn block_solver_stops_early_keeping_the_times_below_the_targets() {
+    let cases = [
+        (
+            random_map(&[300, 260], &[1.0, 0.5], 0.2, 3),
+            vec![0, 0],
+            vec![vec![60, 40]],
+        ),
+        (
+            maze(&[200, 150], 6),
+            vec![0, 0],
+            vec![vec![70, 20], vec![30, 140]],
+        ),
+        (
+            random_map(&[48, 40, 36], &[1.0; 3], 0.25, 9),
+            vec![47, 0, 20],
+            vec![vec![30, 10, 20]],
+        ),
+    ];
+    let o = opts(Order::First, Solver::Blocks);
+    for (mut speed, source, at) in cases {
+        for c in at.iter().chain([&source]) {
+            *speed.get_mut(c).unwrap() = 0.5;
+        }
+        let sources = [Source::at(&source)];
+        let targets: Vec<usize> = at.iter().map(|c| speed.flat_index(c).unwrap()).collect();
+        let full = on_threads(1, || solve(&speed, &sources, &o)).unwrap();
+        let early = on_threads(1, || solve_until(&speed, &sources, &o, &targets)).unwrap();
+        let level = targets.iter().map(|&i| full.data()[i]).fold(0.0, f64::max);
+        assert!(level.is_finite());
+        let mut kept = 0;
+        for (a, b) in full.data().iter().zip(early.data()) {
+            if *a <= level {
+                assert_eq!(a.to_bits(), b.to_bits(), "{:?}", speed.shape());
+                kept += 1;
+            } else {
+                assert!(
+                    b >= a,
+                    "{:?}: {b} below the whole solve's {a}",
+                    speed.shape()
+                );
+            }
+        }
+        let unreached = early
+            .data()
+            .iter()
+            .zip(full.data())
+            .filter(|(e, f)| e.is_infinite() && f.is_finite())
+            .count();
+        assert!(
+            kept > 0 && unreached > full.len() / 4,
+            "{:?}: {kept} {unreached}",
+            speed.shape()
+        );
+        // The targets' neighbours too (a descent's first step reads them).
+        for &i in &targets {
+            let idx = speed.index_of(i);
+            for d in 0..idx.len() {
+                let mut n = idx.clone();
+                n[d] += 1;
+                if let (Some(a), Some(b)) = (full.get(&n), early.get(&n)) {
+                    assert_eq!(a.to_bits(), b.to_bits(), "{:?} {n:?}", speed.shape());
+                }
+            }
+        }
+        // Two threads stop alike, up to the rounding of their order.
+        let two = on_threads(2, || solve_until(&speed, &sources, &o, &targets)).unwrap();
+        for (a, b) in full.data().iter().zip(two.data()) {
+            if *a <= level {
+                assert!((a - b).abs() <= 1e-15 * a.max(1.0), "{a} {b}");
+            }
+        }
+        // A target outside the grid (or none) solves the whole grid.
+        let whole = on_threads(1, || solve_until(&speed, &sources, &o, &[usize::MAX])).unwrap();
+        assert_eq!(whole, full);
+    }
+}
+
+#[test]
 fn auto_runs_the_solver_it_resolves_to() {
     assert_eq!(Solver::Auto.resolve(3, Order::First), Solver::Blocks);
     assert_eq!(Solver::Auto.resolve(2, Order::First), Solver::Blocks);

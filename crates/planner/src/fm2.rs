@@ -185,12 +185,23 @@ pub const WAVE: fmm::Options = fmm::Options {
 
 /// The second wave: arrival time D of a wave from the goal's cell moving at speed `w`.
 pub fn second_wave(space: &Space, w: &Grid<f64>, goal: &[f64]) -> Result<Grid<f64>, PlanError> {
+    second_wave_until(space, w, goal, &[])
+}
+
+/// [`second_wave`] for descents from the cells `targets` (flat indices) only: stops once
+/// they are settled ([`fmm::solve_until`]; no targets: the whole wave).
+pub fn second_wave_until(
+    space: &Space,
+    w: &Grid<f64>,
+    goal: &[f64],
+    targets: &[usize],
+) -> Result<Grid<f64>, PlanError> {
     let idx = space
         .cell_index(goal)
         .ok_or_else(|| PlanError::GoalOutside {
             point: goal.to_vec(),
         })?;
-    Ok(fmm::solve(w, &[Source::at(&idx)], &WAVE)?)
+    Ok(fmm::solve_until(w, &[Source::at(&idx)], &WAVE, targets)?)
 }
 
 /// `d = min(d, distance to the walls)` for every cell (see the module documentation).

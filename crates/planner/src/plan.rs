@@ -5,7 +5,7 @@ use fmm::{Grid, Metric, Source};
 
 use crate::descent::Field;
 use crate::error::{PlanError, Problem};
-use crate::fm2::{Environment, second_wave};
+use crate::fm2::{Environment, second_wave_until};
 use crate::learn::{Learned, Stage, learn};
 use crate::orientation::OrientationModel;
 use crate::path::Path;
@@ -26,7 +26,20 @@ pub struct Plan {
 impl Plan {
     /// Runs the second wave from `goal` on `w` (cells with `w == 0` are obstacles).
     pub fn new(space: &Space, w: Grid<f64>, goal: &[f64]) -> Result<Plan, PlanError> {
-        let d = second_wave(space, &w, goal)?;
+        Plan::new_until(space, w, goal, &[])
+    }
+
+    /// [`Plan::new`] for descents from `starts` only: the second wave stops once they are
+    /// settled ([`fmm::solve_until`]), so D is the whole wave's at and below their times and
+    /// an upper bound (or infinite) above: good for paths from `starts`, not for pictures or
+    /// other starts. A start outside the space, or none, runs the whole wave.
+    pub fn new_until(
+        space: &Space,
+        w: Grid<f64>,
+        goal: &[f64],
+        starts: &[Vec<f64>],
+    ) -> Result<Plan, PlanError> {
+        let d = second_wave_until(space, &w, goal, &start_cells(space, starts))?;
         Ok(Plan {
             space: space.clone(),
             w,
@@ -67,21 +80,8 @@ impl Plan {
             .ok_or_else(|| PlanError::GoalOutside {
                 point: goal.to_vec(),
             })?;
-        let strides = space.strides();
-        let targets: Option<Vec<usize>> = starts
-            .iter()
-            .map(|s| {
-                space
-                    .cell_index(s)
-                    .filter(|_| s.len() == space.ndim())
-                    .map(|c| c.iter().zip(&strides).map(|(i, st)| i * st).sum())
-            })
-            .collect();
-        let d = fmm::solve_metric_until(
-            &metric,
-            &[Source::at(&idx)],
-            targets.as_deref().unwrap_or(&[]),
-        )?;
+        let targets = start_cells(space, starts);
+        let d = fmm::solve_metric_until(&metric, &[Source::at(&idx)], &targets)?;
         Ok(Plan {
             space: space.clone(),
             w,
@@ -112,9 +112,8 @@ impl Plan {
         Plan::take_learned_until(space, learned, goal, &[])
     }
 
-    /// [`Plan::take_learned`] for descents from `starts` only: with a metric the second
-    /// wave stops once they are settled ([`Plan::with_metric_until`]); without one (the
-    /// paper's isotropic map) it is the whole wave.
+    /// [`Plan::take_learned`] for descents from `starts` only: the second wave stops once
+    /// they are settled ([`Plan::with_metric_until`], [`Plan::new_until`]).
     pub fn take_learned_until(
         space: &Space,
         learned: &mut Learned,
@@ -123,7 +122,7 @@ impl Plan {
     ) -> Result<Plan, PlanError> {
         match learned.metric.take() {
             Some(m) => Plan::with_metric_until(space, learned.w.clone(), m, goal, starts),
-            None => Plan::new(space, learned.w.clone(), goal),
+            None => Plan::new_until(space, learned.w.clone(), goal, starts),
         }
     }
 
@@ -142,7 +141,7 @@ impl Plan {
         let Learned { w, metric, .. } = learned;
         match metric {
             Some(m) => Plan::with_metric_until(space, w, m, goal, starts),
-            None => Plan::new(space, w, goal),
+            None => Plan::new_until(space, w, goal, starts),
         }
     }
 
@@ -284,6 +283,21 @@ pub fn learn_only(
         return Err(task.learning_error(Problem::NoDemonstrations).into());
     }
     learn(env, &task.demonstrations, params, progress)
+}
+
+/// The flat cell indices of `starts`, or none (the whole wave) if any lies outside `space`.
+fn start_cells(space: &Space, starts: &[Vec<f64>]) -> Vec<usize> {
+    let strides = space.strides();
+    starts
+        .iter()
+        .map(|s| {
+            space
+                .cell_index(s)
+                .filter(|_| s.len() == space.ndim())
+                .map(|c| c.iter().zip(&strides).map(|(i, st)| i * st).sum())
+        })
+        .collect::<Option<Vec<usize>>>()
+        .unwrap_or_default()
 }
 
 #[cfg(test)]

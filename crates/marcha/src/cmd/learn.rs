@@ -42,8 +42,8 @@ pub struct Args {
     /// path; at fine cells the maps and pictures cost more than planning).
     #[arg(long)]
     pub no_maps: bool,
-    /// With `--no-maps`: run the whole second wave anyway (by default the flow learner's
-    /// wave stops once the starts are settled; the paths are the same).
+    /// With `--no-maps`: run the whole second wave anyway (by default it stops once the
+    /// starts are settled; the paths are the same).
     #[arg(long)]
     pub whole_wave: bool,
 }
@@ -83,8 +83,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let goal = planner::task_goal(&task, &env)?;
     // The first wave's maps are not needed past the goal's check: freed before the second
     // wave, the largest stage, as (without pictures) are the learning steps' maps. Without
-    // maps only the paths from `starts` are wanted: the flow learner's second wave stops once
-    // they are settled (`--whole-wave` keeps the whole D).
+    // maps only the paths from `starts` are wanted: the second wave stops once they are
+    // settled (`--whole-wave` keeps the whole D).
     drop(env);
     let (plan, learned_maps, t_second) = if args.no_maps {
         let until: &[Vec<f64>] = if args.whole_wave { &[] } else { &starts };
@@ -216,5 +216,39 @@ mod tests {
             .collect();
         names.sort();
         assert_eq!(names, ["path-1.csv", "path-2.csv"]);
+    }
+
+    #[test]
+    fn stopping_the_wave_at_the_starts_keeps_the_paths() {
+        // Both learners: the paper's isotropic W (block solver) and the flow metric. One
+        // thread, so that the two runs round alike.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let tasks = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/tasks");
+        for (name, start) in [
+            ("fig10.toml", "0.10,0.30"),
+            ("box3d.toml", "0.05,0.30,0.10"),
+        ] {
+            let paths = |whole_wave: bool| {
+                let dir = tempfile::tempdir().unwrap();
+                pool.install(|| {
+                    run(Args {
+                        task: tasks.join(name),
+                        start: vec![start.to_string()],
+                        out: dir.path().to_path_buf(),
+                        allow_outside_task: false,
+                        no_maps: true,
+                        whole_wave,
+                    })
+                })
+                .unwrap();
+                std::fs::read_to_string(dir.path().join("path.csv")).unwrap()
+            };
+            let early = paths(false);
+            assert!(early.lines().count() > 20, "{name}: {early}");
+            assert_eq!(early, paths(true), "{name}");
+        }
     }
 }
