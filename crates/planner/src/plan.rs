@@ -138,7 +138,16 @@ impl Plan {
         goal: &[f64],
         starts: &[Vec<f64>],
     ) -> Result<Plan, PlanError> {
-        let Learned { w, metric, .. } = learned;
+        // The steps' maps are dropped here, not at the end of this function: a `..` pattern
+        // would leave them in `learned`, alive through the second wave (80 MB at 200^3).
+        let Learned {
+            w,
+            metric,
+            wp,
+            dilated,
+            wp_map,
+        } = learned;
+        drop((wp, dilated, wp_map));
         match metric {
             Some(m) => Plan::with_metric_until(space, w, m, goal, starts),
             None => Plan::new_until(space, w, goal, starts),
