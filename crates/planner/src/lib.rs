@@ -43,7 +43,7 @@ pub use fm2::Environment;
 pub use learn::{Learned, Stage, learn};
 pub use orientation::OrientationModel;
 pub use path::Path;
-pub use plan::{Plan, learn_only, learn_task, plan_task, task_goal};
+pub use plan::{Plan, learn_only, learn_task, plan_task, plan_task_until, task_goal};
 pub use reactive::{
     Planned, ReactiveError, ReactiveEvent, ReactiveOptions, ReactiveReport, Replan, ReplanError,
     replay_reactive,

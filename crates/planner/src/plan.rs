@@ -258,8 +258,18 @@ pub fn task_goal(task: &Task, env: &Environment) -> Result<Vec<f64>, PlanError> 
 
 /// Plain (saturated) FM² for a task: `fm2.sat`, the task's goal.
 pub fn plan_task(task: &Task, env: &Environment) -> Result<Plan, PlanError> {
+    plan_task_until(task, env, &[])
+}
+
+/// [`plan_task`] for paths from `starts` only: the second wave stops once they are settled
+/// ([`Plan::new_until`]; no starts: the whole wave).
+pub fn plan_task_until(
+    task: &Task,
+    env: &Environment,
+    starts: &[Vec<f64>],
+) -> Result<Plan, PlanError> {
     let goal = task_goal(task, env)?;
-    Plan::new(&task.space, env.saturated(task.fm2.sat), &goal)
+    Plan::new_until(&task.space, env.saturated(task.fm2.sat), &goal, starts)
 }
 
 /// FM Learning for a task, then the second wave on the learned map, with the tool's

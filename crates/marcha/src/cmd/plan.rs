@@ -32,8 +32,9 @@ pub struct Args {
     /// such a path is an error, so a task file from someone else cannot read other files.
     #[arg(long)]
     pub allow_outside_task: bool,
-    /// Write only the paths: no `W.npy`, `D.npy` nor pictures (for scripts that want the
-    /// path; at fine cells the maps and pictures cost more than planning).
+    /// Write only the path: no `W.npy`, `D.npy` nor pictures (for scripts that want the
+    /// path; at fine cells the maps and pictures cost more than planning). The second wave
+    /// then stops once the start is settled; the path is the same.
     #[arg(long)]
     pub no_maps: bool,
 }
@@ -57,7 +58,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     progress.stage("first wave (obstacles and walls)");
     let (env, t_first) = timed(|| planner::Environment::from_task(&task))?;
     progress.stage("second wave (from the goal)");
-    let (plan, t_second) = timed(|| planner::plan_task(&task, &env))?;
+    // Without maps only the path from `start` is wanted: the wave stops once it is settled.
+    let until = if args.no_maps {
+        vec![start.clone()]
+    } else {
+        Vec::new()
+    };
+    let (plan, t_second) = timed(|| planner::plan_task_until(&task, &env, &until))?;
     progress.stage("gradient descent");
     let ((path, escape), t_descent) = timed(|| planner::margin::path_from(&task, &plan, &start))?;
     if !args.no_maps {
@@ -281,5 +288,31 @@ mod tests {
             .collect();
         names.sort();
         assert_eq!(names, ["path.csv"]);
+    }
+
+    #[test]
+    fn the_path_without_maps_is_the_path_with_them() {
+        // Without maps the wave stops at the start. One thread, so both runs round alike.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let path = |no_maps: bool| {
+            let dir = tempfile::tempdir().unwrap();
+            pool.install(|| {
+                run(Args {
+                    task: task("default.toml"),
+                    start: "0.25,0.40".to_string(),
+                    out: dir.path().to_path_buf(),
+                    allow_outside_task: false,
+                    no_maps,
+                })
+            })
+            .unwrap();
+            std::fs::read_to_string(dir.path().join("path.csv")).unwrap()
+        };
+        let early = path(true);
+        assert!(early.lines().count() > 20, "{early}");
+        assert_eq!(early, path(false));
     }
 }
