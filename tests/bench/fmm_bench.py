@@ -118,8 +118,11 @@ sys.exit(os.waitstatus_to_exitcode(status))
 def run_ours(marcha, speed_path, out_path, centre, order, solver, cell=1.0):
     """One `marcha solve`; returns (solve_ms, peak RSS in bytes, CPU ms of the whole
     process: reading, solving and writing)."""
-    cmd = [
-        marcha, "solve", "--speed", speed_path, "--source", ",".join(map(str, centre)),
+    # `blocks@1`: the block solver on one thread (`marcha --threads 1`); plain names run on
+    # every core, as a user gets them.
+    solver, _, threads = solver.partition("@")
+    cmd = [marcha] + (["--threads", threads] if threads else []) + [
+        "solve", "--speed", speed_path, "--source", ",".join(map(str, centre)),
         "--order", str(order), "--solver", solver, "--cell", repr(cell), "--out", out_path,
     ]
     proc = subprocess.run(
@@ -162,7 +165,10 @@ def main():
 
     # Every solver `marcha solve --solver` knows, per order (untidy runs exact Fast Marching
     # at second order, so it is not timed twice).
-    configs = [(1, "fmm"), (1, "untidy"), (1, "sweep"), (1, "blocks"), (2, "fmm"), (2, "sweep")]
+    # The block solver shares its work over every core; `blocks@1` is it on one thread,
+    # scikit-fmm's own footing.
+    configs = [(1, "fmm"), (1, "untidy"), (1, "sweep"), (1, "blocks"), (1, "blocks@1"),
+               (2, "fmm"), (2, "sweep")]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         tiny = os.path.join(tmp, "tiny.npy")
@@ -177,7 +183,7 @@ def main():
             # them (ours against scikit-fmm, second order against first) stay fair.
             sk_runs = {order: ([], [], None) for order in (1, 2)} if not args.no_skfmm else {}
             our_runs = {cfg: ([], [], []) for cfg in configs}
-            out_paths = {cfg: os.path.join(tmp, f"t-{cfg[0]}-{cfg[1]}.npy") for cfg in configs}
+            out_paths = {cfg: os.path.join(tmp, f"t-{cfg[0]}-{cfg[1].replace('@', '-')}.npy") for cfg in configs}
             for r in range(args.runs):
                 for order in list(sk_runs):
                     ms, t_sk, cpu = run_skfmm(speed, centre, order, cell)
@@ -227,7 +233,7 @@ def main():
     print(f"process footprint of a 1x1 solve: {base_rss / 2**20:.1f} MiB")
     print("max dT = largest |T ours - T scikit-fmm| (time units)\n")
     head = (
-        f"| {'grid':<18} | order | {'solver':<6} | {'ours ms':>8} | {'scikit-fmm ms':>13} "
+        f"| {'grid':<18} | order | {'solver':<8} | {'ours ms':>8} | {'scikit-fmm ms':>13} "
         f"| {'ratio':>6} | {'peak B/cell':>11} | {'net beyond input':>16} | {'max dT':>8} |"
     )
     print(head)
@@ -237,7 +243,7 @@ def main():
         ratio = f"{r['ratio']:6.2f}" if "ratio" in r else f"{'-':>6}"
         diff = f"{r['diff']:8.3f}" if "diff" in r else f"{'-':>8}"
         print(
-            f"| {r['grid']:<18} | {r['order']:>5} | {r['solver']:<6} | {r['ours']:8.1f} | {sk} "
+            f"| {r['grid']:<18} | {r['order']:>5} | {r['solver']:<8} | {r['ours']:8.1f} | {sk} "
             f"| {ratio} | {r['bpc']:11.2f} | {r['beyond']:16.2f} | {diff} |"
         )
 
@@ -246,7 +252,7 @@ def main():
     print("\nfastest solver per grid and order (wall: solve alone; CPU: our whole process,")
     print("reading and writing included, against scikit-fmm's call: fair on a loaded machine)")
     head = (
-        f"| {'grid':<18} | order | {'best':<6} | {'ours ms':>8} | {'scikit-fmm ms':>13} "
+        f"| {'grid':<18} | order | {'best':<8} | {'ours ms':>8} | {'scikit-fmm ms':>13} "
         f"| {'ratio':>6} | {'vs best order 1':>15} | {'ours CPU ms':>11} "
         f"| {'scikit CPU ms':>13} | {'CPU ratio':>9} |"
     )
@@ -265,7 +271,7 @@ def main():
         skc = f"{r['skfmm_cpu']:13.1f}" if "skfmm_cpu" in r else f"{'-':>13}"
         cr = f"{r['skfmm_cpu'] / r['cpu']:9.2f}" if "skfmm_cpu" in r else f"{'-':>9}"
         print(
-            f"| {grid:<18} | {order:>5} | {r['solver']:<6} | {r['ours']:8.1f} | {sk} "
+            f"| {grid:<18} | {order:>5} | {r['solver']:<8} | {r['ours']:8.1f} | {sk} "
             f"| {ratio} | {rel} | {r['cpu']:11.1f} | {skc} | {cr} |"
         )
 
