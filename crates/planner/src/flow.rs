@@ -216,15 +216,19 @@ pub(crate) fn learn(
     let (dist, near_local) = fmm::nearest(&local)?;
     let local_strides = local.strides().to_vec();
     let local_shape = local.shape().to_vec();
+    drop(local);
     // A local flat index as the whole grid's.
     let global = |l: usize| -> usize {
         (0..n)
             .map(|a| ((l / local_strides[a]) % local_shape[a] + lo[a]) * strides[a])
             .sum()
     };
+    let mut dilated = space.grid(false)?;
+    paste(&mut dilated, lo, &dist.map(|&d| d <= aoi));
     // The tube's height is the weight of its nearest demonstrated cell: a demonstration
-    // weighted down by forgetting is a slower lane, in proportion.
-    let mut tube = dist.clone();
+    // weighted down by forgetting is a slower lane, in proportion. (In place: the distances
+    // are not needed past here.)
+    let mut tube = dist;
     for (l, v) in tube.data_mut().iter_mut().enumerate() {
         let weight = match near_local.get(l) {
             Some(&g) if g != usize::MAX => directions.weight(global(g)),
@@ -236,8 +240,6 @@ pub(crate) fn learn(
         progress(Stage::Smooth);
         gaussian(&mut tube, params.smoothing);
     }
-    let mut dilated = space.grid(false)?;
-    paste(&mut dilated, lo, &dist.map(|&d| d <= aoi));
     let mut wp_map = space.grid(0.0)?;
     paste(&mut wp_map, lo, &tube);
 
@@ -251,12 +253,35 @@ pub(crate) fn learn(
     let mut table: HashMap<usize, u32> = HashMap::new();
     let mut w = space.grid(0.0)?;
     let floor = env.w().data();
-    // Cells of the box: their tube value and nearest demonstrated cell.
-    let mut in_box = vec![usize::MAX; space.len()];
-    for l in 0..local.len() {
-        in_box[global(l)] = l;
-    }
+    // Cells of the box (their tube value and nearest demonstrated cell) by their local
+    // index: per axis the local offset of each coordinate, `usize::MAX` outside the box,
+    // summed over the cell's coordinates (kept by an odometer in C order).
+    let offsets: Vec<Vec<usize>> = (0..n)
+        .map(|a| {
+            (0..shape[a])
+                .map(|i| {
+                    if (lo[a]..hi[a]).contains(&i) {
+                        (i - lo[a]) * local_strides[a]
+                    } else {
+                        usize::MAX
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let mut idx = [0usize; MAX_DIM];
     for f in 0..space.len() {
+        let in_box = idx[..n]
+            .iter()
+            .zip(&offsets)
+            .try_fold(0, |l, (&i, off)| (off[i] != usize::MAX).then(|| l + off[i]));
+        for a in (0..n).rev() {
+            idx[a] += 1;
+            if idx[a] < shape[a] {
+                break;
+            }
+            idx[a] = 0;
+        }
         if blocked.data()[f] {
             metric.block(f);
             continue;
@@ -266,18 +291,18 @@ pub(crate) fn learn(
             metric.block(f);
             continue;
         }
-        let (along, across) = match in_box[f] {
-            usize::MAX => (base, base),
-            l => {
+        let (along, across) = match in_box {
+            None => (base, base),
+            Some(l) => {
                 let along = (base + tube.data()[l]).min(1.0);
                 (along, base.max(params.across * along).min(along))
             }
         };
         w.data_mut()[f] = along;
         let (ia, ic) = (1.0 / (along * along), 1.0 / (across * across));
-        let near = match in_box[f] {
-            usize::MAX => usize::MAX,
-            l => near_local.get(l).map_or(usize::MAX, |&g| global(g)),
+        let near = match in_box {
+            None => usize::MAX,
+            Some(l) => near_local.get(l).map_or(usize::MAX, |&g| global(g)),
         };
         if near == usize::MAX {
             metric.set_directed(f, ic, 0.0, None, 0.0)?;
