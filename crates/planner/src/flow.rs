@@ -270,7 +270,7 @@ pub(crate) fn learn(
         })
         .collect();
     let mut idx = [0usize; MAX_DIM];
-    for f in 0..space.len() {
+    for (f, &floor_f) in floor.iter().enumerate() {
         let in_box = idx[..n]
             .iter()
             .zip(&offsets)
@@ -286,7 +286,7 @@ pub(crate) fn learn(
             metric.block(f);
             continue;
         }
-        let base = floor[f].min(sat);
+        let base = floor_f.min(sat);
         if base.is_nan() || base <= 0.0 {
             metric.block(f);
             continue;
