@@ -1,20 +1,54 @@
-//! CPU time of each stage of learn + plan on a task, for profiling (issue 20): the first
-//! wave, each of FM Learning's steps, the second wave and the path, medians over runs.
+//! Wall and CPU time of each stage of learn + plan on a task, for profiling (issue 20): the
+//! first wave, each of FM Learning's steps, the second wave and the path, medians over runs.
 //!
 //! `cargo run --release -p planner --example stages -- TASK.toml [CELL|-] [RUNS] [METHOD]`:
-//! the task's `space.cell` replaced by CELL and its `learning.method` by METHOD when given; the CPU time is the calling thread's (`/proc/thread-self/schedstat`), so a loaded
-//! machine inflates it little. Prints the path length and the sum of the finite D too, to
-//! check that a change kept the results.
+//! the task's `space.cell` replaced by CELL and its `learning.method` by METHOD when given.
+//! Two columns per stage: wall time (`Instant`) and the process's CPU time, the sum over all
+//! its threads of their time on a CPU (`/proc/self/task/*/schedstat`, nanoseconds), so the
+//! work rayon's pool does counts too (its threads live as long as the process, none is
+//! missed by having ended) and a loaded machine inflates it little. Threads: rayon's global
+//! pool, `RAYON_NUM_THREADS` (all cores by default). Prints the path length and the sum of
+//! the finite D too, to check that a change kept the results.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::PathBuf;
+use std::time::Instant;
 
 use planner::{Environment, Plan, Stage, Task};
 
+/// The process's CPU time so far, ns: every thread's first `schedstat` field, summed.
 fn cpu_ns() -> u64 {
-    let text = std::fs::read_to_string("/proc/thread-self/schedstat").unwrap();
-    text.split_whitespace().next().unwrap().parse().unwrap()
+    let mut sum = 0;
+    for entry in std::fs::read_dir("/proc/self/task").unwrap() {
+        let path = entry.unwrap().path().join("schedstat");
+        // A thread that ended since the listing is skipped (none of rayon's pool ends).
+        if let Ok(text) = std::fs::read_to_string(path) {
+            sum += text
+                .split_whitespace()
+                .next()
+                .unwrap()
+                .parse::<u64>()
+                .unwrap();
+        }
+    }
+    sum
+}
+
+/// A point in time: wall (since `origin`) and process CPU, both ns.
+#[derive(Clone, Copy)]
+struct Mark {
+    wall: u64,
+    cpu: u64,
+}
+
+fn mark(origin: Instant) -> Mark {
+    // CPU first: reading the task folder costs a few µs of wall time.
+    let cpu = cpu_ns();
+    Mark {
+        wall: origin.elapsed().as_nanos() as u64,
+        cpu,
+    }
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -52,12 +86,15 @@ fn main() {
         "path",
         "total",
     ];
-    let mut samples: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
+    let mut samples: Vec<Vec<(f64, f64)>> = vec![Vec::new(); names.len()];
     let mut check = (0.0, 0.0);
+    let origin = Instant::now();
+    // Start the pool before the first run's clock (its threads' start-up is not a stage's).
+    let threads = rayon::current_num_threads();
     for _ in 0..runs {
-        let t0 = cpu_ns();
+        let t0 = mark(origin);
         let env = Environment::from_task(&task).unwrap();
-        let t1 = cpu_ns();
+        let t1 = mark(origin);
         let mut marks = [t1; 5];
         let learned = planner::learn_only(&task, &env, &mut |s| {
             let k = match s {
@@ -67,21 +104,26 @@ fn main() {
                 Stage::Combine => 2,
                 Stage::Smooth => 3,
             };
-            marks[k] = cpu_ns();
+            marks[k] = mark(origin);
         })
         .unwrap();
-        let t2 = cpu_ns();
-        if marks[3] == t1 {
+        let t2 = mark(origin);
+        if marks[3].wall == t1.wall {
             marks[3] = t2;
         }
         marks[4] = t2;
         let goal = planner::task_goal(&task, &env).unwrap();
         let mut learned = learned;
         let plan = Plan::take_learned(&task.space, &mut learned, &goal).unwrap();
-        let t3 = cpu_ns();
+        let t3 = mark(origin);
         let path = plan.path_from(&start, &task.path).unwrap();
-        let t4 = cpu_ns();
-        let ms = |a: u64, b: u64| (b - a) as f64 * 1e-6;
+        let t4 = mark(origin);
+        let ms = |a: Mark, b: Mark| {
+            (
+                (b.wall - a.wall) as f64 * 1e-6,
+                (b.cpu - a.cpu) as f64 * 1e-6,
+            )
+        };
         let row = [
             ms(t0, t1),
             ms(t1, marks[0]),
@@ -100,12 +142,15 @@ fn main() {
         check = (path.length(), sum_d);
     }
     println!(
-        "{} cells {}, {runs} runs, CPU ms median:",
+        "{} cells {}, {runs} runs, {threads} threads, ms median:",
         file.display(),
         task.space.len()
     );
+    println!("  {:<18} {:>9} {:>9}", "", "wall", "CPU");
     for (n, s) in names.iter().zip(samples) {
-        println!("  {n:<18} {:>9.1}", median(s));
+        let wall = median(s.iter().map(|v| v.0).collect());
+        let cpu = median(s.iter().map(|v| v.1).collect());
+        println!("  {n:<18} {wall:>9.1} {cpu:>9.1}");
     }
     println!("  path length {:.6}  sum D {:.9e}", check.0, check.1);
 }
