@@ -2,6 +2,10 @@
 //! distances by a lower envelope of parabolas, one axis after the other, with the cell size
 //! of each axis.
 
+use rayon::prelude::*;
+
+use crate::lines::{Lines, groups};
+
 /// Squared distance per cell in `f`, on input 0 at feature cells and infinity elsewhere;
 /// transformed in place, axis by axis. `shape`, `strides` and `cell` describe the C-order
 /// layout.
@@ -35,6 +39,10 @@ pub(crate) fn squared_edt_nearest(
 ///
 /// With `root` the values are the distances instead (the square root taken as the last
 /// axis's pass writes them, not in a pass of its own).
+///
+/// Each axis's lines are shared out over rayon's pool ([`crate::lines::groups`]): the scans
+/// by strips of columns, the envelopes by groups of lines; a line's work is the same on any
+/// number of threads, so are the values.
 pub(crate) fn squared_edt_of_mask(
     mask: &[bool],
     shape: &[usize],
@@ -43,15 +51,56 @@ pub(crate) fn squared_edt_of_mask(
     root: bool,
 ) -> Vec<f64> {
     let len = mask.len();
-    let n0 = shape.first().copied().unwrap_or(0);
-    let slab = strides.first().copied().unwrap_or(1).max(1);
+    let mut f: Vec<f64> = (0..len).into_par_iter().map(|_| f64::INFINITY).collect();
+    if shape.is_empty() || strides.len() != shape.len() {
+        return f;
+    }
+    let n0 = shape[0];
+    let h2 = cell.first().map_or(1.0, |h| h * h);
+    let last_root = root && shape.len() == 1;
+    groups(&mut f, shape, 0, 1)
+        .into_par_iter()
+        .for_each(|g| match g {
+            // One axis: the one line.
+            Lines::Contiguous { offset, data } => {
+                for (l, line) in data.chunks_mut(n0).enumerate() {
+                    let m = &mask[offset + l * n0..offset + (l + 1) * n0];
+                    let rows: Vec<&mut [f64]> = line.chunks_mut(1).collect();
+                    scan_axis0(rows, |k| &m[k..k + 1], h2, last_root);
+                }
+            }
+            Lines::Strip {
+                offset,
+                stride,
+                rows,
+            } => {
+                let w = rows.first().map_or(0, |r| r.len());
+                let at = |k: usize| &mask[offset + k * stride..offset + k * stride + w];
+                scan_axis0(rows, at, h2, last_root);
+            }
+        });
+    for axis in 1..shape.len() {
+        let h2 = cell[axis] * cell[axis];
+        envelope_pass(&mut f, shape, axis, h2, root && axis + 1 == shape.len());
+    }
+    f
+}
+
+/// Axis 0 of [`squared_edt_of_mask`] on `rows` (the strip's rows in order, `mask_row(k)` the
+/// mask's cells of row `k`): forward, the count to the last feature at or before each cell
+/// along axis 0; backward, the nearer of that and the next feature after it, squared and
+/// scaled by `h2` (its root with `root`).
+fn scan_axis0<'m>(
+    mut rows: Vec<&mut [f64]>,
+    mask_row: impl Fn(usize) -> &'m [bool],
+    h2: f64,
+    root: bool,
+) {
     const NONE: usize = usize::MAX;
-    let mut f = vec![f64::INFINITY; len];
-    let mut last = vec![NONE; slab];
-    // Forward: the count to the last feature at or before each cell along axis 0.
-    for i in 0..n0 {
-        let row = &mask[i * slab..(i + 1) * slab];
-        let out = &mut f[i * slab..(i + 1) * slab];
+    let w = rows.first().map_or(0, |r| r.len());
+    let mut last = vec![NONE; w];
+    for (i, out) in rows.iter_mut().enumerate() {
+        let row = mask_row(i);
         for ((o, &m), l) in out.iter_mut().zip(row).zip(last.iter_mut()) {
             if m {
                 *l = i;
@@ -61,12 +110,9 @@ pub(crate) fn squared_edt_of_mask(
             }
         }
     }
-    // Backward: the nearer of that and the next feature after it, squared and scaled.
-    let h2 = cell.first().map_or(1.0, |h| h * h);
     last.fill(NONE);
-    for i in (0..n0).rev() {
-        let row = &mask[i * slab..(i + 1) * slab];
-        let out = &mut f[i * slab..(i + 1) * slab];
+    for (i, out) in rows.iter_mut().enumerate().rev() {
+        let row = mask_row(i);
         for ((o, &m), l) in out.iter_mut().zip(row).zip(last.iter_mut()) {
             if m {
                 *l = i;
@@ -77,37 +123,86 @@ pub(crate) fn squared_edt_of_mask(
             if o.is_finite() {
                 *o = h2 * *o * *o;
             }
+            if root {
+                *o = o.sqrt();
+            }
         }
     }
-    if shape.len() > 1 {
-        transform_from(&mut f, None, shape, strides, cell, 1, root);
-    } else if root {
-        for v in &mut f {
-            *v = v.sqrt();
-        }
-    }
-    f
 }
 
+/// The lower envelope along `axis` of every line of `f` (C order, `shape`), on rayon's pool;
+/// with `root` the square roots are written.
+fn envelope_pass(f: &mut [f64], shape: &[usize], axis: usize, h2: f64, root: bool) {
+    let n = shape[axis];
+    let finish = |v: f64| if root { v.sqrt() } else { v };
+    groups(f, shape, axis, 1).into_par_iter().for_each_init(
+        || Scratch::new(n),
+        |s, g| match g {
+            Lines::Contiguous { data, .. } => {
+                for line in data.chunks_mut(n) {
+                    s.line[..n].copy_from_slice(line);
+                    s.envelope(n, h2);
+                    for (o, &v) in line.iter_mut().zip(&s.out[..n]) {
+                        *o = finish(v);
+                    }
+                }
+            }
+            Lines::Strip { mut rows, .. } => {
+                let w = rows.first().map_or(0, |r| r.len());
+                for c in 0..w {
+                    for (l, row) in s.line.iter_mut().zip(&rows) {
+                        *l = row[c];
+                    }
+                    s.envelope(n, h2);
+                    for (row, &v) in rows.iter_mut().zip(&s.out[..n]) {
+                        row[c] = finish(v);
+                    }
+                }
+            }
+        },
+    );
+}
+
+/// One thread's buffers for [`envelope`] on lines of up to `n` cells.
+struct Scratch {
+    line: Vec<f64>,
+    out: Vec<f64>,
+    arg: Vec<usize>,
+    v: Vec<usize>,
+    z: Vec<f64>,
+}
+
+impl Scratch {
+    fn new(n: usize) -> Scratch {
+        Scratch {
+            line: vec![0.0; n],
+            out: vec![0.0; n],
+            arg: vec![0; n],
+            v: vec![0; n],
+            z: vec![0.0; n + 1],
+        }
+    }
+
+    /// [`envelope`] of `line[..n]` into `out[..n]`.
+    fn envelope(&mut self, n: usize, h2: f64) {
+        envelope(
+            &self.line[..n],
+            h2,
+            &mut self.out[..n],
+            &mut self.arg[..n],
+            &mut self.v,
+            &mut self.z,
+        );
+    }
+}
+
+/// The serial transform along every axis (the reference of the tests, and [`squared_edt_nearest`]'s).
 fn transform(
-    f: &mut [f64],
-    nearest: Option<&mut [usize]>,
-    shape: &[usize],
-    strides: &[usize],
-    cell: &[f64],
-) {
-    transform_from(f, nearest, shape, strides, cell, 0, false);
-}
-
-/// The transform along the axes `first..`; with `root` the last axis writes square roots.
-fn transform_from(
     f: &mut [f64],
     mut nearest: Option<&mut [usize]>,
     shape: &[usize],
     strides: &[usize],
     cell: &[f64],
-    first: usize,
-    root: bool,
 ) {
     let nmax = shape.iter().copied().max().unwrap_or(0);
     let mut line = vec![0.0; nmax];
@@ -117,7 +212,7 @@ fn transform_from(
     let mut v = vec![0usize; nmax];
     let mut z = vec![0.0; nmax + 1];
     let len = f.len();
-    for axis in first..shape.len() {
+    for axis in 0..shape.len() {
         let n = shape[axis];
         let s = strides[axis];
         let h2 = cell[axis] * cell[axis];
@@ -128,14 +223,8 @@ fn transform_from(
                 line[k] = f[start + k * s];
             }
             envelope(&line[..n], h2, &mut out[..n], &mut arg[..n], &mut v, &mut z);
-            if root && axis + 1 == shape.len() {
-                for k in 0..n {
-                    f[start + k * s] = out[k].sqrt();
-                }
-            } else {
-                for k in 0..n {
-                    f[start + k * s] = out[k];
-                }
+            for k in 0..n {
+                f[start + k * s] = out[k];
             }
             if let Some(near) = nearest.as_deref_mut() {
                 for k in 0..n {
@@ -301,6 +390,62 @@ mod tests {
                 for (i, (g, w)) in got.iter().zip(&want).enumerate() {
                     assert_eq!(g.to_bits(), w.to_bits(), "{shape:?} {density}% cell {i}");
                     assert_eq!(roots[i].to_bits(), w.sqrt().to_bits(), "{shape:?} cell {i}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_mask_transform_on_threads_equals_the_serial_envelope_bit_for_bit() {
+        // Grids with lines enough to be shared out; 1, 2 and 3 threads split them
+        // differently (3 leaves a ragged last strip).
+        let pools: Vec<rayon::ThreadPool> = [1, 2, 3]
+            .iter()
+            .map(|&t| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .unwrap()
+            })
+            .collect();
+        let cases: [(&[usize], &[f64]); 4] = [
+            (&[1000], &[0.3]),
+            (&[301, 257], &[0.7, 0.3]),
+            (&[37, 41, 29], &[0.1, 0.2, 0.15]),
+            (&[3, 200, 5, 17], &[1.0, 0.5, 2.0, 0.25]),
+        ];
+        let mut seed = 11u64;
+        for (shape, cell) in cases {
+            let len: usize = shape.iter().product();
+            let mut strides = vec![1; shape.len()];
+            for a in (0..shape.len() - 1).rev() {
+                strides[a] = strides[a + 1] * shape[a + 1];
+            }
+            for density in [0, 1, 20] {
+                let mask: Vec<bool> = (0..len)
+                    .map(|_| {
+                        seed = seed
+                            .wrapping_mul(6364136223846793005)
+                            .wrapping_add(1442695040888963407);
+                        ((seed >> 33) % 1000) < density
+                    })
+                    .collect();
+                let mut want: Vec<f64> = mask
+                    .iter()
+                    .map(|&m| if m { 0.0 } else { f64::INFINITY })
+                    .collect();
+                squared_edt(&mut want, shape, &strides, cell);
+                for pool in &pools {
+                    let got =
+                        pool.install(|| squared_edt_of_mask(&mask, shape, &strides, cell, true));
+                    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                        assert_eq!(
+                            g.to_bits(),
+                            w.sqrt().to_bits(),
+                            "{shape:?} {density} per mille, {} threads, cell {i}",
+                            pool.current_num_threads()
+                        );
+                    }
                 }
             }
         }

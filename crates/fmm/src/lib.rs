@@ -27,6 +27,7 @@ mod blocks;
 mod edt;
 mod error;
 pub mod grid;
+pub mod lines;
 mod march;
 pub mod metric;
 #[cfg(feature = "npy")]
