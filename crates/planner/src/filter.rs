@@ -3,6 +3,8 @@
 //! influence run on).
 
 use fmm::Grid;
+use fmm::lines::Lines;
+use rayon::prelude::*;
 
 use crate::fm2::for_each_row;
 use crate::space::MAX_DIM;
@@ -10,22 +12,22 @@ use crate::space::MAX_DIM;
 /// Smooths `g` in place with a Gaussian of standard deviation `sigma` (in the grid's length
 /// unit), one axis after the other. The kernel is cut at 3 sigma and at the grid's extent;
 /// at the border it is renormalised over the cells that exist, so a constant map stays
-/// constant. Axes whose sigma is under a thousandth of a cell are left alone.
+/// constant. Axes whose sigma is under a thousandth of a cell are left alone. Each axis's
+/// lines are shared out over rayon's pool ([`fmm::lines::groups`]); a line's sums are the
+/// same on any number of threads, so is the result.
 pub fn gaussian(g: &mut Grid<f64>, sigma: f64) {
     if sigma.is_nan() || sigma <= 0.0 {
         return;
     }
     let shape = g.shape().to_vec();
-    let strides = g.strides().to_vec();
     let cells = g.cell().to_vec();
-    let len = g.len();
     let data = g.data_mut();
     for axis in 0..shape.len() {
         let s = sigma / cells[axis];
         if s < 1e-3 {
             continue;
         }
-        let (n, st) = (shape[axis], strides[axis]);
+        let n = shape[axis];
         // Cut at 3 sigma and at the grid's extent: no cell is further than n - 1 cells
         // away, so a sigma of any size costs at most a kernel as long as the axis (computed
         // in f64 first, so a huge sigma never reaches an allocation).
@@ -33,8 +35,42 @@ pub fn gaussian(g: &mut Grid<f64>, sigma: f64) {
         let kernel: Vec<f64> = (0..=r)
             .map(|i| (-((i as f64) * (i as f64)) / (2.0 * s * s)).exp())
             .collect();
-        let starts = (0..len).step_by(n * st).flat_map(|b| b..b + st);
-        smooth_lines(data, starts, n, st, r, &kernel);
+        let kernel = Kernel::new(kernel);
+        fmm::lines::groups(data, &shape, axis, LANES)
+            .into_par_iter()
+            .for_each_init(
+                || Lanes::new(n),
+                |lanes, group| match group {
+                    Lines::Contiguous { data, .. } => {
+                        for set in data.chunks_mut(n * LANES) {
+                            for (l, line) in set.chunks(n).enumerate() {
+                                for (k, &v) in line.iter().enumerate() {
+                                    lanes.buf[k * LANES + l] = v;
+                                }
+                            }
+                            lanes.smooth(&kernel);
+                            for (l, line) in set.chunks_mut(n).enumerate() {
+                                for (k, o) in line.iter_mut().enumerate() {
+                                    *o = lanes.out[k * LANES + l];
+                                }
+                            }
+                        }
+                    }
+                    Lines::Strip { mut rows, .. } => {
+                        let width = rows.first().map_or(0, |r| r.len());
+                        for c in (0..width).step_by(LANES) {
+                            let w = LANES.min(width - c);
+                            for (k, row) in rows.iter().enumerate() {
+                                lanes.buf[k * LANES..k * LANES + w].copy_from_slice(&row[c..c + w]);
+                            }
+                            lanes.smooth(&kernel);
+                            for (k, row) in rows.iter_mut().enumerate() {
+                                row[c..c + w].copy_from_slice(&lanes.out[k * LANES..k * LANES + w]);
+                            }
+                        }
+                    }
+                },
+            );
     }
 }
 
@@ -43,62 +79,63 @@ pub fn gaussian(g: &mut Grid<f64>, sigma: f64) {
 /// axis is read a run of neighbouring cells at a time instead of one cell a cache line.
 const LANES: usize = 16;
 
-/// Smooths the lines of `n` cells `st` apart starting at `starts` with the half `kernel`
-/// (`r + 1` weights), renormalised over the cells that exist. Each cell's sums (values and
-/// weights) add the same terms in the same order as one line at a time would (ascending
-/// cell), so the result does not depend on how lines are grouped.
-fn smooth_lines(
-    data: &mut [f64],
-    mut starts: impl Iterator<Item = usize>,
+/// The half kernel of [`gaussian`] (`r + 1` weights) and the weights' sum away from the
+/// ends, where it is the same for every cell.
+struct Kernel {
+    half: Vec<f64>,
+    inner: f64,
+}
+
+impl Kernel {
+    fn new(half: Vec<f64>) -> Kernel {
+        let r = half.len() - 1;
+        let inner = (0..=2 * r).map(|j| half[j.abs_diff(r)]).sum();
+        Kernel { half, inner }
+    }
+}
+
+/// [`LANES`] lines of `n` cells side by side (`buf[k * LANES + l]` is cell `k` of line `l`)
+/// and their smoothed values, one thread's.
+struct Lanes {
     n: usize,
-    st: usize,
-    r: usize,
-    kernel: &[f64],
-) {
-    // The weights' sum away from the ends, where it is the same for every cell.
-    let inner: f64 = (0..=2 * r).map(|j| kernel[j.abs_diff(r)]).sum();
-    let mut buf = vec![0.0; n * LANES];
-    let mut out = vec![0.0; n * LANES];
-    let mut group = [0usize; LANES];
-    loop {
-        let mut w = 0;
-        for s in starts.by_ref().take(LANES) {
-            group[w] = s;
-            w += 1;
+    buf: Vec<f64>,
+    out: Vec<f64>,
+}
+
+impl Lanes {
+    fn new(n: usize) -> Lanes {
+        Lanes {
+            n,
+            buf: vec![0.0; n * LANES],
+            out: vec![0.0; n * LANES],
         }
-        if w == 0 {
-            return;
-        }
-        for k in 0..n {
-            let row = &mut buf[k * LANES..k * LANES + w];
-            for (b, &s) in row.iter_mut().zip(&group[..w]) {
-                *b = data[s + k * st];
-            }
-        }
+    }
+
+    /// Smooths the lanes of `buf` into `out`, renormalised over the cells that exist. Each
+    /// cell's sums (values and weights) add the same terms in the same order as one line at
+    /// a time would (ascending cell), so the result does not depend on how lines are
+    /// grouped.
+    fn smooth(&mut self, kernel: &Kernel) {
+        let (n, k) = (self.n, &kernel.half);
+        let r = k.len() - 1;
         for i in 0..n {
             let lo = i.saturating_sub(r);
             let hi = (i + r).min(n - 1);
             let wsum = if i >= r && i + r < n {
-                inner
+                kernel.inner
             } else {
-                (lo..=hi).map(|j| kernel[j.abs_diff(i)]).sum()
+                (lo..=hi).map(|j| k[j.abs_diff(i)]).sum()
             };
             let mut acc = [0.0; LANES];
             for j in lo..=hi {
-                let wj = kernel[j.abs_diff(i)];
-                let row = &buf[j * LANES..(j + 1) * LANES];
+                let wj = k[j.abs_diff(i)];
+                let row = &self.buf[j * LANES..(j + 1) * LANES];
                 for (a, &v) in acc.iter_mut().zip(row) {
                     *a += wj * v;
                 }
             }
-            for (o, a) in out[i * LANES..(i + 1) * LANES].iter_mut().zip(acc) {
+            for (o, a) in self.out[i * LANES..(i + 1) * LANES].iter_mut().zip(acc) {
                 *o = a / wsum;
-            }
-        }
-        for k in 0..n {
-            let row = &out[k * LANES..k * LANES + w];
-            for (&o, &s) in row.iter().zip(&group[..w]) {
-                data[s + k * st] = o;
             }
         }
     }
@@ -217,6 +254,45 @@ mod tests {
             gaussian_line_by_line(&mut want, sigma);
             for (a, b) in g.data().iter().zip(want.data()) {
                 assert_eq!(a.to_bits(), b.to_bits(), "{shape:?} sigma {sigma}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_lines_on_threads_equal_one_line_at_a_time_bit_for_bit() {
+        // Grids with lines enough to be shared out, 1 to 3 threads (3 leaves a ragged
+        // strip), a row count that is not a multiple of the lanes.
+        let pools: Vec<rayon::ThreadPool> = [1, 2, 3]
+            .iter()
+            .map(|&t| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .unwrap()
+            })
+            .collect();
+        for (shape, cell, sigma) in [
+            (vec![301usize, 203], vec![0.01, 0.02], 0.05),
+            (vec![37, 41, 29], vec![0.02, 0.03, 0.01], 0.05),
+        ] {
+            let len: usize = shape.iter().product();
+            let values: Vec<f64> = (0..len)
+                .map(|i| ((i * 7919) % 1013) as f64 / 1013.0)
+                .collect();
+            let mut want = Grid::from_vec(&shape, &cell, values).unwrap();
+            let g = want.clone();
+            gaussian_line_by_line(&mut want, sigma);
+            for pool in &pools {
+                let mut got = g.clone();
+                pool.install(|| gaussian(&mut got, sigma));
+                for (a, b) in got.data().iter().zip(want.data()) {
+                    assert_eq!(
+                        a.to_bits(),
+                        b.to_bits(),
+                        "{shape:?}, {} threads",
+                        pool.current_num_threads()
+                    );
+                }
             }
         }
     }
