@@ -163,22 +163,55 @@ pub fn sub_box<T: Copy>(
     Grid::from_vec(&shape, g.cell(), data)
 }
 
-/// Writes `part` into the cells `lo..lo + part.shape()` of `g` (the inverse of [`sub_box`]).
-pub fn paste<T: Copy>(g: &mut Grid<T>, lo: &[usize], part: &Grid<T>) {
+/// Writes `part` into the cells `lo..lo + part.shape()` of `g` (the inverse of [`sub_box`]),
+/// rows on rayon's pool.
+pub fn paste<T: Copy + Send + Sync>(g: &mut Grid<T>, lo: &[usize], part: &Grid<T>) {
     let n = g.ndim();
     let row = part.shape()[n - 1];
-    let strides = g.strides().to_vec();
-    let dst = g.data_mut();
-    let mut chunks = part.data().chunks_exact(row);
-    for_each_row(part.shape(), |prefix: &[usize; MAX_DIM]| {
-        let d: usize = (0..n - 1)
-            .map(|a| (prefix[a] + lo[a]) * strides[a])
-            .sum::<usize>()
-            + lo[n - 1];
-        if let Some(src) = chunks.next() {
-            dst[d..d + row].copy_from_slice(src);
-        }
+    let src = part.data();
+    let shape = g.shape().to_vec();
+    for_box_rows(g.data_mut(), &shape, lo, part.shape(), |k, dst| {
+        dst.copy_from_slice(&src[k * row..(k + 1) * row]);
     });
+}
+
+/// Calls `f(k, cells)`, on rayon's pool, for each row `k` (in C order) of the box of shape
+/// `size` at `lo` in `data` (C order, `shape`), `cells` the box's cells of that row. Each
+/// row is one call whatever the thread count, so what `f` does to it does not depend on it.
+pub(crate) fn for_box_rows<T: Send>(
+    data: &mut [T],
+    shape: &[usize],
+    lo: &[usize],
+    size: &[usize],
+    f: impl Fn(usize, &mut [T]) + Sync,
+) {
+    let n = shape.len();
+    let Some(&full) = shape.last() else {
+        return;
+    };
+    if full == 0 || size.len() != n || lo.len() != n {
+        return;
+    }
+    let (c0, c1) = (lo[n - 1], lo[n - 1] + size[n - 1]);
+    data.par_chunks_mut(full)
+        .enumerate()
+        .for_each(|(r, cells)| {
+            // The row's index along each axis but the last, from the last but one up; and its
+            // index among the box's rows.
+            let (mut rest, mut k, mut scale) = (r, 0, 1);
+            for a in (0..n - 1).rev() {
+                let i = rest % shape[a];
+                rest /= shape[a];
+                if i < lo[a] || i >= lo[a] + size[a] {
+                    return;
+                }
+                k += (i - lo[a]) * scale;
+                scale *= size[a];
+            }
+            if let Some(cells) = cells.get_mut(c0..c1) {
+                f(k, cells);
+            }
+        });
 }
 
 #[cfg(test)]
@@ -323,5 +356,24 @@ mod tests {
         let mut z = Grid::new(&[3, 4], &[1.0], 0).unwrap();
         paste(&mut z, &[1, 1], &b);
         assert_eq!(z.data(), &[0, 0, 0, 0, 0, 5, 6, 0, 0, 9, 10, 0]);
+        // 3-D, on threads: a box's copy pasted back into zeros holds the box alone.
+        let shape = [9, 31, 23];
+        let len = shape.iter().product();
+        let g = Grid::from_vec(&shape, &[1.0], (1..=len).collect::<Vec<usize>>()).unwrap();
+        let (lo, hi) = ([2, 5, 3], [7, 30, 20]);
+        let part = sub_box(&g, &lo, &hi).unwrap();
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut z = Grid::new(&shape, &[1.0], 0).unwrap();
+            pool.install(|| paste(&mut z, &lo, &part));
+            for (f, (&v, &want)) in z.data().iter().zip(g.data()).enumerate() {
+                let idx = g.index_of(f);
+                let inside = (0..3).all(|a| idx[a] >= lo[a] && idx[a] < hi[a]);
+                assert_eq!(v, if inside { want } else { 0 }, "{idx:?}");
+            }
+        }
     }
 }

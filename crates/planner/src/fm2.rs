@@ -22,6 +22,7 @@
 //! with no obstacle and no walls has W = 1 everywhere.
 
 use fmm::{DistanceMethod, Grid, Source};
+use rayon::prelude::*;
 
 use crate::error::{PlanError, Problem};
 use crate::occupancy::Obstacle;
@@ -65,43 +66,46 @@ impl Environment {
     ) -> Result<Environment, PlanError> {
         let d = fmm::distance(&raw, DistanceMethod::ExactEdt)?;
         drop(raw);
-        // Two passes over the distance map: the walls and the radius (and the largest
-        // clearance) in the first, the blocked cells and the scaling in the second.
+        // Two passes over the distance map, on rayon's pool: the walls and the radius (and
+        // the largest clearance, a maximum: the same in any order) in the first, the blocked
+        // cells and the scaling in the second.
         let mut clearance = d.into_vec();
-        let radius_off = |c: &mut f64, max: &mut f64| {
+        let radius_off = |c: &mut f64| {
             *c -= robot_radius;
-            if *c > *max {
-                *max = *c;
-            }
+            *c
         };
-        let mut max: f64 = 0.0;
-        if walls {
+        let max = if walls {
             with_walls(space, &mut clearance, |c, wall| {
                 *c = c.min(wall);
-                radius_off(c, &mut max);
-            });
+                radius_off(c)
+            })
         } else {
-            for c in &mut clearance {
-                radius_off(c, &mut max);
-            }
+            clearance
+                .par_iter_mut()
+                .map(radius_off)
+                .reduce(|| f64::NEG_INFINITY, f64::max)
         }
+        .max(0.0);
         // max is infinite only when nothing is an obstacle: uniform speed 1.
         let scale = if max.is_finite() && max > 0.0 {
             1.0 / max
         } else {
             0.0
         };
-        let mut blocked = Vec::with_capacity(clearance.len());
-        for c in &mut clearance {
-            blocked.push(*c <= 0.0);
-            *c = if *c <= 0.0 {
-                0.0
-            } else if scale > 0.0 {
-                *c * scale
-            } else {
-                1.0
-            };
-        }
+        let blocked: Vec<bool> = clearance
+            .par_iter_mut()
+            .map(|c| {
+                let blocked = *c <= 0.0;
+                *c = if blocked {
+                    0.0
+                } else if scale > 0.0 {
+                    *c * scale
+                } else {
+                    1.0
+                };
+                blocked
+            })
+            .collect();
         Ok(Environment {
             blocked: Grid::from_vec(space.shape(), space.cell(), blocked)?,
             w: Grid::from_vec(space.shape(), space.cell(), clearance)?,
@@ -195,14 +199,19 @@ pub fn second_wave(space: &Space, w: &Grid<f64>, goal: &[f64]) -> Result<Grid<f6
 
 /// `d = min(d, distance to the walls)` for every cell (see the module documentation).
 pub(crate) fn min_with_walls(space: &Space, d: &mut Grid<f64>) {
-    with_walls(space, d.data_mut(), |v, wall| *v = v.min(wall));
+    with_walls(space, d.data_mut(), |v, wall| {
+        *v = v.min(wall);
+        0.0
+    });
 }
 
 /// Calls `f` with each cell's value in `data` (C order on `space`) and its distance to the
-/// walls.
-fn with_walls(space: &Space, data: &mut [f64], mut f: impl FnMut(&mut f64, f64)) {
-    let shape = space.shape().to_vec();
-    let cell = space.cell().to_vec();
+/// walls, rows on rayon's pool; the largest value `f` returns (minus infinity for no cell).
+/// Every cell is one call whatever the thread count, and the maximum is the same in any
+/// order, so neither depends on it.
+fn with_walls(space: &Space, data: &mut [f64], f: impl Fn(&mut f64, f64) -> f64 + Sync) -> f64 {
+    let shape = space.shape();
+    let cell = space.cell();
     let n = shape.len();
     let last = n - 1;
     let row = shape[last];
@@ -210,18 +219,24 @@ fn with_walls(space: &Space, data: &mut [f64], mut f: impl FnMut(&mut f64, f64))
     let along: Vec<f64> = (0..row)
         .map(|k| ((k + 1) as f64).min((row - k) as f64) * cell[last])
         .collect();
-    let mut start = 0;
-    for_each_row(&shape, |prefix| {
-        let mut across = f64::INFINITY;
-        for a in 0..last {
-            let i = prefix[a];
-            across = across.min(((i + 1) as f64).min((shape[a] - i) as f64) * cell[a]);
-        }
-        for (v, &w) in data[start..start + row].iter_mut().zip(&along) {
-            f(v, w.min(across));
-        }
-        start += row;
-    });
+    data.par_chunks_mut(row.max(1))
+        .enumerate()
+        .map(|(r, cells)| {
+            // The row's index along each axis but the last, from the last but one up.
+            let mut across = f64::INFINITY;
+            let mut rest = r;
+            for a in (0..last).rev() {
+                let i = rest % shape[a];
+                rest /= shape[a];
+                across = across.min(((i + 1) as f64).min((shape[a] - i) as f64) * cell[a]);
+            }
+            cells
+                .iter_mut()
+                .zip(&along)
+                .map(|(v, &w)| f(v, w.min(across)))
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .reduce(|| f64::NEG_INFINITY, f64::max)
 }
 
 /// Calls `f` with the multi-index of the first cell of every row (all axes but the last) in

@@ -33,12 +33,14 @@
 //! 6. **Smooth** (optional, `smoothing` = Gaussian sigma in the space's unit, 0 = off), then
 //!    apply step 5 again so that smoothing can never open an obstacle.
 
+use fmm::lines::Lines;
 use fmm::{DistanceMethod, Grid, Metric, Source};
+use rayon::prelude::*;
 
 use crate::demo::Demonstration;
 use crate::descent::Field;
 use crate::error::{InputError, PlanError};
-use crate::filter::{gaussian, paste, sub_box};
+use crate::filter::{for_box_rows, gaussian, paste, sub_box};
 use crate::fm2::Environment;
 use crate::space::{Idx, MAX_DIM, Space};
 use crate::task::{Connect, LearningParams, Method, PathParams};
@@ -145,24 +147,26 @@ pub fn learn(
     let mut combined: Vec<f64> = env
         .w()
         .data()
-        .iter()
+        .par_iter()
         .zip(blocked)
         .map(|(&w, &b)| if b { 0.0 } else { w.min(sat) })
         .collect();
     let n = space.ndim();
+    let size = local_map.shape();
+    let row = size[n - 1];
+    let src = local_map.data();
     let strides = space.strides();
-    let row = local_map.shape()[n - 1];
-    let mut rows = local_map.data().chunks_exact(row);
-    crate::fm2::for_each_row(local_map.shape(), |prefix| {
-        let d: usize = (0..n - 1)
-            .map(|a| (prefix[a] + lo[a]) * strides[a])
-            .sum::<usize>()
-            + lo[n - 1];
-        if let Some(src) = rows.next() {
-            for ((c, &p), &b) in combined[d..d + row].iter_mut().zip(src).zip(&blocked[d..]) {
-                if !b {
-                    *c = (*c + p).min(1.0);
-                }
+    for_box_rows(&mut combined, space.shape(), &lo[..n], size, |k, cells| {
+        // The flat index of the row's first cell, for its blocked cells.
+        let (mut rest, mut first) = (k, lo[n - 1]);
+        for a in (0..n - 1).rev() {
+            first += (rest % size[a] + lo[a]) * strides[a];
+            rest /= size[a];
+        }
+        let (src, blocked) = (&src[k * row..(k + 1) * row], &blocked[first..first + row]);
+        for ((c, &p), &b) in cells.iter_mut().zip(src).zip(blocked) {
+            if !b {
+                *c = (*c + p).min(1.0);
             }
         }
     });
@@ -173,11 +177,14 @@ pub fn learn(
     if params.smoothing > 0.0 {
         progress(Stage::Smooth);
         gaussian(&mut w, params.smoothing);
-        for (w, &b) in w.data_mut().iter_mut().zip(blocked) {
-            if b {
-                *w = 0.0;
-            }
-        }
+        w.data_mut()
+            .par_iter_mut()
+            .zip(blocked)
+            .for_each(|(w, &b)| {
+                if b {
+                    *w = 0.0;
+                }
+            });
     }
     Ok(Learned {
         wp,
@@ -254,15 +261,16 @@ fn influence(
     progress(Stage::Distance);
     let outside = local_dilated.map(|&inside| !inside);
     let mut local_map = fmm::distance(&outside, DistanceMethod::ExactEdt)?;
+    // The largest finite distance: a maximum, the same whatever order the pool takes.
     let max = local_map
         .data()
-        .iter()
+        .par_iter()
         .copied()
         .filter(|v| v.is_finite())
-        .fold(0.0, f64::max);
+        .reduce(|| 0.0, f64::max);
     let everywhere = whole && !outside.data().contains(&true);
     let sat = params.sat;
-    for v in local_map.data_mut() {
+    local_map.data_mut().par_iter_mut().for_each(|v| {
         *v = if everywhere {
             1.0 - sat
         } else if max > 0.0 {
@@ -270,7 +278,7 @@ fn influence(
         } else {
             0.0
         };
-    }
+    });
     let mut dilated = space.grid(false)?;
     paste(&mut dilated, lo, &local_dilated);
     let mut wp_map = space.grid(0.0)?;
@@ -310,35 +318,47 @@ fn dilate(wp: &Grid<bool>, aoi: f64) -> Result<Grid<bool>, PlanError> {
     let (h0sq, h1sq) = (h0 * h0, h1 * h1);
     let data = wp.data();
     // First pass: d[i][j], the rows from cell (i, j) to the nearest Wp cell of column j
-    // (u32::MAX when none); the transform's value there is `h0^2 d^2`.
+    // (u32::MAX when none); the transform's value there is `h0^2 d^2`. By strips of
+    // columns on rayon's pool.
     const NONE: u32 = u32::MAX;
     let mut d = vec![NONE; rows * cols];
-    let mut last = vec![NONE; cols];
-    for i in 0..rows {
-        let row = &data[i * cols..(i + 1) * cols];
-        let out = &mut d[i * cols..(i + 1) * cols];
-        for j in 0..cols {
-            if row[j] {
-                last[j] = i as u32;
+    fmm::lines::groups(&mut d, &[rows, cols], 0, 1)
+        .into_par_iter()
+        .for_each(|group| {
+            let (offset, stride, mut strip) = match group {
+                Lines::Strip {
+                    offset,
+                    stride,
+                    rows,
+                } => (offset, stride, rows),
+                // One column: the one line, a cell a row.
+                Lines::Contiguous { offset, data } => (offset, 1, data.chunks_mut(1).collect()),
+            };
+            let w = strip.first().map_or(0, |r| r.len());
+            let at = |i: usize| &data[offset + i * stride..offset + i * stride + w];
+            let mut last = vec![NONE; w];
+            for (i, out) in strip.iter_mut().enumerate() {
+                for ((o, &m), l) in out.iter_mut().zip(at(i)).zip(last.iter_mut()) {
+                    if m {
+                        *l = i as u32;
+                    }
+                    if *l != NONE {
+                        *o = i as u32 - *l;
+                    }
+                }
             }
-            if last[j] != NONE {
-                out[j] = i as u32 - last[j];
+            last.fill(NONE);
+            for (i, out) in strip.iter_mut().enumerate().rev() {
+                for ((o, &m), l) in out.iter_mut().zip(at(i)).zip(last.iter_mut()) {
+                    if m {
+                        *l = i as u32;
+                    }
+                    if *l != NONE {
+                        *o = (*o).min(*l - i as u32);
+                    }
+                }
             }
-        }
-    }
-    last.fill(NONE);
-    for i in (0..rows).rev() {
-        let row = &data[i * cols..(i + 1) * cols];
-        let out = &mut d[i * cols..(i + 1) * cols];
-        for j in 0..cols {
-            if row[j] {
-                last[j] = i as u32;
-            }
-            if last[j] != NONE {
-                out[j] = out[j].min(last[j] - i as u32);
-            }
-        }
-    }
+        });
     // How far along its row a cell `d` rows from Wp reaches: the largest `e` with
     // `sqrt(h1^2 e^2 + h0^2 d^2) <= aoi`, the transform's own expression; none past the
     // first `d` that reaches nothing.
@@ -365,30 +385,33 @@ fn dilate(wp: &Grid<bool>, aoi: f64) -> Result<Grid<bool>, PlanError> {
         reach.push(e);
     }
     // Second pass, thresholded: the union of the runs the cells of a row reach, by the
-    // farthest end of a run starting at each cell and one sweep.
+    // farthest end of a run starting at each cell and one sweep; rows on rayon's pool.
     let mut dilated = vec![false; rows * cols];
-    let mut ends = vec![0usize; cols];
-    for i in 0..rows {
-        let dr = &d[i * cols..(i + 1) * cols];
-        ends.fill(0);
-        let mut any = false;
-        for (v, &dv) in dr.iter().enumerate() {
-            if let Some(&e) = reach.get(dv as usize) {
-                let lo = v.saturating_sub(e);
-                ends[lo] = ends[lo].max((v + e + 1).min(cols));
-                any = true;
-            }
-        }
-        if !any {
-            continue;
-        }
-        let out = &mut dilated[i * cols..(i + 1) * cols];
-        let mut end = 0;
-        for (j, (o, &e)) in out.iter_mut().zip(&ends).enumerate() {
-            end = end.max(e);
-            *o = j < end;
-        }
-    }
+    dilated
+        .par_chunks_mut(cols)
+        .zip(d.par_chunks(cols))
+        .for_each_init(
+            || vec![0usize; cols],
+            |ends, (out, dr)| {
+                ends.fill(0);
+                let mut any = false;
+                for (v, &dv) in dr.iter().enumerate() {
+                    if let Some(&e) = reach.get(dv as usize) {
+                        let lo = v.saturating_sub(e);
+                        ends[lo] = ends[lo].max((v + e + 1).min(cols));
+                        any = true;
+                    }
+                }
+                if !any {
+                    return;
+                }
+                let mut end = 0;
+                for (j, (o, &e)) in out.iter_mut().zip(ends.iter()).enumerate() {
+                    end = end.max(e);
+                    *o = j < end;
+                }
+            },
+        );
     Ok(Grid::from_vec(wp.shape(), wp.cell(), dilated)?)
 }
 
