@@ -615,6 +615,56 @@ mod tests {
     }
 
     #[test]
+    fn the_first_wave_and_the_six_steps_on_threads_equal_one_thread_bit_for_bit() {
+        // The shipped 2-D task (500 x 500) and the 3-D one (40^3) by the paper's steps with
+        // smoothing: every map on 2 and 3 threads as on 1 (3 splits the lines unevenly).
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tasks");
+        let pool = |t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+        };
+        for (name, smoothing) in [
+            ("fig10.toml", 0.0),
+            ("fig10.toml", 0.003),
+            ("box3d.toml", 0.01),
+        ] {
+            let task = crate::task::Task::load(&dir.join(name)).unwrap();
+            let mut params = task.learning.clone().unwrap();
+            params.method = Method::Paper;
+            params.smoothing = smoothing;
+            let run = |threads| {
+                pool(threads).install(|| {
+                    let env = Environment::from_task(&task).unwrap();
+                    let learned = learn(&env, &task.demonstrations, &params, &mut |_| {}).unwrap();
+                    (env, learned)
+                })
+            };
+            let (env1, one) = run(1);
+            assert!(
+                one.dilated.data().iter().filter(|&&b| b).count() > 1000,
+                "{name}"
+            );
+            for threads in [2, 3] {
+                let (env, many) = run(threads);
+                let same = |a: &Grid<f64>, b: &Grid<f64>| {
+                    a.data()
+                        .iter()
+                        .zip(b.data())
+                        .all(|(x, y)| x.to_bits() == y.to_bits())
+                };
+                assert!(same(env.w(), env1.w()), "{name} W, {threads} threads");
+                assert_eq!(env.blocked(), env1.blocked(), "{name} {threads} threads");
+                assert_eq!(many.wp, one.wp, "{name} {threads} threads");
+                assert_eq!(many.dilated, one.dilated, "{name} {threads} threads");
+                assert!(same(&many.wp_map, &one.wp_map), "{name} {threads} threads");
+                assert!(same(&many.w, &one.w), "{name} {threads} threads");
+            }
+        }
+    }
+
+    #[test]
     fn the_area_of_influence_on_its_box_equals_the_whole_grid_one() {
         let names = |n: &[&str]| n.iter().map(|s| s.to_string()).collect::<Vec<_>>();
         let cases = [
