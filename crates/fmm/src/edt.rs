@@ -80,7 +80,7 @@ pub(crate) fn squared_edt_of_mask(
             }
         });
     for axis in 1..shape.len() {
-        let h2 = cell[axis] * cell[axis];
+        let h2 = cell.get(axis).map_or(1.0, |h| h * h);
         envelope_pass(&mut f, shape, axis, h2, root && axis + 1 == shape.len());
     }
     f

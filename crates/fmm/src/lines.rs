@@ -43,7 +43,7 @@ impl<T> Lines<'_, T> {
 const GROUPS_PER_THREAD: usize = 4;
 
 /// The lines of `data` (C order, `shape`) along `axis`, in groups for rayon's pool
-/// (`rayon::current_num_threads()`, at least [`GROUPS_PER_THREAD`] groups a thread where
+/// (`rayon::current_num_threads()`, about 4 groups a thread where
 /// the array has lines enough). Strided lines come in strips at least `min_width` lines
 /// wide (a caller that treats lines in lanes passes its lane count). An empty array or an
 /// axis out of range gives no group.
