@@ -109,42 +109,26 @@ pub fn learn(
     }
     let sat = params.sat;
 
-    // Step 1. The pairs of a demonstration are connected on rayon's pool, each into a list
-    // of the cells it passes through, then marked in order: marking is a union, so Wp is
-    // the same on any number of threads, the error the first disconnected pair's and the
-    // progress reported pair by pair in order (once the demonstration's pairs are done).
+    // Step 1.
     let mut wp = space.grid(false)?;
     let total: usize = demos.iter().map(|d| d.len().saturating_sub(1)).sum();
     let mut done = 0;
     for demo in demos {
         mark(space, &mut wp, demo.first());
-        let pairs: Vec<(&[f64], &[f64])> = demo.points().zip(demo.points().skip(1)).collect();
-        let connected: Vec<Result<Option<Vec<usize>>, PlanError>> = pairs
-            .par_iter()
-            .map(|&(p, q)| {
-                let mut cells = Vec::new();
-                let joined = match params.connect {
-                    Connect::Straight => {
-                        straight(space, &mut cells, p, q);
-                        true
+        for (i, (p, q)) in (1..).zip(demo.points().zip(demo.points().skip(1))) {
+            match params.connect {
+                Connect::Straight => straight(space, &mut wp, p, q),
+                Connect::Fm2 => {
+                    if !geodesic(space, env.w(), sat, &mut wp, p, q)? {
+                        return Err(PlanError::DemoDisconnected {
+                            file: demo.file.clone(),
+                            from: i - 1,
+                            to: i,
+                            from_line: demo.line(i - 1),
+                            to_line: demo.line(i),
+                        });
                     }
-                    Connect::Fm2 => geodesic(space, env.w(), sat, &mut cells, p, q)?,
-                };
-                Ok(joined.then_some(cells))
-            })
-            .collect();
-        for (i, cells) in (1..).zip(connected) {
-            let Some(cells) = cells? else {
-                return Err(PlanError::DemoDisconnected {
-                    file: demo.file.clone(),
-                    from: i - 1,
-                    to: i,
-                    from_line: demo.line(i - 1),
-                    to_line: demo.line(i),
-                });
-            };
-            for f in cells {
-                wp.add(f);
+                }
             }
             done += 1;
             progress(Stage::Connect { done, total });
@@ -453,34 +437,14 @@ fn flat(space: &Space, idx: &Idx) -> usize {
     (0..space.ndim()).map(|a| idx[a] * s[a]).sum()
 }
 
-/// Where the cells a connection passes through go: marked in Wp, or listed (by flat index).
-trait Cells {
-    /// Adds the cell at flat index `f`.
-    fn add(&mut self, f: usize);
-}
-
-impl Cells for Grid<bool> {
-    fn add(&mut self, f: usize) {
-        if let Some(c) = self.data_mut().get_mut(f) {
-            *c = true;
-        }
-    }
-}
-
-impl Cells for Vec<usize> {
-    fn add(&mut self, f: usize) {
-        self.push(f);
-    }
-}
-
-fn mark(space: &Space, wp: &mut impl Cells, p: &[f64]) {
+fn mark(space: &Space, wp: &mut Grid<bool>, p: &[f64]) {
     if let Some(c) = space.cell_of(p) {
-        wp.add(flat(space, &c));
+        wp.data_mut()[flat(space, &c)] = true;
     }
 }
 
 /// Marks the cells along the segment `p`-`q`, sampled every quarter of the smallest cell.
-fn straight(space: &Space, wp: &mut impl Cells, p: &[f64], q: &[f64]) {
+fn straight(space: &Space, wp: &mut Grid<bool>, p: &[f64], q: &[f64]) {
     let n = space.ndim();
     let len = crate::path::distance(p, q);
     let k = (len / (0.25 * space.min_cell())).ceil().max(1.0) as usize;
@@ -500,7 +464,7 @@ fn geodesic(
     space: &Space,
     w: &Grid<f64>,
     sat: f64,
-    wp: &mut impl Cells,
+    wp: &mut Grid<bool>,
     p: &[f64],
     q: &[f64],
 ) -> Result<bool, PlanError> {
@@ -703,7 +667,8 @@ mod tests {
     #[test]
     fn the_first_disconnected_pair_is_the_error_on_any_number_of_threads() {
         // A wall across the space; the demonstration crosses it from point 19 to 20 and
-        // back from 29 to 30: the pairs are connected on the pool, the error is the first.
+        // back from 29 to 30: the error is the first, on any pool (the local waves of
+        // step 1 run on it), with the pairs before it reported in order.
         let names = ["x".to_string(), "z".to_string()];
         let space = Space::new(&names, &[0.0; 2], &[1.0, 1.0], &[0.01]).unwrap();
         let wall = crate::occupancy::Obstacle::Box {
