@@ -36,9 +36,9 @@ use fmm::{Grid, Metric};
 
 use crate::demo::Demonstration;
 use crate::error::PlanError;
-use crate::filter::{gaussian, paste, sub_box};
+use crate::filter::{gaussian, sub_box};
 use crate::fm2::Environment;
-use crate::learn::{Learned, Stage, marked_box};
+use crate::learn::{Influence, LearnedMap, Stage, marked_box};
 use crate::space::{MAX_DIM, Space};
 use crate::task::{FORGOTTEN, LearningParams};
 
@@ -188,7 +188,7 @@ pub(crate) fn learn(
     demos: &[Demonstration],
     params: &LearningParams,
     progress: &mut dyn FnMut(Stage),
-) -> Result<Learned, PlanError> {
+) -> Result<(Grid<bool>, Influence, LearnedMap), PlanError> {
     let space = env.space();
     let n = space.ndim();
     let sat = params.sat;
@@ -223,8 +223,7 @@ pub(crate) fn learn(
             .map(|a| ((l / local_strides[a]) % local_shape[a] + lo[a]) * strides[a])
             .sum()
     };
-    let mut dilated = space.grid(false)?;
-    paste(&mut dilated, lo, &dist.map(|&d| d <= aoi));
+    let dilated = dist.map(|&d| d <= aoi);
     // The tube's height is the weight of its nearest demonstrated cell: a demonstration
     // weighted down by forgetting is a slower lane, in proportion. (In place: the distances
     // are not needed past here.)
@@ -240,8 +239,6 @@ pub(crate) fn learn(
         progress(Stage::Smooth);
         gaussian(&mut tube, params.smoothing);
     }
-    let mut wp_map = space.grid(0.0)?;
-    paste(&mut wp_map, lo, &tube);
 
     progress(Stage::Combine);
     // M = ic I + (ia - ic) T, ω = c u: one direction table entry `(T, u)` per demonstrated
@@ -331,11 +328,19 @@ pub(crate) fn learn(
             metric.set_directed(f, ic, ia - ic, Some(dir), c)?;
         }
     }
-    Ok(Learned {
-        wp,
+    let mut corner = [0; MAX_DIM];
+    corner[..n].copy_from_slice(lo);
+    let influence = Influence {
+        lo: corner,
         dilated,
-        wp_map,
-        w,
-        metric: Some(metric),
-    })
+        map: tube,
+    };
+    Ok((
+        wp,
+        influence,
+        LearnedMap {
+            w,
+            metric: Some(metric),
+        },
+    ))
 }

@@ -141,6 +141,12 @@ impl Environment {
         }
     }
 
+    /// The blocked cells and the first wave's W, the environment taken apart (the paper's
+    /// learner writes its W in place of this one).
+    pub(crate) fn into_maps(self) -> (Grid<bool>, Grid<f64>) {
+        (self.blocked, self.w)
+    }
+
     /// The plain FM² velocity map: 0 on blocked cells, growing with the distance to them,
     /// 1 at the farthest cell.
     pub fn w(&self) -> &Grid<f64> {

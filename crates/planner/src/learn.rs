@@ -33,6 +33,8 @@
 //! 6. **Smooth** (optional, `smoothing` = Gaussian sigma in the space's unit, 0 = off), then
 //!    apply step 5 again so that smoothing can never open an obstacle.
 
+use std::borrow::Cow;
+
 use fmm::lines::Lines;
 use fmm::{DistanceMethod, Grid, Metric, Source};
 use rayon::prelude::*;
@@ -82,6 +84,46 @@ pub enum Stage {
     Smooth,
 }
 
+/// What the second wave runs on, without the learning steps' whole-grid maps: for callers
+/// that draw no pictures of them ([`learn_map`]).
+#[derive(Debug, Clone)]
+pub struct LearnedMap {
+    /// The learned velocity map, as [`Learned::w`].
+    pub w: Grid<f64>,
+    /// The `flow` method's metric, as [`Learned::metric`].
+    pub metric: Option<Metric>,
+}
+
+impl From<Learned> for LearnedMap {
+    fn from(learned: Learned) -> LearnedMap {
+        LearnedMap {
+            w: learned.w,
+            metric: learned.metric,
+        }
+    }
+}
+
+/// Steps 2 and 3 on the box the area of influence can reach: the box's first cell, Wp
+/// dilated there and the area-of-influence map there (`false` and 0 outside the box).
+#[derive(Debug)]
+pub(crate) struct Influence {
+    pub lo: [usize; MAX_DIM],
+    pub dilated: Grid<bool>,
+    pub map: Grid<f64>,
+}
+
+impl Influence {
+    /// The whole-grid dilated Wp and area-of-influence map (for [`Learned`]).
+    pub fn whole(&self, space: &Space) -> Result<(Grid<bool>, Grid<f64>), PlanError> {
+        let lo = &self.lo[..space.ndim()];
+        let mut dilated = space.grid(false)?;
+        paste(&mut dilated, lo, &self.dilated);
+        let mut map = space.grid(0.0)?;
+        paste(&mut map, lo, &self.map);
+        Ok((dilated, map))
+    }
+}
+
 /// Runs the six steps on `env` with the demonstrations. Each demonstrated point must be free
 /// (outside the enlarged obstacles); the error names its CSV line.
 pub fn learn(
@@ -90,14 +132,46 @@ pub fn learn(
     params: &LearningParams,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<Learned, PlanError> {
-    let space = env.space();
+    let (wp, influence, map) = steps(Cow::Borrowed(env), demos, params, progress)?;
+    let (dilated, wp_map) = influence.whole(env.space())?;
+    Ok(Learned {
+        wp,
+        dilated,
+        wp_map,
+        w: map.w,
+        metric: map.metric,
+    })
+}
+
+/// [`learn`] for a caller that needs only what the second wave runs on: it takes the first
+/// wave's map over (the paper's steps 4-6 write the learned W in its place) and makes none of
+/// the whole-grid maps of steps 1-3 but Wp, so that learn + plan stay within about 18 bytes a
+/// cell in 3-D (`marcha learn --no-maps`). The same W and metric, bit for bit.
+pub fn learn_map(
+    env: Environment,
+    demos: &[Demonstration],
+    params: &LearningParams,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<LearnedMap, PlanError> {
+    steps(Cow::Owned(env), demos, params, progress).map(|(_, _, map)| map)
+}
+
+/// The six steps (or the `flow` learner): Wp, the area of influence on its box, and the map.
+/// With `env` owned (the paper's steps), the first wave's W becomes the learned W in place.
+fn steps(
+    env: Cow<'_, Environment>,
+    demos: &[Demonstration],
+    params: &LearningParams,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<(Grid<bool>, Influence, LearnedMap), PlanError> {
+    let space = env.space().clone();
     for demo in demos {
         for (i, p) in demo.points().enumerate() {
             if let Err(problem) = env.check_free(p) {
                 return Err(InputError {
                     file: demo.file.clone(),
                     line: demo.line(i),
-                    field: axes_field(space),
+                    field: axes_field(&space),
                     problem: Box::new(problem),
                 }
                 .into());
@@ -105,7 +179,7 @@ pub fn learn(
         }
     }
     if params.method == Method::Flow {
-        return crate::flow::learn(env, demos, params, progress);
+        return crate::flow::learn(&env, demos, params, progress);
     }
     let sat = params.sat;
 
@@ -114,12 +188,12 @@ pub fn learn(
     let total: usize = demos.iter().map(|d| d.len().saturating_sub(1)).sum();
     let mut done = 0;
     for demo in demos {
-        mark(space, &mut wp, demo.first());
+        mark(&space, &mut wp, demo.first());
         for (i, (p, q)) in (1..).zip(demo.points().zip(demo.points().skip(1))) {
             match params.connect {
-                Connect::Straight => straight(space, &mut wp, p, q),
+                Connect::Straight => straight(&space, &mut wp, p, q),
                 Connect::Fm2 => {
-                    if !geodesic(space, env.w(), sat, &mut wp, p, q)? {
+                    if !geodesic(&space, env.w(), sat, &mut wp, p, q)? {
                         return Err(PlanError::DemoDisconnected {
                             file: demo.file.clone(),
                             from: i - 1,
@@ -136,22 +210,39 @@ pub fn learn(
     }
 
     // Steps 2 and 3, on the box around Wp that the area of influence can reach.
-    let (dilated, wp_map, (lo, local_map)) = influence(space, &wp, params, progress)?;
+    let influence = influence(&space, &wp, params, progress)?;
 
     // Steps 4 and 5.
     progress(Stage::Combine);
     // W capped at `sat` (`Environment::capped`) in the same pass, not as a map of its own;
     // the area of influence is 0 outside its box, where `min(W, sat) + 0` is `min(W, sat)`
     // (at most 1), so it is added on the box alone.
-    let blocked = env.blocked().data();
-    let mut combined: Vec<f64> = env
-        .w()
-        .data()
-        .par_iter()
-        .zip(blocked)
-        .map(|(&w, &b)| if b { 0.0 } else { w.min(sat) })
-        .collect();
+    let cap = |w: f64, b: bool| if b { 0.0 } else { w.min(sat) };
+    let (blocked, mut combined): (Cow<'_, Grid<bool>>, Vec<f64>) = match env {
+        Cow::Borrowed(env) => {
+            let blocked = env.blocked().data();
+            let combined = env
+                .w()
+                .data()
+                .par_iter()
+                .zip(blocked)
+                .map(|(&w, &b)| cap(w, b))
+                .collect();
+            (Cow::Borrowed(env.blocked()), combined)
+        }
+        Cow::Owned(env) => {
+            let (blocked, w) = env.into_maps();
+            let mut combined = w.into_vec();
+            combined
+                .par_iter_mut()
+                .zip(blocked.data())
+                .for_each(|(w, &b)| *w = cap(*w, b));
+            (Cow::Owned(blocked), combined)
+        }
+    };
+    let blocked = blocked.data();
     let n = space.ndim();
+    let (lo, local_map) = (&influence.lo, &influence.map);
     let size = local_map.shape();
     let row = size[n - 1];
     let src = local_map.data();
@@ -170,7 +261,6 @@ pub fn learn(
             }
         }
     });
-    drop(local_map);
     let mut w = Grid::from_vec(space.shape(), space.cell(), combined)?;
 
     // Step 6.
@@ -186,13 +276,7 @@ pub fn learn(
                 }
             });
     }
-    Ok(Learned {
-        wp,
-        dilated,
-        wp_map,
-        w,
-        metric: None,
-    })
+    Ok((wp, influence, LearnedMap { w, metric: None }))
 }
 
 /// Steps 2 and 3: Wp dilated by `aoi`, and the distance to the edge of the dilated region
@@ -241,7 +325,7 @@ fn influence(
     wp: &Grid<bool>,
     params: &LearningParams,
     progress: &mut dyn FnMut(Stage),
-) -> Result<(Grid<bool>, Grid<f64>, BoxMap), PlanError> {
+) -> Result<Influence, PlanError> {
     let n = space.ndim();
     let shape = space.shape();
     let marked = wp
@@ -279,17 +363,14 @@ fn influence(
             0.0
         };
     });
-    let mut dilated = space.grid(false)?;
-    paste(&mut dilated, lo, &local_dilated);
-    let mut wp_map = space.grid(0.0)?;
-    paste(&mut wp_map, lo, &local_map);
     let mut corner = [0; MAX_DIM];
     corner[..n].copy_from_slice(lo);
-    Ok((dilated, wp_map, (corner, local_map)))
+    Ok(Influence {
+        lo: corner,
+        dilated: local_dilated,
+        map: local_map,
+    })
 }
-
-/// The area-of-influence map on its box and the box's first cell.
-type BoxMap = ([usize; MAX_DIM], Grid<f64>);
 
 /// Step 2: the cells whose distance to a `true` cell of `wp` is at most `aoi`, exactly as
 /// thresholding `fmm::distance(wp, ExactEdt)` at `aoi` decides them.
@@ -615,6 +696,33 @@ mod tests {
     }
 
     #[test]
+    fn learning_only_the_map_gives_the_same_map() {
+        // `learn_map` takes the first wave's W over and skips the pictures' maps: the same W
+        // and metric as `learn`, bit for bit, for both methods, with and without smoothing.
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tasks");
+        for (name, method, smoothing) in [
+            ("fig10.toml", Method::Paper, 0.0),
+            ("fig10.toml", Method::Paper, 0.003),
+            ("fig7-aoi10.toml", Method::Flow, 0.0),
+            ("box3d.toml", Method::Paper, 0.01),
+            ("box3d.toml", Method::Flow, 0.01),
+        ] {
+            let task = crate::task::Task::load(&dir.join(name)).unwrap();
+            let mut params = task.learning.clone().unwrap();
+            params.method = method;
+            params.smoothing = smoothing;
+            let env = Environment::from_task(&task).unwrap();
+            let full = learn(&env, &task.demonstrations, &params, &mut |_| {}).unwrap();
+            let map = learn_map(env, &task.demonstrations, &params, &mut |_| {}).unwrap();
+            let bits = |g: &Grid<f64>| g.data().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&map.w), bits(&full.w), "{name} {method:?}");
+            assert_eq!(map.metric, full.metric, "{name} {method:?}");
+            assert_eq!(map.metric.is_some(), method == Method::Flow);
+            assert!(full.wp_map.data().iter().any(|&v| v > 0.0), "{name}");
+        }
+    }
+
+    #[test]
     fn the_first_wave_and_the_six_steps_on_threads_equal_one_thread_bit_for_bit() {
         // The shipped 2-D task (500 x 500) and the 3-D one (40^3) by the paper's steps with
         // smoothing: every map on 2 and 3 threads as on 1 (3 splits the lines unevenly).
@@ -749,7 +857,10 @@ mod tests {
             }
             mark(&space, &mut wp, &points[0]);
             let p = params(aoi);
-            let (dilated, map, _) = influence(&space, &wp, &p, &mut |_| {}).unwrap();
+            let (dilated, map) = influence(&space, &wp, &p, &mut |_| {})
+                .unwrap()
+                .whole(&space)
+                .unwrap();
             let (want_dilated, want_map) = influence_on_the_whole_grid(&wp, &p);
             assert_eq!(dilated, want_dilated, "aoi {aoi}");
             assert!(dilated.data().contains(&true));

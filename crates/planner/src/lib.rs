@@ -40,10 +40,12 @@ pub use demo::Demonstration;
 pub use descent::Field;
 pub use error::{InputError, PlanError, Problem};
 pub use fm2::Environment;
-pub use learn::{Learned, Stage, learn};
+pub use learn::{Learned, LearnedMap, Stage, learn, learn_map};
 pub use orientation::OrientationModel;
 pub use path::Path;
-pub use plan::{Plan, learn_only, learn_task, plan_task, plan_task_until, task_goal};
+pub use plan::{
+    Plan, learn_map_only, learn_only, learn_task, plan_task, plan_task_until, task_goal,
+};
 pub use reactive::{
     Planned, ReactiveError, ReactiveEvent, ReactiveOptions, ReactiveReport, Replan, ReplanError,
     replay_reactive,

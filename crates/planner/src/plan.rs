@@ -6,7 +6,7 @@ use fmm::{Grid, Metric, Source};
 use crate::descent::Field;
 use crate::error::{PlanError, Problem};
 use crate::fm2::{Environment, second_wave_until};
-use crate::learn::{Learned, Stage, learn};
+use crate::learn::{Learned, LearnedMap, Stage, learn, learn_map};
 use crate::orientation::OrientationModel;
 use crate::path::Path;
 use crate::space::Space;
@@ -129,25 +129,17 @@ impl Plan {
     /// [`Plan::learned`] consuming what was learned: its W (and metric) move into the plan
     /// and the intermediate maps are freed before the second wave runs, so they are not
     /// held beside its times (for callers that draw no pictures of the learning steps:
-    /// 10 bytes a cell and more in 3-D).
-    /// With `starts` (not empty), the descents from those only: a metric's second wave stops
+    /// 10 bytes a cell and more in 3-D; a [`LearnedMap`] from [`learn_map_only`] never had
+    /// them). With `starts` (not empty), the descents from those only: the second wave stops
     /// once they are settled, as in [`Plan::take_learned_until`].
     pub fn from_learned(
         space: &Space,
-        learned: Learned,
+        learned: impl Into<LearnedMap>,
         goal: &[f64],
         starts: &[Vec<f64>],
     ) -> Result<Plan, PlanError> {
-        // The steps' maps are dropped here, not at the end of this function: a `..` pattern
-        // would leave them in `learned`, alive through the second wave (80 MB at 200^3).
-        let Learned {
-            w,
-            metric,
-            wp,
-            dilated,
-            wp_map,
-        } = learned;
-        drop((wp, dilated, wp_map));
+        // `into` moves W and the metric out and drops the steps' maps there, before the wave.
+        let LearnedMap { w, metric } = learned.into();
         match metric {
             Some(m) => Plan::with_metric_until(space, w, m, goal, starts),
             None => Plan::new_until(space, w, goal, starts),
@@ -302,6 +294,23 @@ pub fn learn_only(
         return Err(task.learning_error(Problem::NoDemonstrations).into());
     }
     learn(env, &task.demonstrations, params, progress)
+}
+
+/// [`learn_only`] for a caller that wants only what the second wave runs on
+/// ([`crate::learn_map`]: it takes the first wave's map over and makes no pictures' maps).
+pub fn learn_map_only(
+    task: &Task,
+    env: Environment,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<LearnedMap, PlanError> {
+    let params = task
+        .learning
+        .as_ref()
+        .ok_or_else(|| task.learning_error(Problem::NoLearning))?;
+    if task.demonstrations.is_empty() {
+        return Err(task.learning_error(Problem::NoDemonstrations).into());
+    }
+    learn_map(env, &task.demonstrations, params, progress)
 }
 
 /// The flat cell indices of `starts`, or none (the whole wave) if any lies outside `space`.

@@ -67,32 +67,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     progress.stage("first wave (obstacles and walls)");
     let (env, t_first) = timed(|| planner::Environment::from_task(&task))?;
-    let (mut learned, t_learn) = timed(|| {
-        planner::learn_only(&task, &env, &mut |stage| match stage {
-            planner::Stage::Connect { done, total } => {
-                if done.is_multiple_of(16) || done == total {
-                    progress.stage(&format!(
-                        "learning: connecting demonstrated points {done}/{total}"
-                    ));
-                }
-            }
-            other => progress.stage(&format!("learning: {other:?}")),
-        })
-    })?;
-    progress.stage("second wave (from the goal)");
     let goal = planner::task_goal(&task, &env)?;
-    // The first wave's maps are not needed past the goal's check: freed before the second
-    // wave, the largest stage, as (without pictures) are the learning steps' maps. Without
-    // maps only the paths from `starts` are wanted: the second wave stops once they are
-    // settled (`--whole-wave` keeps the whole D).
-    drop(env);
-    let (plan, learned_maps, t_second) = if args.no_maps {
+    let mut on_stage = |stage| match stage {
+        planner::Stage::Connect { done, total } => {
+            if done.is_multiple_of(16) || done == total {
+                progress.stage(&format!(
+                    "learning: connecting demonstrated points {done}/{total}"
+                ));
+            }
+        }
+        other => progress.stage(&format!("learning: {other:?}")),
+    };
+    // Without maps only the paths from `starts` are wanted: the learner takes the first
+    // wave's map over and makes none of the pictures' maps, and the second wave stops once
+    // the starts are settled (`--whole-wave` keeps the whole D). With maps, the first wave's
+    // maps are freed before the second wave, the largest stage.
+    let (plan, learned_maps, t_learn, t_second) = if args.no_maps {
+        let (map, t_learn) = timed(|| planner::learn_map_only(&task, env, &mut on_stage))?;
+        progress.stage("second wave (from the goal)");
         let until: &[Vec<f64>] = if args.whole_wave { &[] } else { &starts };
-        let (plan, t) = timed(|| planner::Plan::from_learned(&task.space, learned, &goal, until))?;
-        (plan, None, t)
+        let (plan, t) = timed(|| planner::Plan::from_learned(&task.space, map, &goal, until))?;
+        (plan, None, t_learn, t)
     } else {
+        let (mut learned, t_learn) = timed(|| planner::learn_only(&task, &env, &mut on_stage))?;
+        progress.stage("second wave (from the goal)");
+        drop(env);
         let (plan, t) = timed(|| planner::Plan::take_learned(&task.space, &mut learned, &goal))?;
-        (plan, Some(learned), t)
+        (plan, Some(learned), t_learn, t)
     };
     let mut paths = Vec::with_capacity(starts.len());
     let mut times = Vec::with_capacity(starts.len());
