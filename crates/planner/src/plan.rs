@@ -286,14 +286,7 @@ pub fn learn_only(
     env: &Environment,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<Learned, PlanError> {
-    let params = task
-        .learning
-        .as_ref()
-        .ok_or_else(|| task.learning_error(Problem::NoLearning))?;
-    if task.demonstrations.is_empty() {
-        return Err(task.learning_error(Problem::NoDemonstrations).into());
-    }
-    learn(env, &task.demonstrations, params, progress)
+    learn(env, &task.demonstrations, learning(task)?, progress)
 }
 
 /// [`learn_only`] for a caller that wants only what the second wave runs on
@@ -303,6 +296,11 @@ pub fn learn_map_only(
     env: Environment,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<LearnedMap, PlanError> {
+    learn_map(env, &task.demonstrations, learning(task)?, progress)
+}
+
+/// The task's `[learning]`, if it has one and demonstrations to learn from.
+fn learning(task: &Task) -> Result<&crate::task::LearningParams, PlanError> {
     let params = task
         .learning
         .as_ref()
@@ -310,7 +308,7 @@ pub fn learn_map_only(
     if task.demonstrations.is_empty() {
         return Err(task.learning_error(Problem::NoDemonstrations).into());
     }
-    learn_map(env, &task.demonstrations, params, progress)
+    Ok(params)
 }
 
 /// The flat cell indices of `starts`, or none (the whole wave) if any lies outside `space`.
