@@ -145,8 +145,9 @@ pub fn learn(
 
 /// [`learn`] for a caller that needs only what the second wave runs on: it takes the first
 /// wave's map over (the paper's steps 4-6 write the learned W in its place) and makes none of
-/// the whole-grid maps of steps 1-3 but Wp, so that learn + plan stay within about 18 bytes a
-/// cell in 3-D (`marcha learn --no-maps`). The same W and metric, bit for bit.
+/// the whole-grid maps of steps 1-3 but Wp (`marcha learn --no-maps`: the whole process
+/// peaks at 21 bytes a cell on box3d at 200^3 with the paper's steps, against 38 with
+/// [`learn`]). The same W and metric, bit for bit.
 pub fn learn_map(
     env: Environment,
     demos: &[Demonstration],
