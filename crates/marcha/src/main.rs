@@ -34,16 +34,20 @@ struct Cli {
     command: Command,
 }
 
-/// Sizes the pool the fmm and planner crates share their work over: `threads` when given,
-/// else rayon's default (`RAYON_NUM_THREADS`, or every core), less one core for the pendant.
+/// Sizes the pool the fmm and planner crates share their work over, when there is a size to
+/// set: `threads` when given, else one core less than all for the pendant (unless
+/// `RAYON_NUM_THREADS` says otherwise). Every other command keeps rayon's default
+/// (`RAYON_NUM_THREADS`, or every core), made on first use: `marcha sim` starts no idle
+/// workers beside its real-time loop.
 fn start_pool(threads: Option<NonZeroUsize>, command: &Command) -> anyhow::Result<()> {
     let n = match threads {
         Some(n) => n.get(),
-        None if std::env::var_os("RAYON_NUM_THREADS").is_some() => 0,
-        None if matches!(command, Command::Pendant(_)) => {
+        None if matches!(command, Command::Pendant(_))
+            && std::env::var_os("RAYON_NUM_THREADS").is_none() =>
+        {
             std::thread::available_parallelism().map_or(1, |n| n.get().saturating_sub(1).max(1))
         }
-        None => 0,
+        None => return Ok(()),
     };
     rayon::ThreadPoolBuilder::new()
         .num_threads(n)
