@@ -337,10 +337,19 @@ mod tests {
         let task = Task::load(&file).unwrap();
         let env = Environment::from_task(&task).unwrap();
         let goal = task_goal(&task, &env).unwrap();
-        let mut kept = learn_only(&task, &env, &mut |_| {}).unwrap();
-        let taken = Plan::take_learned(&task.space, &mut kept, &goal).unwrap();
-        let learned = learn_only(&task, &env, &mut |_| {}).unwrap();
-        let consumed = Plan::from_learned(&task.space, learned, &goal, &[]).unwrap();
+        // One thread: on two, the block solver may round a few cells an ulp apart from one
+        // run to the next (`fmm::Solver::Blocks`), and this compares two runs exactly.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let (taken, consumed) = pool.install(|| {
+            let mut kept = learn_only(&task, &env, &mut |_| {}).unwrap();
+            let taken = Plan::take_learned(&task.space, &mut kept, &goal).unwrap();
+            let learned = learn_only(&task, &env, &mut |_| {}).unwrap();
+            let consumed = Plan::from_learned(&task.space, learned, &goal, &[]).unwrap();
+            (taken, consumed)
+        });
         assert_eq!(consumed.w(), taken.w());
         assert_eq!(consumed.d(), taken.d());
         assert!(
