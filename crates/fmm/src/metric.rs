@@ -469,6 +469,7 @@ fn cholesky(n: usize, m: &[f64]) -> Option<[f64; MAX_DIM * MAX_DIM]> {
 /// `u = aλ + bb` and `k = ac - bb² >= 0` that is `u² (a - δ²) = δ² k`, so for `a > δ²`
 /// `u = -sign(δ) |δ| sqrt(k / (a - δ²))`, clamped to the segment; otherwise the objective is
 /// monotone and the better end wins.
+#[cfg(test)]
 fn segment_min(ta: f64, tb: f64, a: f64, bb: f64, c: f64) -> f64 {
     let at = |l: f64| (1.0 - l) * ta + l * tb + (a * l * l + 2.0 * bb * l + c).max(0.0).sqrt();
     let ends = at(0.0).min(at(1.0));
@@ -484,6 +485,33 @@ fn segment_min(ta: f64, tb: f64, a: f64, bb: f64, c: f64) -> f64 {
         ends.min(at(l))
     } else {
         ends
+    }
+}
+
+/// [`segment_min`] without the end at `a` (`λ = 0`, worth `ta + sqrt(c)`, which the solver
+/// has already, or knows to be too late): the stationary point's value when it lies inside
+/// the segment, else the end at `b` when the objective falls towards it, else infinity.
+///
+/// One square root: with `room = a - δ²` and `s = sqrt(k / room)`, the stationary point is
+/// `λ = (-δ s - bb) / a` and its value `ta + (s room - δ bb) / a` (there the norm is `s`);
+/// the objective is convex, so a stationary point inside the segment is its minimum, one at
+/// or before `λ = 0` makes the end at `a` the minimum, and one at or past `λ = 1` the end at
+/// `b`. For `room <= 0` the objective is monotone, falling towards `b` when `δ < 0`.
+fn segment_min_past_a(ta: f64, tb: f64, a: f64, bb: f64, c: f64) -> f64 {
+    let end_b = || tb + (a + 2.0 * bb + c).max(0.0).sqrt();
+    let delta = tb - ta;
+    let room = a - delta * delta;
+    if a <= 0.0 || room <= 0.0 {
+        return if delta < 0.0 { end_b() } else { f64::INFINITY };
+    }
+    let s = ((a * c - bb * bb).max(0.0) / room).sqrt();
+    let l = (-delta * s - bb) / a;
+    if l <= 0.0 {
+        f64::INFINITY
+    } else if l >= 1.0 {
+        end_b()
+    } else {
+        ta + (s * room - delta * bb) / a
     }
 }
 
@@ -594,6 +622,26 @@ fn box_between(n: usize, s: &[i8; MAX_DIM]) -> Vec<[i8; MAX_DIM]> {
     }
     out.retain(|t| t[..n].iter().any(|&v| v != 0));
     out
+}
+
+/// Calls `visit(i, flat)` for every cell of a row-major grid (`strides` as [`Grid`]'s), in
+/// memory order, `i` being its index along `axis`.
+fn along_axis(
+    shape: &[usize],
+    strides: &[usize],
+    axis: usize,
+    mut visit: impl FnMut(usize, usize),
+) {
+    let (run, step) = (strides[axis], shape[axis] * strides[axis]);
+    let len: usize = shape.iter().product();
+    for base in (0..len).step_by(step.max(1)) {
+        for i in 0..shape[axis] {
+            let row = base + i * run;
+            for f in row..row + run {
+                visit(i, f);
+            }
+        }
+    }
 }
 
 /// The label-correcting queue: cells grouped by time into buckets of a fixed width, the
@@ -735,9 +783,16 @@ fn prepare(n: usize, strides: &[usize], offs: &[Offset]) -> Vec<Prepared> {
 fn bucket_width(metric: &Metric) -> f64 {
     let n = metric.ndim();
     let cell = metric.cell();
+    let h_min = cell.iter().take(n).fold(f64::INFINITY, |m, &h| m.min(h));
     let mut least = f64::INFINITY;
     for f in 0..metric.len() {
-        if metric.is_blocked(f) {
+        let c = metric.cells[f];
+        if c.dir == BLOCKED {
+            continue;
+        }
+        if c.dir == NO_DIR || c.beta == 0.0 {
+            // M = α I: no tensor to build.
+            least = least.min(f64::from(c.alpha) * h_min * h_min);
             continue;
         }
         let m = metric.tensor(f);
@@ -800,8 +855,30 @@ pub fn solve_metric_until(
                 .fold(0.0, f64::max)
         })
         .fold(0.0, f64::max);
-    let n = layout.ndim();
-    let k = metric.k;
+    let t = match layout.ndim() {
+        1 => wave::<1>(metric, &starts, targets, dearest),
+        2 => wave::<2>(metric, &starts, targets, dearest),
+        3 => wave::<3>(metric, &starts, targets, dearest),
+        4 => wave::<4>(metric, &starts, targets, dearest),
+        5 => wave::<5>(metric, &starts, targets, dearest),
+        6 => wave::<6>(metric, &starts, targets, dearest),
+        7 => wave::<7>(metric, &starts, targets, dearest),
+        _ => wave::<8>(metric, &starts, targets, dearest),
+    };
+    Ok(Grid::from_vec(layout.shape(), layout.cell(), t)?)
+}
+
+/// The label correction of [`solve_metric_until`] on a grid of `D` axes (a constant, so
+/// that the loops over the axes and the packed tensor unroll), from checked `starts`.
+fn wave<const D: usize>(
+    metric: &Metric,
+    starts: &[(Vec<usize>, usize, f64)],
+    targets: &[usize],
+    dearest: f64,
+) -> Vec<f64> {
+    let layout = &metric.layout;
+    let n = D;
+    let k = packed_len(D);
     let shape = layout.shape();
     let strides = layout.strides();
     let offs = offsets(n, layout.cell());
@@ -809,15 +886,12 @@ pub fn solve_metric_until(
     let reach = metric.reach();
     let mut t = vec![f64::INFINITY; layout.len()];
     let mut state = vec![0u8; layout.len()];
-    let mut idx = [0usize; MAX_DIM];
     for (f, s) in state.iter_mut().enumerate() {
-        layout.unravel(f, &mut idx[..n]);
-        if (0..n).all(|a| idx[a] >= reach && idx[a] + reach < shape[a]) {
-            *s |= INTERIOR;
-        }
-        if metric.is_blocked(f) {
-            *s |= IMPASSABLE;
-        }
+        *s = if metric.is_blocked(f) {
+            IMPASSABLE | INTERIOR
+        } else {
+            INTERIOR
+        };
     }
     // Flat index of `cell + sign * steps`, if inside the grid.
     let shift = |idx: &[usize; MAX_DIM], steps: &[i8; MAX_DIM], sign: i64| -> Option<usize> {
@@ -831,26 +905,31 @@ pub fn solve_metric_until(
         }
         Some(f)
     };
-    // Cells within the stencil's reach of a blocked cell: only there can an offset's box
-    // hold a blocked cell, so only there are the boxes checked.
-    let r = reach as i8;
-    let around = box_between(n, &[2 * r; MAX_DIM]);
-    for f in (0..layout.len()).filter(|&f| metric.is_blocked(f)) {
-        layout.unravel(f, &mut idx[..n]);
-        let mut corner = [0i8; MAX_DIM];
-        corner[..n].fill(-r);
-        for g in std::iter::once(corner).chain(around.iter().map(|s| {
-            let mut u = *s;
-            for v in u.iter_mut().take(n) {
-                *v -= r;
+    // INTERIOR: every cell within the stencil's reach lies inside the grid. NEAR_BLOCKED:
+    // a blocked cell lies within that reach (only there can an offset's box hold one, so
+    // only there are the boxes checked): the blocked cells dilated by the reach's box, one
+    // axis at a time.
+    let mut near: Vec<bool> = state.iter().map(|s| s & IMPASSABLE != 0).collect();
+    let mut spread = vec![false; near.len()];
+    for a in 0..n {
+        along_axis(shape, strides, a, |i, f| {
+            if i < reach || i + reach >= shape[a] {
+                state[f] &= !INTERIOR;
             }
-            u
-        })) {
-            if let Some(h) = shift(&idx, &g, 1) {
-                state[h] |= NEAR_BLOCKED;
-            }
+            let (lo, hi) = (i.min(reach), (shape[a] - 1 - i).min(reach));
+            spread[f] = (f - lo * strides[a]..=f + hi * strides[a])
+                .step_by(strides[a])
+                .any(|g| near[g]);
+        });
+        std::mem::swap(&mut near, &mut spread);
+    }
+    for (s, &b) in state.iter_mut().zip(&near) {
+        if b {
+            *s |= NEAR_BLOCKED;
         }
     }
+    drop(near);
+    drop(spread);
     let origin = starts
         .iter()
         .map(|(_, _, time)| *time)
@@ -861,13 +940,13 @@ pub fn solve_metric_until(
         map: BTreeMap::new(),
         spare: Vec::new(),
     };
-    for (_, i, time) in &starts {
+    for (_, i, time) in starts {
         if *time < t[*i] {
             t[*i] = *time;
         }
         state[*i] |= FIXED;
     }
-    for (_, i, _) in &starts {
+    for (_, i, _) in starts {
         queue.push(*i, t[*i]);
     }
     let cells = &metric.cells;
@@ -991,7 +1070,7 @@ pub fn solve_metric_until(
                 for &(si, tb) in &ends[..count] {
                     let side = &pa.sides[si];
                     let tb = tb + lean(&offs[side.b].vec[..n]);
-                    let v = segment_min(
+                    let v = segment_min_past_a(
                         ta,
                         tb,
                         form(side.rr_iso, &side.rr),
@@ -1008,12 +1087,47 @@ pub fn solve_metric_until(
         }
         queue.recycle(batch);
     }
-    Ok(Grid::from_vec(shape, layout.cell(), t)?)
+    t
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// The solver's one-root triangle minimum with the end at `a` added back is the
+        /// closed form `segment_min`, and no value is below a dense scan of the segment.
+        #[test]
+        fn the_one_root_triangle_minimum_is_the_segments(
+            ta in 0.0..2.0f64,
+            tb in 0.0..2.0f64,
+            p in proptest::array::uniform3(-1.0..1.0f64),
+            q in proptest::array::uniform3(-1.0..1.0f64),
+            l in proptest::array::uniform6(-1.0..1.0f64),
+        ) {
+            // M = L Lᵀ + 0.05 I, positive definite.
+            let lower = [[l[0], 0.0, 0.0], [l[1], l[2], 0.0], [l[3], l[4], l[5]]];
+            let mut m = [0.0; MAX_PACKED];
+            for i in 0..3 {
+                for j in i..3 {
+                    let v: f64 = (0..3).map(|k| lower[i][k] * lower[j][k]).sum();
+                    m[packed(3, i, j)] = v + if i == j { 0.05 } else { 0.0 };
+                }
+            }
+            let r: Vec<f64> = (0..3).map(|k| q[k] - p[k]).collect();
+            let (a, bb, c) = (quad(3, &m, &r, &r), quad(3, &m, &p, &r), quad(3, &m, &p, &p));
+            let fast = segment_min_past_a(ta, tb, a, bb, c).min(ta + c.sqrt());
+            let exact = segment_min(ta, tb, a, bb, c);
+            proptest::prop_assert!((fast - exact).abs() <= 1e-12 * exact.abs().max(1.0), "{fast} {exact}");
+            let scan = (0..=2000)
+                .map(|i| {
+                    let x = f64::from(i) / 2000.0;
+                    (1.0 - x) * ta + x * tb + (a * x * x + 2.0 * bb * x + c).max(0.0).sqrt()
+                })
+                .fold(f64::INFINITY, f64::min);
+            proptest::prop_assert!(fast <= scan + 1e-12 && fast >= scan - 1e-3, "{fast} {scan}");
+        }
+    }
 
     /// `M = along⁻² uuᵀ + across⁻² (I - uuᵀ)` in 2-D for the unit direction at `angle`.
     fn directed(angle: f64, along: f64, across: f64) -> [f64; 3] {
