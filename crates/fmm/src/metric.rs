@@ -230,6 +230,61 @@ impl Metric {
         Ok(())
     }
 
+    /// Sets cell `flat` to `M = α I + β T` for the direction `dir` and the drift `ω = γ u`
+    /// along its `u` with `γ` such that `|ω|_M⁻¹ = kappa` (`0 <= kappa < 1`): a drift of a
+    /// given strength relative to the cell's metric, as FM Learning's `flow` sets it. No
+    /// drift where `u = 0`. One factorisation of `M` both checks it and gives `|u|_M⁻¹`
+    /// (where [`Metric::set_directed`] after [`Metric::raise`] takes three). Refuses as
+    /// [`Metric::set_directed`] does, and a `kappa` outside `[0, 1)`.
+    pub fn set_directed_drift(
+        &mut self,
+        flat: usize,
+        alpha: f64,
+        beta: f64,
+        dir: u32,
+        kappa: f64,
+    ) -> Result<(), SolveError> {
+        let n = self.ndim();
+        let bad = || SolveError::BadMetric {
+            cell: self.layout.index_of(flat),
+        };
+        if flat >= self.len()
+            || dir as usize >= self.directions()
+            || ![alpha, beta].iter().all(|v| v.is_finite())
+            || !(0.0..1.0).contains(&kappa)
+        {
+            return Err(bad());
+        }
+        let old = self.cells[flat];
+        self.cells[flat] = Coeffs {
+            alpha: alpha as f32,
+            beta: beta as f32,
+            gamma: 0.0,
+            dir,
+        };
+        let Some(l) = cholesky(n, &self.tensor(flat)) else {
+            self.cells[flat] = old;
+            return Err(bad());
+        };
+        let at = dir as usize * (self.k + n) + self.k;
+        let mut u = [0.0; MAX_DIM];
+        u[..n].copy_from_slice(&self.dirs[at..at + n]);
+        let mut raised = [0.0; MAX_DIM];
+        solve_factored(n, &l, &u[..n], &mut raised[..n]);
+        let dual = (0..n).map(|a| u[a] * raised[a]).sum::<f64>().sqrt();
+        if dual > 0.0 && kappa > 0.0 {
+            let gamma = (kappa / dual) as f32;
+            // γ rounded to f32 may overshoot `kappa` by a relative 6e-8: still below 1.
+            if !gamma.is_finite() || f64::from(gamma) * dual >= 1.0 {
+                self.cells[flat] = old;
+                return Err(bad());
+            }
+            self.cells[flat].gamma = gamma;
+            self.has_drift = true;
+        }
+        Ok(())
+    }
+
     /// True unless cell `flat` has a drift with `|ω|_M⁻¹ >= 1` (or not a number).
     fn drift_bounded(&self, flat: usize) -> bool {
         let n = self.ndim();
@@ -395,23 +450,28 @@ impl Metric {
         let Some(l) = cholesky(n, &self.tensor(flat)) else {
             return false;
         };
-        // L y = g, then Lᵀ x = y.
-        let mut y = [0.0; MAX_DIM];
-        for i in 0..n {
-            let mut s = g[i];
-            for j in 0..i {
-                s -= l[i * MAX_DIM + j] * y[j];
-            }
-            y[i] = s / l[i * MAX_DIM + i];
-        }
-        for i in (0..n).rev() {
-            let mut s = y[i];
-            for j in i + 1..n {
-                s -= l[j * MAX_DIM + i] * out[j];
-            }
-            out[i] = s / l[i * MAX_DIM + i];
-        }
+        solve_factored(n, &l, g, out);
         true
+    }
+}
+
+/// `M⁻¹ g` into `out` from the Cholesky factor `l` of `M` ([`cholesky`]'s layout): `L y = g`,
+/// then `Lᵀ x = y`.
+fn solve_factored(n: usize, l: &[f64; MAX_DIM * MAX_DIM], g: &[f64], out: &mut [f64]) {
+    let mut y = [0.0; MAX_DIM];
+    for i in 0..n {
+        let mut s = g[i];
+        for j in 0..i {
+            s -= l[i * MAX_DIM + j] * y[j];
+        }
+        y[i] = s / l[i * MAX_DIM + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = y[i];
+        for j in i + 1..n {
+            s -= l[j * MAX_DIM + i] * out[j];
+        }
+        out[i] = s / l[i * MAX_DIM + i];
     }
 }
 
@@ -1631,6 +1691,62 @@ mod tests {
                 sum / reached as f64
             );
         }
+    }
+
+    #[test]
+    fn a_drift_of_given_strength_is_set_against_the_cells_metric() {
+        let mut m = Metric::identity(&[4, 4, 4], &[0.1]).unwrap();
+        // T = t tᵀ for a unit t, M = 4 I - 3 T: speed 1 along t, 1/2 across.
+        let t = [0.6, 0.8, 0.0];
+        let mut upper = [0.0; 6];
+        for i in 0..3 {
+            for j in i..3 {
+                upper[packed(3, i, j)] = t[i] * t[j];
+            }
+        }
+        let heading = [0.3, 0.4, 0.0];
+        let dir = m.add_direction(&upper, &heading).unwrap();
+        m.set_directed_drift(5, 4.0, -3.0, dir, 0.6).unwrap();
+        let omega = m.drift(5).unwrap();
+        let mut raised = [0.0; 3];
+        assert!(m.raise(5, &omega[..3], &mut raised));
+        let dual: f64 = (0..3).map(|a| omega[a] * raised[a]).sum::<f64>().sqrt();
+        assert!((dual - 0.6).abs() < 1e-6, "{dual}");
+        assert!(omega[0] > 0.0 && (omega[1] / omega[0] - 4.0 / 3.0).abs() < 1e-6);
+        assert!((m.quadratic(5, &t) - 1.0).abs() < 1e-6);
+        // The same as setting the matrix, then the drift found by hand.
+        let mut by_hand = Metric::identity(&[4, 4, 4], &[0.1]).unwrap();
+        let d2 = by_hand.add_direction(&upper, &heading).unwrap();
+        by_hand.set_directed(5, 4.0, -3.0, Some(d2), 0.0).unwrap();
+        assert!(by_hand.raise(5, &heading, &mut raised));
+        let norm: f64 = (0..3).map(|a| heading[a] * raised[a]).sum::<f64>().sqrt();
+        by_hand
+            .set_directed(5, 4.0, -3.0, Some(d2), 0.6 / norm)
+            .unwrap();
+        assert_eq!(m, by_hand);
+        // No drift: kappa 0, or a direction without heading.
+        let still = m.add_direction(&upper, &[0.0; 3]).unwrap();
+        m.set_directed_drift(6, 4.0, -3.0, still, 0.6).unwrap();
+        m.set_directed_drift(7, 4.0, -3.0, dir, 0.0).unwrap();
+        assert_eq!(m.drift(6).unwrap(), [0.0; MAX_DIM]);
+        assert_eq!(m.drift(7).unwrap(), [0.0; MAX_DIM]);
+        // Refused, naming the cell, and the cell kept: kappa of 1 or more, not a number, a
+        // matrix that is not positive definite (4 I - 5 T), an unknown direction.
+        let before = m.clone();
+        for (alpha, beta, d, kappa) in [
+            (4.0, -3.0, dir, 1.0),
+            (4.0, -3.0, dir, f64::NAN),
+            (4.0, -5.0, dir, 0.5),
+            (4.0, -3.0, 99, 0.5),
+            (f64::INFINITY, -3.0, dir, 0.5),
+        ] {
+            let err = m.set_directed_drift(5, alpha, beta, d, kappa).unwrap_err();
+            assert!(
+                matches!(err, SolveError::BadMetric { ref cell } if cell == &[0, 1, 1]),
+                "{err:?}"
+            );
+        }
+        assert_eq!(m, before);
     }
 
     #[test]

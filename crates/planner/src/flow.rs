@@ -246,7 +246,7 @@ pub(crate) fn learn(
     let mut metric = Metric::identity(shape, space.cell())?;
     let k = packed_len(n);
     let mut t = vec![0.0; k];
-    let (mut u, mut raised) = ([0.0; MAX_DIM], [0.0; MAX_DIM]);
+    let mut u = [0.0; MAX_DIM];
     let mut table: HashMap<usize, u32> = HashMap::new();
     let mut w = space.grid(0.0)?;
     let floor = env.w().data();
@@ -315,18 +315,14 @@ pub(crate) fn learn(
                 d
             }
         };
-        metric.set_directed(f, ic, ia - ic, Some(dir), 0.0)?;
         // The wave runs from the goal, against the demonstrations: its step `-u` must be
-        // the cheap one, so `ω` points along the heading `u`.
+        // the cheap one, so `ω` points along the heading `u`, of dual norm `DRIFT` times the
+        // heading's length. Forgetting weighs the drift down with the tube: an old
+        // demonstration's pull must not outlast its lane.
         directions.heading(near, &mut u[..n]);
         let agree = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
-        if agree > 0.0 && metric.raise(f, &u[..n], &mut raised[..n]) {
-            let dual: f64 = (0..n).map(|a| u[a] * raised[a]).sum::<f64>().sqrt();
-            // Forgetting weighs the drift down with the tube: an old demonstration's pull
-            // must not outlast its lane.
-            let c = DRIFT * agree * directions.weight(near) / dual;
-            metric.set_directed(f, ic, ia - ic, Some(dir), c)?;
-        }
+        let kappa = DRIFT * agree * directions.weight(near);
+        metric.set_directed_drift(f, ic, ia - ic, dir, kappa)?;
     }
     let mut corner = [0; MAX_DIM];
     corner[..n].copy_from_slice(lo);
