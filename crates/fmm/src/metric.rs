@@ -262,15 +262,24 @@ impl Metric {
             gamma: 0.0,
             dir,
         };
-        let Some(l) = cholesky(n, &self.tensor(flat)) else {
-            self.cells[flat] = old;
-            return Err(bad());
-        };
         let at = dir as usize * (self.k + n) + self.k;
         let mut u = [0.0; MAX_DIM];
         u[..n].copy_from_slice(&self.dirs[at..at + n]);
         let mut raised = [0.0; MAX_DIM];
-        solve_factored(n, &l, &u[..n], &mut raised[..n]);
+        let a = f64::from(self.cells[flat].alpha);
+        if self.cells[flat].beta == 0.0 && a > 0.0 && a.is_finite() {
+            // M = α I: its factor is sqrt(α) I, so this is `solve_factored`'s arithmetic.
+            let root = a.sqrt();
+            for (r, v) in raised.iter_mut().zip(&u).take(n) {
+                *r = v / root / root;
+            }
+        } else {
+            let Some(l) = cholesky(n, &self.tensor(flat)) else {
+                self.cells[flat] = old;
+                return Err(bad());
+            };
+            solve_factored(n, &l, &u[..n], &mut raised[..n]);
+        }
         let dual = (0..n).map(|a| u[a] * raised[a]).sum::<f64>().sqrt();
         if dual > 0.0 && kappa > 0.0 {
             let gamma = (kappa / dual) as f32;
@@ -1714,15 +1723,19 @@ mod tests {
         assert!((dual - 0.6).abs() < 1e-6, "{dual}");
         assert!(omega[0] > 0.0 && (omega[1] / omega[0] - 4.0 / 3.0).abs() < 1e-6);
         assert!((m.quadratic(5, &t) - 1.0).abs() < 1e-6);
-        // The same as setting the matrix, then the drift found by hand.
+        // The same, to the bit, as setting the matrix, then the drift found by hand; also
+        // where `M = α I` (the direction's tensor unused).
+        m.set_directed_drift(9, 2.5, 0.0, dir, 0.7).unwrap();
         let mut by_hand = Metric::identity(&[4, 4, 4], &[0.1]).unwrap();
         let d2 = by_hand.add_direction(&upper, &heading).unwrap();
-        by_hand.set_directed(5, 4.0, -3.0, Some(d2), 0.0).unwrap();
-        assert!(by_hand.raise(5, &heading, &mut raised));
-        let norm: f64 = (0..3).map(|a| heading[a] * raised[a]).sum::<f64>().sqrt();
-        by_hand
-            .set_directed(5, 4.0, -3.0, Some(d2), 0.6 / norm)
-            .unwrap();
+        for (f, alpha, beta, kappa) in [(5, 4.0, -3.0, 0.6), (9, 2.5, 0.0, 0.7)] {
+            by_hand.set_directed(f, alpha, beta, Some(d2), 0.0).unwrap();
+            assert!(by_hand.raise(f, &heading, &mut raised));
+            let norm: f64 = (0..3).map(|a| heading[a] * raised[a]).sum::<f64>().sqrt();
+            by_hand
+                .set_directed(f, alpha, beta, Some(d2), kappa / norm)
+                .unwrap();
+        }
         assert_eq!(m, by_hand);
         // No drift: kappa 0, or a direction without heading.
         let still = m.add_direction(&upper, &[0.0; 3]).unwrap();
