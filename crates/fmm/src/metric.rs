@@ -14,9 +14,10 @@
 //! which is what keeps strong anisotropy accurate. In 3-D and up the stencil is the
 //! `3^n - 1` ring, pairs being offsets one cell apart along one axis (the ring's edges; its
 //! faces are not used), which limits the directions a single update sees and so adds an
-//! error of a few percent for strong anisotropy (`three_d_constant_metric_within_its_bound`). For a constant metric the minimum over `λ`
-//! has a closed form (`segment_min`): the cost is the norm of an affine function of `λ`, so
-//! the objective is convex.
+//! error of a few percent for strong anisotropy (`three_d_constant_metric_within_its_bound`).
+//! For a constant metric the minimum over `λ` has a closed form (`segment_min`): the cost is
+//! the norm of an affine function of `λ`, so the objective is convex, and the solver takes
+//! its stationary point's value with one square root (`segment_min_past_a`).
 //!
 //! The anisotropic stencil is not causal (a cell can depend on a neighbour with a larger
 //! time), so the equations are solved by label correction: a queue of time buckets (half
