@@ -293,10 +293,19 @@ def run(c, net, args, tasks, frames):
         n.rpdo_pointers[0x6040].raw = 0x00
         n.rpdo[1].start(SYNC_PERIOD)
         tasks.append(n.rpdo[1])
+    # A synchronous RPDO takes effect at the SYNC after it arrives, and the drive shows its
+    # new mode in 0x6061 from the TPDO after that, so a master waits for the mode display
+    # (CiA 402: it confirms the change) rather than reading it once: python-canopen's
+    # op_mode waits for the next TPDO, which can still be the SYNC's that applied it.
     modes = {}
-    for i in ids:
-        modes[i] = nodes[i].op_mode
-    c.check(all(m == "CYCLIC SYNCHRONOUS POSITION" for m in modes.values()), "mode display: CSP on every drive", f"{modes}")
+    t = time.monotonic()
+
+    def all_csp():
+        modes.update({i: nodes[i].op_mode for i in ids})
+        return all(m == "CYCLIC SYNCHRONOUS POSITION" for m in modes.values())
+
+    ok = wait_for(all_csp, 25 * SYNC_PERIOD)
+    c.check(ok, "mode display: CSP on every drive", f"{modes}, within {time.monotonic() - t:.2f} s")
     t = time.monotonic()
     for i in ids:
         nodes[i].state = "OPERATION ENABLED"

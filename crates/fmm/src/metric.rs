@@ -925,21 +925,19 @@ pub fn solve_metric_until(
                 .fold(0.0, f64::max)
         })
         .fold(0.0, f64::max);
+    // The planner's spaces (2-D, 3-D) with their axes' loops unrolled; any other number
+    // of axes through the one instance that reads it at run time.
     let t = match layout.ndim() {
-        1 => wave::<1>(metric, &starts, targets, dearest),
         2 => wave::<2>(metric, &starts, targets, dearest),
         3 => wave::<3>(metric, &starts, targets, dearest),
-        4 => wave::<4>(metric, &starts, targets, dearest),
-        5 => wave::<5>(metric, &starts, targets, dearest),
-        6 => wave::<6>(metric, &starts, targets, dearest),
-        7 => wave::<7>(metric, &starts, targets, dearest),
-        _ => wave::<8>(metric, &starts, targets, dearest),
+        _ => wave::<0>(metric, &starts, targets, dearest),
     };
     Ok(Grid::from_vec(layout.shape(), layout.cell(), t)?)
 }
 
 /// The label correction of [`solve_metric_until`] on a grid of `D` axes (a constant, so
-/// that the loops over the axes and the packed tensor unroll), from checked `starts`.
+/// that the loops over the axes and the packed tensor unroll; `0`: the grid's own number,
+/// read at run time), from checked `starts`.
 fn wave<const D: usize>(
     metric: &Metric,
     starts: &[(Vec<usize>, usize, f64)],
@@ -947,8 +945,8 @@ fn wave<const D: usize>(
     dearest: f64,
 ) -> Vec<f64> {
     let layout = &metric.layout;
-    let n = D;
-    let k = packed_len(D);
+    let n = if D == 0 { layout.ndim() } else { D };
+    let k = packed_len(n);
     let shape = layout.shape();
     let strides = layout.strides();
     let offs = offsets(n, layout.cell());
@@ -1555,12 +1553,14 @@ mod tests {
                 continue;
             }
             let angle = 0.1 * idx[0] as f64 + 0.05 * idx[1] as f64;
-            let tilt = if n == 3 { 0.08 * idx[2] as f64 } else { 0.0 };
-            let mut u = [
+            let tilt = if n >= 3 { 0.08 * idx[2] as f64 } else { 0.0 };
+            // Past three axes the direction leans a little into each further one.
+            let mut u = [0.05; MAX_DIM];
+            u[..3].copy_from_slice(&[
                 angle.cos() * tilt.cos(),
                 angle.sin() * tilt.cos(),
                 tilt.sin(),
-            ];
+            ]);
             let norm = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
             u.iter_mut().for_each(|v| *v /= norm);
             let along = 0.1 + 0.9 * ((seed >> 40) % 100) as f64 / 100.0;
@@ -1582,7 +1582,8 @@ mod tests {
 
     #[test]
     fn label_correction_reaches_the_schemes_fixed_point() {
-        // 2-D (16 directions) and 3-D (26-ring), with drift and walls, borders included:
+        // 2-D (16 directions) and 3-D (26-ring), with drift and walls, borders included,
+        // and 4-D (the 80-ring, the solver's instance with the axes read at run time):
         // never below the exact fixed point (the update is monotone, so no order of
         // updates can undershoot it), and above it by no more than the tolerance allows
         // (measured: worst 1.03e-3 relative in 2-D, 1.04e-3 in 3-D, mean at most 5.6e-5).
@@ -1590,6 +1591,7 @@ mod tests {
             (vec![37usize, 41], 0.6),
             (vec![14, 15, 13], 0.6),
             (vec![14, 15, 13], 0.0),
+            (vec![8, 7, 6, 7], 0.6),
         ] {
             let m = varied(&shape, kappa, 99);
             let t = solve_metric(&m, &[Source::at(&vec![3; shape.len()])]).unwrap();
