@@ -227,10 +227,18 @@ pub(crate) fn learn(
     // The tube's height is the weight of its nearest demonstrated cell: a demonstration
     // weighted down by forgetting is a slower lane, in proportion. (In place: the distances
     // are not needed past here.)
+    // Neighbouring cells mostly share their nearest demonstrated cell: its weight is kept
+    // for the next cell (one entry, no map).
     let mut tube = dist;
+    let mut last = (usize::MAX, 0.0);
     for (l, v) in tube.data_mut().iter_mut().enumerate() {
         let weight = match near_local.get(l) {
-            Some(&g) if g != usize::MAX => directions.weight(global(g)),
+            Some(&g) if g != usize::MAX => {
+                if g != last.0 {
+                    last = (g, directions.weight(global(g)));
+                }
+                last.1
+            }
             _ => 0.0,
         };
         *v = (1.0 - sat) * profile(*v, aoi) * weight;
@@ -248,6 +256,8 @@ pub(crate) fn learn(
     let mut t = vec![0.0; k];
     let mut u = [0.0; MAX_DIM];
     let mut table: HashMap<usize, u32> = HashMap::new();
+    // The last cell's nearest demonstrated cell (local index), its direction and drift.
+    let mut nearest = (usize::MAX, 0u32, 0.0);
     let mut w = space.grid(0.0)?;
     let floor = env.w().data();
     // Cells of the box (their tube value and nearest demonstrated cell) by their local
@@ -297,32 +307,37 @@ pub(crate) fn learn(
         };
         w.data_mut()[f] = along;
         let (ia, ic) = (1.0 / (along * along), 1.0 / (across * across));
-        let near = match in_box {
+        let g = match in_box {
             None => usize::MAX,
-            Some(l) => near_local.get(l).map_or(usize::MAX, |&g| global(g)),
+            Some(l) => near_local.get(l).copied().unwrap_or(usize::MAX),
         };
-        if near == usize::MAX {
+        if g == usize::MAX {
             metric.set_directed(f, ic, 0.0, None, 0.0)?;
             continue;
         }
-        let dir = match table.get(&near) {
-            Some(&d) => d,
-            None => {
-                directions.tensor(near, &mut t);
-                directions.heading(near, &mut u[..n]);
-                let d = metric.add_direction(&t, &u[..n])?;
-                table.insert(near, d);
-                d
-            }
-        };
-        // The wave runs from the goal, against the demonstrations: its step `-u` must be
-        // the cheap one, so `ω` points along the heading `u`, of dual norm `DRIFT` times the
-        // heading's length. Forgetting weighs the drift down with the tube: an old
-        // demonstration's pull must not outlast its lane.
-        directions.heading(near, &mut u[..n]);
-        let agree = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
-        let kappa = DRIFT * agree * directions.weight(near);
-        metric.set_directed_drift(f, ic, ia - ic, dir, kappa)?;
+        // The direction and drift strength of the nearest demonstrated cell, kept for the
+        // next cell, which mostly shares it.
+        if g != nearest.0 {
+            let near = global(g);
+            let dir = match table.get(&near) {
+                Some(&d) => d,
+                None => {
+                    directions.tensor(near, &mut t);
+                    directions.heading(near, &mut u[..n]);
+                    let d = metric.add_direction(&t, &u[..n])?;
+                    table.insert(near, d);
+                    d
+                }
+            };
+            // The wave runs from the goal, against the demonstrations: its step `-u` must
+            // be the cheap one, so `ω` points along the heading `u`, of dual norm `DRIFT`
+            // times the heading's length. Forgetting weighs the drift down with the tube:
+            // an old demonstration's pull must not outlast its lane.
+            directions.heading(near, &mut u[..n]);
+            let agree = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
+            nearest = (g, dir, DRIFT * agree * directions.weight(near));
+        }
+        metric.set_directed_drift(f, ic, ia - ic, nearest.1, nearest.2)?;
     }
     let mut corner = [0; MAX_DIM];
     corner[..n].copy_from_slice(lo);
