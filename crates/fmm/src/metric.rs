@@ -575,10 +575,11 @@ fn segment_min_past_a(ta: f64, tb: f64, a: f64, bb: f64, c: f64) -> f64 {
         return if delta < 0.0 { end_b() } else { f64::INFINITY };
     }
     let s = ((a * c - bb * bb).max(0.0) / room).sqrt();
-    let l = (-delta * s - bb) / a;
-    if l <= 0.0 {
+    // `λ a`, compared with the segment's ends scaled by `a > 0`: no division on the way.
+    let la = -delta * s - bb;
+    if la <= 0.0 {
         f64::INFINITY
-    } else if l >= 1.0 {
+    } else if la >= a {
         end_b()
     } else {
         ta + (s * room - delta * bb) / a
