@@ -235,8 +235,8 @@ impl Metric {
     /// along its `u` with `γ` such that `|ω|_M⁻¹ = kappa` (`0 <= kappa < 1`): a drift of a
     /// given strength relative to the cell's metric, as FM Learning's `flow` sets it. No
     /// drift where `u = 0`. One factorisation of `M` both checks it and gives `|u|_M⁻¹`
-    /// (where [`Metric::set_directed`] after [`Metric::raise`] takes three). Refuses as
-    /// [`Metric::set_directed`] does, and a `kappa` outside `[0, 1)`.
+    /// (setting the matrix, [`Metric::raise`], then [`Metric::set_directed`] with the drift
+    /// take four). Refuses as [`Metric::set_directed`] does, and a `kappa` outside `[0, 1)`.
     pub fn set_directed_drift(
         &mut self,
         flat: usize,
