@@ -319,11 +319,11 @@ pub(crate) fn learn(
         // next cell, which mostly shares it.
         if g != nearest.0 {
             let near = global(g);
+            directions.heading(near, &mut u[..n]);
             let dir = match table.get(&near) {
                 Some(&d) => d,
                 None => {
                     directions.tensor(near, &mut t);
-                    directions.heading(near, &mut u[..n]);
                     let d = metric.add_direction(&t, &u[..n])?;
                     table.insert(near, d);
                     d
@@ -333,7 +333,6 @@ pub(crate) fn learn(
             // be the cheap one, so `ω` points along the heading `u`, of dual norm `DRIFT`
             // times the heading's length. Forgetting weighs the drift down with the tube:
             // an old demonstration's pull must not outlast its lane.
-            directions.heading(near, &mut u[..n]);
             let agree = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
             nearest = (g, dir, DRIFT * agree * directions.weight(near));
         }
