@@ -4,6 +4,7 @@
 #![warn(missing_docs)]
 
 mod cmd;
+mod huge_pages;
 
 use std::num::NonZeroUsize;
 
@@ -68,6 +69,12 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    if matches!(
+        cli.command,
+        Command::Learn(_) | Command::Plan(_) | Command::Solve(_)
+    ) {
+        huge_pages::restart_with_huge_pages();
+    }
     let result = start_pool(cli.threads, &cli.command).and_then(|()| match cli.command {
         Command::Pendant(args) => cmd::pendant::run(args),
         Command::Sim(args) => cmd::sim::run(args),
