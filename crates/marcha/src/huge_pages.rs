@@ -6,9 +6,9 @@
 //! pages when the tunable `glibc.malloc.hugetlb=1` is set, which glibc reads only as a
 //! process starts, from `GLIBC_TUNABLES`. So these commands start themselves once more with
 //! it set, before any thread or file: `exec` keeps the process id, arguments, working
-//! directory and open files. Measured side by side (`tests/bench/learn-fine.sh`): fig10 at
-//! 2000² 0.22 -> 0.15 s, box3d at 200³ with the paper's learner 0.82 -> 0.70 s, the same
-//! peak memory.
+//! directory and open files. Measured side by side (`tests/bench/learn-fine.sh
+//! --baseline-env GLIBC_TUNABLES=glibc.malloc.hugetlb=0`): fig10 at 2000² 0.198 -> 0.142 s,
+//! box3d at 200³ with the paper's learner 0.811 -> 0.654 s, the same peak memory.
 //!
 //! A `GLIBC_TUNABLES` that already names `glibc.malloc.hugetlb` is the user's choice and is
 //! kept (`glibc.malloc.hugetlb=0` turns this off); it is also what stops the second start
