@@ -102,6 +102,15 @@ pub enum SolveError {
         /// The time given, in the solve's time unit (length / speed).
         time: f64,
     },
+    /// A grid of more cells than the anisotropic solver indexes (its queue keeps a cell as
+    /// a `u32`): 4 G cells, whose metric alone would take 64 GB.
+    #[error("shape {shape:?} has more cells than the metric solver takes (at most {limit})")]
+    TooManyCells {
+        /// Cells per axis.
+        shape: Vec<usize>,
+        /// The most cells the solver takes.
+        limit: usize,
+    },
     /// A speed below zero. Checked before sources; the first bad cell in C order is named.
     #[error("speed at cell {cell:?} is negative ({value})")]
     NegativeSpeed {

@@ -719,14 +719,27 @@ fn along_axis(
 /// earliest bucket first and its cells in memory order (a 3-D front is far larger than the
 /// caches, and a time-ordered heap visits it at random). An entry whose time is no longer
 /// its cell's is stale and skipped.
+///
+/// An entry is 8 bytes, the cell's flat index as `u32` and its time as `f32` (the wave
+/// refuses grids past `u32::MAX` cells). The time only tells a stale entry from the cell's
+/// last one, and `f32` tells them apart exactly as `f64` did: a cell's time is lowered only
+/// by more than [`RELATIVE_TOL`] of itself, far more than `f32`'s rounding (`6e-8`
+/// relative), and rounding keeps order. The queue was the wave's largest allocation with
+/// 16-byte entries (28 MB of the 61 MB heap peak of box3d at 100³, `flow`).
 struct Buckets {
     width: f64,
     origin: f64,
-    map: BTreeMap<u64, Vec<(usize, f64)>>,
-    spare: Vec<Vec<(usize, f64)>>,
+    map: BTreeMap<u64, Vec<(u32, f32)>>,
+    spare: Vec<Vec<(u32, f32)>>,
+}
+
+/// A queue entry's time: stale when it is above its cell's time so rounded.
+fn entry_time(t: f64) -> f32 {
+    t as f32
 }
 
 impl Buckets {
+    /// `cell` is below `u32::MAX` (checked by [`solve_metric_until`]).
     fn push(&mut self, cell: usize, time: f64) {
         // Saturating: a time past the last bucket still lands in one, and stays correct.
         let b = ((time - self.origin) / self.width).max(0.0) as u64;
@@ -734,17 +747,17 @@ impl Buckets {
         self.map
             .entry(b)
             .or_insert_with(|| spare.pop().unwrap_or_default())
-            .push((cell, time));
+            .push((cell as u32, entry_time(time)));
     }
 
     /// The earliest bucket's lower edge (a time) and entries, sorted by cell.
-    fn pop(&mut self) -> Option<(f64, Vec<(usize, f64)>)> {
+    fn pop(&mut self) -> Option<(f64, Vec<(u32, f32)>)> {
         let (b, mut cells) = self.map.pop_first()?;
         cells.sort_unstable_by_key(|e| e.0);
         Some((self.origin + b as f64 * self.width, cells))
     }
 
-    fn recycle(&mut self, mut cells: Vec<(usize, f64)>) {
+    fn recycle(&mut self, mut cells: Vec<(u32, f32)>) {
         cells.clear();
         self.spare.push(cells);
     }
@@ -904,6 +917,12 @@ pub fn solve_metric_until(
     targets: &[usize],
 ) -> Result<Grid<f64>, SolveError> {
     let layout = &metric.layout;
+    if u32::try_from(layout.len()).is_err() {
+        return Err(SolveError::TooManyCells {
+            shape: layout.shape().to_vec(),
+            limit: u32::MAX as usize,
+        });
+    }
     let starts = check_sources(layout, sources, |i| metric.is_blocked(i))?;
     let targets = if targets.iter().all(|&f| !metric.is_blocked(f)) {
         targets
@@ -1031,9 +1050,11 @@ fn wave<const D: usize>(
             }
         }
         for &(c, tc) in &batch {
-            if tc > t[c] {
+            let c = c as usize;
+            if tc > entry_time(t[c]) {
                 continue; // stale
             }
+            let tc = t[c];
             let c_interior = state[c] & INTERIOR != 0;
             if !c_interior {
                 layout.unravel(c, &mut cidx[..n]);
@@ -1164,6 +1185,24 @@ mod tests {
     use super::*;
 
     proptest::proptest! {
+        /// A queue entry's `f32` time tells a stale entry from its cell's last one exactly as
+        /// the `f64` time would: a cell's time is only ever lowered by more than
+        /// `RELATIVE_TOL` of the new time, and the rounded times keep that order (any
+        /// magnitude a wave can reach, either sign, from a millionth of a unit up).
+        #[test]
+        fn an_entrys_rounded_time_still_tells_a_stale_entry(
+            new in -1e30..1e30f64,
+            above in 0.0..10.0f64,
+        ) {
+            proptest::prop_assume!(new.abs() > 1e-6);
+            let gap = RELATIVE_TOL * new.abs();
+            // Lowered just past the solver's threshold, and by more.
+            for old in [new + gap * (1.0 + 1e-9), new + gap * (1.0 + above)] {
+                proptest::prop_assert!(entry_time(old) > entry_time(new), "{old} {new}");
+            }
+            proptest::prop_assert_eq!(entry_time(new), entry_time(new));
+        }
+
         /// The solver's one-root triangle minimum with the end at `a` added back is the
         /// closed form `segment_min`, and no value is below a dense scan of the segment.
         #[test]

@@ -29,6 +29,7 @@
 //! paper's step 1 only: here every pair of consecutive points is joined by its segment, and
 //! segment cells inside an obstacle are skipped.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 
 use fmm::metric::{packed, packed_len};
@@ -182,14 +183,15 @@ impl Directions {
 pub const DRIFT: f64 = 0.9;
 
 /// The `flow` learner (see the module documentation). Demonstrated points have been checked
-/// free by the caller.
+/// free by the caller. With `env` owned ([`crate::learn_map`]), the learned W is written in
+/// place of the first wave's (8 bytes a cell less at the learner's peak).
 pub(crate) fn learn(
-    env: &Environment,
+    env: Cow<'_, Environment>,
     demos: &[Demonstration],
     params: &LearningParams,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<(Grid<bool>, Influence, LearnedMap), PlanError> {
-    let space = env.space();
+    let space = &env.space().clone();
     let n = space.ndim();
     let sat = params.sat;
     let aoi = params.aoi;
@@ -213,7 +215,30 @@ pub(crate) fn learn(
 
     progress(Stage::Distance);
     let local = sub_box(&wp, lo, hi)?;
-    let (dist, near_local) = fmm::nearest(&local)?;
+    let (dist, near_wide) = fmm::nearest(&local)?;
+    // As `u32` (`u32::MAX`: none), 4 bytes a cell less through the combination below; the
+    // wave takes no more cells than that either (`SolveError::TooManyCells`).
+    if u32::try_from(local.len()).is_err() {
+        return Err(fmm::SolveError::TooManyCells {
+            shape: local.shape().to_vec(),
+            limit: u32::MAX as usize,
+        }
+        .into());
+    }
+    // Iterated by reference: collecting from `into_iter` would reuse (and keep) the larger
+    // allocation.
+    let near_local: Vec<u32> = near_wide
+        .iter()
+        .map(|&g| u32::try_from(g).unwrap_or(u32::MAX))
+        .collect();
+    drop(near_wide);
+    // The local index of the nearest demonstrated cell of local cell `l`, if any.
+    let nearest_of = |l: usize| -> Option<usize> {
+        near_local
+            .get(l)
+            .filter(|&&g| g != u32::MAX)
+            .map(|&g| g as usize)
+    };
     let local_strides = local.strides().to_vec();
     let local_shape = local.shape().to_vec();
     drop(local);
@@ -232,8 +257,8 @@ pub(crate) fn learn(
     let mut tube = dist;
     let mut last = (usize::MAX, 0.0);
     for (l, v) in tube.data_mut().iter_mut().enumerate() {
-        let weight = match near_local.get(l) {
-            Some(&g) if g != usize::MAX => {
+        let weight = match nearest_of(l) {
+            Some(g) => {
                 if g != last.0 {
                     last = (g, directions.weight(global(g)));
                 }
@@ -258,8 +283,15 @@ pub(crate) fn learn(
     let mut table: HashMap<usize, u32> = HashMap::new();
     // The last cell's nearest demonstrated cell (local index), its direction and drift.
     let mut nearest = (usize::MAX, 0u32, 0.0);
-    let mut w = space.grid(0.0)?;
-    let floor = env.w().data();
+    // W, read a cell before it is written (0 on blocked cells): the first wave's own when
+    // `env` is owned.
+    let (blocked, mut w) = match env {
+        Cow::Borrowed(env) => (Cow::Borrowed(env.blocked()), env.w().clone()),
+        Cow::Owned(env) => {
+            let (blocked, w) = env.into_maps();
+            (Cow::Owned(blocked), w)
+        }
+    };
     // Cells of the box (their tube value and nearest demonstrated cell) by their local
     // index: per axis the local offset of each coordinate, `usize::MAX` outside the box,
     // summed over the cell's coordinates (kept by an odometer in C order).
@@ -277,7 +309,9 @@ pub(crate) fn learn(
         })
         .collect();
     let mut idx = [0usize; MAX_DIM];
-    for (f, &floor_f) in floor.iter().enumerate() {
+    for f in 0..w.len() {
+        let floor_f = w.data()[f];
+        w.data_mut()[f] = 0.0;
         let in_box = idx[..n]
             .iter()
             .zip(&offsets)
@@ -307,14 +341,10 @@ pub(crate) fn learn(
         };
         w.data_mut()[f] = along;
         let (ia, ic) = (1.0 / (along * along), 1.0 / (across * across));
-        let g = match in_box {
-            None => usize::MAX,
-            Some(l) => near_local.get(l).copied().unwrap_or(usize::MAX),
-        };
-        if g == usize::MAX {
+        let Some(g) = in_box.and_then(nearest_of) else {
             metric.set_directed(f, ic, 0.0, None, 0.0)?;
             continue;
-        }
+        };
         // The direction and drift strength of the nearest demonstrated cell, kept for the
         // next cell, which mostly shares it.
         if g != nearest.0 {

@@ -180,7 +180,7 @@ fn steps(
         }
     }
     if params.method == Method::Flow {
-        return crate::flow::learn(&env, demos, params, progress);
+        return crate::flow::learn(env, demos, params, progress);
     }
     let sat = params.sat;
 
