@@ -34,6 +34,8 @@
 
 use std::collections::BTreeMap;
 
+use rayon::prelude::*;
+
 use crate::error::{GridError, SolveError};
 use crate::grid::Grid;
 use crate::{MAX_DIM, Source, check_sources};
@@ -773,6 +775,12 @@ const NEAR_BLOCKED: u8 = 4;
 /// Every cell within the stencil's reach lies inside the grid: neighbours by flat offsets.
 const INTERIOR: u8 = 8;
 
+/// A batch of at least this many entries has its slabs shared out over rayon's pool (see
+/// [`wave`]); a smaller one is not worth the threads' wake-up. Which batches go to the pool
+/// does not change the times; the tests send nearly all, so that their small grids run the
+/// pool's path.
+const PARALLEL_BATCH: usize = if cfg!(test) { 4 } else { 256 };
+
 /// Entries of the packed upper triangle for [`MAX_DIM`] axes: the length of
 /// [`Metric::tensor`]'s array.
 pub const MAX_PACKED: usize = MAX_DIM * (MAX_DIM + 1) / 2;
@@ -966,7 +974,6 @@ fn wave<const D: usize>(
 ) -> Vec<f64> {
     let layout = &metric.layout;
     let n = if D == 0 { layout.ndim() } else { D };
-    let k = packed_len(n);
     let shape = layout.shape();
     let strides = layout.strides();
     let offs = offsets(n, layout.cell());
@@ -1039,9 +1046,159 @@ fn wave<const D: usize>(
     }
     let cells = &metric.cells;
     let dirs = &metric.dirs;
-    let entry = k + n;
-    let mut cidx = [0usize; MAX_DIM];
-    let mut xidx = [0usize; MAX_DIM];
+    // Entries of a batch, in order: each cell's updates of its neighbours, each lowered time
+    // stored and handed to `push`. `times` holds the times of the cells from flat index
+    // `base` on (a slab's share of them, below), which holds every cell the entries'
+    // updates read.
+    let relax =
+        |entries: &[(u32, f32)], times: &mut [f64], base: usize, push: &mut Vec<(usize, f64)>| {
+            // Not captured: as constants the axes' loops unroll.
+            let n = if D == 0 { layout.ndim() } else { D };
+            let k = packed_len(n);
+            let entry = k + n;
+            let mut cidx = [0usize; MAX_DIM];
+            let mut xidx = [0usize; MAX_DIM];
+            for &(c, tc) in entries {
+                let c = c as usize;
+                let tc_now = times[c - base];
+                if tc > entry_time(tc_now) {
+                    continue; // stale
+                }
+                let tc = tc_now;
+                let c_interior = state[c] & INTERIOR != 0;
+                if !c_interior {
+                    layout.unravel(c, &mut cidx[..n]);
+                }
+                // Every cell x that sees c as its neighbour `a` (x = c - e_a).
+                for (a, (oa, pa)) in offs.iter().zip(&pre).enumerate() {
+                    let x = if c_interior {
+                        c.wrapping_sub(pa.delta as usize)
+                    } else {
+                        match shift(&cidx, &oa.steps, -1) {
+                            Some(x) => x,
+                            None => continue,
+                        }
+                    };
+                    let sx = state[x];
+                    if sx & (FIXED | IMPASSABLE) != 0 {
+                        continue;
+                    }
+                    // Every update is above the lower of its two end times (each step costs
+                    // `|v|_M - <ω, v> > 0`), so c alone, or c with a neighbour b, can lower x only
+                    // when that end time is below x's: behind the front, most are skipped without
+                    // reading x's tensor.
+                    let tx = times[x - base];
+                    let x_interior = sx & INTERIOR != 0;
+                    if !x_interior {
+                        layout.unravel(x, &mut xidx[..n]);
+                    }
+                    // The cell `x + e_o`, if inside the grid.
+                    let at = |o: usize| -> Option<usize> {
+                        if x_interior {
+                            Some(x.wrapping_add(pre[o].delta as usize))
+                        } else {
+                            shift(&xidx, &offs[o].steps, 1)
+                        }
+                    };
+                    let check = sx & NEAR_BLOCKED != 0;
+                    let usable = |o: usize| -> bool {
+                        !check
+                            || if x_interior {
+                                pre[o]
+                                    .box_deltas
+                                    .iter()
+                                    .all(|&d| state[x.wrapping_add(d as usize)] & IMPASSABLE == 0)
+                            } else {
+                                offs[o].box_steps.iter().all(|b| {
+                                    shift(&xidx, b, 1).is_some_and(|f| state[f] & IMPASSABLE == 0)
+                                })
+                            }
+                    };
+                    if !usable(a) {
+                        continue;
+                    }
+                    let behind = tc >= tx;
+                    let mut ends = [(0usize, 0.0f64); 2 * MAX_DIM];
+                    let mut count = 0;
+                    for (si, side) in pa.sides.iter().enumerate() {
+                        let Some(b) = at(side.b) else {
+                            continue;
+                        };
+                        let tb = times[b - base];
+                        if !tb.is_finite() || (behind && tb >= tx) || !usable(side.b) {
+                            continue;
+                        }
+                        ends[count] = (si, tb);
+                        count += 1;
+                    }
+                    if behind && count == 0 {
+                        continue;
+                    }
+                    // M = α I + β T, ω = γ u: where β = 0 (isotropic, away from the
+                    // demonstrations) the forms are α times the stencil's own, no tensor read.
+                    let cx = cells[x];
+                    let (alpha, beta, gamma) =
+                        (f64::from(cx.alpha), f64::from(cx.beta), f64::from(cx.gamma));
+                    let dir = if cx.dir < BLOCKED {
+                        &dirs[cx.dir as usize * entry..(cx.dir as usize + 1) * entry]
+                    } else {
+                        &[][..]
+                    };
+                    let form = |iso: f64, q: &[f64; MAX_PACKED]| -> f64 {
+                        if beta == 0.0 {
+                            alpha * iso
+                        } else {
+                            alpha * iso + beta * dot(q, &dir[..k])
+                        }
+                    };
+                    let caa = form(pa.aa_iso, &pa.aa);
+                    // The wave steps from `x + e` to `x`, so `-e`: the drift's share `-<ω, e>` of the
+                    // step is linear in λ and moves into the end times.
+                    let lean = |e: &[f64]| {
+                        if gamma == 0.0 {
+                            0.0
+                        } else {
+                            -gamma * (0..n).map(|i| dir[k + i] * e[i]).sum::<f64>()
+                        }
+                    };
+                    let ta = tc + lean(&oa.vec[..n]);
+                    let mut best = if behind {
+                        f64::INFINITY
+                    } else {
+                        ta + caa.sqrt()
+                    };
+                    for &(si, tb) in &ends[..count] {
+                        let side = &pa.sides[si];
+                        let tb = tb + lean(&offs[side.b].vec[..n]);
+                        let v = segment_min_past_a(
+                            ta,
+                            tb,
+                            form(side.rr_iso, &side.rr),
+                            form(side.pr_iso, &side.pr),
+                            caa,
+                        );
+                        best = best.min(v);
+                    }
+                    if best < times[x - base] - RELATIVE_TOL * best.abs() {
+                        times[x - base] = best;
+                        push.push((x, best));
+                    }
+                }
+            }
+        };
+    // A batch's cells in slabs of `slab` rows along axis 0, the even slabs first, then the
+    // odd ones; within a slab, in memory order. A cell's updates write cells within the
+    // stencil's reach `r` of it and read cells within `2 r`: with `slab = 4 r` rows, the
+    // rows a slab's cells touch, `2 r` either side of it, are apart from those of any other
+    // slab of its phase. So each slab of a phase gets its own share of the times (the
+    // slabs' shares are disjoint), their order does not matter, and they run on rayon's
+    // pool with the same result as on one thread, bit for bit.
+    let r = reach.max(1);
+    let slab = 4 * r;
+    let row = strides[0];
+    let rows = shape[0];
+    let slab_of = |e: &(u32, f32)| e.0 as usize / (slab * row);
+    let mut lowered: Vec<(usize, f64)> = Vec::new();
     while let Some((floor, batch)) = queue.pop() {
         if !targets.is_empty() {
             let level = targets.iter().map(|&f| t[f]).fold(0.0, f64::max);
@@ -1049,128 +1206,46 @@ fn wave<const D: usize>(
                 break;
             }
         }
-        for &(c, tc) in &batch {
-            let c = c as usize;
-            if tc > entry_time(t[c]) {
-                continue; // stale
-            }
-            let tc = t[c];
-            let c_interior = state[c] & INTERIOR != 0;
-            if !c_interior {
-                layout.unravel(c, &mut cidx[..n]);
-            }
-            // Every cell x that sees c as its neighbour `a` (x = c - e_a).
-            for (a, (oa, pa)) in offs.iter().zip(&pre).enumerate() {
-                let x = if c_interior {
-                    c.wrapping_sub(pa.delta as usize)
-                } else {
-                    match shift(&cidx, &oa.steps, -1) {
-                        Some(x) => x,
-                        None => continue,
-                    }
-                };
-                let sx = state[x];
-                if sx & (FIXED | IMPASSABLE) != 0 {
-                    continue;
+        // The batch (sorted by cell) cut where the slab changes.
+        let slabs: Vec<&[(u32, f32)]> = batch.chunk_by(|a, b| slab_of(a) == slab_of(b)).collect();
+        for parity in [0, 1] {
+            let phase: Vec<&[(u32, f32)]> = slabs
+                .iter()
+                .copied()
+                .filter(|s| s.first().is_some_and(|e| slab_of(e) % 2 == parity))
+                .collect();
+            if batch.len() < PARALLEL_BATCH || phase.len() < 2 {
+                for slab in &phase {
+                    relax(slab, &mut t, 0, &mut lowered);
                 }
-                // Every update is above the lower of its two end times (each step costs
-                // `|v|_M - <ω, v> > 0`), so c alone, or c with a neighbour b, can lower x only
-                // when that end time is below x's: behind the front, most are skipped without
-                // reading x's tensor.
-                let tx = t[x];
-                let x_interior = sx & INTERIOR != 0;
-                if !x_interior {
-                    layout.unravel(x, &mut xidx[..n]);
+                for &(x, best) in &lowered {
+                    queue.push(x, best);
                 }
-                // The cell `x + e_o`, if inside the grid.
-                let at = |o: usize| -> Option<usize> {
-                    if x_interior {
-                        Some(x.wrapping_add(pre[o].delta as usize))
-                    } else {
-                        shift(&xidx, &offs[o].steps, 1)
-                    }
-                };
-                let check = sx & NEAR_BLOCKED != 0;
-                let usable = |o: usize| -> bool {
-                    !check
-                        || if x_interior {
-                            pre[o]
-                                .box_deltas
-                                .iter()
-                                .all(|&d| state[x.wrapping_add(d as usize)] & IMPASSABLE == 0)
-                        } else {
-                            offs[o].box_steps.iter().all(|b| {
-                                shift(&xidx, b, 1).is_some_and(|f| state[f] & IMPASSABLE == 0)
-                            })
-                        }
-                };
-                if !usable(a) {
-                    continue;
+                lowered.clear();
+            } else {
+                // Each slab's share: its rows and `2 r` more either side, within the grid.
+                let mut shares = Vec::with_capacity(phase.len());
+                let mut rest: &mut [f64] = &mut t;
+                let mut at = 0;
+                for &cells in &phase {
+                    let first = slab_of(&cells[0]) * slab;
+                    let lo = first.saturating_sub(2 * r) * row;
+                    let hi = (first + slab + 2 * r).min(rows) * row;
+                    let (_, tail) = std::mem::take(&mut rest).split_at_mut(lo - at);
+                    let (share, tail) = tail.split_at_mut(hi - lo);
+                    rest = tail;
+                    at = hi;
+                    shares.push((cells, share, lo));
                 }
-                let behind = tc >= tx;
-                let mut ends = [(0usize, 0.0f64); 2 * MAX_DIM];
-                let mut count = 0;
-                for (si, side) in pa.sides.iter().enumerate() {
-                    let Some(b) = at(side.b) else {
-                        continue;
-                    };
-                    let tb = t[b];
-                    if !tb.is_finite() || (behind && tb >= tx) || !usable(side.b) {
-                        continue;
-                    }
-                    ends[count] = (si, tb);
-                    count += 1;
-                }
-                if behind && count == 0 {
-                    continue;
-                }
-                // M = α I + β T, ω = γ u: where β = 0 (isotropic, away from the
-                // demonstrations) the forms are α times the stencil's own, no tensor read.
-                let cx = cells[x];
-                let (alpha, beta, gamma) =
-                    (f64::from(cx.alpha), f64::from(cx.beta), f64::from(cx.gamma));
-                let dir = if cx.dir < BLOCKED {
-                    &dirs[cx.dir as usize * entry..(cx.dir as usize + 1) * entry]
-                } else {
-                    &[][..]
-                };
-                let form = |iso: f64, q: &[f64; MAX_PACKED]| -> f64 {
-                    if beta == 0.0 {
-                        alpha * iso
-                    } else {
-                        alpha * iso + beta * dot(q, &dir[..k])
-                    }
-                };
-                let caa = form(pa.aa_iso, &pa.aa);
-                // The wave steps from `x + e` to `x`, so `-e`: the drift's share `-<ω, e>` of the
-                // step is linear in λ and moves into the end times.
-                let lean = |e: &[f64]| {
-                    if gamma == 0.0 {
-                        0.0
-                    } else {
-                        -gamma * (0..n).map(|i| dir[k + i] * e[i]).sum::<f64>()
-                    }
-                };
-                let ta = tc + lean(&oa.vec[..n]);
-                let mut best = if behind {
-                    f64::INFINITY
-                } else {
-                    ta + caa.sqrt()
-                };
-                for &(si, tb) in &ends[..count] {
-                    let side = &pa.sides[si];
-                    let tb = tb + lean(&offs[side.b].vec[..n]);
-                    let v = segment_min_past_a(
-                        ta,
-                        tb,
-                        form(side.rr_iso, &side.rr),
-                        form(side.pr_iso, &side.pr),
-                        caa,
-                    );
-                    best = best.min(v);
-                }
-                if best < t[x] - RELATIVE_TOL * best.abs() {
-                    t[x] = best;
+                let pushed: Vec<Vec<(usize, f64)>> = shares
+                    .into_par_iter()
+                    .map(|(cells, share, base)| {
+                        let mut out = Vec::new();
+                        relax(cells, share, base, &mut out);
+                        out
+                    })
+                    .collect();
+                for &(x, best) in pushed.iter().flatten() {
                     queue.push(x, best);
                 }
             }
@@ -1657,6 +1732,44 @@ mod tests {
                 "{shape:?} kappa {kappa}: worst {worst} mean {}",
                 sum / reached as f64
             );
+        }
+    }
+
+    #[test]
+    fn the_slabs_on_any_pool_give_one_threads_times() {
+        // The batches' slabs of a phase share the times out disjointly, so the wave gives
+        // the same times, bit for bit, on 1, 2 and 3 threads; with the starts settled too.
+        for (shape, start, kappa) in [
+            (vec![90usize, 70], vec![3, 60], 0.6),
+            (vec![40, 36, 32], vec![3, 30, 5], 0.6),
+            (vec![40, 36, 32], vec![20, 3, 5], 0.0),
+        ] {
+            let m = varied(&shape, kappa, 7);
+            let far: Vec<usize> = shape.iter().map(|&s| s - 4).collect();
+            let target = m.layout().flat_index(&far).unwrap();
+            let on = |threads: usize, until: &[usize]| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let t = pool
+                    .install(|| solve_metric_until(&m, &[Source::at(&start)], until))
+                    .unwrap();
+                t.data().iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            };
+            for until in [&[][..], &[target]] {
+                let one = on(1, until);
+                assert!(
+                    one.iter()
+                        .filter(|&&b| f64::from_bits(b).is_finite())
+                        .count()
+                        > shape.iter().product::<usize>() / 3,
+                    "{shape:?}"
+                );
+                for threads in [2, 3] {
+                    assert!(one == on(threads, until), "{shape:?} on {threads} threads");
+                }
+            }
         }
     }
 
