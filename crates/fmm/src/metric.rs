@@ -775,6 +775,12 @@ const NEAR_BLOCKED: u8 = 4;
 /// Every cell within the stencil's reach lies inside the grid: neighbours by flat offsets.
 const INTERIOR: u8 = 8;
 
+/// A grid of fewer cells than this runs the metric wave as one slab, in memory order (see
+/// [`wave`]): its batches are too small for the pool, and on 2-D grids the slabs' order
+/// costs a one-thread run more (fig10 at 500², `flow`: 122 against 93 ms) than two threads
+/// give back. In the tests, every grid has slabs.
+const SLABS_FROM: usize = if cfg!(test) { 1 } else { 1 << 19 };
+
 /// A batch of at least this many entries has its slabs shared out over rayon's pool (see
 /// [`wave`]); a smaller one is not worth the threads' wake-up. Which batches go to the pool
 /// does not change the times; the tests send nearly all, so that their small grids run the
@@ -1192,13 +1198,19 @@ fn wave<const D: usize>(
     // rows a slab's cells touch, `2 r` either side of it, are apart from those of any other
     // slab of its phase. So each slab of a phase gets its own share of the times (the
     // slabs' shares are disjoint), their order does not matter, and they run on rayon's
-    // pool with the same result as on one thread, bit for bit.
+    // pool with the same result as on one thread, bit for bit. A grid of fewer than
+    // [`SLABS_FROM`] cells is one slab: memory order.
     let r = reach.max(1);
-    let slab = 4 * r;
-    let row = strides[0];
     let rows = shape[0];
+    let slab = if layout.len() < SLABS_FROM {
+        rows
+    } else {
+        4 * r
+    };
+    let row = strides[0];
     let slab_of = |e: &(u32, f32)| e.0 as usize / (slab * row);
     let mut lowered: Vec<(usize, f64)> = Vec::new();
+    let mut cuts: Vec<(usize, usize)> = Vec::new();
     while let Some((floor, batch)) = queue.pop() {
         if !targets.is_empty() {
             let level = targets.iter().map(|&f| t[f]).fold(0.0, f64::max);
@@ -1206,17 +1218,25 @@ fn wave<const D: usize>(
                 break;
             }
         }
-        // The batch (sorted by cell) cut where the slab changes.
-        let slabs: Vec<&[(u32, f32)]> = batch.chunk_by(|a, b| slab_of(a) == slab_of(b)).collect();
+        // The batch (sorted by cell) cut where the slab changes: each slab's entries,
+        // `batch[a..b]` (kept from batch to batch, as `lowered` is: most batches are small).
+        cuts.clear();
+        for (i, e) in batch.iter().enumerate() {
+            if cuts
+                .last()
+                .is_none_or(|&(a, _)| slab_of(&batch[a]) != slab_of(e))
+            {
+                cuts.push((i, i));
+            }
+            if let Some(last) = cuts.last_mut() {
+                last.1 = i + 1;
+            }
+        }
         for parity in [0, 1] {
-            let phase: Vec<&[(u32, f32)]> = slabs
-                .iter()
-                .copied()
-                .filter(|s| s.first().is_some_and(|e| slab_of(e) % 2 == parity))
-                .collect();
-            if batch.len() < PARALLEL_BATCH || phase.len() < 2 {
-                for slab in &phase {
-                    relax(slab, &mut t, 0, &mut lowered);
+            let in_phase = |&&(a, _): &&(usize, usize)| slab_of(&batch[a]) % 2 == parity;
+            if batch.len() < PARALLEL_BATCH || cuts.iter().filter(in_phase).nth(1).is_none() {
+                for &(a, b) in cuts.iter().filter(in_phase) {
+                    relax(&batch[a..b], &mut t, 0, &mut lowered);
                 }
                 for &(x, best) in &lowered {
                     queue.push(x, best);
@@ -1224,10 +1244,11 @@ fn wave<const D: usize>(
                 lowered.clear();
             } else {
                 // Each slab's share: its rows and `2 r` more either side, within the grid.
-                let mut shares = Vec::with_capacity(phase.len());
+                let mut shares = Vec::new();
                 let mut rest: &mut [f64] = &mut t;
                 let mut at = 0;
-                for &cells in &phase {
+                for &(a, b) in cuts.iter().filter(in_phase) {
+                    let cells = &batch[a..b];
                     let first = slab_of(&cells[0]) * slab;
                     let lo = first.saturating_sub(2 * r) * row;
                     let hi = (first + slab + 2 * r).min(rows) * row;
