@@ -15,6 +15,10 @@
 //! from starting a third. Where the kernel's THP setting is `never`, or glibc is older than
 //! 2.35, the tunable changes nothing. The pendant, `sim` and `replay` run control loops and
 //! keep the default: a huge page's fault can stall on compaction.
+//!
+//! A tool that follows one process (`valgrind` without `--trace-children=yes`, `perf stat`
+//! is fine) sees only the first start: profile with `GLIBC_TUNABLES=glibc.malloc.hugetlb=0`
+//! (or `=1`) set, so that there is one.
 
 use std::ffi::{OsStr, OsString};
 

@@ -95,23 +95,21 @@ fn main() {
         let t0 = mark(origin);
         let env = Environment::from_task(&task).unwrap();
         let t1 = mark(origin);
-        let mut marks = [t1; 5];
+        // Each step as it starts, by its row in `names`: the learners take their steps in
+        // their own orders (`flow` has no dilation and smooths before it combines).
+        let mut starts: Vec<(usize, Mark)> = vec![(1, t1)];
         let learned = planner::learn_only(&task, &env, &mut |s| {
             let k = match s {
                 Stage::Connect { .. } => return,
-                Stage::Dilate => 0,
-                Stage::Distance => 1,
-                Stage::Combine => 2,
-                Stage::Smooth => 3,
+                Stage::Dilate => 2,
+                Stage::Distance => 3,
+                Stage::Combine => 4,
+                Stage::Smooth => 5,
             };
-            marks[k] = mark(origin);
+            starts.push((k, mark(origin)));
         })
         .unwrap();
         let t2 = mark(origin);
-        if marks[3].wall == t1.wall {
-            marks[3] = t2;
-        }
-        marks[4] = t2;
         let goal = planner::task_goal(&task, &env).unwrap();
         let mut learned = learned;
         let plan = Plan::take_learned(&task.space, &mut learned, &goal).unwrap();
@@ -124,17 +122,17 @@ fn main() {
                 (b.cpu - a.cpu) as f64 * 1e-6,
             )
         };
-        let row = [
-            ms(t0, t1),
-            ms(t1, marks[0]),
-            ms(marks[0], marks[1]),
-            ms(marks[1], marks[2]),
-            ms(marks[2], marks[3]),
-            ms(marks[3], marks[4]),
-            ms(t2, t3),
-            ms(t3, t4),
-            ms(t0, t4),
-        ];
+        let mut row = [(0.0, 0.0); 9];
+        row[0] = ms(t0, t1);
+        for (i, &(k, from)) in starts.iter().enumerate() {
+            let to = starts.get(i + 1).map_or(t2, |s| s.1);
+            let (wall, cpu) = ms(from, to);
+            row[k].0 += wall;
+            row[k].1 += cpu;
+        }
+        row[6] = ms(t2, t3);
+        row[7] = ms(t3, t4);
+        row[8] = ms(t0, t4);
         for (s, v) in samples.iter_mut().zip(row) {
             s.push(v);
         }
