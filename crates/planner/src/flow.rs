@@ -215,9 +215,9 @@ pub(crate) fn learn(
 
     progress(Stage::Distance);
     let local = sub_box(&wp, lo, hi)?;
-    let (dist, near_wide) = fmm::nearest(&local)?;
-    // As `u32` (`u32::MAX`: none), 4 bytes a cell less through the combination below; the
-    // wave takes no more cells than that either (`SolveError::TooManyCells`).
+    // The nearest cells are kept as `u32` (`u32::MAX`: none), 4 bytes a cell less through
+    // the combination below; the wave takes no more cells than that either
+    // (`SolveError::TooManyCells`). Refused before the transform, not after it.
     if u32::try_from(local.len()).is_err() {
         return Err(fmm::SolveError::TooManyCells {
             shape: local.shape().to_vec(),
@@ -225,6 +225,7 @@ pub(crate) fn learn(
         }
         .into());
     }
+    let (dist, near_wide) = fmm::nearest(&local)?;
     // Iterated by reference: collecting from `into_iter` would reuse (and keep) the larger
     // allocation.
     let near_local: Vec<u32> = near_wide
