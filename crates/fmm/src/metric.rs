@@ -759,11 +759,20 @@ impl Buckets {
         Some((self.origin + b as f64 * self.width, cells))
     }
 
+    /// Keeps a popped bucket's vector for a later bucket, cut to [`SPARE_ENTRIES`]: the
+    /// buckets popped are the front's largest (every entry pushed into them, stale ones
+    /// too), the buckets they would be reused for ahead of the front hold few so far.
     fn recycle(&mut self, mut cells: Vec<(u32, f32)>) {
         cells.clear();
+        cells.shrink_to(SPARE_ENTRIES);
         self.spare.push(cells);
     }
 }
+
+/// Capacity a recycled bucket keeps. Kept whole, the recycled vectors held 20 times the
+/// queue's live entries (box3d at 200³, `flow`: 9.0 M entries of capacity, 72 MB, for
+/// 0.45 M live).
+const SPARE_ENTRIES: usize = 512;
 
 // Flags of [`solve_metric`]'s state byte, one per cell.
 /// A source: its time is given and never updated.
@@ -1377,6 +1386,29 @@ mod tests {
             count += 1.0;
         }
         (worst, sum / count)
+    }
+
+    #[test]
+    fn a_recycled_bucket_keeps_little_capacity() {
+        let mut q = Buckets {
+            width: 1.0,
+            origin: 0.0,
+            map: BTreeMap::new(),
+            spare: Vec::new(),
+        };
+        // One large bucket (the front's), popped and recycled, then a bucket ahead that
+        // reuses its vector.
+        for c in 0..100 * SPARE_ENTRIES {
+            q.push(c, 0.5);
+        }
+        let (_, big) = q.pop().unwrap();
+        assert_eq!(big.len(), 100 * SPARE_ENTRIES);
+        q.recycle(big);
+        q.push(7, 3.5);
+        let held: usize = q.map.values().map(Vec::capacity).sum::<usize>()
+            + q.spare.iter().map(Vec::capacity).sum::<usize>();
+        assert!(held <= SPARE_ENTRIES, "{held}");
+        assert_eq!(q.pop(), Some((3.0, vec![(7, 3.5)])));
     }
 
     #[test]
