@@ -1133,8 +1133,9 @@ fn wave<const D: usize>(
                         continue;
                     }
                     let behind = tc >= tx;
-                    let mut ends = [(0usize, 0.0f64); 2 * MAX_DIM];
-                    let mut count = 0;
+                    // The sides with a usable far end, as bits (a side's end is found again
+                    // below: cheaper than filling an array of them for every update).
+                    let mut ends = 0u32;
                     for (si, side) in pa.sides.iter().enumerate() {
                         let Some(b) = at(side.b) else {
                             continue;
@@ -1143,10 +1144,9 @@ fn wave<const D: usize>(
                         if !tb.is_finite() || (behind && tb >= tx) || !usable(side.b) {
                             continue;
                         }
-                        ends[count] = (si, tb);
-                        count += 1;
+                        ends |= 1 << si;
                     }
-                    if behind && count == 0 {
+                    if behind && ends == 0 {
                         continue;
                     }
                     // M = α I + β T, ω = γ u: where β = 0 (isotropic, away from the
@@ -1182,9 +1182,14 @@ fn wave<const D: usize>(
                     } else {
                         ta + caa.sqrt()
                     };
-                    for &(si, tb) in &ends[..count] {
+                    while ends != 0 {
+                        let si = ends.trailing_zeros() as usize;
+                        ends &= ends - 1;
                         let side = &pa.sides[si];
-                        let tb = tb + lean(&offs[side.b].vec[..n]);
+                        let Some(b) = at(side.b) else {
+                            continue;
+                        };
+                        let tb = times[b - base] + lean(&offs[side.b].vec[..n]);
                         let v = segment_min_past_a(
                             ta,
                             tb,
