@@ -418,6 +418,16 @@ impl Metric {
         }
     }
 
+    /// The coefficients `(α, β)` of cell `flat`'s `M = α I + β T` as they are kept (`f32`,
+    /// widened); `None` on an impassable cell or past the end. `β = 0` on a cell without a
+    /// direction; a cell set by [`Metric::set`] reads `(0, 1)` (its matrix is its own `T`).
+    pub fn coefficients(&self, flat: usize) -> Option<(f64, f64)> {
+        self.cells
+            .get(flat)
+            .filter(|c| c.dir != BLOCKED)
+            .map(|c| (f64::from(c.alpha), f64::from(c.beta)))
+    }
+
     /// True if cell `flat` is impassable (or past the end).
     pub fn is_blocked(&self, flat: usize) -> bool {
         self.cells.get(flat).is_none_or(|c| c.dir == BLOCKED)

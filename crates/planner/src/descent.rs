@@ -47,15 +47,33 @@ pub const MIN_DROP: f64 = 1e-3;
 /// of a cell has exactly its cell's value.
 const SNAP: f64 = 1e-9;
 
-/// D and W over a space, ready for descent.
+/// D and W (or a metric) over a space, ready for descent.
 #[derive(Debug, Clone, Copy)]
 pub struct Field<'a> {
     space: &'a Space,
     d: &'a [f64],
-    w: &'a [f64],
+    obstacles: Obstacles<'a>,
     strides: Idx,
     ndim: usize,
     metric: Option<&'a Metric>,
+}
+
+/// Where a [`Field`]'s obstacles are.
+#[derive(Debug, Clone, Copy)]
+enum Obstacles<'a> {
+    /// W's cells of speed 0.
+    Speed(&'a [f64]),
+    /// The metric's impassable cells.
+    Metric(&'a Metric),
+}
+
+impl Obstacles<'_> {
+    fn free(&self, flat: usize) -> bool {
+        match self {
+            Obstacles::Speed(w) => w.get(flat).is_some_and(|&v| v > 0.0),
+            Obstacles::Metric(m) => !m.is_blocked(flat),
+        }
+    }
 }
 
 /// The 2^k cells whose centres surround a point, with their weights.
@@ -72,19 +90,26 @@ impl<'a> Field<'a> {
         Field {
             space,
             d: d.data(),
-            w: w.data(),
+            obstacles: Obstacles::Speed(w.data()),
             strides: space.strides(),
             ndim: space.ndim(),
             metric: None,
         }
     }
 
-    /// Descends along the metric's direction of steepest descent `M⁻¹ ∇D` (the
-    /// characteristic of the anisotropic eikonal equation) instead of `∇D`; `metric` must lie
-    /// on the same grid, blocked where `w == 0`.
-    pub fn with_metric(mut self, metric: &'a Metric) -> Field<'a> {
-        self.metric = Some(metric);
-        self
+    /// D under a metric: descends along the metric's direction of steepest descent
+    /// `M⁻¹ ∇D` (the characteristic of the anisotropic eikonal equation) instead of `∇D`.
+    /// `d` and `metric` must lie on `space`'s grid; the metric's impassable cells are the
+    /// obstacles.
+    pub fn on_metric(space: &'a Space, d: &'a Grid<f64>, metric: &'a Metric) -> Field<'a> {
+        Field {
+            space,
+            d: d.data(),
+            obstacles: Obstacles::Metric(metric),
+            strides: space.strides(),
+            ndim: space.ndim(),
+            metric: Some(metric),
+        }
     }
 
     fn flat(&self, idx: &Idx) -> usize {
@@ -215,7 +240,7 @@ impl<'a> Field<'a> {
         }
         let mut free = true;
         for_each_in_box(self.ndim, &lo, &hi, |idx| {
-            free &= self.w[self.flat(idx)] > 0.0;
+            free &= self.obstacles.free(self.flat(idx));
         });
         free
     }
@@ -319,7 +344,7 @@ impl<'a> Field<'a> {
                 point: start.to_vec(),
             });
         };
-        if self.w[self.flat(&cx)] <= 0.0 {
+        if !self.obstacles.free(self.flat(&cx)) {
             return Err(PlanError::StartBlocked {
                 point: start.to_vec(),
             });

@@ -20,7 +20,8 @@
 //!
 //! The metric is stored in [`Metric`]'s compact form: one direction `(T, u)` per
 //! demonstrated cell that is some cell's nearest, each cell `M = α I + β T`, `ω = γ u`
-//! (16 bytes a cell).
+//! (16 bytes a cell). W, the speed along the demonstrated direction, is read back from the
+//! metric's coefficients ([`speed_along`]), so it can be dropped and derived again.
 //!
 //! The second wave is [`fmm::solve_metric`] on `M`, and the descent follows the metric's
 //! direction of steepest descent `M⁻¹ ∇D` ([`crate::descent`]). Obstacles (and the cells the
@@ -182,98 +183,199 @@ impl Directions {
 /// costs `(1 - DRIFT) / F∥` per metre, going back `(1 + DRIFT) / F∥`.
 pub const DRIFT: f64 = 0.9;
 
-/// The `flow` learner (see the module documentation). Demonstrated points have been checked
-/// free by the caller. With `env` owned ([`crate::learn_map`]), the learned W is written in
-/// place of the first wave's (8 bytes a cell less at the learner's peak).
+/// W of a `flow` metric's cell: the speed along its demonstrated direction `F∥`, which is
+/// `1 / sqrt(α + β)` for the cell's `M = α I + β T` (`α = 1 / F⊥²`, `α + β = 1 / F∥²`), or
+/// the speed of an isotropic cell; 0 on an impassable one. The learner writes W so, from the
+/// metric's own (`f32`) coefficients, so that a plan can drop W and derive it again
+/// ([`speed_map`]) bit for bit.
+pub(crate) fn speed_along(metric: &Metric, flat: usize) -> f64 {
+    metric
+        .coefficients(flat)
+        .map_or(0.0, |(alpha, beta)| 1.0 / (alpha + beta).sqrt())
+}
+
+/// The W the `flow` learner wrote with `metric`: [`speed_along`] of every cell.
+pub(crate) fn speed_map(metric: &Metric) -> Grid<f64> {
+    let mut w = metric.layout().map(|_| 0.0);
+    for (f, v) in w.data_mut().iter_mut().enumerate() {
+        *v = speed_along(metric, f);
+    }
+    w
+}
+
+/// Steps 1-3 of the `flow` learner: the demonstrated cells and their directions, the box
+/// the tubes can reach, and on it each cell's nearest demonstrated cell and tube value.
+struct Tubes {
+    directions: Directions,
+    /// The box: first cell and one past the last, per axis.
+    lo: [usize; MAX_DIM],
+    hi: [usize; MAX_DIM],
+    /// The box's shape and strides (C order).
+    local_shape: Vec<usize>,
+    local_strides: Vec<usize>,
+    /// The nearest demonstrated cell of each cell of the box, as a local index
+    /// (`u32::MAX`: none): 4 bytes a cell less than `usize` through the combination.
+    near: Vec<u32>,
+    /// The tube value on the box (`(1 - sat)` times the profile, weighted, smoothed), as
+    /// `f32`: 4 bytes a cell less through the combination, whose metric keeps its
+    /// coefficients as `f32` anyway.
+    tube: Vec<f32>,
+}
+
+impl Tubes {
+    /// The tubes, Wp (the demonstrated cells) and the box's cells within `aoi` of one.
+    fn of(
+        space: &Space,
+        blocked: &Grid<bool>,
+        demos: &[Demonstration],
+        params: &LearningParams,
+        progress: &mut dyn FnMut(Stage),
+    ) -> Result<(Tubes, Grid<bool>, Grid<bool>), PlanError> {
+        let n = space.ndim();
+        let (sat, aoi) = (params.sat, params.aoi);
+        let total: usize = demos.iter().map(|d| d.len().saturating_sub(1)).sum();
+        progress(Stage::Connect { done: 0, total });
+        let weights = params.weights(demos.len());
+        let directions = Directions::of(space, blocked, demos, &weights);
+        let mut wp = space.grid(false)?;
+        for &flat in directions.cells.keys() {
+            wp.data_mut()[flat] = true;
+        }
+        progress(Stage::Connect { done: total, total });
+
+        // The box the tubes can reach: demonstrated cells grown by 2 aoi and one cell.
+        let (lo, hi) = marked_box(space, directions.cells.keys().copied(), 2.0 * aoi);
+        progress(Stage::Distance);
+        let local = sub_box(&wp, &lo[..n], &hi[..n])?;
+        // The wave takes no more cells than `u32` counts either
+        // (`SolveError::TooManyCells`). Refused before the transform, not after it.
+        if u32::try_from(local.len()).is_err() {
+            return Err(fmm::SolveError::TooManyCells {
+                shape: local.shape().to_vec(),
+                limit: u32::MAX as usize,
+            }
+            .into());
+        }
+        let (dist, near_wide) = fmm::nearest(&local)?;
+        // Iterated by reference: collecting from `into_iter` would reuse (and keep) the
+        // larger allocation.
+        let near: Vec<u32> = near_wide
+            .iter()
+            .map(|&g| u32::try_from(g).unwrap_or(u32::MAX))
+            .collect();
+        drop(near_wide);
+        let local_strides = local.strides().to_vec();
+        let local_shape = local.shape().to_vec();
+        drop(local);
+        let dilated = dist.map(|&d| d <= aoi);
+        let mut tubes = Tubes {
+            directions,
+            lo,
+            hi,
+            local_shape,
+            local_strides,
+            near,
+            tube: Vec::new(),
+        };
+        // The tube's height is the weight of its nearest demonstrated cell: a
+        // demonstration weighted down by forgetting is a slower lane, in proportion. (In
+        // place: the distances are not needed past here.) Neighbouring cells mostly share
+        // their nearest demonstrated cell: its weight is kept for the next cell (one entry,
+        // no map).
+        let mut tube = dist;
+        let mut last = (usize::MAX, 0.0);
+        for (l, v) in tube.data_mut().iter_mut().enumerate() {
+            let weight = match tubes.nearest_of(l) {
+                Some(g) => {
+                    if g != last.0 {
+                        last = (g, tubes.directions.weight(tubes.global(space, g)));
+                    }
+                    last.1
+                }
+                _ => 0.0,
+            };
+            *v = (1.0 - sat) * profile(*v, aoi) * weight;
+        }
+        if params.smoothing > 0.0 {
+            progress(Stage::Smooth);
+            gaussian(&mut tube, params.smoothing);
+        }
+        tubes.tube = tube.data().iter().map(|&v| v as f32).collect();
+        Ok((tubes, wp, dilated))
+    }
+
+    /// The local index of the nearest demonstrated cell of local cell `l`, if any.
+    fn nearest_of(&self, l: usize) -> Option<usize> {
+        self.near
+            .get(l)
+            .filter(|&&g| g != u32::MAX)
+            .map(|&g| g as usize)
+    }
+
+    /// A local flat index as the whole grid's.
+    fn global(&self, space: &Space, l: usize) -> usize {
+        let strides = space.strides();
+        (0..space.ndim())
+            .map(|a| ((l / self.local_strides[a]) % self.local_shape[a] + self.lo[a]) * strides[a])
+            .sum()
+    }
+}
+
+/// The `flow` learner (see the module documentation), with the maps of its steps for the
+/// pictures. Demonstrated points have been checked free by the caller.
 pub(crate) fn learn(
-    env: Cow<'_, Environment>,
+    env: &Environment,
     demos: &[Demonstration],
     params: &LearningParams,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<(Grid<bool>, Influence, LearnedMap), PlanError> {
+    let (tubes, wp, dilated) = Tubes::of(env.space(), env.blocked(), demos, params, progress)?;
+    let map = combine(Cow::Borrowed(env), &tubes, params, progress)?;
+    let space = env.space();
+    let n = space.ndim();
+    let mut corner = [0; MAX_DIM];
+    corner[..n].copy_from_slice(&tubes.lo[..n]);
+    let Tubes {
+        local_shape, tube, ..
+    } = tubes;
+    let tube = tube.iter().map(|&v| f64::from(v)).collect();
+    let influence = Influence {
+        lo: corner,
+        dilated,
+        map: Grid::from_vec(&local_shape, space.cell(), tube)?,
+    };
+    Ok((wp, influence, map))
+}
+
+/// [`learn`] for a caller that needs only what the second wave runs on: the learned W is
+/// written in place of the first wave's, and Wp and the dilated box are freed before the
+/// metric is made (16 bytes a cell less at the learner's peak than [`learn`]'s). The same
+/// W and metric, bit for bit.
+pub(crate) fn learn_map(
+    env: Environment,
+    demos: &[Demonstration],
+    params: &LearningParams,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<LearnedMap, PlanError> {
+    let (tubes, wp, dilated) = Tubes::of(env.space(), env.blocked(), demos, params, progress)?;
+    drop((wp, dilated));
+    combine(Cow::Owned(env), &tubes, params, progress)
+}
+
+/// Step 4 of the `flow` learner: the metric (and W) of every cell from the first wave's W
+/// and the tubes.
+fn combine(
+    env: Cow<'_, Environment>,
+    tubes: &Tubes,
+    params: &LearningParams,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<LearnedMap, PlanError> {
     let space = &env.space().clone();
     let n = space.ndim();
     let sat = params.sat;
-    let aoi = params.aoi;
-    let blocked = env.blocked();
-
-    let total: usize = demos.iter().map(|d| d.len().saturating_sub(1)).sum();
-    progress(Stage::Connect { done: 0, total });
-    let weights = params.weights(demos.len());
-    let directions = Directions::of(space, blocked, demos, &weights);
-    let mut wp = space.grid(false)?;
-    for &flat in directions.cells.keys() {
-        wp.data_mut()[flat] = true;
-    }
-    progress(Stage::Connect { done: total, total });
-
-    // The box the tubes can reach: demonstrated cells grown by 2 aoi and one cell.
     let shape = space.shape();
-    let strides = space.strides();
-    let (lo, hi) = marked_box(space, directions.cells.keys().copied(), 2.0 * aoi);
-    let (lo, hi) = (&lo[..n], &hi[..n]);
-
-    progress(Stage::Distance);
-    let local = sub_box(&wp, lo, hi)?;
-    // The nearest cells are kept as `u32` (`u32::MAX`: none), 4 bytes a cell less through
-    // the combination below; the wave takes no more cells than that either
-    // (`SolveError::TooManyCells`). Refused before the transform, not after it.
-    if u32::try_from(local.len()).is_err() {
-        return Err(fmm::SolveError::TooManyCells {
-            shape: local.shape().to_vec(),
-            limit: u32::MAX as usize,
-        }
-        .into());
-    }
-    let (dist, near_wide) = fmm::nearest(&local)?;
-    // Iterated by reference: collecting from `into_iter` would reuse (and keep) the larger
-    // allocation.
-    let near_local: Vec<u32> = near_wide
-        .iter()
-        .map(|&g| u32::try_from(g).unwrap_or(u32::MAX))
-        .collect();
-    drop(near_wide);
-    // The local index of the nearest demonstrated cell of local cell `l`, if any.
-    let nearest_of = |l: usize| -> Option<usize> {
-        near_local
-            .get(l)
-            .filter(|&&g| g != u32::MAX)
-            .map(|&g| g as usize)
-    };
-    let local_strides = local.strides().to_vec();
-    let local_shape = local.shape().to_vec();
-    drop(local);
-    // A local flat index as the whole grid's.
-    let global = |l: usize| -> usize {
-        (0..n)
-            .map(|a| ((l / local_strides[a]) % local_shape[a] + lo[a]) * strides[a])
-            .sum()
-    };
-    let dilated = dist.map(|&d| d <= aoi);
-    // The tube's height is the weight of its nearest demonstrated cell: a demonstration
-    // weighted down by forgetting is a slower lane, in proportion. (In place: the distances
-    // are not needed past here.)
-    // Neighbouring cells mostly share their nearest demonstrated cell: its weight is kept
-    // for the next cell (one entry, no map).
-    let mut tube = dist;
-    let mut last = (usize::MAX, 0.0);
-    for (l, v) in tube.data_mut().iter_mut().enumerate() {
-        let weight = match nearest_of(l) {
-            Some(g) => {
-                if g != last.0 {
-                    last = (g, directions.weight(global(g)));
-                }
-                last.1
-            }
-            _ => 0.0,
-        };
-        *v = (1.0 - sat) * profile(*v, aoi) * weight;
-    }
-    if params.smoothing > 0.0 {
-        progress(Stage::Smooth);
-        gaussian(&mut tube, params.smoothing);
-    }
-
+    let (lo, hi) = (&tubes.lo[..n], &tubes.hi[..n]);
+    let directions = &tubes.directions;
     progress(Stage::Combine);
     // M = ic I + (ia - ic) T, ω = c u: one direction table entry `(T, u)` per demonstrated
     // cell that is some cell's nearest, each cell its three coefficients and an index.
@@ -301,7 +403,7 @@ pub(crate) fn learn(
             (0..shape[a])
                 .map(|i| {
                     if (lo[a]..hi[a]).contains(&i) {
-                        (i - lo[a]) * local_strides[a]
+                        (i - lo[a]) * tubes.local_strides[a]
                     } else {
                         usize::MAX
                     }
@@ -336,20 +438,20 @@ pub(crate) fn learn(
         let (along, across) = match in_box {
             None => (base, base),
             Some(l) => {
-                let along = (base + tube.data()[l]).min(1.0);
+                let along = (base + f64::from(tubes.tube[l])).min(1.0);
                 (along, base.max(params.across * along).min(along))
             }
         };
-        w.data_mut()[f] = along;
         let (ia, ic) = (1.0 / (along * along), 1.0 / (across * across));
-        let Some(g) = in_box.and_then(nearest_of) else {
+        let Some(g) = in_box.and_then(|l| tubes.nearest_of(l)) else {
             metric.set_directed(f, ic, 0.0, None, 0.0)?;
+            w.data_mut()[f] = speed_along(&metric, f);
             continue;
         };
         // The direction and drift strength of the nearest demonstrated cell, kept for the
         // next cell, which mostly shares it.
         if g != nearest.0 {
-            let near = global(g);
+            let near = tubes.global(space, g);
             directions.heading(near, &mut u[..n]);
             let dir = match table.get(&near) {
                 Some(&d) => d,
@@ -368,20 +470,10 @@ pub(crate) fn learn(
             nearest = (g, dir, DRIFT * agree * directions.weight(near));
         }
         metric.set_directed_drift(f, ic, ia - ic, nearest.1, nearest.2)?;
+        w.data_mut()[f] = speed_along(&metric, f);
     }
-    let mut corner = [0; MAX_DIM];
-    corner[..n].copy_from_slice(lo);
-    let influence = Influence {
-        lo: corner,
-        dilated,
-        map: tube,
-    };
-    Ok((
-        wp,
-        influence,
-        LearnedMap {
-            w,
-            metric: Some(metric),
-        },
-    ))
+    Ok(LearnedMap {
+        w,
+        metric: Some(metric),
+    })
 }

@@ -154,7 +154,31 @@ pub fn learn_map(
     params: &LearningParams,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<LearnedMap, PlanError> {
+    if params.method == Method::Flow {
+        check_demos(&env, demos)?;
+        return crate::flow::learn_map(env, demos, params, progress);
+    }
     steps(Cow::Owned(env), demos, params, progress).map(|(_, _, map)| map)
+}
+
+/// Refuses a demonstrated point that is not free (outside the enlarged obstacles), naming
+/// its CSV line.
+fn check_demos(env: &Environment, demos: &[Demonstration]) -> Result<(), PlanError> {
+    let space = env.space();
+    for demo in demos {
+        for (i, p) in demo.points().enumerate() {
+            if let Err(problem) = env.check_free(p) {
+                return Err(InputError {
+                    file: demo.file.clone(),
+                    line: demo.line(i),
+                    field: axes_field(space),
+                    problem: Box::new(problem),
+                }
+                .into());
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The six steps (or the `flow` learner): Wp, the area of influence on its box, and the map.
@@ -166,21 +190,10 @@ fn steps(
     progress: &mut dyn FnMut(Stage),
 ) -> Result<(Grid<bool>, Influence, LearnedMap), PlanError> {
     let space = env.space().clone();
-    for demo in demos {
-        for (i, p) in demo.points().enumerate() {
-            if let Err(problem) = env.check_free(p) {
-                return Err(InputError {
-                    file: demo.file.clone(),
-                    line: demo.line(i),
-                    field: axes_field(&space),
-                    problem: Box::new(problem),
-                }
-                .into());
-            }
-        }
-    }
+    check_demos(&env, demos)?;
     if params.method == Method::Flow {
-        return crate::flow::learn(env, demos, params, progress);
+        // (`learn_map` takes the learner's own path for an owned environment.)
+        return crate::flow::learn(&env, demos, params, progress);
     }
     let sat = params.sat;
 

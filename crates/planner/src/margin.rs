@@ -39,7 +39,7 @@ pub fn path_from(
     let free = space
         .cell_index(start)
         .map(|idx| flat(&space.strides(), &idx))
-        .is_some_and(|f| plan.w().data()[f] > 0.0);
+        .is_some_and(|f| plan.is_free(f));
     if free || start.len() != space.ndim() || !space.contains(start) {
         // Free, or a start descent reports better (wrong length, outside the space).
         return plan.path_from(start, &task.path).map(|p| (p, None));

@@ -1,6 +1,8 @@
 //! A plan: a velocity map W (plain, saturated or learned), the second wave D from the goal,
 //! and the paths down D. This is what the pendant previews and the replay step follows.
 
+use std::sync::OnceLock;
+
 use fmm::{Grid, Metric, Source};
 
 use crate::descent::Field;
@@ -16,11 +18,24 @@ use crate::task::{PathParams, Task};
 #[derive(Debug, Clone)]
 pub struct Plan {
     space: Space,
-    w: Grid<f64>,
-    metric: Option<Metric>,
+    map: Map,
     d: Grid<f64>,
     goal: Vec<f64>,
     orientation: Option<OrientationModel>,
+}
+
+/// What the second wave of a [`Plan`] ran on.
+#[derive(Debug, Clone)]
+enum Map {
+    /// A velocity map W (cells with `W == 0` are obstacles).
+    Speed(Grid<f64>),
+    /// The `flow` method's metric, and its W: given, or derived from the metric when first
+    /// asked for ([`crate::flow::speed_map`]), so that a plan for paths only never holds
+    /// it (8 bytes a cell, beside the second wave's times).
+    Metric {
+        metric: Metric,
+        w: OnceLock<Grid<f64>>,
+    },
 }
 
 impl Plan {
@@ -42,8 +57,7 @@ impl Plan {
         let d = second_wave_until(space, &w, goal, &start_cells(space, starts))?;
         Ok(Plan {
             space: space.clone(),
-            w,
-            metric: None,
+            map: Map::Speed(w),
             d,
             goal: goal.to_vec(),
             orientation: None,
@@ -75,6 +89,17 @@ impl Plan {
         goal: &[f64],
         starts: &[Vec<f64>],
     ) -> Result<Plan, PlanError> {
+        Plan::on_metric(space, OnceLock::from(w), metric, goal, starts)
+    }
+
+    /// [`Plan::with_metric_until`] with W given (`w` set) or to be derived from `metric`.
+    fn on_metric(
+        space: &Space,
+        w: OnceLock<Grid<f64>>,
+        metric: Metric,
+        goal: &[f64],
+        starts: &[Vec<f64>],
+    ) -> Result<Plan, PlanError> {
         let idx = space
             .cell_index(goal)
             .ok_or_else(|| PlanError::GoalOutside {
@@ -84,8 +109,7 @@ impl Plan {
         let d = fmm::solve_metric_until(&metric, &[Source::at(&idx)], &targets)?;
         Ok(Plan {
             space: space.clone(),
-            w,
-            metric: Some(metric),
+            map: Map::Metric { metric, w },
             d,
             goal: goal.to_vec(),
             orientation: None,
@@ -130,8 +154,11 @@ impl Plan {
     /// and the intermediate maps are freed before the second wave runs, so they are not
     /// held beside its times (for callers that draw no pictures of the learning steps:
     /// 10 bytes a cell and more in 3-D; a [`LearnedMap`] from [`learn_map_only`] never had
-    /// them). With `starts` (not empty), the descents from those only: the second wave stops
-    /// once they are settled, as in [`Plan::take_learned_until`].
+    /// them). With a metric (the `flow` method) W is freed too, and derived from the metric
+    /// again, the same bit for bit, only if [`Plan::w`] is asked for: a plan for paths
+    /// holds the metric and D, 24 bytes a cell. With `starts` (not empty), the descents
+    /// from those only: the second wave stops once they are settled, as in
+    /// [`Plan::take_learned_until`].
     pub fn from_learned(
         space: &Space,
         learned: impl Into<LearnedMap>,
@@ -141,7 +168,10 @@ impl Plan {
         // `into` moves W and the metric out and drops the steps' maps there, before the wave.
         let LearnedMap { w, metric } = learned.into();
         match metric {
-            Some(m) => Plan::with_metric_until(space, w, m, goal, starts),
+            Some(m) => {
+                drop(w);
+                Plan::on_metric(space, OnceLock::new(), m, goal, starts)
+            }
             None => Plan::new_until(space, w, goal, starts),
         }
     }
@@ -171,13 +201,28 @@ impl Plan {
         &self.space
     }
     /// The velocity map the second wave ran on (with a metric: the speed along its fastest
-    /// direction).
+    /// direction; derived from the metric, 8 bytes a cell, the first time it is asked for
+    /// when [`Plan::from_learned`] dropped it).
     pub fn w(&self) -> &Grid<f64> {
-        &self.w
+        match &self.map {
+            Map::Speed(w) => w,
+            Map::Metric { metric, w } => w.get_or_init(|| crate::flow::speed_map(metric)),
+        }
     }
     /// The anisotropic metric the second wave ran on, if any.
     pub fn metric(&self) -> Option<&Metric> {
-        self.metric.as_ref()
+        match &self.map {
+            Map::Speed(_) => None,
+            Map::Metric { metric, .. } => Some(metric),
+        }
+    }
+    /// True if the cell of flat index `flat` is free (W above 0; with a metric, not
+    /// impassable in it: the same cells), false on an obstacle or past the end.
+    pub fn is_free(&self, flat: usize) -> bool {
+        match &self.map {
+            Map::Speed(w) => w.data().get(flat).is_some_and(|&v| v > 0.0),
+            Map::Metric { metric, .. } => !metric.is_blocked(flat),
+        }
     }
     /// Arrival time of the second wave (the Lyapunov function of the paths); infinite where
     /// the goal cannot be reached.
@@ -191,10 +236,9 @@ impl Plan {
     /// D and W as one field for gradient descent, for callers that descend from many starts
     /// or sample D between cells.
     pub fn field(&self) -> Field<'_> {
-        let f = Field::new(&self.space, &self.d, &self.w);
-        match &self.metric {
-            Some(m) => f.with_metric(m),
-            None => f,
+        match &self.map {
+            Map::Speed(w) => Field::new(&self.space, &self.d, w),
+            Map::Metric { metric, .. } => Field::on_metric(&self.space, &self.d, metric),
         }
     }
 
@@ -330,34 +374,56 @@ fn start_cells(space: &Space, starts: &[Vec<f64>]) -> Vec<usize> {
 mod tests {
     use super::*;
 
+    /// With the paper's learner (W) and the `flow` one (a metric, whose W the consumed
+    /// plan drops and derives again).
     #[test]
     fn from_learned_plans_what_take_learned_plans() {
-        let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../config/tasks/fig7-aoi10.toml");
-        let task = Task::load(&file).unwrap();
-        let env = Environment::from_task(&task).unwrap();
-        let goal = task_goal(&task, &env).unwrap();
-        // One thread: on two, the block solver may round a few cells an ulp apart from one
-        // run to the next (`fmm::Solver::Blocks`), and this compares two runs exactly.
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
-        let (taken, consumed) = pool.install(|| {
-            let mut kept = learn_only(&task, &env, &mut |_| {}).unwrap();
-            let taken = Plan::take_learned(&task.space, &mut kept, &goal).unwrap();
-            let learned = learn_only(&task, &env, &mut |_| {}).unwrap();
-            let consumed = Plan::from_learned(&task.space, learned, &goal, &[]).unwrap();
-            (taken, consumed)
-        });
-        assert_eq!(consumed.w(), taken.w());
-        assert_eq!(consumed.d(), taken.d());
-        assert!(
-            consumed
-                .d()
-                .data()
-                .iter()
-                .any(|d| d.is_finite() && *d > 0.0)
-        );
+        for name in ["fig7-aoi10.toml", "box3d.toml"] {
+            let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../config/tasks")
+                .join(name);
+            let task = Task::load(&file).unwrap();
+            let env = Environment::from_task(&task).unwrap();
+            let goal = task_goal(&task, &env).unwrap();
+            // One thread: on two, the block solver may round a few cells an ulp apart from
+            // one run to the next (`fmm::Solver::Blocks`), and this compares two runs
+            // exactly.
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .unwrap();
+            let (kept, taken, consumed) = pool.install(|| {
+                let mut kept = learn_only(&task, &env, &mut |_| {}).unwrap();
+                let taken = Plan::take_learned(&task.space, &mut kept, &goal).unwrap();
+                let learned = learn_only(&task, &env, &mut |_| {}).unwrap();
+                let consumed = Plan::from_learned(&task.space, learned, &goal, &[]).unwrap();
+                (kept, taken, consumed)
+            });
+            assert_eq!(consumed.metric().is_some(), name == "box3d.toml", "{name}");
+            assert_eq!(consumed.d(), taken.d(), "{name}");
+            assert_eq!(consumed.w(), &kept.w, "{name}");
+            assert_eq!(consumed.w(), taken.w(), "{name}");
+            assert!(
+                consumed
+                    .d()
+                    .data()
+                    .iter()
+                    .any(|d| d.is_finite() && *d > 0.0),
+                "{name}"
+            );
+            // The same free cells and the same descent, from every demonstration's start.
+            for f in 0..consumed.d().len() {
+                assert_eq!(consumed.is_free(f), taken.w().data()[f] > 0.0, "{name} {f}");
+            }
+            for demo in &task.demonstrations {
+                let start = demo.first();
+                let a = consumed.path_from(start, &task.path).unwrap();
+                let b = taken.path_from(start, &task.path).unwrap();
+                assert_eq!(
+                    a.points().collect::<Vec<_>>(),
+                    b.points().collect::<Vec<_>>()
+                );
+            }
+        }
     }
 }
