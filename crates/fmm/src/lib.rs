@@ -40,7 +40,7 @@ mod untidy;
 
 pub use error::{GridError, SolveError};
 pub use grid::{Grid, MAX_DIM};
-pub use metric::{Metric, solve_metric, solve_metric_until};
+pub use metric::{Metric, Row, solve_metric, solve_metric_until};
 
 use stencil::{BLOCKED, FAR, Field, SOURCE, Speed, Stencil, Uniform};
 

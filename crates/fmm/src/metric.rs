@@ -194,42 +194,18 @@ impl Metric {
         dir: Option<u32>,
         gamma: f64,
     ) -> Result<(), SolveError> {
-        let n = self.ndim();
         let bad = || SolveError::BadMetric {
             cell: self.layout.index_of(flat),
         };
-        let dir = match dir {
-            Some(d) if (d as usize) < self.directions() => d,
-            Some(_) => return Err(bad()),
-            None => NO_DIR,
-        };
-        if flat >= self.len() || ![alpha, beta, gamma].iter().all(|v| v.is_finite()) {
+        if flat >= self.len() {
             return Err(bad());
         }
-        let old = self.cells[flat];
-        self.cells[flat] = Coeffs {
-            alpha: alpha as f32,
-            beta: if dir == NO_DIR { 0.0 } else { beta as f32 },
-            gamma: if dir == NO_DIR { 0.0 } else { gamma as f32 },
-            dir,
-        };
-        let c = self.cells[flat];
-        let ok = if c.beta == 0.0 {
-            // M = α I: positive definite for α > 0, and |ω|²_M⁻¹ = |ω|² / α.
-            let drift: f64 = self
-                .drift_of(flat)
-                .map_or(0.0, |w| w[..n].iter().map(|v| v * v).sum());
-            c.alpha > 0.0 && c.alpha.is_finite() && drift / f64::from(c.alpha) < 1.0
-        } else {
-            cholesky(n, &self.tensor(flat)).is_some() && self.drift_bounded(flat)
-        };
-        if !ok {
-            self.cells[flat] = old;
-            return Err(bad());
-        }
-        if gamma != 0.0 && dir != NO_DIR {
-            self.has_drift = true;
-        }
+        let (c, drift) = self
+            .table()
+            .directed(alpha, beta, dir, gamma)
+            .ok_or_else(bad)?;
+        self.cells[flat] = c;
+        self.has_drift |= drift;
         Ok(())
     }
 
@@ -247,68 +223,66 @@ impl Metric {
         dir: u32,
         kappa: f64,
     ) -> Result<(), SolveError> {
-        let n = self.ndim();
         let bad = || SolveError::BadMetric {
             cell: self.layout.index_of(flat),
         };
-        if flat >= self.len()
-            || dir as usize >= self.directions()
-            || ![alpha, beta].iter().all(|v| v.is_finite())
-            || !(0.0..1.0).contains(&kappa)
-        {
+        if flat >= self.len() {
             return Err(bad());
         }
-        let old = self.cells[flat];
-        self.cells[flat] = Coeffs {
-            alpha: alpha as f32,
-            beta: beta as f32,
-            gamma: 0.0,
-            dir,
+        let (c, drift) = self
+            .table()
+            .directed_drift(alpha, beta, dir, kappa)
+            .ok_or_else(bad)?;
+        self.cells[flat] = c;
+        self.has_drift |= drift;
+        Ok(())
+    }
+
+    /// Runs `f` on each row of the metric (the cells that share their index along the first
+    /// axis, in memory order), the rows shared out over rayon's pool, to set many cells on
+    /// every core: a [`Row`] has [`Metric::set_directed`], [`Metric::set_directed_drift`]
+    /// and [`Metric::block`] for its cells, with the same checks and the same result as one
+    /// cell at a time. Returns the first error in row order (rows may then be left half
+    /// set).
+    pub fn par_rows<F>(&mut self, f: F) -> Result<(), SolveError>
+    where
+        F: Fn(&mut Row<'_>) -> Result<(), SolveError> + Sync,
+    {
+        let table = Table {
+            n: self.layout.ndim(),
+            k: self.k,
+            dirs: &self.dirs,
         };
-        let at = dir as usize * (self.k + n) + self.k;
-        let mut u = [0.0; MAX_DIM];
-        u[..n].copy_from_slice(&self.dirs[at..at + n]);
-        let mut raised = [0.0; MAX_DIM];
-        let a = f64::from(self.cells[flat].alpha);
-        if self.cells[flat].beta == 0.0 && a > 0.0 && a.is_finite() {
-            // M = α I: its factor is sqrt(α) I, so this is `solve_factored`'s arithmetic.
-            let root = a.sqrt();
-            for (r, v) in raised.iter_mut().zip(&u).take(n) {
-                *r = v / root / root;
-            }
-        } else {
-            let Some(l) = cholesky(n, &self.tensor(flat)) else {
-                self.cells[flat] = old;
-                return Err(bad());
-            };
-            solve_factored(n, &l, &u[..n], &mut raised[..n]);
-        }
-        let dual = (0..n).map(|a| u[a] * raised[a]).sum::<f64>().sqrt();
-        if dual > 0.0 && kappa > 0.0 {
-            let gamma = (kappa / dual) as f32;
-            // γ rounded to f32 may overshoot `kappa` by a relative 6e-8: still below 1.
-            if !gamma.is_finite() || f64::from(gamma) * dual >= 1.0 {
-                self.cells[flat] = old;
-                return Err(bad());
-            }
-            self.cells[flat].gamma = gamma;
-            self.has_drift = true;
+        let layout = &self.layout;
+        let row = layout.strides().first().copied().unwrap_or(1).max(1);
+        let done: Vec<Result<bool, SolveError>> = self
+            .cells
+            .par_chunks_mut(row)
+            .enumerate()
+            .map(|(r, cells)| {
+                let mut row = Row {
+                    first: r * row,
+                    cells,
+                    table,
+                    layout,
+                    drift: false,
+                };
+                f(&mut row).map(|()| row.drift)
+            })
+            .collect();
+        for r in done {
+            self.has_drift |= r?;
         }
         Ok(())
     }
 
-    /// True unless cell `flat` has a drift with `|ω|_M⁻¹ >= 1` (or not a number).
-    fn drift_bounded(&self, flat: usize) -> bool {
-        let n = self.ndim();
-        let Some(omega) = self.drift_of(flat) else {
-            return true;
-        };
-        let mut raised = [0.0; MAX_DIM];
-        if !self.raise(flat, &omega[..n], &mut raised[..n]) {
-            return false;
+    /// The direction table, as the cells' coefficients are read with it.
+    fn table(&self) -> Table<'_> {
+        Table {
+            n: self.layout.ndim(),
+            k: self.k,
+            dirs: &self.dirs,
         }
-        let dual: f64 = (0..n).map(|a| omega[a] * raised[a]).sum();
-        !dual.is_nan() && dual < 1.0
     }
 
     /// Sets the packed upper triangle of cell `flat` (`n (n + 1) / 2` entries), keeping its
@@ -397,17 +371,7 @@ impl Metric {
 
     /// The drift of cell `flat` if it has a nonzero `γ`.
     fn drift_of(&self, flat: usize) -> Option<[f64; MAX_DIM]> {
-        let n = self.ndim();
-        let c = self.cells.get(flat)?;
-        if c.gamma == 0.0 || c.dir >= BLOCKED {
-            return None;
-        }
-        let at = c.dir as usize * (self.k + n) + self.k;
-        let mut out = [0.0; MAX_DIM];
-        for (o, u) in out.iter_mut().zip(&self.dirs[at..at + n]) {
-            *o = f64::from(c.gamma) * u;
-        }
-        Some(out)
+        self.table().drift(self.cells.get(flat)?)
     }
 
     /// Makes cell `flat` impassable.
@@ -437,23 +401,16 @@ impl Metric {
     /// on a blocked cell or past the end).
     pub fn tensor(&self, flat: usize) -> [f64; MAX_PACKED] {
         let n = self.ndim();
-        let mut m = [0.0; MAX_PACKED];
-        let Some(c) = self.cells.get(flat).filter(|c| c.dir != BLOCKED) else {
-            for a in 0..n {
-                m[packed(n, a, a)] = 1.0;
-            }
-            return m;
-        };
-        if c.dir != NO_DIR && c.beta != 0.0 {
-            let at = c.dir as usize * (self.k + n);
-            for (o, t) in m.iter_mut().zip(&self.dirs[at..at + self.k]) {
-                *o = f64::from(c.beta) * t;
+        match self.cells.get(flat).filter(|c| c.dir != BLOCKED) {
+            Some(c) => self.table().tensor(c),
+            None => {
+                let mut m = [0.0; MAX_PACKED];
+                for a in 0..n {
+                    m[packed(n, a, a)] = 1.0;
+                }
+                m
             }
         }
-        for a in 0..n {
-            m[packed(n, a, a)] += f64::from(c.alpha);
-        }
-        m
     }
 
     /// `vᵀ M v` at cell `flat`: the squared cost of the step `v` (length units).
@@ -474,6 +431,229 @@ impl Metric {
         };
         solve_factored(n, &l, g, out);
         true
+    }
+}
+
+/// The direction table, with the sizes a cell's coefficients are read with: what a cell's
+/// matrix and drift need besides its own [`Coeffs`].
+#[derive(Debug, Clone, Copy)]
+struct Table<'a> {
+    n: usize,
+    k: usize,
+    dirs: &'a [f64],
+}
+
+impl Table<'_> {
+    fn directions(&self) -> usize {
+        self.dirs.len() / (self.k + self.n)
+    }
+
+    /// The packed `M` of a passable cell.
+    fn tensor(&self, c: &Coeffs) -> [f64; MAX_PACKED] {
+        let (n, k) = (self.n, self.k);
+        let mut m = [0.0; MAX_PACKED];
+        if c.dir != NO_DIR && c.beta != 0.0 {
+            let at = c.dir as usize * (k + n);
+            for (o, t) in m.iter_mut().zip(&self.dirs[at..at + k]) {
+                *o = f64::from(c.beta) * t;
+            }
+        }
+        for a in 0..n {
+            m[packed(n, a, a)] += f64::from(c.alpha);
+        }
+        m
+    }
+
+    /// The drift `ω = γ u` of a cell with a nonzero `γ`.
+    fn drift(&self, c: &Coeffs) -> Option<[f64; MAX_DIM]> {
+        let (n, k) = (self.n, self.k);
+        if c.gamma == 0.0 || c.dir >= BLOCKED {
+            return None;
+        }
+        let at = c.dir as usize * (k + n) + k;
+        let mut out = [0.0; MAX_DIM];
+        for (o, u) in out.iter_mut().zip(&self.dirs[at..at + n]) {
+            *o = f64::from(c.gamma) * u;
+        }
+        Some(out)
+    }
+
+    /// True unless the cell has a drift with `|ω|_M⁻¹ >= 1` (or not a number); false for a
+    /// drift on a matrix that is not positive definite.
+    fn drift_bounded(&self, c: &Coeffs) -> bool {
+        let n = self.n;
+        let Some(omega) = self.drift(c) else {
+            return true;
+        };
+        let Some(l) = cholesky(n, &self.tensor(c)) else {
+            return false;
+        };
+        let mut raised = [0.0; MAX_DIM];
+        solve_factored(n, &l, &omega[..n], &mut raised[..n]);
+        let dual: f64 = (0..n).map(|a| omega[a] * raised[a]).sum();
+        !dual.is_nan() && dual < 1.0
+    }
+
+    /// [`Metric::set_directed`]'s cell, if it passes its checks, and whether it sets the
+    /// metric's drift flag.
+    fn directed(
+        &self,
+        alpha: f64,
+        beta: f64,
+        dir: Option<u32>,
+        gamma: f64,
+    ) -> Option<(Coeffs, bool)> {
+        let n = self.n;
+        let dir = match dir {
+            Some(d) if (d as usize) < self.directions() => d,
+            Some(_) => return None,
+            None => NO_DIR,
+        };
+        if ![alpha, beta, gamma].iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let c = Coeffs {
+            alpha: alpha as f32,
+            beta: if dir == NO_DIR { 0.0 } else { beta as f32 },
+            gamma: if dir == NO_DIR { 0.0 } else { gamma as f32 },
+            dir,
+        };
+        let ok = if c.beta == 0.0 {
+            // M = α I: positive definite for α > 0, and |ω|²_M⁻¹ = |ω|² / α.
+            let drift: f64 = self
+                .drift(&c)
+                .map_or(0.0, |w| w[..n].iter().map(|v| v * v).sum());
+            c.alpha > 0.0 && c.alpha.is_finite() && drift / f64::from(c.alpha) < 1.0
+        } else {
+            cholesky(n, &self.tensor(&c)).is_some() && self.drift_bounded(&c)
+        };
+        ok.then_some((c, gamma != 0.0 && dir != NO_DIR))
+    }
+
+    /// [`Metric::set_directed_drift`]'s cell, if it passes its checks, and whether it sets
+    /// the metric's drift flag.
+    fn directed_drift(
+        &self,
+        alpha: f64,
+        beta: f64,
+        dir: u32,
+        kappa: f64,
+    ) -> Option<(Coeffs, bool)> {
+        let (n, k) = (self.n, self.k);
+        if dir as usize >= self.directions()
+            || ![alpha, beta].iter().all(|v| v.is_finite())
+            || !(0.0..1.0).contains(&kappa)
+        {
+            return None;
+        }
+        let mut c = Coeffs {
+            alpha: alpha as f32,
+            beta: beta as f32,
+            gamma: 0.0,
+            dir,
+        };
+        let at = dir as usize * (k + n) + k;
+        let mut u = [0.0; MAX_DIM];
+        u[..n].copy_from_slice(&self.dirs[at..at + n]);
+        let mut raised = [0.0; MAX_DIM];
+        let a = f64::from(c.alpha);
+        if c.beta == 0.0 && a > 0.0 && a.is_finite() {
+            // M = α I: its factor is sqrt(α) I, so this is `solve_factored`'s arithmetic.
+            let root = a.sqrt();
+            for (r, v) in raised.iter_mut().zip(&u).take(n) {
+                *r = v / root / root;
+            }
+        } else {
+            let l = cholesky(n, &self.tensor(&c))?;
+            solve_factored(n, &l, &u[..n], &mut raised[..n]);
+        }
+        let dual = (0..n).map(|a| u[a] * raised[a]).sum::<f64>().sqrt();
+        if dual > 0.0 && kappa > 0.0 {
+            let gamma = (kappa / dual) as f32;
+            // γ rounded to f32 may overshoot `kappa` by a relative 6e-8: still below 1.
+            if !gamma.is_finite() || f64::from(gamma) * dual >= 1.0 {
+                return None;
+            }
+            c.gamma = gamma;
+            return Some((c, true));
+        }
+        Some((c, false))
+    }
+}
+
+/// The cells of one row of a [`Metric`] (those sharing their index along the first axis),
+/// set on one thread while [`Metric::par_rows`] sets the other rows on others.
+#[derive(Debug)]
+pub struct Row<'a> {
+    first: usize,
+    cells: &'a mut [Coeffs],
+    table: Table<'a>,
+    layout: &'a Grid<()>,
+    drift: bool,
+}
+
+impl Row<'_> {
+    /// Flat index of the row's first cell: its cell `i` is the metric's `first() + i`.
+    pub fn first(&self) -> usize {
+        self.first
+    }
+
+    /// Cells in the row.
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    /// True if the row has no cells.
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+
+    /// [`Metric::block`] on the row's cell `i`.
+    pub fn block(&mut self, i: usize) {
+        if let Some(c) = self.cells.get_mut(i) {
+            c.dir = BLOCKED;
+            c.gamma = 0.0;
+        }
+    }
+
+    /// [`Metric::set_directed`] on the row's cell `i` (an error names the metric's cell).
+    pub fn set_directed(
+        &mut self,
+        i: usize,
+        alpha: f64,
+        beta: f64,
+        dir: Option<u32>,
+        gamma: f64,
+    ) -> Result<(), SolveError> {
+        let cell = self.table.directed(alpha, beta, dir, gamma);
+        self.put(i, cell)
+    }
+
+    /// [`Metric::set_directed_drift`] on the row's cell `i` (an error names the metric's
+    /// cell).
+    pub fn set_directed_drift(
+        &mut self,
+        i: usize,
+        alpha: f64,
+        beta: f64,
+        dir: u32,
+        kappa: f64,
+    ) -> Result<(), SolveError> {
+        let cell = self.table.directed_drift(alpha, beta, dir, kappa);
+        self.put(i, cell)
+    }
+
+    fn put(&mut self, i: usize, cell: Option<(Coeffs, bool)>) -> Result<(), SolveError> {
+        match (self.cells.get_mut(i), cell) {
+            (Some(slot), Some((c, drift))) => {
+                *slot = c;
+                self.drift |= drift;
+                Ok(())
+            }
+            _ => Err(SolveError::BadMetric {
+                cell: self.layout.index_of(self.first + i),
+            }),
+        }
     }
 }
 
@@ -1401,6 +1581,142 @@ mod tests {
             count += 1.0;
         }
         (worst, sum / count)
+    }
+
+    /// What `rows_set_what_cells_set` sets cell `f` of a metric with two directions to:
+    /// blocked, isotropic, directed with a drift given as `γ` or as a strength, or refused
+    /// (`bad` cells, `α < 0`).
+    fn cell_case(f: usize, bad: &[usize]) -> (u8, f64, f64, f64) {
+        let h = (f as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40;
+        let along = 0.2 + 0.8 * (h % 97) as f64 / 97.0;
+        let (ia, ic) = (1.0 / (along * along), 9.0 / (along * along));
+        let alpha = if bad.contains(&f) { -1.0 } else { ic };
+        (
+            (h % 4) as u8,
+            alpha,
+            ia - ic,
+            0.3 + 0.6 * (h % 7) as f64 / 7.0,
+        )
+    }
+
+    fn two_directions(shape: &[usize]) -> Metric {
+        let n = shape.len();
+        let mut m = Metric::identity(shape, &[0.1]).unwrap();
+        for j in 0..2 {
+            // Unit: `T = u uᵀ` has trace 1, and `uᵀ M⁻¹ u = 1 / (α + β)`.
+            let mut u = [0.0; MAX_DIM];
+            u[j] = 0.6;
+            u[(j + 1) % n] = 0.8;
+            let mut t = vec![0.0; packed_len(n)];
+            for a in 0..n {
+                for b in a..n {
+                    t[packed(n, a, b)] = u[a] * u[b];
+                }
+            }
+            m.add_direction(&t, &u[..n]).unwrap();
+        }
+        m
+    }
+
+    #[test]
+    fn rows_set_what_cells_set() {
+        for shape in [&[7usize, 9][..], &[5, 4, 6]] {
+            let mut one = two_directions(shape);
+            for f in 0..one.len() {
+                let (case, alpha, beta, kappa) = cell_case(f, &[]);
+                match case {
+                    0 => one.block(f),
+                    1 => one.set_directed(f, alpha, 0.0, None, 0.0).unwrap(),
+                    2 => one
+                        .set_directed(f, alpha, beta, Some(1), 0.5 * kappa * (alpha + beta).sqrt())
+                        .unwrap(),
+                    _ => one
+                        .set_directed_drift(f, alpha, beta, (f % 2) as u32, kappa)
+                        .unwrap(),
+                }
+            }
+            assert!(one.drift(0).is_some(), "{shape:?}");
+            for threads in [1, 2, 3] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let mut rows = two_directions(shape);
+                pool.install(|| {
+                    rows.par_rows(|row| {
+                        for i in 0..row.len() {
+                            let f = row.first() + i;
+                            let (case, alpha, beta, kappa) = cell_case(f, &[]);
+                            match case {
+                                0 => row.block(i),
+                                1 => row.set_directed(i, alpha, 0.0, None, 0.0)?,
+                                2 => row.set_directed(
+                                    i,
+                                    alpha,
+                                    beta,
+                                    Some(1),
+                                    0.5 * kappa * (alpha + beta).sqrt(),
+                                )?,
+                                _ => {
+                                    row.set_directed_drift(i, alpha, beta, (f % 2) as u32, kappa)?
+                                }
+                            }
+                        }
+                        Ok(())
+                    })
+                })
+                .unwrap();
+                assert_eq!(rows, one, "{shape:?} on {threads} threads");
+            }
+        }
+    }
+
+    #[test]
+    fn a_refused_cell_in_a_row_is_named_first_in_row_order() {
+        let shape = [6, 5, 4];
+        let m = two_directions(&shape);
+        // Two refused cells, in rows 2 and 4; a thread may reach row 4 first.
+        let bad = [2 * 20 + 7, 4 * 20 + 3];
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut rows = m.clone();
+            let err = pool
+                .install(|| {
+                    rows.par_rows(|row| {
+                        for i in 0..row.len() {
+                            let (_, alpha, beta, kappa) = cell_case(row.first() + i, &bad);
+                            row.set_directed_drift(i, alpha, beta, 0, kappa)?;
+                        }
+                        Ok(())
+                    })
+                })
+                .unwrap_err();
+            assert_eq!(
+                err,
+                SolveError::BadMetric {
+                    cell: vec![2, 1, 3]
+                },
+                "{threads} threads"
+            );
+            // A direction past the table and a cell past the row are refused too.
+            let e = rows.par_rows(|row| row.set_directed(0, 1.0, 0.0, Some(2), 0.0));
+            assert_eq!(
+                e,
+                Err(SolveError::BadMetric {
+                    cell: vec![0, 0, 0]
+                })
+            );
+            let e = rows.par_rows(|row| row.set_directed(20, 1.0, 0.0, None, 0.0));
+            assert_eq!(
+                e,
+                Err(SolveError::BadMetric {
+                    cell: vec![1, 0, 0]
+                })
+            );
+        }
     }
 
     #[test]

@@ -35,6 +35,7 @@ use std::collections::HashMap;
 
 use fmm::metric::{packed, packed_len};
 use fmm::{Grid, Metric};
+use rayon::prelude::*;
 
 use crate::demo::Demonstration;
 use crate::error::PlanError;
@@ -203,6 +204,9 @@ pub(crate) fn speed_map(metric: &Metric) -> Grid<f64> {
     w
 }
 
+/// Cells of the box a thread takes at a time for the tube's values.
+const RUN: usize = 1 << 14;
+
 /// Steps 1-3 of the `flow` learner: the demonstrated cells and their directions, the box
 /// the tubes can reach, and on it each cell's nearest demonstrated cell and tube value.
 struct Tubes {
@@ -260,7 +264,7 @@ impl Tubes {
         // Iterated by reference: collecting from `into_iter` would reuse (and keep) the
         // larger allocation.
         let near: Vec<u32> = near_wide
-            .iter()
+            .par_iter()
             .map(|&g| u32::try_from(g).unwrap_or(u32::MAX))
             .collect();
         drop(near_wide);
@@ -279,28 +283,33 @@ impl Tubes {
         };
         // The tube's height is the weight of its nearest demonstrated cell: a
         // demonstration weighted down by forgetting is a slower lane, in proportion. (In
-        // place: the distances are not needed past here.) Neighbouring cells mostly share
-        // their nearest demonstrated cell: its weight is kept for the next cell (one entry,
-        // no map).
+        // place: the distances are not needed past here.) Runs of cells on rayon's pool;
+        // neighbouring cells mostly share their nearest demonstrated cell: its weight is
+        // kept for the next cell of the run (one entry, no map).
         let mut tube = dist;
-        let mut last = (usize::MAX, 0.0);
-        for (l, v) in tube.data_mut().iter_mut().enumerate() {
-            let weight = match tubes.nearest_of(l) {
-                Some(g) => {
-                    if g != last.0 {
-                        last = (g, tubes.directions.weight(tubes.global(space, g)));
-                    }
-                    last.1
+        tube.data_mut()
+            .par_chunks_mut(RUN)
+            .enumerate()
+            .for_each(|(r, run)| {
+                let mut last = (usize::MAX, 0.0);
+                for (j, v) in run.iter_mut().enumerate() {
+                    let weight = match tubes.nearest_of(r * RUN + j) {
+                        Some(g) => {
+                            if g != last.0 {
+                                last = (g, tubes.directions.weight(tubes.global(space, g)));
+                            }
+                            last.1
+                        }
+                        _ => 0.0,
+                    };
+                    *v = (1.0 - sat) * profile(*v, aoi) * weight;
                 }
-                _ => 0.0,
-            };
-            *v = (1.0 - sat) * profile(*v, aoi) * weight;
-        }
+            });
         if params.smoothing > 0.0 {
             progress(Stage::Smooth);
             gaussian(&mut tube, params.smoothing);
         }
-        tubes.tube = tube.data().iter().map(|&v| v as f32).collect();
+        tubes.tube = tube.data().par_iter().map(|&v| v as f32).collect();
         Ok((tubes, wp, dilated))
     }
 
@@ -363,7 +372,8 @@ pub(crate) fn learn_map(
 }
 
 /// Step 4 of the `flow` learner: the metric (and W) of every cell from the first wave's W
-/// and the tubes.
+/// and the tubes, the rows of cells on rayon's pool ([`Metric::par_rows`]): the same
+/// metric on any number of threads, bit for bit.
 fn combine(
     env: Cow<'_, Environment>,
     tubes: &Tubes,
@@ -378,16 +388,27 @@ fn combine(
     let directions = &tubes.directions;
     progress(Stage::Combine);
     // M = ic I + (ia - ic) T, ω = c u: one direction table entry `(T, u)` per demonstrated
-    // cell that is some cell's nearest, each cell its three coefficients and an index.
+    // cell, in the order of their flat indices, each with its drift strength; each cell its
+    // three coefficients and an index.
     let mut metric = Metric::identity(shape, space.cell())?;
-    let k = packed_len(n);
-    let mut t = vec![0.0; k];
+    let mut demonstrated: Vec<usize> = directions.cells.keys().copied().collect();
+    demonstrated.sort_unstable();
+    let mut table: HashMap<usize, (u32, f64)> = HashMap::with_capacity(demonstrated.len());
+    let mut t = vec![0.0; packed_len(n)];
     let mut u = [0.0; MAX_DIM];
-    let mut table: HashMap<usize, u32> = HashMap::new();
-    // The last cell's nearest demonstrated cell (local index), its direction and drift.
-    let mut nearest = (usize::MAX, 0u32, 0.0);
-    // W, read a cell before it is written (0 on blocked cells): the first wave's own when
-    // `env` is owned.
+    for near in demonstrated {
+        directions.heading(near, &mut u[..n]);
+        directions.tensor(near, &mut t);
+        let dir = metric.add_direction(&t, &u[..n])?;
+        // The wave runs from the goal, against the demonstrations: its step `-u` must be
+        // the cheap one, so `ω` points along the heading `u`, of dual norm `DRIFT` times the
+        // heading's length. Forgetting weighs the drift down with the tube: an old
+        // demonstration's pull must not outlast its lane.
+        let agree = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
+        table.insert(near, (dir, DRIFT * agree * directions.weight(near)));
+    }
+    // The first wave's W, read by the rows, then overwritten with the learned one (its own
+    // buffer when `env` is owned).
     let (blocked, mut w) = match env {
         Cow::Borrowed(env) => (Cow::Borrowed(env.blocked()), env.w().clone()),
         Cow::Owned(env) => {
@@ -411,67 +432,68 @@ fn combine(
                 .collect()
         })
         .collect();
-    let mut idx = [0usize; MAX_DIM];
-    for f in 0..w.len() {
-        let floor_f = w.data()[f];
-        w.data_mut()[f] = 0.0;
-        let in_box = idx[..n]
-            .iter()
-            .zip(&offsets)
-            .try_fold(0, |l, (&i, off)| (off[i] != usize::MAX).then(|| l + off[i]));
-        for a in (0..n).rev() {
-            idx[a] += 1;
-            if idx[a] < shape[a] {
-                break;
+    let row_cells = space.strides()[0];
+    let (floor, blocked) = (w.data(), blocked.data());
+    metric.par_rows(|row| {
+        let mut idx = [0usize; MAX_DIM];
+        idx[0] = row.first() / row_cells;
+        // The last cell's nearest demonstrated cell (local index), its direction and drift:
+        // neighbouring cells mostly share it.
+        let mut nearest = (usize::MAX, 0u32, 0.0);
+        for i in 0..row.len() {
+            if i > 0 {
+                for a in (1..n).rev() {
+                    idx[a] += 1;
+                    if idx[a] < shape[a] {
+                        break;
+                    }
+                    idx[a] = 0;
+                }
             }
-            idx[a] = 0;
-        }
-        if blocked.data()[f] {
-            metric.block(f);
-            continue;
-        }
-        let base = floor_f.min(sat);
-        if base.is_nan() || base <= 0.0 {
-            metric.block(f);
-            continue;
-        }
-        let (along, across) = match in_box {
-            None => (base, base),
-            Some(l) => {
-                let along = (base + f64::from(tubes.tube[l])).min(1.0);
-                (along, base.max(params.across * along).min(along))
+            let f = row.first() + i;
+            if blocked[f] {
+                row.block(i);
+                continue;
             }
-        };
-        let (ia, ic) = (1.0 / (along * along), 1.0 / (across * across));
-        let Some(g) = in_box.and_then(|l| tubes.nearest_of(l)) else {
-            metric.set_directed(f, ic, 0.0, None, 0.0)?;
-            w.data_mut()[f] = speed_along(&metric, f);
-            continue;
-        };
-        // The direction and drift strength of the nearest demonstrated cell, kept for the
-        // next cell, which mostly shares it.
-        if g != nearest.0 {
-            let near = tubes.global(space, g);
-            directions.heading(near, &mut u[..n]);
-            let dir = match table.get(&near) {
-                Some(&d) => d,
-                None => {
-                    directions.tensor(near, &mut t);
-                    let d = metric.add_direction(&t, &u[..n])?;
-                    table.insert(near, d);
-                    d
+            let base = floor[f].min(sat);
+            if base.is_nan() || base <= 0.0 {
+                row.block(i);
+                continue;
+            }
+            let in_box = idx[..n]
+                .iter()
+                .zip(&offsets)
+                .try_fold(0, |l, (&i, off)| (off[i] != usize::MAX).then(|| l + off[i]));
+            let (along, across) = match in_box {
+                None => (base, base),
+                Some(l) => {
+                    let along = (base + f64::from(tubes.tube[l])).min(1.0);
+                    (along, base.max(params.across * along).min(along))
                 }
             };
-            // The wave runs from the goal, against the demonstrations: its step `-u` must
-            // be the cheap one, so `ω` points along the heading `u`, of dual norm `DRIFT`
-            // times the heading's length. Forgetting weighs the drift down with the tube:
-            // an old demonstration's pull must not outlast its lane.
-            let agree = u[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
-            nearest = (g, dir, DRIFT * agree * directions.weight(near));
+            let (ia, ic) = (1.0 / (along * along), 1.0 / (across * across));
+            let Some(g) = in_box.and_then(|l| tubes.nearest_of(l)) else {
+                row.set_directed(i, ic, 0.0, None, 0.0)?;
+                continue;
+            };
+            if g != nearest.0 {
+                // Every nearest cell is a demonstrated one, in the table.
+                let Some(&(dir, kappa)) = table.get(&tubes.global(space, g)) else {
+                    return Err(fmm::SolveError::BadMetric {
+                        cell: idx[..n].to_vec(),
+                    });
+                };
+                nearest = (g, dir, kappa);
+            }
+            row.set_directed_drift(i, ic, ia - ic, nearest.1, nearest.2)?;
         }
-        metric.set_directed_drift(f, ic, ia - ic, nearest.1, nearest.2)?;
-        w.data_mut()[f] = speed_along(&metric, f);
-    }
+        Ok(())
+    })?;
+    // W, the speed along the demonstrated direction, from the metric's own coefficients.
+    w.data_mut()
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(f, v)| *v = speed_along(&metric, f));
     Ok(LearnedMap {
         w,
         metric: Some(metric),

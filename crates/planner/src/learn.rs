@@ -739,7 +739,8 @@ mod tests {
     #[test]
     fn the_first_wave_and_the_six_steps_on_threads_equal_one_thread_bit_for_bit() {
         // The shipped 2-D task (500 x 500) and the 3-D one (40^3) by the paper's steps with
-        // smoothing: every map on 2 and 3 threads as on 1 (3 splits the lines unevenly).
+        // smoothing, and by the `flow` learner (its tubes and its metric's rows on the
+        // pool): every map on 2 and 3 threads as on 1 (3 splits the lines unevenly).
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/tasks");
         let pool = |t| {
             rayon::ThreadPoolBuilder::new()
@@ -747,14 +748,16 @@ mod tests {
                 .build()
                 .unwrap()
         };
-        for (name, smoothing) in [
-            ("fig10.toml", 0.0),
-            ("fig10.toml", 0.003),
-            ("box3d.toml", 0.01),
+        for (name, method, smoothing) in [
+            ("fig10.toml", Method::Paper, 0.0),
+            ("fig10.toml", Method::Paper, 0.003),
+            ("box3d.toml", Method::Paper, 0.01),
+            ("fig10.toml", Method::Flow, 0.003),
+            ("box3d.toml", Method::Flow, 0.01),
         ] {
             let task = crate::task::Task::load(&dir.join(name)).unwrap();
             let mut params = task.learning.clone().unwrap();
-            params.method = Method::Paper;
+            params.method = method;
             params.smoothing = smoothing;
             let run = |threads| {
                 pool(threads).install(|| {
@@ -782,6 +785,8 @@ mod tests {
                 assert_eq!(many.dilated, one.dilated, "{name} {threads} threads");
                 assert!(same(&many.wp_map, &one.wp_map), "{name} {threads} threads");
                 assert!(same(&many.w, &one.w), "{name} {threads} threads");
+                assert_eq!(many.metric, one.metric, "{name} {threads} threads");
+                assert_eq!(many.metric.is_some(), method == Method::Flow, "{name}");
             }
         }
     }
