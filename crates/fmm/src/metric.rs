@@ -887,26 +887,6 @@ fn box_between(n: usize, s: &[i8; MAX_DIM]) -> Vec<[i8; MAX_DIM]> {
     out
 }
 
-/// Calls `visit(i, flat)` for every cell of a row-major grid (`strides` as [`Grid`]'s), in
-/// memory order, `i` being its index along `axis`.
-fn along_axis(
-    shape: &[usize],
-    strides: &[usize],
-    axis: usize,
-    mut visit: impl FnMut(usize, usize),
-) {
-    let (run, step) = (strides[axis], shape[axis] * strides[axis]);
-    let len: usize = shape.iter().product();
-    for base in (0..len).step_by(step.max(1)) {
-        for i in 0..shape[axis] {
-            let row = base + i * run;
-            for f in row..row + run {
-                visit(i, f);
-            }
-        }
-    }
-}
-
 /// The label-correcting queue: cells grouped by time into buckets of a fixed width, the
 /// earliest bucket first and its cells in memory order (a 3-D front is far larger than the
 /// caches, and a time-ordered heap visits it at random). An entry whose time is no longer
@@ -945,7 +925,13 @@ impl Buckets {
     /// The earliest bucket's lower edge (a time) and entries, sorted by cell.
     fn pop(&mut self) -> Option<(f64, Vec<(u32, f32)>)> {
         let (b, mut cells) = self.map.pop_first()?;
-        cells.sort_unstable_by_key(|e| e.0);
+        // Entries of one cell are adjacent either way and all but its last are stale (a
+        // cell's time only falls), so the pool's sort gives the same visits.
+        if cells.len() >= PARALLEL_SORT {
+            cells.par_sort_unstable_by_key(|e| e.0);
+        } else {
+            cells.sort_unstable_by_key(|e| e.0);
+        }
         Some((self.origin + b as f64 * self.width, cells))
     }
 
@@ -958,6 +944,9 @@ impl Buckets {
         self.spare.push(cells);
     }
 }
+
+/// Entries from which a bucket is sorted on rayon's pool.
+const PARALLEL_SORT: usize = if cfg!(test) { 16 } else { 1 << 14 };
 
 /// Capacity a recycled bucket keeps. Kept whole, the recycled vectors held 20 times the
 /// queue's live entries (box3d at 200³, `flow`: 9.0 M entries of capacity, 72 MB, for
@@ -1073,6 +1062,61 @@ fn prepare(n: usize, strides: &[usize], offs: &[Offset]) -> Vec<Prepared> {
         .collect()
 }
 
+/// Each cell's state byte before the wave: [`IMPASSABLE`], [`INTERIOR`] (every cell within
+/// the stencil's `reach` lies inside the grid) and [`NEAR_BLOCKED`] (a blocked cell lies
+/// within that reach: only there can an offset's box hold one, so only there are the boxes
+/// checked), the blocked cells dilated by the reach's box one axis at a time. Runs of cells
+/// on rayon's pool, each run one thread's: the same bytes on any pool.
+fn cell_states(metric: &Metric, reach: usize) -> Vec<u8> {
+    let layout = &metric.layout;
+    let (shape, strides) = (layout.shape(), layout.strides());
+    let mut state: Vec<u8> = metric
+        .cells
+        .par_iter()
+        .map(|c| {
+            if c.dir == BLOCKED {
+                IMPASSABLE | INTERIOR
+            } else {
+                INTERIOR
+            }
+        })
+        .collect();
+    let mut near: Vec<bool> = metric.cells.par_iter().map(|c| c.dir == BLOCKED).collect();
+    let mut spread = vec![false; near.len()];
+    for a in 0..layout.ndim() {
+        // Run `q` is the `stride` cells from `q * stride` on: index `q % shape[a]` along
+        // the axis, its neighbours along it a stride away.
+        let stride = strides[a];
+        let from = &near;
+        state
+            .par_chunks_mut(stride)
+            .zip(spread.par_chunks_mut(stride))
+            .enumerate()
+            .with_min_len((1 << 12) / stride.max(1) + 1)
+            .for_each(|(q, (state, spread))| {
+                let i = q % shape[a];
+                let (lo, hi) = (i.min(reach), (shape[a] - 1 - i).min(reach));
+                let edge = i < reach || i + reach >= shape[a];
+                for (j, (s, out)) in state.iter_mut().zip(spread).enumerate() {
+                    if edge {
+                        *s &= !INTERIOR;
+                    }
+                    let f = q * stride + j;
+                    *out = (f - lo * stride..=f + hi * stride)
+                        .step_by(stride)
+                        .any(|g| from[g]);
+                }
+            });
+        std::mem::swap(&mut near, &mut spread);
+    }
+    state.par_iter_mut().zip(&near).for_each(|(s, &b)| {
+        if b {
+            *s |= NEAR_BLOCKED;
+        }
+    });
+    state
+}
+
 /// Width of a queue bucket: half the cheapest axis step without drift over the passable
 /// cells (`min h_a sqrt(m_aa)`). Any width gives the same fixed point (label correction
 /// re-enters every cell that improves); a wider one visits more cells in memory order, a
@@ -1081,22 +1125,25 @@ fn bucket_width(metric: &Metric) -> f64 {
     let n = metric.ndim();
     let cell = metric.cell();
     let h_min = cell.iter().take(n).fold(f64::INFINITY, |m, &h| m.min(h));
-    let mut least = f64::INFINITY;
-    for f in 0..metric.len() {
-        let c = metric.cells[f];
-        if c.dir == BLOCKED {
-            continue;
-        }
-        if c.dir == NO_DIR || c.beta == 0.0 {
-            // M = α I: no tensor to build.
-            least = least.min(f64::from(c.alpha) * h_min * h_min);
-            continue;
-        }
-        let m = metric.tensor(f);
-        for (a, h) in cell.iter().enumerate().take(n) {
-            least = least.min(m[packed(n, a, a)] * h * h);
-        }
-    }
+    // A minimum: the same in any order, on any pool.
+    let least = (0..metric.len())
+        .into_par_iter()
+        .with_min_len(1 << 12)
+        .map(|f| {
+            let c = metric.cells[f];
+            if c.dir == BLOCKED {
+                return f64::INFINITY;
+            }
+            if c.dir == NO_DIR || c.beta == 0.0 {
+                // M = α I: no tensor to build.
+                return f64::from(c.alpha) * h_min * h_min;
+            }
+            let m = metric.tensor(f);
+            (0..n).fold(f64::INFINITY, |least, a| {
+                least.min(m[packed(n, a, a)] * cell[a] * cell[a])
+            })
+        })
+        .reduce(|| f64::INFINITY, f64::min);
     let w = 0.5 * least.sqrt();
     if w.is_finite() && w > 0.0 { w } else { 1.0 }
 }
@@ -1185,14 +1232,7 @@ fn wave<const D: usize>(
     let pre = prepare(n, strides, &offs);
     let reach = metric.reach();
     let mut t = vec![f64::INFINITY; layout.len()];
-    let mut state = vec![0u8; layout.len()];
-    for (f, s) in state.iter_mut().enumerate() {
-        *s = if metric.is_blocked(f) {
-            IMPASSABLE | INTERIOR
-        } else {
-            INTERIOR
-        };
-    }
+    let mut state = cell_states(metric, reach);
     // Flat index of `cell + sign * steps`, if inside the grid.
     let shift = |idx: &[usize; MAX_DIM], steps: &[i8; MAX_DIM], sign: i64| -> Option<usize> {
         let mut f = 0usize;
@@ -1205,31 +1245,6 @@ fn wave<const D: usize>(
         }
         Some(f)
     };
-    // INTERIOR: every cell within the stencil's reach lies inside the grid. NEAR_BLOCKED:
-    // a blocked cell lies within that reach (only there can an offset's box hold one, so
-    // only there are the boxes checked): the blocked cells dilated by the reach's box, one
-    // axis at a time.
-    let mut near: Vec<bool> = state.iter().map(|s| s & IMPASSABLE != 0).collect();
-    let mut spread = vec![false; near.len()];
-    for a in 0..n {
-        along_axis(shape, strides, a, |i, f| {
-            if i < reach || i + reach >= shape[a] {
-                state[f] &= !INTERIOR;
-            }
-            let (lo, hi) = (i.min(reach), (shape[a] - 1 - i).min(reach));
-            spread[f] = (f - lo * strides[a]..=f + hi * strides[a])
-                .step_by(strides[a])
-                .any(|g| near[g]);
-        });
-        std::mem::swap(&mut near, &mut spread);
-    }
-    for (s, &b) in state.iter_mut().zip(&near) {
-        if b {
-            *s |= NEAR_BLOCKED;
-        }
-    }
-    drop(near);
-    drop(spread);
     let origin = starts
         .iter()
         .map(|(_, _, time)| *time)
@@ -1716,6 +1731,46 @@ mod tests {
                     cell: vec![1, 0, 0]
                 })
             );
+        }
+    }
+
+    #[test]
+    fn cell_states_mark_the_edges_and_the_reach_of_blocked_cells() {
+        for shape in [&[9usize, 12][..], &[6, 7, 5]] {
+            let n = shape.len();
+            let mut m = Metric::identity(shape, &[0.1]).unwrap();
+            for f in 0..m.len() {
+                if (f as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 59 == 0 {
+                    m.block(f);
+                }
+            }
+            let reach = m.reach();
+            let (mut x, mut y) = (vec![0; n], vec![0; n]);
+            for threads in [1, 3] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let state = pool.install(|| cell_states(&m, reach));
+                assert!(
+                    state
+                        .iter()
+                        .any(|s| s & (IMPASSABLE | NEAR_BLOCKED) == NEAR_BLOCKED)
+                );
+                for (f, &got) in state.iter().enumerate() {
+                    m.layout().unravel(f, &mut x);
+                    let interior = (0..n).all(|a| x[a] >= reach && x[a] + reach < shape[a]);
+                    let near = (0..m.len()).any(|g| {
+                        m.layout().unravel(g, &mut y);
+                        m.is_blocked(g) && (0..n).all(|a| x[a].abs_diff(y[a]) <= reach)
+                    });
+                    let flag = |on: bool, bit: u8| if on { bit } else { 0 };
+                    let want = flag(m.is_blocked(f), IMPASSABLE)
+                        | flag(interior, INTERIOR)
+                        | flag(near, NEAR_BLOCKED);
+                    assert_eq!(got, want, "{shape:?} cell {x:?}, {threads} threads");
+                }
+            }
         }
     }
 
