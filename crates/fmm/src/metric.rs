@@ -32,7 +32,7 @@
 //! positive cost, and a neighbour is used only when every cell in the index box between the
 //! two is passable (no cutting across a blocked corner).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 
 use rayon::prelude::*;
 
@@ -898,12 +898,26 @@ fn box_between(n: usize, s: &[i8; MAX_DIM]) -> Vec<[i8; MAX_DIM]> {
 /// by more than [`RELATIVE_TOL`] of itself, far more than `f32`'s rounding (`6e-8`
 /// relative), and rounding keeps order. The queue was the wave's largest allocation with
 /// 16-byte entries (28 MB of the 61 MB heap peak of box3d at 100³, `flow`).
+/// One queue entry: a cell and its time when pushed.
+type Entry = (u32, f32);
+
 struct Buckets {
     width: f64,
     origin: f64,
-    map: BTreeMap<u64, Vec<(u32, f32)>>,
-    spare: Vec<Vec<(u32, f32)>>,
+    /// Number of the bucket `ring[0]`: the ring holds buckets `first..first + ring.len()`
+    /// (some empty), within the window `first..first + RING`, where almost every push
+    /// lands: a push is an index, not a search.
+    first: u64,
+    ring: VecDeque<Vec<Entry>>,
+    /// Buckets outside the window (far ahead of the front, or before it), none with the
+    /// number of a ring bucket.
+    far: BTreeMap<u64, Vec<Entry>>,
+    spare: Vec<Vec<Entry>>,
 }
+
+/// Buckets in [`Buckets`]' window: the front's whole depth at box3d 200³ (`flow`, about
+/// 500 buckets live) and more.
+const RING: u64 = 1 << 12;
 
 /// A queue entry's time: stale when it is above its cell's time so rounded.
 fn entry_time(t: f64) -> f32 {
@@ -911,20 +925,74 @@ fn entry_time(t: f64) -> f32 {
 }
 
 impl Buckets {
+    fn new(width: f64, origin: f64) -> Buckets {
+        Buckets {
+            width,
+            origin,
+            first: 0,
+            ring: VecDeque::new(),
+            far: BTreeMap::new(),
+            spare: Vec::new(),
+        }
+    }
+
     /// `cell` is below `u32::MAX` (checked by [`solve_metric_until`]).
     fn push(&mut self, cell: usize, time: f64) {
         // Saturating: a time past the last bucket still lands in one, and stays correct.
         let b = ((time - self.origin) / self.width).max(0.0) as u64;
-        let spare = &mut self.spare;
-        self.map
-            .entry(b)
-            .or_insert_with(|| spare.pop().unwrap_or_default())
-            .push((cell as u32, entry_time(time)));
+        let entry = (cell as u32, entry_time(time));
+        match b.checked_sub(self.first).filter(|&i| i < RING) {
+            Some(i) => {
+                let i = i as usize;
+                if self.ring.len() <= i {
+                    self.ring.resize_with(i + 1, Vec::new);
+                }
+                let slot = &mut self.ring[i];
+                if slot.capacity() == 0
+                    && let Some(spare) = self.spare.pop()
+                {
+                    *slot = spare;
+                }
+                slot.push(entry);
+            }
+            None => {
+                let spare = &mut self.spare;
+                self.far
+                    .entry(b)
+                    .or_insert_with(|| spare.pop().unwrap_or_default())
+                    .push(entry);
+            }
+        }
     }
 
     /// The earliest bucket's lower edge (a time) and entries, sorted by cell.
-    fn pop(&mut self) -> Option<(f64, Vec<(u32, f32)>)> {
-        let (b, mut cells) = self.map.pop_first()?;
+    fn pop(&mut self) -> Option<(f64, Vec<Entry>)> {
+        while self.ring.front().is_some_and(Vec::is_empty) {
+            if let Some(empty) = self.ring.pop_front().filter(|v| v.capacity() > 0) {
+                self.spare.push(empty);
+            }
+            self.first += 1;
+            self.take_in();
+        }
+        let far = self.far.keys().next().copied();
+        let (b, mut cells) = match far {
+            // The ring's first bucket is not empty and is the earliest.
+            Some(f) if f < self.first || self.ring.is_empty() => {
+                let cells = self.far.remove(&f)?;
+                if self.ring.is_empty() {
+                    // The window moves on to the bucket after this one.
+                    self.first = f + 1;
+                    self.take_in();
+                }
+                (f, cells)
+            }
+            _ => {
+                let cells = self.ring.pop_front()?;
+                self.first += 1;
+                self.take_in();
+                (self.first - 1, cells)
+            }
+        };
         // Entries of one cell are adjacent either way and all but its last are stale (a
         // cell's time only falls), so the pool's sort gives the same visits.
         if cells.len() >= PARALLEL_SORT {
@@ -935,10 +1003,39 @@ impl Buckets {
         Some((self.origin + b as f64 * self.width, cells))
     }
 
+    /// Moves the far buckets the window now covers into the ring.
+    fn take_in(&mut self) {
+        if self.far.is_empty() {
+            return;
+        }
+        let inside: Vec<u64> = self
+            .far
+            .range(self.first..self.first.saturating_add(RING))
+            .map(|(&b, _)| b)
+            .collect();
+        for b in inside {
+            let Some(cells) = self.far.remove(&b) else {
+                continue;
+            };
+            let i = (b - self.first) as usize;
+            if self.ring.len() <= i {
+                self.ring.resize_with(i + 1, Vec::new);
+            }
+            // The ring's bucket is new (so empty): swapped in, not copied.
+            let slot = &mut self.ring[i];
+            if slot.is_empty() {
+                let old = std::mem::replace(slot, cells);
+                self.spare.push(old);
+            } else {
+                slot.extend(cells);
+            }
+        }
+    }
+
     /// Keeps a popped bucket's vector for a later bucket, cut to [`SPARE_ENTRIES`]: the
     /// buckets popped are the front's largest (every entry pushed into them, stale ones
     /// too), the buckets they would be reused for ahead of the front hold few so far.
-    fn recycle(&mut self, mut cells: Vec<(u32, f32)>) {
+    fn recycle(&mut self, mut cells: Vec<Entry>) {
         cells.clear();
         cells.shrink_to(SPARE_ENTRIES);
         self.spare.push(cells);
@@ -1249,12 +1346,7 @@ fn wave<const D: usize>(
         .iter()
         .map(|(_, _, time)| *time)
         .fold(f64::INFINITY, f64::min);
-    let mut queue = Buckets {
-        width: bucket_width(metric),
-        origin,
-        map: BTreeMap::new(),
-        spare: Vec::new(),
-    };
+    let mut queue = Buckets::new(bucket_width(metric), origin);
     for (_, i, time) in starts {
         if *time < t[*i] {
             t[*i] = *time;
@@ -1500,6 +1592,47 @@ mod tests {
     use super::*;
 
     proptest::proptest! {
+        /// The ring of buckets pops what one ordered map of buckets pops: the same buckets
+        /// in the same order with the same entries, for pushes near the front, far ahead
+        /// of it (past the ring's window) and behind it, between pops.
+        #[test]
+        fn the_ring_pops_what_an_ordered_map_pops(
+            ops in proptest::collection::vec((0u32..50, 0.0..1.0f64, 0u8..10), 1..400),
+        ) {
+            let mut q = Buckets::new(0.5, 0.0);
+            let mut model: BTreeMap<u64, Vec<Entry>> = BTreeMap::new();
+            let mut floor = 0.0f64;
+            let sorted = |mut v: Vec<Entry>| {
+                v.sort_by_key(|e| (e.0, e.1.to_bits()));
+                v
+            };
+            for (cell, r, kind) in ops {
+                if kind < 3 {
+                    let got = q.pop().map(|(f, v)| (f, sorted(v)));
+                    let want = model.pop_first().map(|(b, v)| (b as f64 * 0.5, sorted(v)));
+                    proptest::prop_assert_eq!(&got, &want);
+                    if let Some((f, _)) = got {
+                        floor = f;
+                    }
+                    continue;
+                }
+                // Near the front, far past the window, or behind the front.
+                let time = match kind {
+                    3..=7 => floor + 40.0 * r,
+                    8 => floor + 0.5 * RING as f64 * (1.0 + 3.0 * r),
+                    _ => (floor - 30.0 * r).max(0.0),
+                };
+                q.push(cell as usize, time);
+                let b = (time / 0.5).max(0.0) as u64;
+                model.entry(b).or_default().push((cell, entry_time(time)));
+            }
+            while let Some((b, v)) = model.pop_first() {
+                let got = q.pop().map(|(f, v)| (f, sorted(v)));
+                proptest::prop_assert_eq!(got, Some((b as f64 * 0.5, sorted(v))));
+            }
+            proptest::prop_assert_eq!(q.pop(), None);
+        }
+
         /// A queue entry's `f32` time tells a stale entry from its cell's last one exactly as
         /// the `f64` time would: a cell's time is only ever lowered by more than
         /// `RELATIVE_TOL` of the new time, and the rounded times keep that order (any
@@ -1776,12 +1909,7 @@ mod tests {
 
     #[test]
     fn a_recycled_bucket_keeps_little_capacity() {
-        let mut q = Buckets {
-            width: 1.0,
-            origin: 0.0,
-            map: BTreeMap::new(),
-            spare: Vec::new(),
-        };
+        let mut q = Buckets::new(1.0, 0.0);
         // One large bucket (the front's), popped and recycled, then a bucket ahead that
         // reuses its vector.
         for c in 0..100 * SPARE_ENTRIES {
@@ -1791,7 +1919,8 @@ mod tests {
         assert_eq!(big.len(), 100 * SPARE_ENTRIES);
         q.recycle(big);
         q.push(7, 3.5);
-        let held: usize = q.map.values().map(Vec::capacity).sum::<usize>()
+        let held: usize = q.ring.iter().map(Vec::capacity).sum::<usize>()
+            + q.far.values().map(Vec::capacity).sum::<usize>()
             + q.spare.iter().map(Vec::capacity).sum::<usize>();
         assert!(held <= SPARE_ENTRIES, "{held}");
         assert_eq!(q.pop(), Some((3.0, vec![(7, 3.5)])));
