@@ -19,7 +19,7 @@
 //!    directed. Outside the tubes `M = I / min(W, sat)²`, the saturated FM² map.
 //!
 //! The metric is stored in [`Metric`]'s compact form: one direction `(T, u)` per
-//! demonstrated cell that is some cell's nearest, each cell `M = α I + β T`, `ω = γ u`
+//! demonstrated cell (in the order of their flat indices), each cell `M = α I + β T`, `ω = γ u`
 //! (16 bytes a cell). W, the speed along the demonstrated direction, is read back from the
 //! metric's coefficients ([`speed_along`]), so it can be dropped and derived again.
 //!
