@@ -21,7 +21,7 @@
 //! The metric is stored in [`Metric`]'s compact form: one direction `(T, u)` per
 //! demonstrated cell (in the order of their flat indices), each cell `M = α I + β T`, `ω = γ u`
 //! (16 bytes a cell). W, the speed along the demonstrated direction, is read back from the
-//! metric's coefficients ([`speed_along`]), so it can be dropped and derived again.
+//! metric's coefficients (`speed_along`), so it can be dropped and derived again.
 //!
 //! The second wave is [`fmm::solve_metric`] on `M`, and the descent follows the metric's
 //! direction of steepest descent `M⁻¹ ∇D` ([`crate::descent`]). Obstacles (and the cells the
