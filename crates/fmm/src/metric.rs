@@ -248,6 +248,7 @@ impl Metric {
     where
         F: Fn(&mut Row<'_>) -> Result<(), SolveError> + Sync,
     {
+        // `Metric::table`'s view, built from the fields: the cells are borrowed apart.
         let table = Table {
             n: self.layout.ndim(),
             k: self.k,

@@ -198,10 +198,15 @@ pub(crate) fn speed_along(metric: &Metric, flat: usize) -> f64 {
 /// The W the `flow` learner wrote with `metric`: [`speed_along`] of every cell.
 pub(crate) fn speed_map(metric: &Metric) -> Grid<f64> {
     let mut w = metric.layout().map(|_| 0.0);
-    for (f, v) in w.data_mut().iter_mut().enumerate() {
-        *v = speed_along(metric, f);
-    }
+    write_speeds(metric, w.data_mut());
     w
+}
+
+/// [`speed_along`] of every cell of `metric` into `w` (its flat order), on rayon's pool.
+fn write_speeds(metric: &Metric, w: &mut [f64]) {
+    w.par_iter_mut()
+        .enumerate()
+        .for_each(|(f, v)| *v = speed_along(metric, f));
 }
 
 /// Cells of the box a thread takes at a time for the tube's values.
@@ -357,9 +362,9 @@ pub(crate) fn learn(
 }
 
 /// [`learn`] for a caller that needs only what the second wave runs on: the learned W is
-/// written in place of the first wave's, and Wp and the dilated box are freed before the
-/// metric is made (16 bytes a cell less at the learner's peak than [`learn`]'s). The same
-/// W and metric, bit for bit.
+/// written in place of the first wave's (no copy of it: 8 bytes a cell less than [`learn`]
+/// at the learner's peak), and Wp and the dilated box are freed before the metric is made.
+/// The same W and metric, bit for bit.
 pub(crate) fn learn_map(
     env: Environment,
     demos: &[Demonstration],
@@ -490,10 +495,7 @@ fn combine(
         Ok(())
     })?;
     // W, the speed along the demonstrated direction, from the metric's own coefficients.
-    w.data_mut()
-        .par_iter_mut()
-        .enumerate()
-        .for_each(|(f, v)| *v = speed_along(&metric, f));
+    write_speeds(&metric, w.data_mut());
     Ok(LearnedMap {
         w,
         metric: Some(metric),
